@@ -1,0 +1,58 @@
+//! # skyloc — CurriculumLoc cross-domain UAV geolocalization
+//!
+//! Given one UAV photo and a *region bundle* of georeferenced reference tiles,
+//! skyloc finds where the drone was: global retrieval (top-50 tiles), local
+//! matching with an adaptive distance filter, RANSAC reranking (top-5) and a
+//! pooled perspective-n-point solve whose camera centre becomes latitude,
+//! longitude and height. The same library runs natively (the `skyloc` CLI) and
+//! in a browser Web Worker (`wasm32-unknown-unknown`).
+//!
+//! ## Module ladder
+//!
+//! Each module depends only on modules above it in this list:
+//!
+//! | module | what it holds |
+//! |---|---|
+//! | [`error`] | the one error type, partitioned by who is at fault |
+//! | [`rng`] | the seeded, platform-independent RNG used by every RANSAC |
+//! | [`geo`] | WGS84 ↔ UTM and the local east/north/up frame solvers work in |
+//! | [`georef`] | north-up georeferences of tiles, their file formats, pixel ↔ world |
+//! | [`camera`] | pinhole intrinsics, from EXIF or a documented default field of view |
+//! | [`photo`] | untrusted photo decoding with limits, EXIF orientation, GPS, DJI XMP |
+//! | [`matching`] | exact mutual nearest neighbours of L2-normalized descriptors |
+//! | [`adf`] | the adaptive distance filter (paper, legacy, off) |
+//! | [`transform2d`] | 2-D transform models and their least-squares fits |
+//! | [`ransac`] | seeded RANSAC over the 2-D transform models |
+//! | [`rerank`] | F_dist / F_num reranking of the global candidates |
+//! | [`pnp`] | planar RANSAC PnP + Levenberg–Marquardt, covariance, trust checks |
+//! | [`metrics`] | recall@N and position-error statistics |
+//!
+//! ## Conventions
+//!
+//! * **Pixels**: continuous coordinates `(x, y)` = (column, row) with `(0, 0)`
+//!   at the *centre* of the top-left pixel; the top-left corner of the image is
+//!   `(-0.5, -0.5)`.
+//! * **World**: a local metric frame (east, north, up) in metres around an
+//!   origin in one UTM zone ([`geo::LocalFrame`]); no solver sees raw UTM
+//!   magnitudes.
+//! * **Camera**: OpenCV's convention — x right, y down, z forward; poses map
+//!   world to camera, `x_cam = R · X_world + t`.
+//! * **Determinism**: every random choice comes from [`rng::SplitMix64`] with a
+//!   caller-given seed; no code path reads a clock, a file or a thread in the
+//!   library, so the `wasm32` build computes what the native build does.
+
+pub mod error;
+pub mod rng;
+pub mod geo;
+pub mod georef;
+pub mod camera;
+pub mod photo;
+pub mod matching;
+pub mod adf;
+pub mod transform2d;
+pub mod ransac;
+pub mod rerank;
+pub mod pnp;
+pub mod metrics;
+
+pub use error::{Error, ErrorKind, Result, ResultExt};
