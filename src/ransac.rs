@@ -1,1 +1,439 @@
-//! (being written)
+//! Seeded RANSAC over the 2-D transform models (spec §5.3, §9 row 14).
+//!
+//! Follows scikit-image 0.19.3 `measure.ransac` as used by the reference code,
+//! with three documented departures:
+//!
+//! * the RNG is [`SplitMix64`] with a caller-given seed (the reference is unseeded);
+//! * trials stop early once `N = log(1 − p) / log(1 − wˢ)` trials have run
+//!   (`p` = [`RansacParams::confidence`], `w` = best inlier ratio so far,
+//!   `s` = minimal sample size); the reference's stop probability is 1, so it
+//!   always runs all trials — pass `confidence = 1.0` to reproduce that;
+//! * after the loop the model is refitted on its inliers by least squares
+//!   and the inlier set is recomputed from the refit, repeated while the
+//!   inlier count grows (LO-RANSAC style). The reference returns the
+//!   best hypothesis' inlier mask with the refitted model.
+//!
+//! A pair `i` is an inlier of transform `T` iff `‖T(src_i) − dst_i‖ < threshold`
+//! (strict, as skimage). The best hypothesis has the most inliers; ties go to
+//! the lower truncated cost `Σ_i min(r_i², threshold²)` over all pairs.
+//! Samples whose fit is degenerate are redrawn and do not count as trials;
+//! at most [`MAX_ATTEMPTS_PER_TRIAL`]` · max_trials` samples are drawn in all.
+
+use crate::error::{Error, Result};
+use crate::rng::SplitMix64;
+use crate::transform2d::{fit, Transform2, TransformModel};
+
+/// Default inlier threshold: 20 px in the S = 500 px frame of both images (spec §5.3).
+pub const DEFAULT_THRESHOLD_PX: f64 = 20.0;
+
+/// Default upper bound on counted (non-degenerate) trials (spec §5.3: skimage `max_trials = 5000`).
+pub const DEFAULT_MAX_TRIALS: u32 = 5000;
+
+/// Default probability `p` that at least one sample is outlier-free when the
+/// loop stops early (dimensionless; skyloc's choice, the reference uses 1).
+pub const DEFAULT_CONFIDENCE: f64 = 0.999;
+
+/// At most this many samples are drawn per allowed trial, bounding the work
+/// spent on degenerate samples (dimensionless).
+pub const MAX_ATTEMPTS_PER_TRIAL: u32 = 10;
+
+/// Maximum number of least-squares refits after the sampling loop.
+pub const MAX_REFITS: usize = 5;
+
+/// RANSAC settings.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct RansacParams {
+    /// The transform family fitted (default affine, spec §5.3).
+    pub model: TransformModel,
+    /// Inlier threshold in destination pixels, strict (`residual < threshold`).
+    pub threshold_px: f64,
+    /// Maximum number of counted trials (≥ 1).
+    pub max_trials: u32,
+    /// Early-stop confidence `p` in `[0, 1]`; 1 runs all `max_trials`.
+    pub confidence: f64,
+    /// Seed of the [`SplitMix64`] sample stream.
+    pub seed: u64,
+}
+
+impl Default for RansacParams {
+    fn default() -> Self {
+        Self {
+            model: TransformModel::Affine,
+            threshold_px: DEFAULT_THRESHOLD_PX,
+            max_trials: DEFAULT_MAX_TRIALS,
+            confidence: DEFAULT_CONFIDENCE,
+            seed: 0,
+        }
+    }
+}
+
+impl RansacParams {
+    /// Checks the ranges documented on each field ([`Error::BadInput`] otherwise).
+    pub fn validate(&self) -> Result<()> {
+        if !(self.threshold_px.is_finite() && self.threshold_px > 0.0) {
+            return Err(Error::bad_input(
+                "RANSAC threshold",
+                format!("{} px is not a positive finite number", self.threshold_px),
+            ));
+        }
+        if self.max_trials == 0 {
+            return Err(Error::bad_input("RANSAC max_trials", "must be at least 1"));
+        }
+        if !(0.0..=1.0).contains(&self.confidence) {
+            return Err(Error::bad_input(
+                "RANSAC confidence",
+                format!("{} is not in [0, 1]", self.confidence),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A RANSAC result.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct RansacFit {
+    /// The final least-squares refit (source px → destination px).
+    pub transform: Transform2,
+    /// Indices into the input pairs of `transform`'s inliers, ascending.
+    pub inliers: Vec<usize>,
+    /// Number of counted (non-degenerate) hypotheses evaluated.
+    pub trials: u32,
+}
+
+/// The number of trials `log(1 − p) / log(1 − wˢ)` after which an
+/// outlier-free sample has been drawn with probability `p`, for inlier
+/// ratio `w` and sample size `s`. `+∞` when `p ≥ 1` or `w = 0`, 0 when
+/// `w ≥ 1` or `p ≤ 0`.
+pub fn required_trials(inlier_ratio: f64, sample_size: usize, confidence: f64) -> f64 {
+    if !(confidence < 1.0) {
+        return f64::INFINITY;
+    }
+    if !(confidence > 0.0) || inlier_ratio >= 1.0 {
+        return 0.0;
+    }
+    if !(inlier_ratio > 0.0) {
+        return f64::INFINITY;
+    }
+    let ws = libm::pow(inlier_ratio, sample_size as f64);
+    let den = libm::log1p(-ws);
+    if !(den < 0.0) {
+        return f64::INFINITY;
+    }
+    libm::log1p(-confidence) / den
+}
+
+/// Squared residual of pair `(s, d)` under the row-major matrix `m`;
+/// `+∞` when `s` maps to infinity.
+#[inline]
+fn residual_sq(m: &[f64; 9], s: [f64; 2], d: [f64; 2]) -> f64 {
+    let x = m[0] * s[0] + m[1] * s[1] + m[2];
+    let y = m[3] * s[0] + m[4] * s[1] + m[5];
+    let w = m[6] * s[0] + m[7] * s[1] + m[8];
+    let (ex, ey) = if w == 1.0 {
+        (x - d[0], y - d[1])
+    } else if w.abs() > crate::transform2d::MIN_HOMOGENEOUS_W {
+        (x / w - d[0], y / w - d[1])
+    } else {
+        return f64::INFINITY;
+    };
+    let r2 = ex * ex + ey * ey;
+    if r2.is_nan() {
+        f64::INFINITY
+    } else {
+        r2
+    }
+}
+
+/// Inlier count and truncated cost `Σ min(r², thr²)` of `m` over all pairs.
+fn score(m: &[f64; 9], src: &[[f64; 2]], dst: &[[f64; 2]], thr: f64) -> (usize, f64) {
+    let thr2 = thr * thr;
+    let (mut count, mut cost) = (0usize, 0.0f64);
+    for (&s, &d) in src.iter().zip(dst) {
+        let r2 = residual_sq(m, s, d);
+        if r2.sqrt() < thr {
+            count += 1;
+        }
+        cost += if r2 < thr2 { r2 } else { thr2 };
+    }
+    (count, cost)
+}
+
+/// Indices of the pairs with residual `< thr` under `m`, ascending.
+fn inlier_set(m: &[f64; 9], src: &[[f64; 2]], dst: &[[f64; 2]], thr: f64) -> Vec<usize> {
+    src.iter()
+        .zip(dst)
+        .enumerate()
+        .filter(|(_, (&s, &d))| residual_sq(m, s, d).sqrt() < thr)
+        .map(|(i, _)| i)
+        .collect()
+}
+
+fn gather(pts: &[[f64; 2]], idx: &[usize]) -> Vec<[f64; 2]> {
+    idx.iter().filter_map(|&i| pts.get(i).copied()).collect()
+}
+
+/// Robustly fits `params.model` mapping `src[i]` to `dst[i]` (see the module docs).
+///
+/// Returns `Ok(None)` — not enough evidence — when there are fewer pairs
+/// than the model's minimal sample, when every sample drawn was degenerate,
+/// or when the best hypothesis has no inlier beyond a minimal sample
+/// (`≤ min_samples` inliers). Errors ([`Error::BadInput`]): invalid
+/// `params`, `src.len() != dst.len()`, or a non-finite coordinate.
+///
+/// Deterministic: the same inputs and `params.seed` give the same result on
+/// every platform.
+pub fn ransac(src: &[[f64; 2]], dst: &[[f64; 2]], params: &RansacParams) -> Result<Option<RansacFit>> {
+    params.validate()?;
+    if src.len() != dst.len() {
+        return Err(Error::bad_input(
+            "RANSAC",
+            format!("{} source points but {} destination points", src.len(), dst.len()),
+        ));
+    }
+    if !src.iter().chain(dst).all(|p| p[0].is_finite() && p[1].is_finite()) {
+        return Err(Error::bad_input("RANSAC", "a point coordinate is not finite"));
+    }
+    let model = params.model;
+    let s = model.min_samples();
+    let n = src.len();
+    if n < s {
+        return Ok(None);
+    }
+    let thr = params.threshold_px;
+    let mut rng = SplitMix64::new(params.seed);
+    let mut idx = [0usize; 4];
+    let sample = idx.get_mut(..s).ok_or_else(|| Error::internal("RANSAC", "sample size above 4"))?;
+    let (mut ss, mut sd) = ([[0.0f64; 2]; 4], [[0.0f64; 2]; 4]);
+
+    let mut best: Option<(usize, f64, Transform2)> = None;
+    let mut trials = 0u32;
+    let mut needed = params.max_trials as f64;
+    let max_attempts = params.max_trials.saturating_mul(MAX_ATTEMPTS_PER_TRIAL);
+    let mut attempts = 0u32;
+    while (trials as f64) < needed && trials < params.max_trials && attempts < max_attempts {
+        attempts += 1;
+        if !rng.distinct_indices(n, sample) {
+            return Ok(None);
+        }
+        for (k, &i) in sample.iter().enumerate() {
+            if let (Some(a), Some(b), Some(ps), Some(pd)) = (src.get(i), dst.get(i), ss.get_mut(k), sd.get_mut(k)) {
+                *ps = *a;
+                *pd = *b;
+            }
+        }
+        let Ok(t) = fit(model, &ss[..s], &sd[..s]) else { continue };
+        trials += 1;
+        let (count, cost) = score(&t.to_row_major(), src, dst, thr);
+        let better = match &best {
+            None => true,
+            Some((bc, bcost, _)) => count > *bc || (count == *bc && cost < *bcost),
+        };
+        if better {
+            best = Some((count, cost, t));
+            needed = needed.min(required_trials(count as f64 / n as f64, s, params.confidence));
+        }
+    }
+
+    let Some((count, _, hypothesis)) = best else { return Ok(None) };
+    if count <= s {
+        return Ok(None);
+    }
+    let mut transform = hypothesis;
+    let mut inliers = inlier_set(&transform.to_row_major(), src, dst, thr);
+    for refit in 0..MAX_REFITS {
+        let Ok(t) = fit(model, &gather(src, &inliers), &gather(dst, &inliers)) else { break };
+        let new_inliers = inlier_set(&t.to_row_major(), src, dst, thr);
+        // The first refit replaces the hypothesis unless it loses all support;
+        // later refits are kept only while the inlier count grows.
+        let accept = if refit == 0 { new_inliers.len() > s } else { new_inliers.len() > inliers.len() };
+        if !accept {
+            break;
+        }
+        let grew = new_inliers.len() > inliers.len();
+        transform = t;
+        inliers = new_inliers;
+        if !grew {
+            break;
+        }
+    }
+    Ok(Some(RansacFit { transform, inliers, trials }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::transform2d::apply_matrix;
+    use nalgebra::Matrix3;
+
+    fn gauss(r: &mut SplitMix64) -> f64 {
+        let u = r.next_f64().max(1e-300);
+        let v = r.next_f64();
+        (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
+    }
+
+    fn truth(model: TransformModel) -> Matrix3<f64> {
+        let (c, s) = (0.4f64.cos(), 0.4f64.sin());
+        match model {
+            TransformModel::Euclidean => Matrix3::new(c, -s, 60.0, s, c, -35.0, 0.0, 0.0, 1.0),
+            TransformModel::Similarity => {
+                Matrix3::new(0.8 * c, -0.8 * s, 60.0, 0.8 * s, 0.8 * c, -35.0, 0.0, 0.0, 1.0)
+            }
+            TransformModel::Affine => Matrix3::new(0.9, 0.15, 25.0, -0.2, 1.1, 40.0, 0.0, 0.0, 1.0),
+            TransformModel::Projective => {
+                Matrix3::new(0.95, 0.1, 20.0, -0.05, 1.05, 10.0, 3e-4, -2e-4, 1.0)
+            }
+        }
+    }
+
+    /// `n` pairs in a 500 px frame; a fraction `outliers` of them are uniform
+    /// junk (at least 60 px off the model), the rest get σ = 1.5 px noise.
+    fn data(seed: u64, n: usize, outliers: f64, m: &Matrix3<f64>) -> (Vec<[f64; 2]>, Vec<[f64; 2]>, Vec<usize>) {
+        let mut r = SplitMix64::new(seed);
+        let (mut src, mut dst, mut truth_inliers) = (vec![], vec![], vec![]);
+        for i in 0..n {
+            let p = [r.next_f64() * 500.0, r.next_f64() * 500.0];
+            let q = apply_matrix(m, p).unwrap();
+            if r.next_f64() < outliers {
+                loop {
+                    let o = [r.next_f64() * 600.0 - 50.0, r.next_f64() * 600.0 - 50.0];
+                    if ((o[0] - q[0]).powi(2) + (o[1] - q[1]).powi(2)).sqrt() > 60.0 {
+                        src.push(p);
+                        dst.push(o);
+                        break;
+                    }
+                }
+            } else {
+                src.push(p);
+                dst.push([q[0] + 1.5 * gauss(&mut r), q[1] + 1.5 * gauss(&mut r)]);
+                truth_inliers.push(i);
+            }
+        }
+        (src, dst, truth_inliers)
+    }
+
+    fn corner_error(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
+        [[0.0, 0.0], [500.0, 0.0], [0.0, 500.0], [500.0, 500.0]]
+            .iter()
+            .map(|&p| {
+                let (x, y) = (apply_matrix(a, p).unwrap(), apply_matrix(b, p).unwrap());
+                ((x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2)).sqrt()
+            })
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn recovers_every_model_under_heavy_outliers() {
+        for model in TransformModel::ALL {
+            for (seed, outliers) in [(1u64, 0.3), (2, 0.6)] {
+                let m = truth(model);
+                let (src, dst, good) = data(seed, 300, outliers, &m);
+                let params = RansacParams { model, seed, ..Default::default() };
+                let fit = ransac(&src, &dst, &params).unwrap().unwrap();
+                let e = corner_error(&fit.transform.matrix, &m);
+                assert!(e < 3.0, "{model} {outliers}: corner error {e}");
+                assert_eq!(fit.inliers, good, "{model} {outliers}");
+                assert_eq!(fit.transform.model, model);
+                assert!(fit.trials >= 1 && fit.trials <= DEFAULT_MAX_TRIALS);
+            }
+        }
+    }
+
+    #[test]
+    fn same_seed_same_result_other_seed_same_answer() {
+        let m = truth(TransformModel::Affine);
+        let (src, dst, _) = data(5, 200, 0.5, &m);
+        let p = RansacParams::default();
+        let a = ransac(&src, &dst, &p).unwrap().unwrap();
+        let b = ransac(&src, &dst, &p).unwrap().unwrap();
+        assert_eq!(a, b);
+        let c = ransac(&src, &dst, &RansacParams { seed: 99, ..p }).unwrap().unwrap();
+        assert_eq!(a.inliers, c.inliers);
+    }
+
+    #[test]
+    fn confidence_one_runs_all_trials_and_early_stop_runs_fewer() {
+        let m = truth(TransformModel::Affine);
+        let (src, dst, _) = data(6, 100, 0.2, &m);
+        let all = RansacParams { confidence: 1.0, max_trials: 300, ..Default::default() };
+        assert_eq!(ransac(&src, &dst, &all).unwrap().unwrap().trials, 300);
+        let early = ransac(&src, &dst, &RansacParams::default()).unwrap().unwrap();
+        assert!(early.trials < 50, "{}", early.trials);
+    }
+
+    #[test]
+    fn required_trials_formula() {
+        // w = 0.5, s = 3, p = 0.99: log(0.01) / log(0.875) ≈ 34.4875.
+        assert!((required_trials(0.5, 3, 0.99) - 34.487547).abs() < 1e-5);
+        assert_eq!(required_trials(1.0, 3, 0.99), 0.0);
+        assert_eq!(required_trials(0.0, 3, 0.99), f64::INFINITY);
+        assert_eq!(required_trials(0.5, 3, 1.0), f64::INFINITY);
+        assert_eq!(required_trials(1e-200, 4, 0.99), f64::INFINITY);
+    }
+
+    #[test]
+    fn too_few_pairs_and_no_support_are_none() {
+        let p = RansacParams::default();
+        let pts = [[0.0, 0.0], [10.0, 0.0]];
+        assert_eq!(ransac(&pts, &pts, &p).unwrap(), None);
+        assert_eq!(ransac(&[], &[], &p).unwrap(), None);
+        // Exactly a minimal sample: fits perfectly but has no extra support.
+        let src = [[0.0, 0.0], [100.0, 0.0], [0.0, 100.0]];
+        assert_eq!(ransac(&src, &src, &p).unwrap(), None);
+        // Pure noise: no three-point hypothesis explains a fourth pair.
+        let mut r = SplitMix64::new(3);
+        let src: Vec<[f64; 2]> = (0..8).map(|i| [i as f64 * 60.0, (i * i % 7) as f64 * 70.0]).collect();
+        let dst: Vec<[f64; 2]> = (0..8).map(|_| [r.next_f64() * 1e5, r.next_f64() * 1e5]).collect();
+        assert_eq!(ransac(&src, &dst, &p).unwrap(), None);
+        // All pairs identical: every sample is degenerate.
+        let same = [[5.0, 5.0]; 10];
+        assert_eq!(ransac(&same, &same, &p).unwrap(), None);
+    }
+
+    #[test]
+    fn minimal_plus_one_and_collinear_inputs() {
+        let m = truth(TransformModel::Affine);
+        let src = [[0.0, 0.0], [100.0, 0.0], [0.0, 100.0], [80.0, 90.0]];
+        let dst: Vec<[f64; 2]> = src.iter().map(|&p| apply_matrix(&m, p).unwrap()).collect();
+        let fit = ransac(&src, &dst, &RansacParams::default()).unwrap().unwrap();
+        assert_eq!(fit.inliers, vec![0, 1, 2, 3]);
+        assert!(corner_error(&fit.transform.matrix, &m) < 1e-6);
+        // Collinear data: affine samples are all degenerate.
+        let line: Vec<[f64; 2]> = (0..20).map(|i| [i as f64, 2.0 * i as f64]).collect();
+        assert_eq!(ransac(&line, &line, &RansacParams::default()).unwrap(), None);
+        // ... but a similarity fits them.
+        let sim = RansacParams { model: TransformModel::Similarity, ..Default::default() };
+        assert_eq!(ransac(&line, &line, &sim).unwrap().unwrap().inliers.len(), 20);
+    }
+
+    #[test]
+    fn threshold_is_strict() {
+        // Identity data plus one pair exactly 20 px off: not an inlier.
+        let mut src: Vec<[f64; 2]> = (0..10).map(|i| [(i * 37 % 11) as f64 * 40.0, (i * 13 % 7) as f64 * 60.0]).collect();
+        let mut dst = src.clone();
+        src.push([200.0, 200.0]);
+        dst.push([220.0, 200.0]);
+        let fit = ransac(&src, &dst, &RansacParams::default()).unwrap().unwrap();
+        assert_eq!(fit.inliers, (0..10).collect::<Vec<_>>());
+        let loose = RansacParams { threshold_px: 20.000001, ..Default::default() };
+        assert_eq!(ransac(&src, &dst, &loose).unwrap().unwrap().inliers.len(), 11);
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let p = RansacParams::default();
+        let a = [[0.0, 0.0]; 5];
+        assert!(ransac(&a, &a[..4], &p).is_err());
+        let mut b = a;
+        b[2][1] = f64::INFINITY;
+        assert!(ransac(&a, &b, &p).is_err());
+        for bad in [
+            RansacParams { threshold_px: 0.0, ..p.clone() },
+            RansacParams { threshold_px: f64::NAN, ..p.clone() },
+            RansacParams { max_trials: 0, ..p.clone() },
+            RansacParams { confidence: 1.5, ..p.clone() },
+        ] {
+            assert!(matches!(ransac(&a, &a, &bad), Err(Error::BadInput { .. })));
+        }
+    }
+}
