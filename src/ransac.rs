@@ -103,21 +103,21 @@ pub struct RansacFit {
 
 /// The number of trials `log(1 − p) / log(1 − wˢ)` after which an
 /// outlier-free sample has been drawn with probability `p`, for inlier
-/// ratio `w` and sample size `s`. `+∞` when `p ≥ 1` or `w = 0`, 0 when
-/// `w ≥ 1` or `p ≤ 0`.
+/// ratio `w` and sample size `s`. `+∞` when `p ≥ 1`, `w = 0` or either is NaN,
+/// 0 when `w ≥ 1` or `p ≤ 0`.
 pub fn required_trials(inlier_ratio: f64, sample_size: usize, confidence: f64) -> f64 {
-    if !(confidence < 1.0) {
+    if confidence.is_nan() || inlier_ratio.is_nan() || confidence >= 1.0 {
         return f64::INFINITY;
     }
-    if !(confidence > 0.0) || inlier_ratio >= 1.0 {
+    if confidence <= 0.0 || inlier_ratio >= 1.0 {
         return 0.0;
     }
-    if !(inlier_ratio > 0.0) {
+    if inlier_ratio <= 0.0 {
         return f64::INFINITY;
     }
     let ws = libm::pow(inlier_ratio, sample_size as f64);
     let den = libm::log1p(-ws);
-    if !(den < 0.0) {
+    if den.is_nan() || den >= 0.0 {
         return f64::INFINITY;
     }
     libm::log1p(-confidence) / den

@@ -167,13 +167,19 @@ impl serde::Serialize for Transform2 {
     }
 }
 
+/// `value > bound`; false when either is NaN, so NaN fails every
+/// "large enough" test (and counts as degenerate).
+fn above(value: f64, bound: f64) -> bool {
+    value > bound
+}
+
 /// `matrix · [x, y, 1]ᵀ`, dehomogenized; `None` when `w` is (near) zero or
 /// the result is not finite.
 pub(crate) fn apply_matrix(m: &Matrix3<f64>, p: [f64; 2]) -> Option<[f64; 2]> {
     let x = m[(0, 0)] * p[0] + m[(0, 1)] * p[1] + m[(0, 2)];
     let y = m[(1, 0)] * p[0] + m[(1, 1)] * p[1] + m[(1, 2)];
     let w = m[(2, 0)] * p[0] + m[(2, 1)] * p[1] + m[(2, 2)];
-    if !(w.abs() > MIN_HOMOGENEOUS_W) {
+    if !above(w.abs(), MIN_HOMOGENEOUS_W) {
         return None;
     }
     let q = [x / w, y / w];
@@ -247,14 +253,14 @@ fn moments(pts: &[[f64; 2]]) -> ([f64; 2], [f64; 3]) {
 fn coincident(mean: [f64; 2], second: [f64; 3]) -> bool {
     let spread = second[0] + second[2];
     let ms = spread + mean[0] * mean[0] + mean[1] * mean[1];
-    !(spread > DEGENERACY_REL_TOL * ms)
+    !above(spread, DEGENERACY_REL_TOL * ms)
 }
 
 /// True when the points lie on one line numerically: det(scatter) ≤ tol · trace².
 fn collinear(second: [f64; 3]) -> bool {
     let det = second[0] * second[2] - second[1] * second[1];
     let tr = second[0] + second[2];
-    !(det > DEGENERACY_REL_TOL * tr * tr)
+    !above(det, DEGENERACY_REL_TOL * tr * tr)
 }
 
 fn fit_umeyama(src: &[[f64; 2]], dst: &[[f64; 2]], with_scale: bool) -> Result<Matrix3<f64>> {
@@ -282,7 +288,7 @@ fn fit_umeyama(src: &[[f64; 2]], dst: &[[f64; 2]], with_scale: bool) -> Result<M
     let norm = (a * a + b * b).sqrt();
     let var_s = ss[0] + ss[2];
     let var_d = sd[0] + sd[2];
-    if !(norm > DEGENERACY_REL_TOL.sqrt() * (var_s * var_d).sqrt()) {
+    if !above(norm, DEGENERACY_REL_TOL.sqrt() * (var_s * var_d).sqrt()) {
         return Err(degenerate("the rotation is undetermined"));
     }
     let (cos, sin) = (a / norm, b / norm);
@@ -327,7 +333,7 @@ fn hartley(pts: &[[f64; 2]]) -> Result<Matrix3<f64>> {
     let mean_dist =
         pts.iter().map(|p| (sq(p[0] - m[0]) + sq(p[1] - m[1])).sqrt()).sum::<f64>()
             / pts.len() as f64;
-    if !(mean_dist > 0.0) {
+    if !above(mean_dist, 0.0) {
         return Err(degenerate("points coincide"));
     }
     let k = std::f64::consts::SQRT_2 / mean_dist;
@@ -344,7 +350,7 @@ fn any_three_collinear(p: &[[f64; 2]]) -> bool {
             let (vx, vy) = (c[0] - a[0], c[1] - a[1]);
             let area2 = (ux * vy - uy * vx).abs();
             let l2 = (ux * ux + uy * uy).max(vx * vx + vy * vy).max(sq(c[0] - b[0]) + sq(c[1] - b[1]));
-            !(area2 > DEGENERACY_REL_TOL.sqrt() * l2)
+            !above(area2, DEGENERACY_REL_TOL.sqrt() * l2)
         }
         _ => true,
     })
@@ -388,13 +394,13 @@ fn fit_projective(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Result<Matrix3<f64>> {
     order.sort_by(|&a, &b| sv[a].total_cmp(&sv[b]));
     let (smallest, second, largest) = (sv[order[0]], sv[order[1]], sv[order[8]]);
     // The null space must be one-dimensional (σ are eigenvalues of AᵀA here).
-    if !(second > DEGENERACY_REL_TOL * largest) || !smallest.is_finite() {
+    if !above(second, DEGENERACY_REL_TOL * largest) || !smallest.is_finite() {
         return Err(degenerate("the homography is not unique"));
     }
     let h = v_t.row(order[0]);
     let hn = Matrix3::new(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], h[8]);
     // |det| of a unit-Frobenius-norm matrix is at most 3^(-3/2) ≈ 0.19.
-    if !(hn.determinant().abs() > DEGENERACY_REL_TOL.sqrt()) {
+    if !above(hn.determinant().abs(), DEGENERACY_REL_TOL.sqrt()) {
         return Err(degenerate("the homography is singular"));
     }
     let td_inv = td.try_inverse().ok_or_else(|| degenerate("points coincide"))?;
