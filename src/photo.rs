@@ -33,8 +33,14 @@ pub const DEFAULT_MAX_DIMENSION: u32 = 16_384;
 /// Default [`Limits::max_alloc_bytes`]: 512 MiB, the `image` crate's own
 /// default decoder allocation cap. A 60 MP 8-bit photo needs 360 MB at peak
 /// (decoded RGB plus a rotated copy); a 60 MP 16-bit RGBA PNG (480 MB decoded
-/// plus 180 MB RGB) is refused.
+/// plus 180 MB RGB) and a 60 MP progressive JPEG (coefficients, see
+/// [`PROGRESSIVE_COEFFICIENT_BYTES_PER_PIXEL`]) are refused.
 pub const DEFAULT_MAX_ALLOC_BYTES: u64 = 512 * 1024 * 1024;
+
+/// Bytes per pixel a progressive JPEG decoder holds for DCT coefficients
+/// until the last scan: 3 components × 2 bytes (`i16`), an upper bound that
+/// ignores chroma subsampling.
+pub const PROGRESSIVE_COEFFICIENT_BYTES_PER_PIXEL: u64 = 6;
 
 /// Largest XMP packet parsed, in bytes (1 MiB). A JPEG APP1 segment holds at
 /// most 65 533 bytes; larger PNG iTXt packets are ignored with a note.
@@ -211,7 +217,10 @@ pub fn sniff_format(bytes: &[u8]) -> Result<ImageFormat> {
     if bytes.starts_with(JPEG_SOI) {
         return Ok(ImageFormat::Jpeg);
     }
-    Err(Error::bad_input("photo", format!("not a JPEG or PNG image: {}", describe_bytes(bytes))))
+    Err(Error::bad_input(
+        "photo",
+        format!("not a JPEG or PNG image: {}", describe_bytes(bytes)),
+    ))
 }
 
 fn describe_bytes(bytes: &[u8]) -> String {
@@ -243,10 +252,15 @@ fn describe_bytes(bytes: &[u8]) -> String {
         }
     }
     let head = bytes.get(..512).unwrap_or(bytes);
-    let is_text = match std::str::from_utf8(head) {
-        Ok(s) => s.chars().all(|c| !c.is_control() || c.is_whitespace()),
-        Err(e) => e.error_len().is_none() && e.valid_up_to() + 4 > head.len(),
+    let text = match std::str::from_utf8(head) {
+        Ok(s) => Some(s),
+        // A multi-byte character cut off by the 512-byte window.
+        Err(e) if e.error_len().is_none() => head
+            .get(..e.valid_up_to())
+            .and_then(|h| std::str::from_utf8(h).ok()),
+        Err(_) => None,
     };
+    let is_text = text.is_some_and(|s| s.chars().all(|c| !c.is_control() || c.is_whitespace()));
     if is_text {
         return "looks like text".into();
     }
@@ -273,12 +287,12 @@ struct Container<'a> {
 
 fn be_u16(bytes: &[u8], at: usize) -> Option<u16> {
     let b = bytes.get(at..at.checked_add(2)?)?;
-    Some(u16::from_be_bytes([b[0], b[1]]))
+    Some(u16::from_be_bytes(b.try_into().ok()?))
 }
 
 fn be_u32(bytes: &[u8], at: usize) -> Option<u32> {
     let b = bytes.get(at..at.checked_add(4)?)?;
-    Some(u32::from_be_bytes([b[0], b[1], b[2], b[3]]))
+    Some(u32::from_be_bytes(b.try_into().ok()?))
 }
 
 fn jpeg_bad(reason: impl Into<String>) -> Error {
@@ -309,7 +323,9 @@ fn scan_jpeg(bytes: &[u8]) -> Result<Container<'_>> {
             pos += 1;
         }
         let Some(&marker) = bytes.get(pos) else {
-            return Err(jpeg_bad(format!("truncated: the file ends inside a marker at byte {pos}")));
+            return Err(jpeg_bad(format!(
+                "truncated: the file ends inside a marker at byte {pos}"
+            )));
         };
         pos += 1;
         match marker {
@@ -360,7 +376,9 @@ fn scan_jpeg(bytes: &[u8]) -> Result<Container<'_>> {
         pos = end;
     }
     let Some((sof_marker, width, height)) = frame else {
-        return Err(jpeg_bad("corrupt: no frame header (SOF) before the image data"));
+        return Err(jpeg_bad(
+            "corrupt: no frame header (SOF) before the image data",
+        ));
     };
     if height == 0 {
         return Err(Error::unsupported(
@@ -377,7 +395,10 @@ fn scan_jpeg(bytes: &[u8]) -> Result<Container<'_>> {
         height: u32::from(height),
         exif,
         xmp,
-        jpeg: sos_offset.map(|sos_offset| JpegFrame { sof_marker, sos_offset }),
+        jpeg: sos_offset.map(|sos_offset| JpegFrame {
+            sof_marker,
+            sos_offset,
+        }),
         notes: Vec::new(),
     })
 }
@@ -405,14 +426,18 @@ fn jpeg_reaches_eoi(bytes: &[u8], sos: usize) -> bool {
         while bytes.get(pos) == Some(&0xFF) {
             pos += 1;
         }
-        let Some(&marker) = bytes.get(pos) else { return false };
+        let Some(&marker) = bytes.get(pos) else {
+            return false;
+        };
         pos += 1;
         match marker {
             0xD9 => return true,
             0x01 | 0xD0..=0xD7 => continue,
             _ => {}
         }
-        let Some(len) = be_u16(bytes, pos) else { return false };
+        let Some(len) = be_u16(bytes, pos) else {
+            return false;
+        };
         pos += usize::from(len);
         if marker != 0xDA {
             if bytes.get(pos) != Some(&0xFF) {
@@ -421,8 +446,12 @@ fn jpeg_reaches_eoi(bytes: &[u8], sos: usize) -> bool {
             continue;
         }
         loop {
-            let Some(rest) = bytes.get(pos..) else { return false };
-            let Some(off) = rest.iter().position(|&b| b == 0xFF) else { return false };
+            let Some(rest) = bytes.get(pos..) else {
+                return false;
+            };
+            let Some(off) = rest.iter().position(|&b| b == 0xFF) else {
+                return false;
+            };
             pos += off;
             match bytes.get(pos + 1) {
                 None => return false,
@@ -470,7 +499,10 @@ fn scan_png(bytes: &[u8]) -> Result<Container<'_>> {
         match kind {
             b"IHDR" if first => {
                 let (Some(w), Some(h)) = (be_u32(data, 0), be_u32(data, 4)) else {
-                    return Err(png_bad(format!("corrupt: IHDR is {} bytes, not 13", data.len())));
+                    return Err(png_bad(format!(
+                        "corrupt: IHDR is {} bytes, not 13",
+                        data.len()
+                    )));
                 };
                 if w == 0 || h == 0 {
                     return Err(png_bad(format!("corrupt: IHDR gives a {w} x {h} image")));
@@ -492,7 +524,15 @@ fn scan_png(bytes: &[u8]) -> Result<Container<'_>> {
     let Some((width, height)) = dims else {
         return Err(png_bad("truncated: the file ends before the IHDR chunk"));
     };
-    Ok(Container { format: ImageFormat::Png, width, height, exif, xmp, jpeg: None, notes })
+    Ok(Container {
+        format: ImageFormat::Png,
+        width,
+        height,
+        exif,
+        xmp,
+        jpeg: None,
+        notes,
+    })
 }
 
 /// The text of an iTXt chunk whose keyword is `XML:com.adobe.xmp`, when
@@ -514,10 +554,18 @@ fn png_xmp_itxt<'a>(data: &'a [u8], notes: &mut Vec<String>) -> Option<&'a [u8]>
 
 fn check_size(limits: &Limits, width: u32, height: u32) -> Result<()> {
     if width > limits.max_dimension {
-        return Err(Error::limit("photo width", limits.max_dimension.into(), width.into()));
+        return Err(Error::limit(
+            "photo width",
+            limits.max_dimension.into(),
+            width.into(),
+        ));
     }
     if height > limits.max_dimension {
-        return Err(Error::limit("photo height", limits.max_dimension.into(), height.into()));
+        return Err(Error::limit(
+            "photo height",
+            limits.max_dimension.into(),
+            height.into(),
+        ));
     }
     let pixels = u64::from(width) * u64::from(height);
     if pixels > limits.max_pixels {
@@ -554,8 +602,13 @@ pub fn read_metadata(bytes: &[u8], limits: &Limits) -> Result<PhotoMetadata> {
 
 fn metadata_from(container: &Container<'_>) -> PhotoMetadata {
     let mut notes = container.notes.clone();
-    let exif = container.exif.and_then(|block| parse_exif(block, &mut notes));
-    let tags = exif.as_ref().map(|e| exif_tags(e, &mut notes)).unwrap_or_default();
+    let exif = container
+        .exif
+        .and_then(|block| parse_exif(block, &mut notes));
+    let tags = exif
+        .as_ref()
+        .map(|e| exif_tags(e, &mut notes))
+        .unwrap_or_default();
     let dji = match container.xmp {
         Some(xmp) if xmp.len() > MAX_XMP_BYTES => {
             notes.push(format!(
@@ -654,7 +707,9 @@ fn exif_tags(e: &exif::Exif, notes: &mut Vec<String>) -> ExifTags {
         None => 1,
         Some(o @ 1..=8) => o as u16,
         Some(o) => {
-            notes.push(format!("EXIF Orientation {o} is not in 1..=8; treated as 1"));
+            notes.push(format!(
+                "EXIF Orientation {o} is not in 1..=8; treated as 1"
+            ));
             1
         }
     };
@@ -670,7 +725,9 @@ fn exif_tags(e: &exif::Exif, notes: &mut Vec<String>) -> ExifTags {
     };
     let focal_length_mm = focal(first_rational(Tag::FocalLength), "FocalLength", notes);
     let focal_35mm_mm = focal(
-        field(Tag::FocalLengthIn35mmFilm).and_then(|v| v.get_uint(0)).map(f64::from),
+        field(Tag::FocalLengthIn35mmFilm)
+            .and_then(|v| v.get_uint(0))
+            .map(f64::from),
         "FocalLengthIn35mmFilm",
         notes,
     );
@@ -714,7 +771,8 @@ fn dms_coordinate(
     }
     let mut parts = [0.0f64; 3];
     for (slot, &(num, denom)) in parts.iter_mut().zip(dms) {
-        *slot = rational(num, denom).ok_or_else(|| format!("{num}/{denom} has a zero denominator"))?;
+        *slot =
+            rational(num, denom).ok_or_else(|| format!("{num}/{denom} has a zero denominator"))?;
     }
     let [deg, min, sec] = parts;
     if !(0.0..60.0).contains(&min) || !(0.0..60.0).contains(&sec) {
@@ -727,7 +785,10 @@ fn dms_coordinate(
     match hemisphere.map(|h| h.to_ascii_uppercase()) {
         Some(h) if h == positive => Ok(value),
         Some(h) if h == negative => Ok(-value),
-        Some(h) => Err(format!("reference {:?} is not {} or {}", h as char, positive as char, negative as char)),
+        Some(h) => Err(format!(
+            "reference {:?} is not {} or {}",
+            h as char, positive as char, negative as char
+        )),
         None => Err("has no hemisphere reference".into()),
     }
 }
@@ -772,21 +833,29 @@ fn gps_fix(e: &exif::Exif, notes: &mut Vec<String>) -> Option<GpsFix> {
                 None | Some(0) => Some(1.0),
                 Some(1) => Some(-1.0),
                 Some(r) => {
-                    notes.push(format!("EXIF GPSAltitudeRef {r} is not 0 or 1; altitude ignored"));
+                    notes.push(format!(
+                        "EXIF GPSAltitudeRef {r} is not 0 or 1; altitude ignored"
+                    ));
                     None
                 }
             };
             match (sign, rational(num, denom)) {
                 (Some(s), Some(a)) if a <= MAX_ABS_ALTITUDE_M => Some(s * a),
                 (Some(_), _) => {
-                    notes.push(format!("EXIF GPSAltitude {num}/{denom} is invalid; ignored"));
+                    notes.push(format!(
+                        "EXIF GPSAltitude {num}/{denom} is invalid; ignored"
+                    ));
                     None
                 }
                 (None, _) => None,
             }
         }
     };
-    Some(GpsFix { lat_deg: lat, lon_deg: lon, altitude_m })
+    Some(GpsFix {
+        lat_deg: lat,
+        lon_deg: lon,
+        altitude_m,
+    })
 }
 
 fn find(haystack: &[u8], needle: &[u8]) -> Option<usize> {
@@ -863,7 +932,10 @@ fn value_after_name(rest: &[u8]) -> Option<f64> {
     let (raw, terminator) = if first == b'>' {
         (after, b'<')
     } else {
-        let rest = rest.trim_ascii_start().strip_prefix(b"=")?.trim_ascii_start();
+        let rest = rest
+            .trim_ascii_start()
+            .strip_prefix(b"=")?
+            .trim_ascii_start();
         let (&quote, rest) = rest.split_first()?;
         if quote != b'"' && quote != b'\'' {
             return None;
@@ -880,7 +952,10 @@ fn value_after_name(rest: &[u8]) -> Option<f64> {
 /// including `inf` and `NaN`.
 fn parse_signed_decimal(text: &[u8]) -> Option<f64> {
     let text = text.trim_ascii();
-    let unsigned = text.strip_prefix(b"+").or_else(|| text.strip_prefix(b"-")).unwrap_or(text);
+    let unsigned = text
+        .strip_prefix(b"+")
+        .or_else(|| text.strip_prefix(b"-"))
+        .unwrap_or(text);
     if !unsigned.first()?.is_ascii_digit() && unsigned.first() != Some(&b'.') {
         return None;
     }
@@ -893,7 +968,8 @@ fn parse_signed_decimal(text: &[u8]) -> Option<f64> {
 /// Runs [`read_metadata`]'s checks first, refuses unsupported JPEG coding
 /// processes and truncated JPEG data (no EOI marker) before decoding, checks
 /// the estimated peak allocation (decoded buffer, RGB conversion and a
-/// rotated copy, plus the JPEG decoder's copy of the input) against
+/// rotated copy, plus the JPEG decoder's copy of the input and a
+/// progressive JPEG's coefficients) against
 /// `max_alloc_bytes`, then decodes with `image`'s own limits
 /// (`max_image_width`/`height` = `max_dimension`, `max_alloc`), converts to
 /// RGB8 and applies the EXIF orientation (all eight cases).
@@ -909,7 +985,10 @@ pub fn decode_photo(bytes: &[u8], limits: &Limits) -> Result<Photo> {
     let data_what = format!("{} image data", format.name());
     if let Some(frame) = container.jpeg {
         if let Some(process) = unsupported_jpeg_process(frame.sof_marker) {
-            return Err(Error::unsupported("JPEG image", format!("{process} coding is not supported")));
+            return Err(Error::unsupported(
+                "JPEG image",
+                format!("{process} coding is not supported"),
+            ));
         }
         if !jpeg_reaches_eoi(bytes, frame.sos_offset) {
             return Err(Error::bad_input(
@@ -925,7 +1004,9 @@ pub fn decode_photo(bytes: &[u8], limits: &Limits) -> Result<Photo> {
     image_limits.max_alloc = Some(limits.max_alloc_bytes);
     let mut reader = image::ImageReader::with_format(Cursor::new(bytes), format.to_image());
     reader.limits(image_limits);
-    let decoder = reader.into_decoder().map_err(|e| map_image_error(e, format, limits))?;
+    let decoder = reader
+        .into_decoder()
+        .map_err(|e| map_image_error(e, format, limits))?;
 
     let (w, h) = image::ImageDecoder::dimensions(&decoder);
     if (w, h) != (container.width, container.height) {
@@ -939,36 +1020,64 @@ pub fn decode_photo(bytes: &[u8], limits: &Limits) -> Result<Photo> {
     }
     let decoded = image::ImageDecoder::total_bytes(&decoder);
     let is_rgb8 = image::ImageDecoder::color_type(&decoder) == image::ColorType::Rgb8;
+    let pixels = u64::from(w) * u64::from(h);
+    let decoder_extra = match container.jpeg {
+        Some(frame) if frame.sof_marker == 0xC2 => (bytes.len() as u64)
+            .saturating_add(pixels.saturating_mul(PROGRESSIVE_COEFFICIENT_BYTES_PER_PIXEL)),
+        Some(_) => bytes.len() as u64,
+        None => 0,
+    };
     let peak = peak_alloc_estimate(
-        u64::from(w) * u64::from(h),
+        pixels,
         decoded,
         is_rgb8,
         metadata.orientation,
-        if format == ImageFormat::Jpeg { bytes.len() as u64 } else { 0 },
+        decoder_extra,
     );
     if peak > limits.max_alloc_bytes {
-        return Err(Error::limit("photo decoder allocation", limits.max_alloc_bytes, peak));
+        return Err(Error::limit(
+            "photo decoder allocation",
+            limits.max_alloc_bytes,
+            peak,
+        ));
     }
-    let dynamic =
-        image::DynamicImage::from_decoder(decoder).map_err(|e| map_image_error(e, format, limits))?;
+    let dynamic = image::DynamicImage::from_decoder(decoder)
+        .map_err(|e| map_image_error(e, format, limits))?;
     let image = orient(dynamic.into_rgb8(), metadata.orientation);
     Ok(Photo { image, metadata })
 }
 
 /// Estimated peak bytes of decoding `pixels` pixels into a `decoded`-byte
 /// buffer, converting to RGB8 (skipped when already RGB8), rotating (EXIF
-/// orientations 5–8 need a second buffer) and the decoder's `input_copy`.
-fn peak_alloc_estimate(pixels: u64, decoded: u64, is_rgb8: bool, orientation: u16, input_copy: u64) -> u64 {
+/// orientations 5–8 need a second buffer), plus `decoder_extra` held by the
+/// decoder throughout (its copy of the input, progressive coefficients).
+fn peak_alloc_estimate(
+    pixels: u64,
+    decoded: u64,
+    is_rgb8: bool,
+    orientation: u16,
+    decoder_extra: u64,
+) -> u64 {
     let rgb = pixels.saturating_mul(3);
-    let conversion = if is_rgb8 { decoded } else { decoded.saturating_add(rgb) };
-    let rotation = if orientation >= 5 { rgb.saturating_mul(2) } else { 0 };
-    conversion.max(rotation).saturating_add(input_copy)
+    let conversion = if is_rgb8 {
+        decoded
+    } else {
+        decoded.saturating_add(rgb)
+    };
+    let rotation = if orientation >= 5 {
+        rgb.saturating_mul(2)
+    } else {
+        0
+    };
+    conversion.max(rotation).saturating_add(decoder_extra)
 }
 
 /// Applies EXIF orientation `orientation` (1..=8; others are treated as 1)
 /// to stored pixels, giving the upright image.
 fn orient(img: image::RgbImage, orientation: u16) -> image::RgbImage {
-    let Some(o) = u8::try_from(orientation).ok().and_then(image::metadata::Orientation::from_exif)
+    let Some(o) = u8::try_from(orientation)
+        .ok()
+        .and_then(image::metadata::Orientation::from_exif)
     else {
         return img;
     };
@@ -1011,8 +1120,14 @@ mod tests {
 
     #[test]
     fn sniffs_magic_bytes_and_names_what_else_was_seen() {
-        assert_eq!(sniff_format(b"\x89PNG\r\n\x1a\nrest").unwrap(), ImageFormat::Png);
-        assert_eq!(sniff_format(b"\xff\xd8\xff\xe0").unwrap(), ImageFormat::Jpeg);
+        assert_eq!(
+            sniff_format(b"\x89PNG\r\n\x1a\nrest").unwrap(),
+            ImageFormat::Png
+        );
+        assert_eq!(
+            sniff_format(b"\xff\xd8\xff\xe0").unwrap(),
+            ImageFormat::Jpeg
+        );
         let msg = |b: &[u8]| sniff_format(b).unwrap_err().to_string();
         assert!(msg(b"").contains("empty"), "{}", msg(b""));
         assert!(msg(b"lat,lon\n1,2\n").contains("looks like text"));
@@ -1024,7 +1139,13 @@ mod tests {
 
     #[test]
     fn dms_closed_form_and_hemispheres() {
-        let v = dms_coordinate(&[(46, 1), (50, 1), (3375, 100)], Some(b'N'), b'N', b'S', 90.0);
+        let v = dms_coordinate(
+            &[(46, 1), (50, 1), (3375, 100)],
+            Some(b'N'),
+            b'N',
+            b'S',
+            90.0,
+        );
         assert!((v.unwrap() - (46.0 + 50.0 / 60.0 + 33.75 / 3600.0)).abs() < 1e-12);
         let v = dms_coordinate(&[(91, 1), (59, 1), (0, 1)], Some(b'W'), b'E', b'W', 180.0);
         assert!((v.unwrap() + (91.0 + 59.0 / 60.0)).abs() < 1e-12);
@@ -1107,7 +1228,10 @@ mod tests {
         let mut progressive = sos.to_vec();
         progressive.extend_from_slice(&[0x55, 0xFF, 0xC4, 0x00, 0x04, 0xFF, 0xD9]);
         progressive.extend_from_slice(&sos);
-        assert!(!jpeg_reaches_eoi(&progressive, 0), "FF D9 inside a DHT is not EOI");
+        assert!(
+            !jpeg_reaches_eoi(&progressive, 0),
+            "FF D9 inside a DHT is not EOI"
+        );
         progressive.extend_from_slice(&[0x01, 0xFF, 0xD9]);
         assert!(jpeg_reaches_eoi(&progressive, 0));
     }
@@ -1116,6 +1240,8 @@ mod tests {
     fn jpeg_process_names() {
         assert_eq!(unsupported_jpeg_process(0xC0), None);
         assert_eq!(unsupported_jpeg_process(0xC2), None);
-        assert!(unsupported_jpeg_process(0xCA).unwrap().contains("progressive arithmetic"));
+        assert!(unsupported_jpeg_process(0xCA)
+            .unwrap()
+            .contains("progressive arithmetic"));
     }
 }

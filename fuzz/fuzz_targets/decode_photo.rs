@@ -8,7 +8,11 @@ use skyloc::photo::{decode_photo, parse_dji_xmp, read_metadata, Limits};
 
 fuzz_target!(|data: &[u8]| {
     // Smaller than the defaults so a crafted header cannot make one run slow.
-    let limits = Limits { max_pixels: 4_000_000, max_alloc_bytes: 64 << 20, ..Limits::default() };
+    let limits = Limits {
+        max_pixels: 4_000_000,
+        max_alloc_bytes: 64 << 20,
+        ..Limits::default()
+    };
     let metadata = read_metadata(data, &limits);
     let decoded = decode_photo(data, &limits);
     if let (Ok(m), Ok(p)) = (&metadata, &decoded) {
