@@ -1132,6 +1132,9 @@ mod tests {
         assert!(msg(b"").contains("empty"), "{}", msg(b""));
         assert!(msg(b"lat,lon\n1,2\n").contains("looks like text"));
         assert!(msg(b"GIF89a....").contains("GIF"));
+        let cut_utf8 = format!("{}é and more", "a".repeat(511));
+        assert!(msg(cut_utf8.as_bytes()).contains("looks like text"));
+        assert!(msg(b"abc\x01\x02def").contains("binary data"));
         assert!(msg(b"\x89PN").contains("truncated image signature"));
         assert!(msg(&[0u8, 1, 2, 250, 251, 9]).contains("00 01 02 fa fb 09"));
         assert!(msg(b"").starts_with("bad input: photo: not a JPEG or PNG image"));
