@@ -8,13 +8,14 @@
 //! eqs. 7–11, 19–21, 35–36), with every transcendental function from `libm`
 //! so native and `wasm32` builds give bit-identical results.
 //!
-//! This was chosen over the `utm` crate by measurement against pyproj (PROJ's
-//! `etmerc`, the oracle; `tests/oracle/test_geo.py`): the `utm` crate uses the
-//! truncated Snyder (USGS) series, which drifts by millimetres within a zone and
-//! by decimetres to metres at the edges of the widened Svalbard zones or in a
-//! forced neighbouring zone, and it calls `std` trigonometry. The Krüger series
-//! here agrees with pyproj to well under a micrometre (see the oracle test for
-//! the measured numbers).
+//! This was chosen over the `utm` crate by measurement against pyproj 3.7 /
+//! PROJ 9.5 (the oracle, `tests/oracle/test_geo.py`, 2 750 points): the `utm`
+//! crate's truncated Snyder (USGS) series is off by up to 0.84 mm inside
+//! standard zones and 5 mm in a forced zone 6° from its meridian, does not
+//! wrap longitudes across the antimeridian (forced zones 1/60 fail outright),
+//! and uses `std` trigonometry. This implementation agrees with PROJ to 7 nm in
+//! easting/northing (standard, edge, Norway/Svalbard, forced-neighbour and
+//! forced-hemisphere points) and to 6e-14° in the inverse.
 //!
 //! # Frames
 //!
