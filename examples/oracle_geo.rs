@@ -18,7 +18,9 @@ fn nums(v: &Value) -> Vec<Vec<Option<f64>>> {
     v.as_array()
         .map(|rows| {
             rows.iter()
-                .map(|r| r.as_array().map(|c| c.iter().map(Value::as_f64).collect()).unwrap_or_default())
+                .map(|r| {
+                    r.as_array().map(|c| c.iter().map(Value::as_f64).collect()).unwrap_or_default()
+                })
                 .collect()
         })
         .unwrap_or_default()
@@ -40,7 +42,10 @@ fn main() {
     let mut forward = Vec::new();
     let mut forward_crate = Vec::new();
     for r in nums(&req["forward"]) {
-        let (lat, lon) = (r.first().copied().flatten().unwrap_or(f64::NAN), r.get(1).copied().flatten().unwrap_or(f64::NAN));
+        let (lat, lon) = (
+            r.first().copied().flatten().unwrap_or(f64::NAN),
+            r.get(1).copied().flatten().unwrap_or(f64::NAN),
+        );
         let zone = r.get(2).copied().flatten().map(|c| UtmZone::from_epsg(c as u32));
         let out = LatLon::new(lat, lon).and_then(|p| match zone {
             Some(z) => geo::to_utm_in(p, z?),
@@ -77,13 +82,21 @@ fn main() {
     }
     let mut merc = Vec::new();
     for r in nums(&req["mercator"]) {
-        let p = LatLon::new(r.first().copied().flatten().unwrap_or(f64::NAN), r.get(1).copied().flatten().unwrap_or(f64::NAN));
+        let p = LatLon::new(
+            r.first().copied().flatten().unwrap_or(f64::NAN),
+            r.get(1).copied().flatten().unwrap_or(f64::NAN),
+        );
         merc.push(p.and_then(geo::to_web_mercator).map_or(Value::Null, |xy| json!(xy)));
     }
     let mut merc_inv = Vec::new();
     for r in nums(&req["mercator_inverse"]) {
-        let xy = [r.first().copied().flatten().unwrap_or(f64::NAN), r.get(1).copied().flatten().unwrap_or(f64::NAN)];
-        merc_inv.push(geo::from_web_mercator(xy).map_or(Value::Null, |p| json!([p.lat_deg, p.lon_deg])));
+        let xy = [
+            r.first().copied().flatten().unwrap_or(f64::NAN),
+            r.get(1).copied().flatten().unwrap_or(f64::NAN),
+        ];
+        merc_inv.push(
+            geo::from_web_mercator(xy).map_or(Value::Null, |p| json!([p.lat_deg, p.lon_deg])),
+        );
     }
     println!(
         "{}",

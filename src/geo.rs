@@ -122,7 +122,10 @@ impl UtmZone {
         if (1..=60).contains(&self.number) {
             Ok(())
         } else {
-            Err(Error::bad_input("UTM zone", format!("zone number {} is not in 1..=60", self.number)))
+            Err(Error::bad_input(
+                "UTM zone",
+                format!("zone number {} is not in 1..=60", self.number),
+            ))
         }
     }
 
@@ -247,7 +250,10 @@ pub fn from_utm(u: &Utm) -> Result<LatLon> {
     {
         return Err(Error::bad_input(
             format!("UTM {} coordinate", u.zone),
-            format!("({}, {}) m is not a plausible UTM easting/northing", u.easting_m, u.northing_m),
+            format!(
+                "({}, {}) m is not a plausible UTM easting/northing",
+                u.easting_m, u.northing_m
+            ),
         ));
     }
     let x = u.easting_m - UTM_FALSE_EASTING_M;
@@ -365,7 +371,7 @@ fn tm_inverse(x: f64, y: f64) -> (f64, f64) {
         let dtau = (taup - taupi) / libm::hypot(1.0, taupi) * (1.0 + e2m * tau * tau)
             / (e2m * libm::hypot(1.0, tau));
         tau += dtau;
-        if !(libm::fabs(dtau) >= 1e-15 * libm::fmax(1.0, libm::fabs(tau))) {
+        if dtau.is_nan() || libm::fabs(dtau) < 1e-15 * libm::fmax(1.0, libm::fabs(tau)) {
             break;
         }
     }
@@ -390,7 +396,11 @@ pub fn to_web_mercator(p: LatLon) -> Result<[f64; 2]> {
 /// if they are not finite or beyond the square world map (|x|, |y| > π·a).
 pub fn from_web_mercator(xy: [f64; 2]) -> Result<LatLon> {
     let lim = core::f64::consts::PI * WGS84_A_M * (1.0 + 1e-12);
-    if !xy[0].is_finite() || !xy[1].is_finite() || libm::fabs(xy[0]) > lim || libm::fabs(xy[1]) > lim {
+    if !xy[0].is_finite()
+        || !xy[1].is_finite()
+        || libm::fabs(xy[0]) > lim
+        || libm::fabs(xy[1]) > lim
+    {
         return Err(Error::bad_input(
             "Web Mercator coordinate",
             format!("({}, {}) m is outside the EPSG:3857 world square", xy[0], xy[1]),
@@ -433,7 +443,11 @@ impl LocalFrame {
 
     /// The frame's origin as a UTM coordinate.
     pub fn origin(&self) -> Utm {
-        Utm { zone: self.zone, easting_m: self.origin_easting_m, northing_m: self.origin_northing_m }
+        Utm {
+            zone: self.zone,
+            easting_m: self.origin_easting_m,
+            northing_m: self.origin_northing_m,
+        }
     }
 
     /// `[east, north]` metres of `u`; a `u` in another zone is re-projected
@@ -557,7 +571,9 @@ mod tests {
         // Brighton Beach reference from pyproj (ground_truth.csv row DJI_0019).
         let u = to_utm(ll(46.84269067, -91.99442728)).unwrap();
         assert_eq!(u.zone.epsg(), 32615);
-        assert!((u.easting_m - 576673.090).abs() < 1e-3 && (u.northing_m - 5188173.974).abs() < 1e-3);
+        assert!(
+            (u.easting_m - 576673.090).abs() < 1e-3 && (u.northing_m - 5188173.974).abs() < 1e-3
+        );
     }
 
     #[test]
@@ -596,13 +612,17 @@ mod tests {
         assert!((from_utm(&u).unwrap().lon_deg + 179.0).abs() < 1e-10);
         let far = to_utm_in(ll(10.0, 30.0), UtmZone { number: 1, north: true });
         assert_eq!(far.unwrap_err().kind(), ErrorKind::Unsupported);
-        let bad = Utm { zone: UtmZone { number: 31, north: true }, easting_m: f64::NAN, northing_m: 0.0 };
+        let bad =
+            Utm { zone: UtmZone { number: 31, north: true }, easting_m: f64::NAN, northing_m: 0.0 };
         assert_eq!(from_utm(&bad).unwrap_err().kind(), ErrorKind::BadInput);
-        let bad = Utm { zone: UtmZone { number: 31, north: true }, easting_m: 9e6, northing_m: 0.0 };
+        let bad =
+            Utm { zone: UtmZone { number: 31, north: true }, easting_m: 9e6, northing_m: 0.0 };
         assert_eq!(from_utm(&bad).unwrap_err().kind(), ErrorKind::BadInput);
-        let polar = Utm { zone: UtmZone { number: 31, north: true }, easting_m: 5e5, northing_m: 9.9e6 };
+        let polar =
+            Utm { zone: UtmZone { number: 31, north: true }, easting_m: 5e5, northing_m: 9.9e6 };
         assert_eq!(from_utm(&polar).unwrap_err().kind(), ErrorKind::Unsupported);
-        let bad_zone = Utm { zone: UtmZone { number: 0, north: true }, easting_m: 5e5, northing_m: 0.0 };
+        let bad_zone =
+            Utm { zone: UtmZone { number: 0, north: true }, easting_m: 5e5, northing_m: 0.0 };
         assert!(from_utm(&bad_zone).is_err());
     }
 

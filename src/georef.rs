@@ -126,7 +126,9 @@ impl Crs {
     /// [`Crs::LocalMetric`], errors of [`geo`] for out-of-range values.
     pub fn to_latlon(&self, xy: [f64; 2]) -> Result<LatLon> {
         match self {
-            Crs::Utm(zone) => geo::from_utm(&geo::Utm { zone: *zone, easting_m: xy[0], northing_m: xy[1] }),
+            Crs::Utm(zone) => {
+                geo::from_utm(&geo::Utm { zone: *zone, easting_m: xy[0], northing_m: xy[1] })
+            }
             Crs::Wgs84 => LatLon::new(xy[1], xy[0]),
             Crs::WebMercator => geo::from_web_mercator(xy),
             Crs::LocalMetric => Err(no_anchor()),
@@ -180,7 +182,13 @@ pub struct GeoTransform {
 
 impl GeoTransform {
     /// A validated transform ([`GeoTransform::validate`]).
-    pub fn new(crs: Crs, origin_x: f64, origin_y: f64, pixel_width: f64, pixel_height: f64) -> Result<Self> {
+    pub fn new(
+        crs: Crs,
+        origin_x: f64,
+        origin_y: f64,
+        pixel_width: f64,
+        pixel_height: f64,
+    ) -> Result<Self> {
         let t = GeoTransform { crs, origin_x, origin_y, pixel_width, pixel_height };
         t.validate()?;
         Ok(t)
@@ -204,7 +212,8 @@ impl GeoTransform {
             }
         }
         if self.crs == Crs::Wgs84 {
-            LatLon::new(self.origin_y, self.origin_x).context("georeference origin (EPSG:4326 lon/lat)")?;
+            LatLon::new(self.origin_y, self.origin_x)
+                .context("georeference origin (EPSG:4326 lon/lat)")?;
         }
         Ok(())
     }
@@ -243,7 +252,9 @@ impl GeoTransform {
     pub fn pixel_to_local(&self, frame: &LocalFrame, px: [f64; 2]) -> Result<[f64; 2]> {
         let xy = self.pixel_to_crs(px);
         match self.crs {
-            Crs::Utm(zone) => frame.utm_to_local(&geo::Utm { zone, easting_m: xy[0], northing_m: xy[1] }),
+            Crs::Utm(zone) => {
+                frame.utm_to_local(&geo::Utm { zone, easting_m: xy[0], northing_m: xy[1] })
+            }
             _ => frame.latlon_to_local(self.crs.to_latlon(xy)?),
         }
     }
@@ -253,7 +264,9 @@ impl GeoTransform {
     pub fn local_to_pixel(&self, frame: &LocalFrame, en: [f64; 2]) -> Result<[f64; 2]> {
         let u = frame.local_to_utm(en);
         match self.crs {
-            Crs::Utm(zone) if zone == frame.zone() => Ok(self.crs_to_pixel([u.easting_m, u.northing_m])),
+            Crs::Utm(zone) if zone == frame.zone() => {
+                Ok(self.crs_to_pixel([u.easting_m, u.northing_m]))
+            }
             Crs::LocalMetric => Err(no_anchor()),
             _ => self.latlon_to_pixel(geo::from_utm(&u)?),
         }
@@ -311,7 +324,12 @@ pub struct TileGeoref {
 impl TileGeoref {
     /// A validated tile: sizes > 0, a valid transform, and, for geographic
     /// CRSs, all four outer corners valid positions. `BadInput` names the tile.
-    pub fn new(name: impl Into<String>, width: u32, height: u32, transform: GeoTransform) -> Result<Self> {
+    pub fn new(
+        name: impl Into<String>,
+        width: u32,
+        height: u32,
+        transform: GeoTransform,
+    ) -> Result<Self> {
         let t = TileGeoref { name: name.into(), width, height, transform };
         t.validate()?;
         Ok(t)
@@ -321,7 +339,10 @@ impl TileGeoref {
     pub fn validate(&self) -> Result<()> {
         let ctx = || format!("tile {}", self.name);
         if self.width == 0 || self.height == 0 {
-            return Err(Error::bad_input(ctx(), format!("size {}×{} px is empty", self.width, self.height)));
+            return Err(Error::bad_input(
+                ctx(),
+                format!("size {}×{} px is empty", self.width, self.height),
+            ));
         }
         self.transform.validate().with_context(ctx)?;
         if self.transform.crs != Crs::LocalMetric {
@@ -374,7 +395,10 @@ impl TileGeoref {
                 let at = |p: [f64; 2]| t.pixel_to_local(&frame, p);
                 let (l, r) = (at([-0.5, c[1]])?, at([w - 0.5, c[1]])?);
                 let (top, bot) = (at([c[0], -0.5])?, at([c[0], h - 0.5])?);
-                Ok([libm::hypot(r[0] - l[0], r[1] - l[1]), libm::hypot(top[0] - bot[0], top[1] - bot[1])])
+                Ok([
+                    libm::hypot(r[0] - l[0], r[1] - l[1]),
+                    libm::hypot(top[0] - bot[0], top[1] - bot[1]),
+                ])
             }
         }
     }
@@ -409,14 +433,20 @@ impl TileGeoref {
 /// linear interpolation `lat = tl_lat + row/h·(br_lat − tl_lat)` with their row
 /// = our y + 0.5. `BadInput` unless tl is strictly north-west of br; tiles
 /// crossing the antimeridian are `Unsupported`.
-pub fn tile_from_corners(name: &str, width: u32, height: u32, top_left: LatLon, bottom_right: LatLon) -> Result<TileGeoref> {
+pub fn tile_from_corners(
+    name: &str,
+    width: u32,
+    height: u32,
+    top_left: LatLon,
+    bottom_right: LatLon,
+) -> Result<TileGeoref> {
     let ctx = || format!("tile {name}");
     top_left.validate().with_context(ctx)?;
     bottom_right.validate().with_context(ctx)?;
     if width == 0 || height == 0 {
         return Err(Error::bad_input(ctx(), format!("size {width}×{height} px is empty")));
     }
-    if !(top_left.lat_deg > bottom_right.lat_deg) {
+    if top_left.lat_deg <= bottom_right.lat_deg {
         return Err(Error::bad_input(
             ctx(),
             format!(
@@ -425,7 +455,7 @@ pub fn tile_from_corners(name: &str, width: u32, height: u32, top_left: LatLon, 
             ),
         ));
     }
-    if !(top_left.lon_deg < bottom_right.lon_deg) {
+    if top_left.lon_deg >= bottom_right.lon_deg {
         return Err(Error::unsupported(
             ctx(),
             format!(
@@ -500,12 +530,17 @@ pub fn parse_geotiff_with(bytes: &[u8], crs_override: Option<Crs>) -> Result<Geo
 fn tiff_err(e: tiff::TiffError) -> Error {
     match e {
         tiff::TiffError::UnsupportedError(u) => Error::unsupported("GeoTIFF", u.to_string()),
-        tiff::TiffError::LimitsExceeded => Error::bad_input("GeoTIFF", "a tag is larger than the decoder's limit"),
+        tiff::TiffError::LimitsExceeded => {
+            Error::bad_input("GeoTIFF", "a tag is larger than the decoder's limit")
+        }
         other => Error::bad_input("GeoTIFF", other.to_string()),
     }
 }
 
-fn parse_geotiff_reader<R: std::io::Read + std::io::Seek>(r: R, crs_override: Option<Crs>) -> Result<GeoTiffGeoref> {
+fn parse_geotiff_reader<R: std::io::Read + std::io::Seek>(
+    r: R,
+    crs_override: Option<Crs>,
+) -> Result<GeoTiffGeoref> {
     use tiff::tags::Tag;
     let mut dec = tiff::decoder::Decoder::new(r).map_err(tiff_err)?;
     let (width, height) = dec.dimensions().map_err(tiff_err)?;
@@ -526,13 +561,21 @@ fn parse_geotiff_reader<R: std::io::Read + std::io::Seek>(r: R, crs_override: Op
         Some(k) => parse_geokeys(&k)?,
         None if crs_override.is_some() => GeoKeys::default(),
         None => {
-            return Err(Error::bad_input("GeoTIFF", "no GeoKeyDirectory tag (34735): not a GeoTIFF"));
+            return Err(Error::bad_input(
+                "GeoTIFF",
+                "no GeoKeyDirectory tag (34735): not a GeoTIFF",
+            ));
         }
     };
     let raster_type = match keys.raster_type {
         None | Some(1) => RasterType::PixelIsArea,
         Some(2) => RasterType::PixelIsPoint,
-        Some(v) => return Err(Error::bad_input("GeoTIFF GTRasterTypeGeoKey", format!("{v} is not 1 or 2"))),
+        Some(v) => {
+            return Err(Error::bad_input(
+                "GeoTIFF GTRasterTypeGeoKey",
+                format!("{v} is not 1 or 2"),
+            ))
+        }
     };
     let declared = keys.crs();
     let crs = match crs_override {
@@ -565,17 +608,30 @@ fn parse_geotiff_reader<R: std::io::Read + std::io::Seek>(r: R, crs_override: Op
 }
 
 /// Model coordinates of raster (0, 0) and the two pixel sizes.
-fn raster_origin(scale: Option<&[f64]>, tie: Option<&[f64]>, matrix: Option<&[f64]>) -> Result<(f64, f64, f64, f64)> {
+fn raster_origin(
+    scale: Option<&[f64]>,
+    tie: Option<&[f64]>,
+    matrix: Option<&[f64]>,
+) -> Result<(f64, f64, f64, f64)> {
     if let Some(m) = matrix {
         let &[a, b, _, d, e, f, _, h, ..] = m else {
-            return Err(Error::bad_input("GeoTIFF ModelTransformationTag", format!("{} values, need 16", m.len())));
+            return Err(Error::bad_input(
+                "GeoTIFF ModelTransformationTag",
+                format!("{} values, need 16", m.len()),
+            ));
         };
         if m.len() != 16 {
-            return Err(Error::bad_input("GeoTIFF ModelTransformationTag", format!("{} values, need 16", m.len())));
+            return Err(Error::bad_input(
+                "GeoTIFF ModelTransformationTag",
+                format!("{} values, need 16", m.len()),
+            ));
         }
         let tol = NORTH_UP_ROTATION_TOLERANCE * libm::fmax(libm::fabs(a), libm::fabs(f));
         if libm::fabs(b) > tol || libm::fabs(e) > tol {
-            return Err(Error::unsupported("GeoTIFF ModelTransformationTag", "rotated or sheared rasters are not supported (north-up only)"));
+            return Err(Error::unsupported(
+                "GeoTIFF ModelTransformationTag",
+                "rotated or sheared rasters are not supported (north-up only)",
+            ));
         }
         if !(a > 0.0 && f < 0.0) {
             return Err(Error::unsupported(
@@ -592,12 +648,18 @@ fn raster_origin(scale: Option<&[f64]>, tie: Option<&[f64]>, matrix: Option<&[f6
         ));
     };
     let &[sx, sy, ..] = s else {
-        return Err(Error::bad_input("GeoTIFF ModelPixelScaleTag", format!("{} values, need 3", s.len())));
+        return Err(Error::bad_input(
+            "GeoTIFF ModelPixelScaleTag",
+            format!("{} values, need 3", s.len()),
+        ));
     };
     if t.len() != 6 {
         let what = "GeoTIFF ModelTiepointTag";
         return Err(if t.len() > 6 && t.len() % 6 == 0 {
-            Error::unsupported(what, format!("{} tie points (ground-control-point rasters need warping)", t.len() / 6))
+            Error::unsupported(
+                what,
+                format!("{} tie points (ground-control-point rasters need warping)", t.len() / 6),
+            )
         } else {
             Error::bad_input(what, format!("{} values, need 6", t.len()))
         });
@@ -625,14 +687,23 @@ struct GeoKeys {
 fn parse_geokeys(k: &[u16]) -> Result<GeoKeys> {
     let what = "GeoTIFF GeoKeyDirectoryTag";
     let &[version, _, _, n, ..] = k else {
-        return Err(Error::bad_input(what, format!("{} values, shorter than its 4-value header", k.len())));
+        return Err(Error::bad_input(
+            what,
+            format!("{} values, shorter than its 4-value header", k.len()),
+        ));
     };
     if version != 1 {
-        return Err(Error::unsupported(what, format!("key directory version {version}, expected 1")));
+        return Err(Error::unsupported(
+            what,
+            format!("key directory version {version}, expected 1"),
+        ));
     }
     let n = usize::from(n);
     let entries = k.get(4..4 + 4 * n).ok_or_else(|| {
-        Error::bad_input(what, format!("declares {n} keys but holds {}", k.len().saturating_sub(4) / 4))
+        Error::bad_input(
+            what,
+            format!("declares {n} keys but holds {}", k.len().saturating_sub(4) / 4),
+        )
     })?;
     let mut g = GeoKeys::default();
     for e in entries.chunks_exact(4) {
@@ -661,7 +732,12 @@ impl GeoKeys {
             Some(1) => true,
             Some(2) => false,
             Some(3) => return Err(Error::unsupported(what, "geocentric (GTModelType 3) rasters")),
-            Some(v) => return Err(Error::bad_input(what, format!("GTModelTypeGeoKey {v} is not 1, 2 or 3"))),
+            Some(v) => {
+                return Err(Error::bad_input(
+                    what,
+                    format!("GTModelTypeGeoKey {v} is not 1, 2 or 3"),
+                ))
+            }
             None => self.projected.is_some(),
         };
         if projected {
@@ -679,11 +755,16 @@ impl GeoKeys {
             }
         } else {
             if let Some(u) = self.angular_units.filter(|&u| u != 9102) {
-                return Err(Error::unsupported(what, format!("angular unit EPSG:{u}, only degree (9102)")));
+                return Err(Error::unsupported(
+                    what,
+                    format!("angular unit EPSG:{u}, only degree (9102)"),
+                ));
             }
             match self.geographic {
                 Some(4326) => Ok(Crs::Wgs84),
-                Some(code) => Err(Error::unsupported(what, format!("geographic CRS {code}: only EPSG:4326"))),
+                Some(code) => {
+                    Err(Error::unsupported(what, format!("geographic CRS {code}: only EPSG:4326")))
+                }
                 None => Err(Error::unsupported(what, "no GeographicTypeGeoKey (2048)")),
             }
         }
@@ -710,7 +791,8 @@ pub fn parse_sidecar_json(text: &str) -> Result<GeoTransform> {
 /// a metric CRS is required there). `BadInput` names the missing or bad key.
 pub fn parse_sidecar(text: &str) -> Result<Sidecar> {
     let what = "sidecar JSON";
-    let v: serde_json::Value = serde_json::from_str(text).map_err(|e| Error::bad_input(what, e.to_string()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(text).map_err(|e| Error::bad_input(what, e.to_string()))?;
     let obj = v.as_object().ok_or_else(|| Error::bad_input(what, "not a JSON object"))?;
     let num = |k: &str| -> Result<f64> {
         obj.get(k)
@@ -727,7 +809,9 @@ pub fn parse_sidecar(text: &str) -> Result<Sidecar> {
                     .and_then(|n| u32::try_from(n).ok())
                     .filter(|&n| n > 0)
                     .map(Some)
-                    .ok_or_else(|| Error::bad_input(what, format!("key {k:?} is not a positive integer"))),
+                    .ok_or_else(|| {
+                        Error::bad_input(what, format!("key {k:?} is not a positive integer"))
+                    }),
             }
         };
         match (get(kw)?, get(kh)?) {
@@ -743,8 +827,14 @@ pub fn parse_sidecar(text: &str) -> Result<Sidecar> {
         .ok_or_else(|| Error::bad_input(what, "key \"crs\" is not a string"))?;
     let crs = Crs::parse(crs_text).context(what)?;
     if obj.contains_key("origin_x") {
-        let t = GeoTransform::new(crs, num("origin_x")?, num("origin_y")?, num("pixel_width")?, num("pixel_height")?)
-            .context(what)?;
+        let t = GeoTransform::new(
+            crs,
+            num("origin_x")?,
+            num("origin_y")?,
+            num("pixel_width")?,
+            num("pixel_height")?,
+        )
+        .context(what)?;
         Ok(Sidecar { transform: t, size: opt_size("width", "height")? })
     } else if obj.contains_key("top_left_corner_of_top_left_pixel_easting") {
         if !crs.is_metric() {
@@ -780,11 +870,9 @@ pub fn parse_world_file(text: &str, crs: Crs) -> Result<GeoTransform> {
     }
     let mut v = [0.0f64; 6];
     for (i, (slot, s)) in v.iter_mut().zip(&vals).enumerate() {
-        *slot = s
-            .parse::<f64>()
-            .ok()
-            .filter(|x| x.is_finite())
-            .ok_or_else(|| Error::bad_input(what, format!("line {}: {s:?} is not a finite number", i + 1)))?;
+        *slot = s.parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(|| {
+            Error::bad_input(what, format!("line {}: {s:?} is not a finite number", i + 1))
+        })?;
     }
     let [a, d, b, e, c, f] = v;
     let tol = NORTH_UP_ROTATION_TOLERANCE * libm::fmax(libm::fabs(a), libm::fabs(e));
@@ -792,7 +880,10 @@ pub fn parse_world_file(text: &str, crs: Crs) -> Result<GeoTransform> {
         return Err(Error::unsupported(what, "non-zero rotation terms (north-up rasters only)"));
     }
     if !(a > 0.0 && e < 0.0) {
-        return Err(Error::unsupported(what, format!("pixel size ({a}, {e}) is not north-up (need A > 0, E < 0)")));
+        return Err(Error::unsupported(
+            what,
+            format!("pixel size ({a}, {e}) is not north-up (need A > 0, E < 0)"),
+        ));
     }
     GeoTransform::new(crs, c - 0.5 * a, f - 0.5 * e, a, -e).context(what)
 }
@@ -808,7 +899,8 @@ pub fn parse_prj(text: &str) -> Result<Crs> {
     let upper = t.to_ascii_uppercase();
     for key in ["AUTHORITY[\"EPSG\",\"", "ID[\"EPSG\","] {
         if let Some(i) = upper.rfind(key) {
-            let digits: String = upper[i + key.len()..].chars().take_while(char::is_ascii_digit).collect();
+            let digits: String =
+                upper[i + key.len()..].chars().take_while(char::is_ascii_digit).collect();
             if let Ok(code) = digits.parse::<u32>() {
                 return Crs::from_epsg(code).context(".prj");
             }
@@ -828,7 +920,10 @@ pub struct TileIndex {
 
 /// The tiles of a wildnav `map.csv` / `map_available.csv` ([`parse_map_csv_index`]),
 /// dropping rows whose image size is unknown.
-pub fn parse_map_csv(text: &str, size_of: impl Fn(&str) -> Option<(u32, u32)>) -> Result<Vec<TileGeoref>> {
+pub fn parse_map_csv(
+    text: &str,
+    size_of: impl Fn(&str) -> Option<(u32, u32)>,
+) -> Result<Vec<TileGeoref>> {
     parse_map_csv_index(text, size_of).map(|i| i.tiles)
 }
 
@@ -839,15 +934,26 @@ pub fn parse_map_csv(text: &str, size_of: impl Fn(&str) -> Option<(u32, u32)>) -
 /// Sizes come from those columns when present, else from `size_of(name)`;
 /// rows `size_of` does not know go to [`TileIndex::missing`]. Each tile is built
 /// by [`tile_from_corners`]. `BadInput` names the row and column.
-pub fn parse_map_csv_index(text: &str, size_of: impl Fn(&str) -> Option<(u32, u32)>) -> Result<TileIndex> {
+pub fn parse_map_csv_index(
+    text: &str,
+    size_of: impl Fn(&str) -> Option<(u32, u32)>,
+) -> Result<TileIndex> {
     parse_corner_index(text, "map.csv", split_csv_line, size_of)
 }
 
 /// Parses aero-vloc's `map_metadata.txt`: whitespace-separated
 /// `filename top_left_lat top_left_lon bottom_right_lat bottom_right_lon`
 /// with a header line, otherwise as [`parse_map_csv_index`].
-pub fn parse_map_metadata_txt(text: &str, size_of: impl Fn(&str) -> Option<(u32, u32)>) -> Result<TileIndex> {
-    parse_corner_index(text, "map_metadata.txt", |l| Ok(l.split_whitespace().map(str::to_owned).collect()), size_of)
+pub fn parse_map_metadata_txt(
+    text: &str,
+    size_of: impl Fn(&str) -> Option<(u32, u32)>,
+) -> Result<TileIndex> {
+    parse_corner_index(
+        text,
+        "map_metadata.txt",
+        |l| Ok(l.split_whitespace().map(str::to_owned).collect()),
+        size_of,
+    )
 }
 
 fn split_csv_line(line: &str) -> Result<Vec<String>> {
@@ -910,7 +1016,8 @@ fn parse_corner_index(
     size_of: impl Fn(&str) -> Option<(u32, u32)>,
 ) -> Result<TileIndex> {
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l.trim())).filter(|(_, l)| !l.is_empty());
+    let mut lines =
+        text.lines().enumerate().map(|(i, l)| (i + 1, l.trim())).filter(|(_, l)| !l.is_empty());
     let (hline, header) = lines.next().ok_or_else(|| Error::bad_input(file, "empty file"))?;
     let header = split(header).context(format!("{file} line {hline}"))?;
     let cols: Vec<Option<Col>> = header.iter().map(|h| column_of(h)).collect();
@@ -931,14 +1038,22 @@ fn parse_corner_index(
     let size_cols = match (idx(Col::Width), idx(Col::Height)) {
         (Some(w), Some(h)) => Some((w, h)),
         (None, None) => None,
-        _ => return Err(Error::bad_input(format!("{file} header"), "width and height columns must come together")),
+        _ => {
+            return Err(Error::bad_input(
+                format!("{file} header"),
+                "width and height columns must come together",
+            ))
+        }
     };
     let mut out = TileIndex { tiles: Vec::new(), missing: Vec::new() };
     for (ln, line) in lines {
         let ctx = || format!("{file} line {ln}");
         let f = split(line).with_context(ctx)?;
         if f.len() != header.len() {
-            return Err(Error::bad_input(ctx(), format!("{} fields, the header has {}", f.len(), header.len())));
+            return Err(Error::bad_input(
+                ctx(),
+                format!("{} fields, the header has {}", f.len(), header.len()),
+            ));
         }
         let name = f[at[0]].as_str();
         if name.is_empty() {
@@ -948,27 +1063,32 @@ fn parse_corner_index(
             return Err(Error::bad_input(ctx(), format!("tile {name} is listed twice")));
         }
         let num = |i: usize, col: &str| -> Result<f64> {
-            f[i].parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| Error::bad_input(ctx(), format!("{col} {:?} is not a finite number", f[i])))
+            f[i].parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
+                Error::bad_input(ctx(), format!("{col} {:?} is not a finite number", f[i]))
+            })
         };
-        let tl = LatLon::new(num(at[1], "top_left_lat")?, num(at[2], "top_left_lon")?).with_context(ctx)?;
-        let br = LatLon::new(num(at[3], "bottom_right_lat")?, num(at[4], "bottom_right_lon")?).with_context(ctx)?;
+        let tl = LatLon::new(num(at[1], "top_left_lat")?, num(at[2], "top_left_lon")?)
+            .with_context(ctx)?;
+        let br = LatLon::new(num(at[3], "bottom_right_lat")?, num(at[4], "bottom_right_lon")?)
+            .with_context(ctx)?;
         let size = match size_cols {
             Some((wi, hi)) => {
                 let px = |i: usize, col: &str| -> Result<u32> {
-                    f[i].parse::<u32>()
-                        .ok()
-                        .filter(|&v| v > 0)
-                        .ok_or_else(|| Error::bad_input(ctx(), format!("{col} {:?} is not a positive integer", f[i])))
+                    f[i].parse::<u32>().ok().filter(|&v| v > 0).ok_or_else(|| {
+                        Error::bad_input(
+                            ctx(),
+                            format!("{col} {:?} is not a positive integer", f[i]),
+                        )
+                    })
                 };
                 Some((px(wi, "width")?, px(hi, "height")?))
             }
             None => size_of(name),
         };
         match size {
-            Some((w, h)) => out.tiles.push(tile_from_corners(name, w, h, tl, br).with_context(ctx)?),
+            Some((w, h)) => {
+                out.tiles.push(tile_from_corners(name, w, h, tl, br).with_context(ctx)?)
+            }
             None => out.missing.push(name.to_owned()),
         }
     }
@@ -988,7 +1108,8 @@ pub struct RegionOptions {
 #[cfg(not(target_arch = "wasm32"))]
 #[derive(Clone, Debug, PartialEq)]
 pub struct RegionFolder {
-    /// Georeferenced images, sorted by path.
+    /// Georeferenced images: in index order when an index file was used,
+    /// otherwise sorted by path.
     pub tiles: Vec<(std::path::PathBuf, TileGeoref)>,
     /// Files that were not used, each with the reason (missing from an
     /// index, an image without a georeference, a GeoTIFF duplicated by a PNG).
@@ -1016,7 +1137,10 @@ pub fn load_region_folder(dir: &std::path::Path) -> Result<Vec<(std::path::PathB
 ///
 /// Errors name the file; a folder with no georeferenced image is `BadInput`.
 #[cfg(not(target_arch = "wasm32"))]
-pub fn load_region_folder_with(dir: &std::path::Path, opts: &RegionOptions) -> Result<RegionFolder> {
+pub fn load_region_folder_with(
+    dir: &std::path::Path,
+    opts: &RegionOptions,
+) -> Result<RegionFolder> {
     use std::path::{Path, PathBuf};
     let shown = |p: &Path| p.display().to_string();
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
@@ -1076,16 +1200,18 @@ pub fn load_region_folder_with(dir: &std::path::Path, opts: &RegionOptions) -> R
         let mut tiffs: Vec<(PathBuf, TileGeoref)> = Vec::new();
         for p in files.iter().filter(|p| matches!(ext(p).as_str(), "tif" | "tiff")) {
             let f = std::fs::File::open(p).map_err(|e| Error::io(shown(p), &e))?;
-            let g = parse_geotiff_reader(std::io::BufReader::new(f), opts.crs_override).context(shown(p))?;
+            let g = parse_geotiff_reader(std::io::BufReader::new(f), opts.crs_override)
+                .context(shown(p))?;
             tiffs.push((p.clone(), g.into_tile(file_name(p)).context(shown(p))?));
         }
         for p in files.iter().filter(|p| matches!(ext(p).as_str(), "png" | "jpg" | "jpeg")) {
             let stem = p.file_stem().and_then(|s| s.to_str()).unwrap_or("");
             let name = file_name(p);
-            let sidecar = [format!("{stem}.json"), format!("{stem}_georef.json"), format!("{name}.json")]
-                .into_iter()
-                .map(|n| dir.join(n))
-                .find(|c| exists(c));
+            let sidecar =
+                [format!("{stem}.json"), format!("{stem}_georef.json"), format!("{name}.json")]
+                    .into_iter()
+                    .map(|n| dir.join(n))
+                    .find(|c| exists(c));
             let world = ["pgw", "pngw", "jgw", "jpgw", "wld"]
                 .into_iter()
                 .map(|e| p.with_extension(e))
@@ -1099,7 +1225,10 @@ pub fn load_region_folder_with(dir: &std::path::Path, opts: &RegionOptions) -> R
                     parse_prj(&read_text(&prj)?).context(shown(&prj))?
                 } else {
                     opts.crs_override.ok_or_else(|| {
-                        Error::bad_input(shown(wf), format!("world file without a CRS: add {} or set a CRS", shown(&prj)))
+                        Error::bad_input(
+                            shown(wf),
+                            format!("world file without a CRS: add {} or set a CRS", shown(&prj)),
+                        )
                     })?
                 };
                 (parse_world_file(&read_text(wf)?, crs).context(shown(wf))?, None)
@@ -1109,7 +1238,10 @@ pub fn load_region_folder_with(dir: &std::path::Path, opts: &RegionOptions) -> R
             };
             let (w, h) = image_size(p)?;
             if let Some((dw, dh)) = declared.filter(|&d| d != (w, h)) {
-                return Err(Error::bad_input(shown(p), format!("image is {w}×{h} px but its sidecar says {dw}×{dh}")));
+                return Err(Error::bad_input(
+                    shown(p),
+                    format!("image is {w}×{h} px but its sidecar says {dw}×{dh}"),
+                ));
             }
             let tile = TileGeoref::new(name, w, h, transform).context(shown(p))?;
             if let Some(i) = tiffs.iter().position(|(tp, _)| tp.file_stem() == p.file_stem()) {
@@ -1117,10 +1249,14 @@ pub fn load_region_folder_with(dir: &std::path::Path, opts: &RegionOptions) -> R
                 if (tt.width, tt.height) != (w, h) || !tt.transform.same_as(&tile.transform) {
                     return Err(Error::bad_input(
                         shown(p),
-                        format!("its georeference disagrees with the GeoTIFF {} of the same name", shown(tp)),
+                        format!(
+                            "its georeference disagrees with the GeoTIFF {} of the same name",
+                            shown(tp)
+                        ),
                     ));
                 }
-                out.skipped.push((tp.clone(), format!("same pixels and georeference as {}", shown(p))));
+                out.skipped
+                    .push((tp.clone(), format!("same pixels and georeference as {}", shown(p))));
                 tiffs.remove(i);
             }
             out.tiles.push((p.clone(), tile));
@@ -1147,7 +1283,14 @@ mod tests {
     }
 
     fn brighton() -> GeoTransform {
-        GeoTransform::new(utm15(), 576667.262871, 5188223.1477, 0.5003290000000423, 0.5001358962266372).unwrap()
+        GeoTransform::new(
+            utm15(),
+            576667.262871,
+            5188223.1477,
+            0.5003290000000423,
+            0.5001358962266372,
+        )
+        .unwrap()
     }
 
     #[test]
@@ -1211,8 +1354,14 @@ mod tests {
         let g = tile_from_corners("g", 212, 212, c[0], c[2]).unwrap();
         let m_tl = geo::to_web_mercator(c[0]).unwrap();
         let m_br = geo::to_web_mercator(c[2]).unwrap();
-        let m = GeoTransform::new(Crs::WebMercator, m_tl[0], m_tl[1], (m_br[0] - m_tl[0]) / 212.0, (m_tl[1] - m_br[1]) / 212.0)
-            .unwrap();
+        let m = GeoTransform::new(
+            Crs::WebMercator,
+            m_tl[0],
+            m_tl[1],
+            (m_br[0] - m_tl[0]) / 212.0,
+            (m_tl[1] - m_br[1]) / 212.0,
+        )
+        .unwrap();
         for t in [g.transform, m] {
             let en = t.pixel_to_local(&frame, px).unwrap();
             let back = t.local_to_pixel(&frame, en).unwrap();
@@ -1222,7 +1371,10 @@ mod tests {
             assert!((gsd[0] - 0.5).abs() < 0.01 && (gsd[1] - 0.5).abs() < 0.01, "{gsd:?}");
         }
         // A frame in a neighbouring zone still works.
-        let f16 = LocalFrame::new(geo::to_utm_in(tile.centre_latlon().unwrap(), UtmZone { number: 16, north: true }).unwrap());
+        let f16 = LocalFrame::new(
+            geo::to_utm_in(tile.centre_latlon().unwrap(), UtmZone { number: 16, north: true })
+                .unwrap(),
+        );
         let en = tile.transform.pixel_to_local(&f16, px).unwrap();
         let back = tile.transform.local_to_pixel(&f16, en).unwrap();
         assert!((back[0] - px[0]).abs() < 1e-6 && (back[1] - px[1]).abs() < 1e-6);
@@ -1260,7 +1412,10 @@ mod tests {
     #[test]
     fn world_file() {
         let t = parse_world_file("0.5\n0\n0\n-0.25\n1000.25\n2000.125\n", utm15()).unwrap();
-        assert_eq!((t.origin_x, t.origin_y, t.pixel_width, t.pixel_height), (1000.0, 2000.25, 0.5, 0.25));
+        assert_eq!(
+            (t.origin_x, t.origin_y, t.pixel_width, t.pixel_height),
+            (1000.0, 2000.25, 0.5, 0.25)
+        );
         assert_eq!(t.pixel_to_crs([0.0, 0.0]), [1000.25, 2000.125]);
         let e = |s: &str| parse_world_file(s, utm15()).unwrap_err().kind();
         assert_eq!(e("0.5 0.1 0 -0.5 0 0"), ErrorKind::Unsupported);
@@ -1277,7 +1432,10 @@ mod tests {
         assert_eq!(parse_prj("EPSG:32615").unwrap(), utm15());
         let wkt = r#"PROJCS["WGS 84 / UTM zone 15N",GEOGCS["WGS 84",DATUM["WGS_1984",SPHEROID["WGS 84",6378137,298.257223563,AUTHORITY["EPSG","7030"]],AUTHORITY["EPSG","6326"]],AUTHORITY["EPSG","4326"]],PROJECTION["Transverse_Mercator"],UNIT["metre",1,AUTHORITY["EPSG","9001"]],AUTHORITY["EPSG","32615"]]"#;
         assert_eq!(parse_prj(wkt).unwrap(), utm15());
-        assert_eq!(parse_prj("PROJCRS[\"x\",ID[\"EPSG\",32733]]").unwrap(), Crs::Utm(UtmZone { number: 33, north: false }));
+        assert_eq!(
+            parse_prj("PROJCRS[\"x\",ID[\"EPSG\",32733]]").unwrap(),
+            Crs::Utm(UtmZone { number: 33, north: false })
+        );
         assert_eq!(parse_prj("PROJCS[\"no code\"]").unwrap_err().kind(), ErrorKind::Unsupported);
     }
 
@@ -1315,16 +1473,21 @@ mod tests {
             let e = parse_sidecar(b).unwrap_err();
             assert_eq!(e.kind(), ErrorKind::BadInput, "{b}: {e}");
         }
-        assert_eq!(parse_sidecar(r#"{"crs":"EPSG:2056","origin_x":1}"#).unwrap_err().kind(), ErrorKind::Unsupported);
+        assert_eq!(
+            parse_sidecar(r#"{"crs":"EPSG:2056","origin_x":1}"#).unwrap_err().kind(),
+            ErrorKind::Unsupported
+        );
     }
 
-    const MAP_CSV: &str = "Filename, Top_left_lat,Top_left_lon,Bottom_right_lat,Bottom_right_long\n\
+    const MAP_CSV: &str =
+        "Filename, Top_left_lat,Top_left_lon,Bottom_right_lat,Bottom_right_long\n\
         \"sat_map_00.png\",   60.403962,    22.460441,   60.402409,    22.464059\n\
         \"sat_map_07.png\",  60.405514,  22.464053,  60.403961,  22.467671";
 
     #[test]
     fn map_csv_variants() {
-        let idx = parse_map_csv_index(MAP_CSV, |n| (n == "sat_map_00.png").then_some((1469, 1274))).unwrap();
+        let idx = parse_map_csv_index(MAP_CSV, |n| (n == "sat_map_00.png").then_some((1469, 1274)))
+            .unwrap();
         assert_eq!(idx.missing, vec!["sat_map_07.png".to_owned()]);
         let t = &idx.tiles[0];
         assert_eq!((t.name.as_str(), t.width, t.height), ("sat_map_00.png", 1469, 1274));
@@ -1396,10 +1559,20 @@ mod tests {
             (279, 4, 1, (width * height).to_le_bytes().to_vec()),
         ];
         for (tag, vals) in extra {
-            entries.push((*tag, 12, vals.len() as u32, vals.iter().flat_map(|v| v.to_le_bytes()).collect()));
+            entries.push((
+                *tag,
+                12,
+                vals.len() as u32,
+                vals.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            ));
         }
         if !keys.is_empty() {
-            entries.push((34735, 3, keys.len() as u32, keys.iter().flat_map(|v| v.to_le_bytes()).collect()));
+            entries.push((
+                34735,
+                3,
+                keys.len() as u32,
+                keys.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            ));
         }
         entries.sort_by_key(|e| e.0);
         let pixels = (width * height) as usize;
@@ -1434,9 +1607,13 @@ mod tests {
     fn geotiff_scale_tiepoint_and_raster_types() {
         let scale = (33550, vec![0.5, 0.25, 0.0]);
         let tie = (33922, vec![0.0, 0.0, 0.0, 576667.0, 5188223.0, 0.0]);
-        let g = parse_geotiff(&tiff_bytes(4, 2, &[scale.clone(), tie.clone()], &UTM15_KEYS)).unwrap();
+        let g =
+            parse_geotiff(&tiff_bytes(4, 2, &[scale.clone(), tie.clone()], &UTM15_KEYS)).unwrap();
         assert_eq!((g.width, g.height, g.raster_type), (4, 2, RasterType::PixelIsArea));
-        assert_eq!(g.transform, GeoTransform::new(utm15(), 576667.0, 5188223.0, 0.5, 0.25).unwrap());
+        assert_eq!(
+            g.transform,
+            GeoTransform::new(utm15(), 576667.0, 5188223.0, 0.5, 0.25).unwrap()
+        );
         // PixelIsPoint: tie point is the centre of pixel (0,0)
         let mut keys = UTM15_KEYS;
         keys[11] = 2;
@@ -1448,9 +1625,15 @@ mod tests {
         let g = parse_geotiff(&tiff_bytes(4, 2, &[scale.clone(), tie2], &UTM15_KEYS)).unwrap();
         assert_eq!((g.transform.origin_x, g.transform.origin_y), (576667.0, 5188223.0));
         // ModelTransformation
-        let m = vec![0.5, 0.0, 0.0, 576667.0, 0.0, -0.25, 0.0, 5188223.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+        let m = vec![
+            0.5, 0.0, 0.0, 576667.0, 0.0, -0.25, 0.0, 5188223.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+            1.0,
+        ];
         let g = parse_geotiff(&tiff_bytes(4, 2, &[(34264, m.clone())], &UTM15_KEYS)).unwrap();
-        assert_eq!(g.transform, GeoTransform::new(utm15(), 576667.0, 5188223.0, 0.5, 0.25).unwrap());
+        assert_eq!(
+            g.transform,
+            GeoTransform::new(utm15(), 576667.0, 5188223.0, 0.5, 0.25).unwrap()
+        );
         let mut rot = m.clone();
         rot[1] = 0.01;
         let e = parse_geotiff(&tiff_bytes(4, 2, &[(34264, rot)], &UTM15_KEYS)).unwrap_err();
@@ -1461,10 +1644,15 @@ mod tests {
     fn geotiff_errors_not_panics() {
         let scale = (33550, vec![0.5, 0.25, 0.0]);
         let tie = (33922, vec![0.0, 0.0, 0.0, 576667.0, 5188223.0, 0.0]);
-        let kind = |extra: &[(u16, Vec<f64>)], keys: &[u16]| parse_geotiff(&tiff_bytes(4, 2, extra, keys)).unwrap_err().kind();
+        let kind = |extra: &[(u16, Vec<f64>)], keys: &[u16]| {
+            parse_geotiff(&tiff_bytes(4, 2, extra, keys)).unwrap_err().kind()
+        };
         assert_eq!(kind(&[scale.clone(), tie.clone()], &[]), ErrorKind::BadInput);
-        assert_eq!(kind(&[scale.clone()], &UTM15_KEYS), ErrorKind::BadInput);
-        assert_eq!(kind(&[(33550, vec![0.5, -0.25, 0.0]), tie.clone()], &UTM15_KEYS), ErrorKind::Unsupported);
+        assert_eq!(kind(std::slice::from_ref(&scale), &UTM15_KEYS), ErrorKind::BadInput);
+        assert_eq!(
+            kind(&[(33550, vec![0.5, -0.25, 0.0]), tie.clone()], &UTM15_KEYS),
+            ErrorKind::Unsupported
+        );
         let two_ties = (33922, [tie.1.clone(), tie.1.clone()].concat());
         assert_eq!(kind(&[scale.clone(), two_ties], &UTM15_KEYS), ErrorKind::Unsupported);
         assert_eq!(kind(&[scale.clone(), (33922, vec![0.0; 5])], &UTM15_KEYS), ErrorKind::BadInput);
@@ -1477,7 +1665,8 @@ mod tests {
         assert_eq!(kind(&[scale.clone(), tie.clone()], &[1, 1]), ErrorKind::BadInput);
         // EPSG:4326 tagged local metres (OrthoLoC) → BadInput with a hint; override works
         let wgs = [1u16, 1, 0, 2, 1024, 0, 1, 2, 2048, 0, 1, 4326];
-        let ortho = [(33550, vec![0.18, 0.18, 0.0]), (33922, vec![0.0, 0.0, 0.0, -92.8, 92.8, 0.0])];
+        let ortho =
+            [(33550, vec![0.18, 0.18, 0.0]), (33922, vec![0.0, 0.0, 0.0, -92.8, 92.8, 0.0])];
         let bytes = tiff_bytes(1024, 1, &ortho, &wgs);
         let e = parse_geotiff(&bytes).unwrap_err();
         assert!(e.kind() == ErrorKind::BadInput && e.to_string().contains("LOCAL"), "{e}");

@@ -12,11 +12,9 @@ fn data_dir() -> PathBuf {
         Some(Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data")),
         Some(PathBuf::from("/work/shared/data")),
     ];
-    candidates
-        .into_iter()
-        .flatten()
-        .find(|p| p.is_dir())
-        .unwrap_or_else(|| panic!("real data folder missing: set SKYLOC_DATA or provide ../shared/data"))
+    candidates.into_iter().flatten().find(|p| p.is_dir()).unwrap_or_else(|| {
+        panic!("real data folder missing: set SKYLOC_DATA or provide ../shared/data")
+    })
 }
 
 fn read(p: &Path) -> Vec<u8> {
@@ -31,7 +29,8 @@ fn text(p: &Path) -> String {
 fn csv_rows(p: &Path) -> Vec<std::collections::HashMap<String, String>> {
     let t = text(p);
     let mut lines = t.lines().filter(|l| !l.trim().is_empty());
-    let header: Vec<String> = lines.next().expect("header").split(',').map(|h| h.trim().to_owned()).collect();
+    let header: Vec<String> =
+        lines.next().expect("header").split(',').map(|h| h.trim().to_owned()).collect();
     lines
         .map(|l| header.iter().cloned().zip(l.split(',').map(|v| v.trim().to_owned())).collect())
         .collect()
@@ -46,14 +45,16 @@ fn image_size(p: &Path) -> Option<(u32, u32)> {
 }
 
 fn brighton_tile(d: &Path) -> TileGeoref {
-    let g = georef::parse_geotiff(&read(&d.join("brighton-beach/reference/orthophoto.tif"))).unwrap();
+    let g =
+        georef::parse_geotiff(&read(&d.join("brighton-beach/reference/orthophoto.tif"))).unwrap();
     g.into_tile("orthophoto.tif").unwrap()
 }
 
 #[test]
 fn brighton_geotiff_equals_sidecar_json() {
     let d = data_dir();
-    let g = georef::parse_geotiff(&read(&d.join("brighton-beach/reference/orthophoto.tif"))).unwrap();
+    let g =
+        georef::parse_geotiff(&read(&d.join("brighton-beach/reference/orthophoto.tif"))).unwrap();
     assert_eq!((g.width, g.height), (212, 212));
     assert_eq!(g.raster_type, georef::RasterType::PixelIsArea);
     let json_path = d.join("brighton-beach/reference/orthophoto_georef.json");
@@ -94,7 +95,10 @@ fn brighton_ground_truth_utm_pixels_and_bounds() {
         worst_m = worst_m.max(de).max(dn);
         assert!(de <= 1e-3 && dn <= 1e-3, "{}: dE {de} dN {dn}", r["filename"]);
         let px = tile.transform.latlon_to_pixel(p).unwrap();
-        let (dx, dy) = ((px[0] - (f(r, "ortho_px_x") - 0.5)).abs(), (px[1] - (f(r, "ortho_px_y") - 0.5)).abs());
+        let (dx, dy) = (
+            (px[0] - (f(r, "ortho_px_x") - 0.5)).abs(),
+            (px[1] - (f(r, "ortho_px_y") - 0.5)).abs(),
+        );
         worst_px = worst_px.max(dx).max(dy);
         assert!(dx <= 0.01 && dy <= 0.01, "{}: px {px:?}", r["filename"]);
         let inside = r["inside_ortho_bounds"] == "True";
@@ -105,7 +109,10 @@ fn brighton_ground_truth_utm_pixels_and_bounds() {
         let q = frame.local_to_latlon(en).unwrap();
         assert!((q.lat_deg - p.lat_deg).abs() < 1e-10 && (q.lon_deg - p.lon_deg).abs() < 1e-10);
     }
-    assert!(!tile.contains_latlon(LatLon::new(46.84260708, -91.99455989).unwrap()), "DJI_0018 is outside");
+    assert!(
+        !tile.contains_latlon(LatLon::new(46.84260708, -91.99455989).unwrap()),
+        "DJI_0018 is outside"
+    );
     println!("brighton GT: max |UTM - pyproj| {worst_m:.2e} m (CSV rounded to mm), max pixel diff {worst_px:.2e} px");
 }
 
@@ -117,7 +124,8 @@ fn wildnav_sizes(map: &Path) -> impl Fn(&str) -> Option<(u32, u32)> + '_ {
 fn wildnav_map_csv_variants_agree_and_tiles_share_edges() {
     let d = data_dir();
     let map = d.join("wildnav-turku/map");
-    let full = georef::parse_map_csv_index(&text(&map.join("map.csv")), wildnav_sizes(&map)).unwrap();
+    let full =
+        georef::parse_map_csv_index(&text(&map.join("map.csv")), wildnav_sizes(&map)).unwrap();
     assert_eq!(full.missing, vec!["sat_map_07.png", "sat_map_09.png", "sat_map_10.png"]);
     let avail = georef::parse_map_csv(&text(&map.join("map_available.csv")), |_| None).unwrap();
     assert_eq!(full.tiles.len(), 12);
@@ -159,10 +167,13 @@ fn wildnav_map_csv_variants_agree_and_tiles_share_edges() {
     let t00 = avail.iter().find(|t| t.name == "sat_map_00.png").unwrap();
     let px = t00.transform.latlon_to_pixel(p).unwrap();
     assert!((px[0] - 686.6).abs() < 0.1 && (px[1] - 590.4).abs() < 0.1, "{px:?}");
-    let extra = csv_rows(&d.join("wildnav-turku/query_metadata/photo_metadata_extra_qxiong1991_IME-main.csv"));
+    let extra = csv_rows(
+        &d.join("wildnav-turku/query_metadata/photo_metadata_extra_qxiong1991_IME-main.csv"),
+    );
     for (i, r) in rows.iter().chain(&extra).enumerate() {
         let p = LatLon::new(f(r, "Latitude"), f(r, "Longitude")).unwrap();
-        let inside: Vec<&str> = avail.iter().filter(|t| t.contains_latlon(p)).map(|t| t.name.as_str()).collect();
+        let inside: Vec<&str> =
+            avail.iter().filter(|t| t.contains_latlon(p)).map(|t| t.name.as_str()).collect();
         let expected = if i == 0 { "sat_map_00.png" } else { "sat_map_03.png" };
         assert_eq!(inside, vec![expected], "{}", r["Filename"]);
     }
@@ -172,7 +183,10 @@ fn wildnav_map_csv_variants_agree_and_tiles_share_edges() {
 fn aero_vloc_metadata_and_query_inside() {
     let d = data_dir();
     let map = d.join("aero-vloc-sample/map");
-    let idx = georef::parse_map_metadata_txt(&text(&map.join("map_metadata.txt")), |n| image_size(&map.join(n))).unwrap();
+    let idx = georef::parse_map_metadata_txt(&text(&map.join("map_metadata.txt")), |n| {
+        image_size(&map.join(n))
+    })
+    .unwrap();
     assert!(idx.missing.is_empty());
     assert_eq!(idx.tiles.len(), 2);
     for t in &idx.tiles {
@@ -190,7 +204,8 @@ fn aero_vloc_metadata_and_query_inside() {
 
 fn ortholoc_camera_centre(d: &Path) -> [f64; 3] {
     let v: serde_json::Value =
-        serde_json::from_str(&text(&d.join("ortholoc-demo/gt/urban_residential_extrinsics.json"))).unwrap();
+        serde_json::from_str(&text(&d.join("ortholoc-demo/gt/urban_residential_extrinsics.json")))
+            .unwrap();
     let m = |i: usize, j: usize| v["pose_w2c"][i][j].as_f64().unwrap();
     let c = |j: usize| -(0..3).map(|i| m(i, j) * m(i, 3)).sum::<f64>();
     [c(0), c(1), c(2)]
@@ -205,13 +220,22 @@ fn ortholoc_local_metric_geotiffs() {
     assert!(e.to_string().contains("LOCAL"), "{e}");
     let c = ortholoc_camera_centre(&d);
     assert!((c[0] + 61.81).abs() < 0.01 && (c[1] + 16.03).abs() < 0.01, "{c:?}");
-    for (file, x0, y0) in [("urban_residential_DOP.tif", -92.821045, 92.836182), ("urban_residential_xDOP.tif", -92.827738, 92.827822)] {
-        let g = georef::parse_geotiff_with(&read(&d.join("ortholoc-demo/reference").join(file)), Some(Crs::LocalMetric)).unwrap();
+    for (file, x0, y0) in [
+        ("urban_residential_DOP.tif", -92.821045, 92.836182),
+        ("urban_residential_xDOP.tif", -92.827738, 92.827822),
+    ] {
+        let g = georef::parse_geotiff_with(
+            &read(&d.join("ortholoc-demo/reference").join(file)),
+            Some(Crs::LocalMetric),
+        )
+        .unwrap();
         assert_eq!((g.width, g.height), (1024, 1024));
         let t = g.transform;
         assert_eq!(t.crs, Crs::LocalMetric);
         assert!((t.origin_x - x0).abs() < 1e-6 && (t.origin_y - y0).abs() < 1e-6, "{t:?}");
-        assert!((t.pixel_width - 0.181519).abs() < 1e-6 && (t.pixel_height - 0.181519).abs() < 1e-6);
+        assert!(
+            (t.pixel_width - 0.181519).abs() < 1e-6 && (t.pixel_height - 0.181519).abs() < 1e-6
+        );
         let tile = g.into_tile(file).unwrap();
         assert!(tile.contains_crs([c[0], c[1]]), "{file}: camera centre outside");
         let fp = tile.footprint_m().unwrap();
@@ -227,13 +251,19 @@ fn ortholoc_local_metric_geotiffs() {
 #[test]
 fn load_region_folder_on_every_reference_dir() {
     let d = data_dir();
-    let b = georef::load_region_folder_with(&d.join("brighton-beach/reference"), &RegionOptions::default()).unwrap();
+    let b = georef::load_region_folder_with(
+        &d.join("brighton-beach/reference"),
+        &RegionOptions::default(),
+    )
+    .unwrap();
     assert_eq!(b.tiles.len(), 1, "{:?}", b.tiles);
     assert!(b.tiles[0].0.ends_with("orthophoto.png"));
     assert_eq!(b.tiles[0].1.transform, brighton_tile(&d).transform);
     assert!(b.skipped.iter().any(|(p, _)| p.ends_with("orthophoto.tif")));
 
-    let w = georef::load_region_folder_with(&d.join("wildnav-turku/map"), &RegionOptions::default()).unwrap();
+    let w =
+        georef::load_region_folder_with(&d.join("wildnav-turku/map"), &RegionOptions::default())
+            .unwrap();
     assert_eq!(w.tiles.len(), 12);
     assert!(w.skipped.is_empty(), "{:?}", w.skipped);
 
@@ -243,7 +273,10 @@ fn load_region_folder_on_every_reference_dir() {
 
     let o = d.join("ortholoc-demo/reference");
     let e = georef::load_region_folder(&o).unwrap_err();
-    assert!(e.to_string().contains("urban_residential_DOP.tif") && e.to_string().contains("LOCAL"), "{e}");
+    assert!(
+        e.to_string().contains("urban_residential_DOP.tif") && e.to_string().contains("LOCAL"),
+        "{e}"
+    );
     let opts = RegionOptions { crs_override: Some(Crs::LocalMetric) };
     let o = georef::load_region_folder_with(&o, &opts).unwrap();
     assert_eq!(o.tiles.len(), 2);
