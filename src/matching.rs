@@ -44,7 +44,10 @@ impl<'a> DescriptorSet<'a> {
         if data.len() % dim != 0 {
             return Err(Error::bad_input(
                 "descriptors",
-                format!("{} values are not a whole number of rows of {dim}", data.len()),
+                format!(
+                    "{} values are not a whole number of rows of {dim}",
+                    data.len()
+                ),
             ));
         }
         if let Some(i) = data.iter().position(|v| !v.is_finite()) {
@@ -74,7 +77,9 @@ impl<'a> DescriptorSet<'a> {
     /// Row `i`; an empty slice when `i >= len()`.
     pub fn row(&self, i: usize) -> &'a [f32] {
         let start = i.saturating_mul(self.dim);
-        self.data.get(start..start.saturating_add(self.dim)).unwrap_or(&[])
+        self.data
+            .get(start..start.saturating_add(self.dim))
+            .unwrap_or(&[])
     }
 
     /// All values, row-major.
@@ -114,7 +119,11 @@ struct Top2 {
 }
 
 impl Top2 {
-    const EMPTY: Top2 = Top2 { best: f32::NEG_INFINITY, second: f32::NEG_INFINITY, index: 0 };
+    const EMPTY: Top2 = Top2 {
+        best: f32::NEG_INFINITY,
+        second: f32::NEG_INFINITY,
+        index: 0,
+    };
 
     /// Offers `dot` of row `index`; rows must be offered in ascending index
     /// order, so a strict comparison keeps the lowest index on ties.
@@ -174,9 +183,18 @@ fn dot4(q: &[f32], r0: &[f32], r1: &[f32], r2: &[f32], r3: &[f32]) -> [f32; 4] {
     let mut a3 = [0.0f32; LANES];
     let cq = q.chunks_exact(LANES);
     let tq = cq.remainder();
-    let (c0, c1, c2, c3) =
-        (r0.chunks_exact(LANES), r1.chunks_exact(LANES), r2.chunks_exact(LANES), r3.chunks_exact(LANES));
-    let (t0, t1, t2, t3) = (c0.remainder(), c1.remainder(), c2.remainder(), c3.remainder());
+    let (c0, c1, c2, c3) = (
+        r0.chunks_exact(LANES),
+        r1.chunks_exact(LANES),
+        r2.chunks_exact(LANES),
+        r3.chunks_exact(LANES),
+    );
+    let (t0, t1, t2, t3) = (
+        c0.remainder(),
+        c1.remainder(),
+        c2.remainder(),
+        c3.remainder(),
+    );
     for ((((x, y0), y1), y2), y3) in cq.zip(c0).zip(c1).zip(c2).zip(c3) {
         for k in 0..LANES {
             a0[k] += x[k] * y0[k];
@@ -192,7 +210,12 @@ fn dot4(q: &[f32], r0: &[f32], r1: &[f32], r2: &[f32], r3: &[f32]) -> [f32; 4] {
         }
         s
     };
-    [reduce(&a0) + tail(t0), reduce(&a1) + tail(t1), reduce(&a2) + tail(t2), reduce(&a3) + tail(t3)]
+    [
+        reduce(&a0) + tail(t0),
+        reduce(&a1) + tail(t1),
+        reduce(&a2) + tail(t2),
+        reduce(&a3) + tail(t3),
+    ]
 }
 
 /// For every query row, its nearest and second-nearest reference rows, and
@@ -204,12 +227,18 @@ fn dot4(q: &[f32], r0: &[f32], r1: &[f32], r2: &[f32], r3: &[f32]) -> [f32; 4] {
 ///
 /// Cost: `len(query) · len(reference) · dim` multiply-adds; memory: two
 /// small per-row arrays (the dot-product matrix is never stored).
-pub fn nearest_neighbours(query: &DescriptorSet, reference: &DescriptorSet) -> Result<Vec<NnMatch>> {
+pub fn nearest_neighbours(
+    query: &DescriptorSet,
+    reference: &DescriptorSet,
+) -> Result<Vec<NnMatch>> {
     let dim = query.dim();
     if dim != reference.dim() {
         return Err(Error::bad_input(
             "nearest neighbours",
-            format!("query descriptors have {dim} values, reference descriptors {}", reference.dim()),
+            format!(
+                "query descriptors have {dim} values, reference descriptors {}",
+                reference.dim()
+            ),
         ));
     }
     let (nq, nr) = (query.len(), reference.len());
@@ -218,7 +247,8 @@ pub fn nearest_neighbours(query: &DescriptorSet, reference: &DescriptorSet) -> R
     }
     let mut forward = vec![Top2::EMPTY; nq];
     let mut reverse = vec![Top2::EMPTY; nr];
-    let block_rows = (REFERENCE_BLOCK_BYTES / (dim * std::mem::size_of::<f32>())).max(4) / 4 * 4;
+    let block_rows =
+        (REFERENCE_BLOCK_BYTES / dim.saturating_mul(std::mem::size_of::<f32>())).max(4) / 4 * 4;
 
     for (block_index, block) in reference.as_slice().chunks(block_rows * dim).enumerate() {
         let first = block_index * block_rows;
@@ -226,7 +256,12 @@ pub fn nearest_neighbours(query: &DescriptorSet, reference: &DescriptorSet) -> R
             Some(r) => r,
             None => return Err(Error::internal("nearest neighbours", "block out of range")),
         };
-        for ((qi, q), fwd) in query.as_slice().chunks_exact(dim).enumerate().zip(forward.iter_mut()) {
+        for ((qi, q), fwd) in query
+            .as_slice()
+            .chunks_exact(dim)
+            .enumerate()
+            .zip(forward.iter_mut())
+        {
             let quads = block.chunks_exact(4 * dim);
             let rest = quads.remainder();
             let mut j = 0usize;
@@ -273,7 +308,9 @@ mod tests {
 
     fn random_unit_rows(seed: u64, n: usize, dim: usize) -> Vec<f32> {
         let mut r = SplitMix64::new(seed);
-        let mut v: Vec<f32> = (0..n * dim).map(|_| (r.next_f64() * 2.0 - 1.0) as f32).collect();
+        let mut v: Vec<f32> = (0..n * dim)
+            .map(|_| (r.next_f64() * 2.0 - 1.0) as f32)
+            .collect();
         for row in v.chunks_exact_mut(dim) {
             let norm = row.iter().map(|x| x * x).sum::<f32>().sqrt();
             row.iter_mut().for_each(|x| *x /= norm);
@@ -284,7 +321,9 @@ mod tests {
     /// The whole similarity matrix, then plain argmax scans.
     fn naive(q: &DescriptorSet, r: &DescriptorSet) -> Vec<NnMatch> {
         let (nq, nr) = (q.len(), r.len());
-        let s: Vec<Vec<f32>> = (0..nq).map(|i| (0..nr).map(|j| dot(q.row(i), r.row(j))).collect()).collect();
+        let s: Vec<Vec<f32>> = (0..nq)
+            .map(|i| (0..nr).map(|j| dot(q.row(i), r.row(j))).collect())
+            .collect();
         let top2 = |vals: &mut dyn Iterator<Item = f32>| {
             let vals: Vec<f32> = vals.collect();
             let mut best = 0;
@@ -320,7 +359,14 @@ mod tests {
 
     #[test]
     fn equals_naive_on_random_data() {
-        for (seed, nq, nr, dim) in [(1, 37, 53, 16), (2, 100, 300, 128), (3, 5, 2000, 13), (4, 64, 1, 8), (5, 1, 9, 3), (6, 20, 203, 512)] {
+        for (seed, nq, nr, dim) in [
+            (1, 37, 53, 16),
+            (2, 100, 300, 128),
+            (3, 5, 2000, 13),
+            (4, 64, 1, 8),
+            (5, 1, 9, 3),
+            (6, 20, 203, 512),
+        ] {
             let qd = random_unit_rows(seed, nq, dim);
             let rd = random_unit_rows(seed + 100, nr, dim);
             let q = DescriptorSet::new(&qd, dim).unwrap();
@@ -329,8 +375,18 @@ mod tests {
             assert_eq!(fast, naive(&q, &r), "seed {seed}");
             // Against f64 distances.
             for m in &fast {
-                let d64 = q.row(m.query).iter().zip(r.row(m.reference)).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>().sqrt();
-                assert!((d64 - m.distance as f64).abs() < 1e-3, "{d64} vs {}", m.distance);
+                let d64 = q
+                    .row(m.query)
+                    .iter()
+                    .zip(r.row(m.reference))
+                    .map(|(a, b)| ((a - b) as f64).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                assert!(
+                    (d64 - m.distance as f64).abs() < 1e-3,
+                    "{d64} vs {}",
+                    m.distance
+                );
             }
         }
     }
@@ -361,7 +417,10 @@ mod tests {
     fn ties_go_to_the_lowest_index_and_single_rows_have_no_second() {
         let q = [1.0f32, 0.0];
         let r = [0.0f32, 1.0, 1.0, 0.0, 1.0, 0.0];
-        let (qs, rs) = (DescriptorSet::new(&q, 2).unwrap(), DescriptorSet::new(&r, 2).unwrap());
+        let (qs, rs) = (
+            DescriptorSet::new(&q, 2).unwrap(),
+            DescriptorSet::new(&r, 2).unwrap(),
+        );
         let m = nearest_neighbours(&qs, &rs).unwrap();
         assert_eq!(m.len(), 1);
         assert_eq!(m[0].reference, 1);
@@ -370,7 +429,10 @@ mod tests {
         assert_eq!(m[0].reverse_second_distance, f32::INFINITY);
         assert!(m[0].mutual);
         let one = DescriptorSet::new(&r[2..4], 2).unwrap();
-        assert_eq!(nearest_neighbours(&qs, &one).unwrap()[0].second_distance, f32::INFINITY);
+        assert_eq!(
+            nearest_neighbours(&qs, &one).unwrap()[0].second_distance,
+            f32::INFINITY
+        );
     }
 
     #[test]
@@ -385,6 +447,9 @@ mod tests {
         assert_eq!(nearest_neighbours(&a, &e).unwrap(), vec![]);
         assert_eq!(nearest_neighbours(&e, &a).unwrap(), vec![]);
         let b = DescriptorSet::new(&[1.0, 0.0], 2).unwrap();
-        assert!(matches!(nearest_neighbours(&a, &b), Err(Error::BadInput { .. })));
+        assert!(matches!(
+            nearest_neighbours(&a, &b),
+            Err(Error::BadInput { .. })
+        ));
     }
 }
