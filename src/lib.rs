@@ -25,6 +25,7 @@
 //! | [`ransac`] | seeded RANSAC over the 2-D transform models |
 //! | [`rerank`] | F_dist / F_num reranking of the global candidates |
 //! | [`pnp`] | planar RANSAC PnP + Levenberg–Marquardt, covariance, trust checks |
+//! | [`fix`] | pooled top-5 inliers lifted to the ground → PnP → latitude/longitude, or an honest fallback |
 //! | [`metrics`] | recall@N and position-error statistics |
 //!
 //! ## Conventions
@@ -53,6 +54,7 @@ pub mod transform2d;
 pub mod ransac;
 pub mod rerank;
 pub mod pnp;
+pub mod fix;
 pub mod metrics;
 
 pub use error::{Error, ErrorKind, Result, ResultExt};

@@ -1,1 +1,273 @@
-fn main() {}
+//! `skyloc` — the native command-line tool.
+//!
+//! Subcommands available now (the model-driven `bundle`, `locate`, `match` and
+//! `eval` arrive with the trained models):
+//!
+//! * `skyloc photo PHOTO...` — what skyloc reads from a photo: size, EXIF GNSS,
+//!   DJI XMP attitude and altitude, and the camera intrinsics it would use.
+//! * `skyloc region DIR` — the georeferenced tiles of a folder, their
+//!   footprints and ground sample distance; with `--photos`, where each
+//!   photo's own GNSS fix falls on them.
+//! * `skyloc pnp FILE` — pooled planar PnP on 2-D ↔ lat/lon correspondences
+//!   given as JSON (see `PnpRequest`), printing the position fix.
+//!
+//! Every subcommand takes `--json` for one machine-readable object on stdout.
+//! Exit status: 0 on success, 1 on bad input, 2 on usage errors, 3 internal.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+use skyloc::camera::Camera;
+use skyloc::fix::{fix_from_correspondences, FixParams, GroundCorrespondence};
+use skyloc::geo::LatLon;
+use skyloc::georef::{load_region_folder_with, RegionOptions, TileGeoref};
+use skyloc::photo::{read_metadata, Limits, PhotoMetadata};
+use skyloc::{Error, ErrorKind, Result, ResultExt};
+
+#[derive(Parser)]
+#[command(name = "skyloc", version, about = "CurriculumLoc UAV geolocalization: where was the drone?")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Print what skyloc reads from photos (size, GNSS, DJI XMP, camera intrinsics).
+    Photo {
+        /// JPEG or PNG photos.
+        #[arg(required = true)]
+        photos: Vec<PathBuf>,
+        /// One JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// List the georeferenced tiles of a folder (GeoTIFF, PNG/JPEG + sidecar, map.csv, ...).
+    Region {
+        /// Folder of reference imagery.
+        dir: PathBuf,
+        /// Photos whose own GNSS fix should be placed on the tiles.
+        #[arg(long, num_args = 1..)]
+        photos: Vec<PathBuf>,
+        /// One JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Solve a pooled planar PnP from a JSON file of pixel ↔ lat/lon correspondences.
+    Pnp {
+        /// JSON file (`-` for stdin): {"camera": {...} | "image_size" + "hfov_deg", "points": [...]}.
+        file: PathBuf,
+        /// One JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let json = match &cli.command {
+        Command::Photo { json, .. } | Command::Region { json, .. } | Command::Pnp { json, .. } => *json,
+    };
+    let result = match cli.command {
+        Command::Photo { photos, json } => cmd_photo(&photos, json),
+        Command::Region { dir, photos, json } => cmd_region(&dir, &photos, json),
+        Command::Pnp { file, json } => cmd_pnp(&file, json),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            if json {
+                println!("{}", json!({"status": "error", "kind": e.kind(), "error": e.to_string()}));
+            } else {
+                eprintln!("skyloc: {e}");
+            }
+            ExitCode::from(match e.kind() {
+                ErrorKind::Internal => 3,
+                _ => 1,
+            })
+        }
+    }
+}
+
+fn read_file(path: &Path) -> Result<Vec<u8>> {
+    if path.as_os_str() == "-" {
+        let mut buf = Vec::new();
+        std::io::Read::read_to_end(&mut std::io::stdin(), &mut buf).map_err(|e| Error::io("stdin", &e))?;
+        return Ok(buf);
+    }
+    std::fs::read(path).map_err(|e| Error::io(path.display().to_string(), &e))
+}
+
+#[derive(Serialize)]
+struct PhotoReport {
+    path: String,
+    metadata: PhotoMetadata,
+    camera: Camera,
+    intrinsics_source: skyloc::camera::IntrinsicsSource,
+}
+
+fn photo_report(path: &Path) -> Result<PhotoReport> {
+    let bytes = read_file(path)?;
+    let metadata = read_metadata(&bytes, &Limits::default()).with_context(|| path.display())?;
+    let (camera, intrinsics_source) = Camera::from_exif(
+        metadata.width,
+        metadata.height,
+        metadata.focal_length_mm,
+        metadata.focal_35mm_mm,
+        metadata.model.as_deref(),
+    );
+    Ok(PhotoReport { path: path.display().to_string(), metadata, camera, intrinsics_source })
+}
+
+fn cmd_photo(photos: &[PathBuf], json: bool) -> Result<()> {
+    let reports = photos.iter().map(|p| photo_report(p)).collect::<Result<Vec<_>>>()?;
+    if json {
+        println!("{}", json!({ "photos": reports }));
+        return Ok(());
+    }
+    for r in &reports {
+        let m = &r.metadata;
+        println!("{}: {}×{} {:?}", r.path, m.width, m.height, m.format);
+        match &m.gps {
+            Some(g) => println!(
+                "  GNSS       {:.7}, {:.7}  altitude {}",
+                g.lat_deg,
+                g.lon_deg,
+                g.altitude_m.map_or("-".into(), |a| format!("{a:.1} m"))
+            ),
+            None => println!("  GNSS       none"),
+        }
+        if let Some(d) = &m.dji {
+            println!(
+                "  DJI XMP    relative altitude {}  gimbal yaw {} pitch {}",
+                fmt_opt(d.relative_altitude_m, "m"),
+                fmt_opt(d.gimbal_yaw_deg, "°"),
+                fmt_opt(d.gimbal_pitch_deg, "°")
+            );
+        }
+        let c = &r.camera;
+        println!(
+            "  camera     fx {:.1} fy {:.1} cx {:.1} cy {:.1} px ({:?})",
+            c.fx, c.fy, c.cx, c.cy, r.intrinsics_source
+        );
+        for n in &m.notes {
+            println!("  note       {n}");
+        }
+    }
+    Ok(())
+}
+
+fn fmt_opt(v: Option<f64>, unit: &str) -> String {
+    v.map_or("-".into(), |v| format!("{v:.1} {unit}"))
+}
+
+fn cmd_region(dir: &Path, photos: &[PathBuf], json: bool) -> Result<()> {
+    let region = load_region_folder_with(dir, &RegionOptions::default())?;
+    let mut tiles = Vec::new();
+    for (path, tile) in &region.tiles {
+        let centre = tile.centre_latlon().with_context(|| path.display())?;
+        let footprint = tile.footprint_m().with_context(|| path.display())?;
+        let gsd = tile.ground_sample_distance_m().with_context(|| path.display())?;
+        tiles.push(json!({
+            "path": path.display().to_string(), "name": tile.name, "width": tile.width, "height": tile.height,
+            "centre": centre_json(centre), "footprint_m": footprint, "gsd_m": gsd,
+        }));
+    }
+    let mut placed = Vec::new();
+    for p in photos {
+        let r = photo_report(p)?;
+        let gps = r.metadata.gps.as_ref().map(|g| LatLon { lat_deg: g.lat_deg, lon_deg: g.lon_deg });
+        let on: Vec<_> = match gps {
+            Some(ll) => region
+                .tiles
+                .iter()
+                .filter(|(_, t)| t.contains_latlon(ll))
+                .map(|(_, t)| tile_pixel_json(t, ll))
+                .collect::<Result<_>>()?,
+            None => Vec::new(),
+        };
+        placed.push(json!({"photo": r.path, "gnss": gps.map(centre_json), "on_tiles": on}));
+    }
+    if json {
+        let skipped: Vec<_> = region.skipped.iter().map(|(p, why)| json!({"path": p.display().to_string(), "reason": why})).collect();
+        println!("{}", json!({"tiles": tiles, "skipped": skipped, "photos": placed}));
+        return Ok(());
+    }
+    println!("{}: {} georeferenced tile(s)", dir.display(), region.tiles.len());
+    for t in &tiles {
+        println!(
+            "  {:<24} {}×{} px  centre {:.6}, {:.6}  {:.0} m × {:.0} m  {:.3} m/px",
+            t["name"].as_str().unwrap_or(""),
+            t["width"],
+            t["height"],
+            t["centre"]["lat"].as_f64().unwrap_or(f64::NAN),
+            t["centre"]["lon"].as_f64().unwrap_or(f64::NAN),
+            t["footprint_m"][0].as_f64().unwrap_or(f64::NAN),
+            t["footprint_m"][1].as_f64().unwrap_or(f64::NAN),
+            t["gsd_m"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    for (p, why) in &region.skipped {
+        println!("  skipped {}: {why}", p.display());
+    }
+    for p in &placed {
+        let on = p["on_tiles"].as_array().map_or(0, Vec::len);
+        println!("  photo {}: GNSS on {on} tile(s) {}", p["photo"].as_str().unwrap_or(""), p["on_tiles"]);
+    }
+    Ok(())
+}
+
+fn centre_json(ll: LatLon) -> serde_json::Value {
+    json!({"lat": ll.lat_deg, "lon": ll.lon_deg})
+}
+
+fn tile_pixel_json(t: &TileGeoref, ll: LatLon) -> Result<serde_json::Value> {
+    let px = t.transform.latlon_to_pixel(ll)?;
+    Ok(json!({"tile": t.name, "pixel": px}))
+}
+
+/// Input of `skyloc pnp`: a camera and pixel ↔ ground correspondences.
+#[derive(Deserialize)]
+struct PnpRequest {
+    /// Explicit intrinsics, or `image_size` + `hfov_deg`.
+    camera: Option<Camera>,
+    image_size: Option<(u32, u32)>,
+    hfov_deg: Option<f64>,
+    /// Pixel (crate convention) and the ground point it sees.
+    points: Vec<PnpPoint>,
+    #[serde(default)]
+    params: FixParams,
+}
+
+#[derive(Deserialize)]
+struct PnpPoint {
+    px: [f64; 2],
+    lat: f64,
+    lon: f64,
+}
+
+fn cmd_pnp(file: &Path, json: bool) -> Result<()> {
+    let bytes = read_file(file)?;
+    let req: PnpRequest = serde_json::from_slice(&bytes)
+        .map_err(|e| Error::bad_input(file.display().to_string(), e.to_string()))?;
+    let camera = match (req.camera, req.image_size, req.hfov_deg) {
+        (Some(c), _, _) => c,
+        (None, Some((w, h)), Some(fov)) => Camera::from_hfov(w, h, fov)?,
+        _ => return Err(Error::bad_input("pnp request", "give `camera` or both `image_size` and `hfov_deg`")),
+    };
+    let points: Vec<GroundCorrespondence> = req
+        .points
+        .iter()
+        .map(|p| GroundCorrespondence { image_px: p.px, ground: LatLon { lat_deg: p.lat, lon_deg: p.lon } })
+        .collect();
+    let fix = fix_from_correspondences(&points, &camera, &req.params)?;
+    if json {
+        println!("{}", serde_json::to_string(&fix).map_err(|e| Error::internal("json", e.to_string()))?);
+    } else {
+        println!("{fix}");
+    }
+    Ok(())
+}

@@ -1,0 +1,401 @@
+//! From reranked candidates to a position fix: the end of stage 4.
+//!
+//! The inlier pairs of the top reranked tiles (spec §6.1, §9 row 18) are
+//! pooled: each tile keypoint is lifted onto the ground plane `up = 0`
+//! through its tile's georeference, in one [`LocalFrame`] centred on the top-1
+//! tile (so the solver never sees UTM magnitudes, §9 row 17). One planar PnP
+//! ([`solve_planar_pnp`]) gives the camera centre, which is converted back to
+//! latitude/longitude.
+//!
+//! A solve that the PnP trust checks reject is never reported as a fix: the
+//! result is [`FixStatus::Fallback`] at the top-1 tile's centre, with the
+//! reason, so a caller can show "approximately here" without claiming metres.
+//! When no candidate has any RANSAC support the photo is
+//! [`FixStatus::NotLocalized`].
+
+use std::fmt;
+
+use crate::camera::Camera;
+use crate::error::{Error, Result, ResultExt};
+use crate::geo::{LatLon, LocalFrame};
+use crate::georef::TileGeoref;
+use crate::pnp::{solve_planar_pnp, Correspondence, PnpOutcome, PnpParams};
+use crate::rerank::{RankedCandidate, DEFAULT_TOP_N};
+
+/// Settings of the fix stage.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct FixParams {
+    /// PnP settings with pixel thresholds for a 500 px query (the paper's
+    /// frame); [`PnpParams::scaled_for_image`] adapts them to the photo.
+    pub pnp: PnpParams,
+    /// How many reranked candidates pool their inliers (paper: 5).
+    pub candidates: usize,
+}
+
+impl Default for FixParams {
+    fn default() -> Self {
+        FixParams { pnp: PnpParams::default(), candidates: DEFAULT_TOP_N }
+    }
+}
+
+/// How trustworthy a [`Fix`] is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FixStatus {
+    /// PnP passed every trust check: position, height, heading, covariance.
+    Localized,
+    /// PnP was not trusted; the position is the top-1 tile's centre.
+    Fallback,
+    /// No reference tile supports the photo; no position.
+    NotLocalized,
+}
+
+/// The answer to "where was the drone?".
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Fix {
+    /// Trust level, see [`FixStatus`].
+    pub status: FixStatus,
+    /// WGS84 latitude of the camera centre (or the fallback tile centre), degrees.
+    pub lat_deg: Option<f64>,
+    /// WGS84 longitude, degrees.
+    pub lon_deg: Option<f64>,
+    /// Camera height above the ground plane, metres (localized only).
+    pub height_m: Option<f64>,
+    /// Azimuth of the image's up direction, degrees clockwise from grid
+    /// north of the local frame ([`crate::pnp::Pose::heading_deg`]).
+    pub heading_deg: Option<f64>,
+    /// Optical axis angle from nadir, degrees.
+    pub tilt_deg: Option<f64>,
+    /// PnP inliers (0 unless a pose was refined).
+    pub inliers: usize,
+    /// Pooled 2-D ↔ ground correspondences given to PnP.
+    pub correspondences: usize,
+    /// RMS reprojection error of the inliers in photo pixels.
+    pub rmse_px: Option<f64>,
+    /// East/north covariance of the position, m² (localized only).
+    pub covariance_en_m2: Option<[[f64; 2]; 2]>,
+    /// Plain-language reason when not localized.
+    pub reason: Option<String>,
+    /// Caller tile ids of the candidates that were pooled, best first.
+    pub top_tiles: Vec<usize>,
+}
+
+impl Fix {
+    fn not_localized(reason: impl Into<String>) -> Fix {
+        Fix {
+            status: FixStatus::NotLocalized,
+            lat_deg: None,
+            lon_deg: None,
+            height_m: None,
+            heading_deg: None,
+            tilt_deg: None,
+            inliers: 0,
+            correspondences: 0,
+            rmse_px: None,
+            covariance_en_m2: None,
+            reason: Some(reason.into()),
+            top_tiles: Vec::new(),
+        }
+    }
+}
+
+impl fmt::Display for Fix {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let status = match self.status {
+            FixStatus::Localized => "localized",
+            FixStatus::Fallback => "not localized (approximate: top-1 tile centre)",
+            FixStatus::NotLocalized => "not localized",
+        };
+        writeln!(f, "status      {status}")?;
+        if let (Some(lat), Some(lon)) = (self.lat_deg, self.lon_deg) {
+            writeln!(f, "position    {lat:.7}, {lon:.7}")?;
+        }
+        if let Some(h) = self.height_m {
+            writeln!(f, "height      {h:.1} m above ground")?;
+        }
+        if let Some(h) = self.heading_deg {
+            writeln!(f, "heading     {h:.1}°")?;
+        }
+        if let Some(c) = self.covariance_en_m2 {
+            writeln!(f, "σ east/north {:.2} m / {:.2} m", c[0][0].max(0.0).sqrt(), c[1][1].max(0.0).sqrt())?;
+        }
+        write!(f, "inliers     {} of {}", self.inliers, self.correspondences)?;
+        if let Some(r) = self.rmse_px {
+            write!(f, " (RMSE {r:.2} px)")?;
+        }
+        if let Some(reason) = &self.reason {
+            write!(f, "\nreason      {reason}")?;
+        }
+        Ok(())
+    }
+}
+
+/// One photo pixel and the ground point (on the local ground plane) it sees.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct GroundCorrespondence {
+    /// Photo pixel, crate pixel convention.
+    pub image_px: [f64; 2],
+    /// The ground point, WGS84.
+    pub ground: LatLon,
+}
+
+/// A tile pixel lifted to the ground plane of `frame`: `(east, north, 0)` metres.
+pub fn lift_to_ground(tile: &TileGeoref, frame: &LocalFrame, px: [f64; 2]) -> Result<[f64; 3]> {
+    let [e, n] = tile.transform.pixel_to_local(frame, px)?;
+    Ok([e, n, 0.0])
+}
+
+/// The inlier pairs of the first `count` candidates of `ranked`, lifted to
+/// `frame`'s ground plane. `tiles[c.tile]` is the georeference of candidate `c`.
+///
+/// Errors: a candidate whose tile id has no georeference ([`Error::BadInput`]),
+/// or a georeference that cannot be expressed in `frame`.
+pub fn pooled_correspondences(
+    ranked: &[RankedCandidate],
+    tiles: &[TileGeoref],
+    frame: &LocalFrame,
+    count: usize,
+) -> Result<Vec<Correspondence>> {
+    let mut out = Vec::new();
+    for c in ranked.iter().take(count) {
+        let tile = tiles.get(c.tile).ok_or_else(|| {
+            Error::bad_input("reranked candidates", format!("tile id {} has no georeference", c.tile))
+        })?;
+        for pair in &c.inliers {
+            let world_m = lift_to_ground(tile, frame, pair.tile_px).with_context(|| format!("tile {}", tile.name))?;
+            out.push(Correspondence { image_px: pair.query_px, world_m });
+        }
+    }
+    Ok(out)
+}
+
+/// The position fix of a photo from its reranked candidates (best first, as
+/// [`crate::rerank::rerank`] returns them).
+///
+/// `camera` must describe the photo in the pixels its keypoints are given in.
+/// Errors only for inconsistent inputs; weak evidence gives
+/// [`FixStatus::Fallback`] or [`FixStatus::NotLocalized`].
+pub fn position_fix(
+    ranked: &[RankedCandidate],
+    tiles: &[TileGeoref],
+    camera: &Camera,
+    params: &FixParams,
+) -> Result<Fix> {
+    let supported: Vec<&RankedCandidate> =
+        ranked.iter().take(params.candidates).filter(|c| !c.inliers.is_empty()).collect();
+    let Some(top) = supported.first() else {
+        return Ok(Fix::not_localized("no reference tile shares enough consistent matches with the photo"));
+    };
+    let top_tile = tiles
+        .get(top.tile)
+        .ok_or_else(|| Error::bad_input("reranked candidates", format!("tile id {} has no georeference", top.tile)))?;
+    let top_centre = top_tile.centre_latlon().with_context(|| format!("tile {}", top_tile.name))?;
+    let frame = LocalFrame::from_latlon(top_centre)?;
+    let correspondences = pooled_correspondences(ranked, tiles, &frame, params.candidates)?;
+    let mut fix = solve_in_frame(&correspondences, &frame, camera, params, top_centre)?;
+    fix.top_tiles = ranked.iter().take(params.candidates).map(|c| c.tile).collect();
+    Ok(fix)
+}
+
+/// The position fix from explicit pixel ↔ ground correspondences (the
+/// `skyloc pnp` tool and tests). The local frame is centred on the ground
+/// points' mean; an untrusted solve has no fallback position here
+/// ([`FixStatus::NotLocalized`]).
+pub fn fix_from_correspondences(
+    points: &[GroundCorrespondence],
+    camera: &Camera,
+    params: &FixParams,
+) -> Result<Fix> {
+    let Some(first) = points.first() else {
+        return Ok(Fix::not_localized("no correspondences were given"));
+    };
+    let first_frame = LocalFrame::from_latlon(first.ground)?;
+    let mut mean = [0.0f64; 2];
+    for p in points {
+        let [e, n] = first_frame.latlon_to_local(p.ground)?;
+        mean[0] += e / points.len() as f64;
+        mean[1] += n / points.len() as f64;
+    }
+    let frame = LocalFrame::from_latlon(first_frame.local_to_latlon(mean)?)?;
+    let correspondences = points
+        .iter()
+        .map(|p| {
+            let [e, n] = frame.latlon_to_local(p.ground)?;
+            Ok(Correspondence { image_px: p.image_px, world_m: [e, n, 0.0] })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let mut fix = solve_in_frame(&correspondences, &frame, camera, params, LatLon { lat_deg: 0.0, lon_deg: 0.0 })?;
+    if fix.status == FixStatus::Fallback {
+        fix.status = FixStatus::NotLocalized;
+        fix.lat_deg = None;
+        fix.lon_deg = None;
+    }
+    Ok(fix)
+}
+
+fn solve_in_frame(
+    correspondences: &[Correspondence],
+    frame: &LocalFrame,
+    camera: &Camera,
+    params: &FixParams,
+    fallback: LatLon,
+) -> Result<Fix> {
+    let pnp_params = params.pnp.scaled_for_image(camera.width, camera.height);
+    let outcome = solve_planar_pnp(correspondences, camera, &pnp_params)?;
+    let mut fix = Fix::not_localized("");
+    fix.correspondences = correspondences.len();
+    match outcome {
+        PnpOutcome::Solved(s) => {
+            let ll = frame.local_to_latlon([s.centre_m[0], s.centre_m[1]])?;
+            fix.status = FixStatus::Localized;
+            fix.lat_deg = Some(ll.lat_deg);
+            fix.lon_deg = Some(ll.lon_deg);
+            fix.height_m = Some(s.centre_m[2]);
+            fix.heading_deg = Some(s.heading_deg);
+            fix.tilt_deg = Some(s.tilt_deg);
+            fix.inliers = s.inliers.len();
+            fix.rmse_px = Some(s.rmse_px);
+            fix.covariance_en_m2 = Some(s.covariance_en_m2);
+            fix.reason = None;
+        }
+        PnpOutcome::Untrusted { rejection, best } => {
+            fix.status = FixStatus::Fallback;
+            fix.lat_deg = Some(fallback.lat_deg);
+            fix.lon_deg = Some(fallback.lon_deg);
+            fix.inliers = best.as_ref().map_or(0, |b| b.inliers.len());
+            fix.rmse_px = best.as_ref().map(|b| b.rmse_px);
+            fix.reason = Some(format!("the camera pose is not trustworthy: {rejection}"));
+        }
+    }
+    Ok(fix)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geo::{to_utm, UtmZone};
+    use crate::georef::{Crs, GeoTransform};
+    use crate::rerank::InlierPair;
+    use nalgebra::{Matrix3, Vector3};
+
+    /// A 0.5 m/px, 400 px north-up UTM tile whose top-left corner is at `(e0, n0)`.
+    fn tile(name: &str, zone: UtmZone, e0: f64, n0: f64) -> TileGeoref {
+        TileGeoref {
+            name: name.into(),
+            width: 400,
+            height: 400,
+            transform: GeoTransform {
+                crs: Crs::Utm(zone),
+                origin_x: e0,
+                origin_y: n0,
+                pixel_width: 0.5,
+                pixel_height: 0.5,
+            },
+        }
+    }
+
+    /// A nadir camera 60 m above `(east, north)` of the frame, image up = north.
+    fn nadir_pose(centre: [f64; 3]) -> crate::pnp::Pose {
+        // Camera x = east, y = south, z = down.
+        let r = Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0);
+        let t = -(r * Vector3::new(centre[0], centre[1], centre[2]));
+        crate::pnp::Pose { rotation: r, translation: t }
+    }
+
+    #[test]
+    fn pooled_pnp_recovers_the_camera_over_two_tiles() {
+        let ll = LatLon { lat_deg: 46.8426, lon_deg: -91.9945 };
+        let u = to_utm(ll).unwrap();
+        let tiles = vec![
+            tile("a", u.zone, u.easting_m - 100.0, u.northing_m + 100.0),
+            tile("b", u.zone, u.easting_m + 100.0, u.northing_m + 100.0),
+        ];
+        let camera = Camera::from_hfov(1000, 750, 70.0).unwrap();
+        let frame = LocalFrame::from_latlon(tiles[0].centre_latlon().unwrap()).unwrap();
+        let truth_local = [35.0, -12.0, 60.0];
+        let pose = nadir_pose(truth_local);
+        let mut ranked = Vec::new();
+        for (id, t) in tiles.iter().enumerate() {
+            let mut inliers = Vec::new();
+            for k in 0..60 {
+                let px = [13.0 + 6.5 * k as f64, 17.0 + (k * 37 % 380) as f64];
+                let w = lift_to_ground(t, &frame, px).unwrap();
+                if let Some(q) = pose.project(&camera, w) {
+                    if q[0] >= 0.0 && q[1] >= 0.0 && q[0] < 1000.0 && q[1] < 750.0 {
+                        inliers.push(InlierPair { query_kp: k, tile_kp: k, query_px: q, tile_px: px });
+                    }
+                }
+            }
+            ranked.push(RankedCandidate {
+                tile: id,
+                global_rank: id,
+                matches: inliers.len(),
+                score: id as f64,
+                inliers,
+                transform: None,
+            });
+        }
+        let fix = position_fix(&ranked, &tiles, &camera, &FixParams::default()).unwrap();
+        assert_eq!(fix.status, FixStatus::Localized, "{fix}");
+        let want = frame.local_to_latlon([truth_local[0], truth_local[1]]).unwrap();
+        let got = LatLon { lat_deg: fix.lat_deg.unwrap(), lon_deg: fix.lon_deg.unwrap() };
+        let err = frame.latlon_to_local(got).unwrap();
+        let want_local = frame.latlon_to_local(want).unwrap();
+        let d = ((err[0] - want_local[0]).powi(2) + (err[1] - want_local[1]).powi(2)).sqrt();
+        assert!(d < 1e-3, "position error {d} m");
+        assert!((fix.height_m.unwrap() - 60.0).abs() < 1e-3);
+        assert_eq!(fix.top_tiles, vec![0, 1]);
+    }
+
+    #[test]
+    fn no_support_is_not_localized_and_weak_support_falls_back() {
+        let ll = LatLon { lat_deg: 60.4, lon_deg: 22.46 };
+        let u = to_utm(ll).unwrap();
+        let tiles = vec![tile("a", u.zone, u.easting_m, u.northing_m)];
+        let camera = Camera::from_hfov(800, 600, 70.0).unwrap();
+        let empty = RankedCandidate {
+            tile: 0,
+            global_rank: 0,
+            matches: 0,
+            score: f64::INFINITY,
+            inliers: vec![],
+            transform: None,
+        };
+        let fix = position_fix(std::slice::from_ref(&empty), &tiles, &camera, &FixParams::default()).unwrap();
+        assert_eq!(fix.status, FixStatus::NotLocalized);
+        assert!(fix.lat_deg.is_none());
+
+        let few = RankedCandidate {
+            inliers: (0..3)
+                .map(|k| InlierPair {
+                    query_kp: k,
+                    tile_kp: k,
+                    query_px: [100.0 * k as f64, 50.0],
+                    tile_px: [10.0 * k as f64, 40.0],
+                })
+                .collect(),
+            ..empty
+        };
+        let fix = position_fix(&[few], &tiles, &camera, &FixParams::default()).unwrap();
+        assert_eq!(fix.status, FixStatus::Fallback);
+        let c = tiles[0].centre_latlon().unwrap();
+        assert_eq!((fix.lat_deg, fix.lon_deg), (Some(c.lat_deg), Some(c.lon_deg)));
+        assert!(fix.reason.unwrap().contains("too few"));
+    }
+
+    #[test]
+    fn unknown_tile_id_is_bad_input() {
+        let camera = Camera::from_hfov(800, 600, 70.0).unwrap();
+        let c = RankedCandidate {
+            tile: 7,
+            global_rank: 0,
+            matches: 1,
+            score: 1.0,
+            inliers: vec![InlierPair { query_kp: 0, tile_kp: 0, query_px: [1.0, 1.0], tile_px: [1.0, 1.0] }],
+            transform: None,
+        };
+        let e = position_fix(&[c], &[], &camera, &FixParams::default()).unwrap_err();
+        assert_eq!(e.kind(), crate::ErrorKind::BadInput);
+    }
+}
