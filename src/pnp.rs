@@ -149,8 +149,9 @@ pub struct Correspondence {
 }
 
 /// Parameters of [`solve_planar_pnp`]. `Default` gives the spec's values for
-/// a 500 × 500 query.
+/// a 500 × 500 query; fields missing when deserializing take those values.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct PnpParams {
     /// Inlier threshold on the reprojection error, pixels (> 0).
     pub threshold_px: f64,
