@@ -38,7 +38,8 @@ fn run() -> Result<serde_json::Value, String> {
         .collect();
     match input.mode.as_str() {
         "pnp" => {
-            let out = solve_planar_pnp(&corr, &input.camera, &input.params).map_err(|e| e.to_string())?;
+            let out =
+                solve_planar_pnp(&corr, &input.camera, &input.params).map_err(|e| e.to_string())?;
             Ok(serde_json::json!({ "outcome": out }))
         }
         "ippe" => {

@@ -91,23 +91,23 @@ pub enum IntrinsicsSource {
 /// Four Thirds = 17.3 mm. DJI's 16:9 modes crop the height, not the width, so
 /// the width applies to every photo mode.
 const SENSOR_WIDTHS_MM: &[(&str, f64)] = &[
-    ("FC300S", 6.17),   // Phantom 3 Professional, 1/2.3"
-    ("FC300X", 6.17),   // Phantom 3 Advanced, 1/2.3"
-    ("FC300C", 6.17),   // Phantom 3 Standard, 1/2.3"
-    ("FC330", 6.17),    // Phantom 4, 1/2.3"
-    ("FC220", 6.17),    // Mavic Pro, 1/2.3"
-    ("FC2103", 6.17),   // Mavic Air, 1/2.3"
-    ("FC2220", 6.17),   // Mavic 2 Zoom, 1/2.3"
-    ("FC7203", 6.17),   // Mavic Mini, 1/2.3"
-    ("FC7303", 6.17),   // Mini 2, 1/2.3"
-    ("FC3170", 6.4),    // Mavic Air 2, 1/2"
-    ("FC6310", 13.2),   // Phantom 4 Pro, 1"
-    ("FC6310S", 13.2),  // Phantom 4 Pro V2.0, 1"
-    ("FC6310R", 13.2),  // Phantom 4 RTK, 1"
-    ("FC6510", 13.2),   // Zenmuse X4S, 1"
-    ("FC3411", 13.2),   // Air 2S, 1"
-    ("L1D-20c", 13.2),  // Mavic 2 Pro (Hasselblad), 1"
-    ("L2D-20c", 17.3),  // Mavic 3 (Hasselblad), Four Thirds
+    ("FC300S", 6.17),  // Phantom 3 Professional, 1/2.3"
+    ("FC300X", 6.17),  // Phantom 3 Advanced, 1/2.3"
+    ("FC300C", 6.17),  // Phantom 3 Standard, 1/2.3"
+    ("FC330", 6.17),   // Phantom 4, 1/2.3"
+    ("FC220", 6.17),   // Mavic Pro, 1/2.3"
+    ("FC2103", 6.17),  // Mavic Air, 1/2.3"
+    ("FC2220", 6.17),  // Mavic 2 Zoom, 1/2.3"
+    ("FC7203", 6.17),  // Mavic Mini, 1/2.3"
+    ("FC7303", 6.17),  // Mini 2, 1/2.3"
+    ("FC3170", 6.4),   // Mavic Air 2, 1/2"
+    ("FC6310", 13.2),  // Phantom 4 Pro, 1"
+    ("FC6310S", 13.2), // Phantom 4 Pro V2.0, 1"
+    ("FC6310R", 13.2), // Phantom 4 RTK, 1"
+    ("FC6510", 13.2),  // Zenmuse X4S, 1"
+    ("FC3411", 13.2),  // Air 2S, 1"
+    ("L1D-20c", 13.2), // Mavic 2 Pro (Hasselblad), 1"
+    ("L2D-20c", 17.3), // Mavic 3 (Hasselblad), Four Thirds
 ];
 
 /// Sensor width in millimetres of a known DJI camera model (EXIF `Model`,
@@ -117,10 +117,7 @@ const SENSOR_WIDTHS_MM: &[(&str, f64)] = &[
 /// are 6.17 mm wide, 1-inch sensors 13.2 mm, Four Thirds 17.3 mm.
 pub fn sensor_width_mm(camera_model: &str) -> Option<f64> {
     let model = camera_model.trim_matches(|c: char| c.is_whitespace() || c == '\0');
-    SENSOR_WIDTHS_MM
-        .iter()
-        .find(|(name, _)| name.eq_ignore_ascii_case(model))
-        .map(|&(_, w)| w)
+    SENSOR_WIDTHS_MM.iter().find(|(name, _)| name.eq_ignore_ascii_case(model)).map(|&(_, w)| w)
 }
 
 fn positive_finite(what: &str, v: f64) -> Result<f64> {
@@ -178,7 +175,12 @@ impl Camera {
     /// width covers. For DJI's 16:9 crops of a 4:3 sensor that is the full
     /// sensor width (the crop removes rows): Brighton's FC300S photos,
     /// 4000 × 2250 px, 3.61 mm on 6.17 mm, give fx ≈ 2340 px.
-    pub fn from_focal_mm(width: u32, height: u32, focal_mm: f64, sensor_width_mm: f64) -> Result<Camera> {
+    pub fn from_focal_mm(
+        width: u32,
+        height: u32,
+        focal_mm: f64,
+        sensor_width_mm: f64,
+    ) -> Result<Camera> {
         check_size(width, height)?;
         let f = positive_finite("focal length (mm)", focal_mm)?;
         let s = positive_finite("sensor width (mm)", sensor_width_mm)?;
@@ -237,10 +239,16 @@ impl Camera {
         check_size(width, height)?;
         let usable = |v: Option<f64>| v.filter(|v| v.is_finite() && *v > 0.0);
         if let (Some(f), Some(s)) = (usable(focal_mm), model.and_then(sensor_width_mm)) {
-            return Ok((Camera::from_focal_mm(width, height, f, s)?, IntrinsicsSource::SensorWidth));
+            return Ok((
+                Camera::from_focal_mm(width, height, f, s)?,
+                IntrinsicsSource::SensorWidth,
+            ));
         }
         if let Some(f35) = usable(f35_mm) {
-            return Ok((Camera::from_35mm_equivalent(width, height, f35)?, IntrinsicsSource::Equivalent35mm));
+            return Ok((
+                Camera::from_35mm_equivalent(width, height, f35)?,
+                IntrinsicsSource::Equivalent35mm,
+            ));
         }
         Ok((Camera::from_hfov(width, height, DEFAULT_HFOV_DEG)?, IntrinsicsSource::DefaultFov))
     }
@@ -271,7 +279,9 @@ impl Camera {
     pub fn cropped(&self, x0: u32, y0: u32, width: u32, height: u32) -> Result<Camera> {
         self.validate()?;
         check_size(width, height)?;
-        if x0 as u64 + width as u64 > self.width as u64 || y0 as u64 + height as u64 > self.height as u64 {
+        if x0 as u64 + width as u64 > self.width as u64
+            || y0 as u64 + height as u64 > self.height as u64
+        {
             return Err(Error::bad_input(
                 "crop",
                 format!(
@@ -288,7 +298,7 @@ impl Camera {
     /// not finite. The pixel may lie outside the image.
     pub fn project(&self, p_cam: [f64; 3]) -> Option<[f64; 2]> {
         let [x, y, z] = p_cam;
-        if !(z > 0.0) {
+        if z.is_nan() || z <= 0.0 {
             return None;
         }
         let px = [self.fx * x / z + self.cx, self.fy * y / z + self.cy];
@@ -331,7 +341,8 @@ mod tests {
 
     #[test]
     fn exif_precedence_falls_back_in_order() {
-        let (cam, src) = Camera::from_exif(4000, 2250, Some(3.61), Some(20.0), Some("unknown")).unwrap();
+        let (cam, src) =
+            Camera::from_exif(4000, 2250, Some(3.61), Some(20.0), Some("unknown")).unwrap();
         assert_eq!(src, IntrinsicsSource::Equivalent35mm);
         assert!(close(cam.fx, 2222.22, 0.01), "{}", cam.fx);
         let (_, src) = Camera::from_exif(4000, 2250, None, Some(20.0), Some("FC300S")).unwrap();

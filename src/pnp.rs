@@ -56,6 +56,10 @@
 //! All trigonometry goes through `libm` and all linear algebra is plain
 //! arithmetic and `sqrt`, so native and `wasm32` builds give identical bits.
 
+// Negated comparisons (`!(x > 0.0)`) are deliberate throughout: they also
+// reject NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 
 use crate::camera::Camera;
@@ -125,8 +129,10 @@ pub const MIN_WORLD_ASPECT: f64 = 0.03;
 /// shorter side across, too small to fix the pose.
 pub const MIN_IMAGE_SPREAD: f64 = 0.02;
 
-/// Most correspondences accepted in one solve (2²⁰).
-pub const MAX_CORRESPONDENCES: usize = 1 << 20;
+/// Most correspondences accepted in one solve (10⁵, against the few
+/// thousand pooled inliers of 5 candidates): bounds RANSAC's cost at
+/// 5000 samples × 2 poses × 10⁵ projections.
+pub const MAX_CORRESPONDENCES: usize = 100_000;
 
 /// Most times inliers are recomputed after LM and LM re-run on the new set.
 pub const MAX_INLIER_REFINEMENTS: u32 = 3;
@@ -197,7 +203,11 @@ impl PnpParams {
     /// 4.5 for a 4000 × 2250 photo (10 px → 45 px).
     pub fn scaled_for_image(&self, width: u32, height: u32) -> PnpParams {
         let s = width.min(height).max(1) as f64 / REFERENCE_IMAGE_SIZE_PX;
-        PnpParams { threshold_px: self.threshold_px * s, max_rmse_px: self.max_rmse_px * s, ..*self }
+        PnpParams {
+            threshold_px: self.threshold_px * s,
+            max_rmse_px: self.max_rmse_px * s,
+            ..*self
+        }
     }
 
     fn validate(&self) -> Result<()> {
@@ -205,7 +215,10 @@ impl PnpParams {
             if v > 0.0 && !v.is_nan() {
                 Ok(())
             } else {
-                Err(Error::bad_input(format!("PnP parameter {what}"), format!("{v} is not positive")))
+                Err(Error::bad_input(
+                    format!("PnP parameter {what}"),
+                    format!("{v} is not positive"),
+                ))
             }
         };
         positive("threshold_px", self.threshold_px)?;
@@ -318,7 +331,11 @@ impl Pose {
 fn wrap_degrees(a: f64) -> f64 {
     let w = a % 360.0;
     let w = if w < 0.0 { w + 360.0 } else { w };
-    if w >= 360.0 { 0.0 } else { w }
+    if w >= 360.0 {
+        0.0
+    } else {
+        w
+    }
 }
 
 /// A refined camera pose with its quality figures.
@@ -485,15 +502,16 @@ impl Problem<'_> {
     }
 
     fn inliers(&self, pose: &LocalPose, thr2: f64) -> Vec<usize> {
-        (0..self.world.len()).filter(|&i| self.sq_error(pose, i).is_some_and(|e| e <= thr2)).collect()
+        (0..self.world.len())
+            .filter(|&i| self.sq_error(pose, i).is_some_and(|e| e <= thr2))
+            .collect()
     }
 
     fn to_world_pose(&self, pose: &LocalPose) -> Pose {
-        Pose::from_centre(pose.r, [
-            pose.c.x + self.origin.x,
-            pose.c.y + self.origin.y,
-            pose.c.z + self.origin.z,
-        ])
+        Pose::from_centre(
+            pose.r,
+            [pose.c.x + self.origin.x, pose.c.y + self.origin.y, pose.c.z + self.origin.z],
+        )
     }
 }
 
@@ -544,7 +562,11 @@ pub fn solve_planar_pnp(
     let untrusted = |rejection| Ok(PnpOutcome::Untrusted { rejection, best: None });
     let needed = params.min_inliers.max(MIN_SAMPLE_SIZE);
     if correspondences.len() > MAX_CORRESPONDENCES {
-        return Err(Error::limit("PnP correspondences", MAX_CORRESPONDENCES as u64, correspondences.len() as u64));
+        return Err(Error::limit(
+            "PnP correspondences",
+            MAX_CORRESPONDENCES as u64,
+            correspondences.len() as u64,
+        ));
     }
     let problem = prepare(correspondences, camera)?;
     let n = problem.world.len();
@@ -586,7 +608,9 @@ pub fn solve_planar_pnp(
         let rejection = if got < needed {
             PnpRejection::TooFewInliers { needed, got }
         } else {
-            PnpRejection::Degenerate { reason: "the normal matrix of the refinement is singular".into() }
+            PnpRejection::Degenerate {
+                reason: "the normal matrix of the refinement is singular".into(),
+            }
         };
         return untrusted(rejection);
     };
@@ -605,14 +629,18 @@ fn prepare<'a>(correspondences: &[Correspondence], camera: &'a Camera) -> Result
     let mut origin = Vector3::zeros();
     for (i, c) in correspondences.iter().enumerate() {
         if !c.image_px.iter().chain(c.world_m.iter()).all(|v| v.is_finite()) {
-            return Err(Error::bad_input(format!("PnP correspondence {i}"), "has a non-finite coordinate"));
+            return Err(Error::bad_input(
+                format!("PnP correspondence {i}"),
+                "has a non-finite coordinate",
+            ));
         }
         origin += Vector3::from(c.world_m);
     }
     if n > 0 {
         origin /= n as f64;
     }
-    let world: Vec<Vector3<f64>> = correspondences.iter().map(|c| Vector3::from(c.world_m) - origin).collect();
+    let world: Vec<Vector3<f64>> =
+        correspondences.iter().map(|c| Vector3::from(c.world_m) - origin).collect();
     if world.iter().any(|p| !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite())) {
         return Err(Error::bad_input("PnP world points", "are too large to centre"));
     }
@@ -722,7 +750,8 @@ fn ippe_poses(problem: &Problem, idx: &[usize]) -> [Option<LocalPose>; 2] {
         m += problem.world[i];
     }
     m /= idx.len() as f64;
-    let src: Vec<[f64; 2]> = idx.iter().map(|&i| [problem.world[i].x - m.x, problem.world[i].y - m.y]).collect();
+    let src: Vec<[f64; 2]> =
+        idx.iter().map(|&i| [problem.world[i].x - m.x, problem.world[i].y - m.y]).collect();
     let dst: Vec<[f64; 2]> = idx.iter().map(|&i| problem.uv[i]).collect();
     let Some(h) = homography_dlt(&src, &dst) else { return none };
     if !(h[(2, 2)].abs() > 1e-12 * h.abs().max()) {
@@ -747,6 +776,7 @@ fn ippe_poses(problem: &Problem, idx: &[usize]) -> [Option<LocalPose>; 2] {
 
 /// Normalized-DLT homography `dst ~ H·src` (Hartley 1997) from ≥ 4 point
 /// pairs, or `None` when either set collapses to a point.
+#[allow(clippy::needless_range_loop)]
 fn homography_dlt(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Option<Matrix3<f64>> {
     let [ss, sx, sy] = hartley(src)?;
     let [ds, dx, dy] = hartley(dst)?;
@@ -799,6 +829,7 @@ fn hartley(p: &[[f64; 2]]) -> Option<[f64; 3]> {
 
 /// Eigenvector of the smallest eigenvalue of a symmetric 9 × 9 matrix, by
 /// cyclic Jacobi rotations (plain arithmetic and `sqrt`: bit-reproducible).
+#[allow(clippy::needless_range_loop)]
 fn jacobi_min_eigenvector(mut a: [[f64; 9]; 9]) -> [f64; 9] {
     const N: usize = 9;
     let mut v = [[0.0f64; N]; N];
@@ -913,7 +944,11 @@ fn ippe_rotations(v: [f64; 2], j: [[f64; 2]; 2]) -> Option<(Matrix3<f64>, Matrix
 
 /// Least-squares translation for a known rotation (IPPE's `estT`): solves
 /// `t_x − u·t_z = u·P_z − P_x`, `t_y − v·t_z = v·P_z − P_y` with `P = R·X`.
-fn ippe_translation(r: &Matrix3<f64>, world: &[Vector3<f64>], uv: &[[f64; 2]]) -> Option<Vector3<f64>> {
+fn ippe_translation(
+    r: &Matrix3<f64>,
+    world: &[Vector3<f64>],
+    uv: &[[f64; 2]],
+) -> Option<Vector3<f64>> {
     let mut ata = Matrix3::zeros();
     let mut atb = Vector3::zeros();
     for (x, q) in world.iter().zip(uv) {
@@ -947,7 +982,11 @@ fn exp_so3(w: &Vector3<f64>) -> Matrix3<f64> {
 /// Normal equations of the reprojection residuals `r = p − π(K·R·(X − C))`
 /// over `idx`, for the parameters (δ, C) with `R ← exp(δ)·R`: `(JᵀJ, Jᵀr,
 /// SSR)`. `None` when a point is not in front of the camera.
-fn normal_equations(problem: &Problem, pose: &LocalPose, idx: &[usize]) -> Option<(Matrix6<f64>, Vector6<f64>, f64)> {
+fn normal_equations(
+    problem: &Problem,
+    pose: &LocalPose,
+    idx: &[usize],
+) -> Option<(Matrix6<f64>, Vector6<f64>, f64)> {
     let (fx, fy) = (problem.camera.fx, problem.camera.fy);
     let mut jtj = Matrix6::zeros();
     let mut jtr = Vector6::zeros();
@@ -994,7 +1033,12 @@ struct LmFit {
 }
 
 /// Levenberg–Marquardt on the correspondences `idx` from `init`.
-fn levenberg_marquardt(problem: &Problem, init: LocalPose, idx: &[usize], max_iter: u32) -> Option<LmFit> {
+fn levenberg_marquardt(
+    problem: &Problem,
+    init: LocalPose,
+    idx: &[usize],
+    max_iter: u32,
+) -> Option<LmFit> {
     let mut pose = init;
     let (mut jtj, mut jtr, mut ssr) = normal_equations(problem, &pose, idx)?;
     let mut lambda = LM_INITIAL_DAMPING;
@@ -1096,7 +1140,8 @@ fn trust_check(
     if !(fit.pose.c.z > 0.0) {
         return Some(PnpRejection::BelowGround { height_m: fit.pose.c.z });
     }
-    let en: Vec<[f64; 2]> = fit.inliers.iter().map(|&i| [problem.world[i].x, problem.world[i].y]).collect();
+    let en: Vec<[f64; 2]> =
+        fit.inliers.iter().map(|&i| [problem.world[i].x, problem.world[i].y]).collect();
     let (major, minor) = principal_stds(&en);
     if !(minor >= MIN_WORLD_ASPECT * major) {
         return Some(PnpRejection::Degenerate {
@@ -1114,7 +1159,10 @@ fn trust_check(
         });
     }
     if !(solution.rmse_px <= params.max_rmse_px) {
-        return Some(PnpRejection::HighRmse { rmse_px: solution.rmse_px, max_px: params.max_rmse_px });
+        return Some(PnpRejection::HighRmse {
+            rmse_px: solution.rmse_px,
+            max_px: params.max_rmse_px,
+        });
     }
     let std_m = solution.position_std_m();
     if fit.jtj.cholesky().is_none() || !(std_m <= params.max_position_std_m) {
@@ -1150,6 +1198,7 @@ fn sym2_eigen(a: f64, b: f64, d: f64) -> (f64, f64) {
 }
 
 #[cfg(test)]
+#[allow(clippy::needless_range_loop)]
 mod tests {
     use super::*;
 
@@ -1198,7 +1247,8 @@ mod tests {
         let mut is_inlier = Vec::new();
         while corr.len() < n {
             let x = (region[0] + (region[1] - region[0]) * rng.next_f64()) * cam.width as f64 - 0.5;
-            let y = (region[2] + (region[3] - region[2]) * rng.next_f64()) * cam.height as f64 - 0.5;
+            let y =
+                (region[2] + (region[3] - region[2]) * rng.next_f64()) * cam.height as f64 - 0.5;
             let d = pose.rotation.transpose() * Vector3::from(cam.unproject_ray([x, y]));
             if d.z > -0.05 {
                 continue;
@@ -1224,7 +1274,14 @@ mod tests {
         Scene { corr, is_inlier }
     }
 
-    fn scene(cam: &Camera, pose: &Pose, n: usize, noise_px: f64, outlier_frac: f64, seed: u64) -> Scene {
+    fn scene(
+        cam: &Camera,
+        pose: &Pose,
+        n: usize,
+        noise_px: f64,
+        outlier_frac: f64,
+        seed: u64,
+    ) -> Scene {
         scene_in(cam, pose, n, noise_px, outlier_frac, seed, [0.0, 1.0, 0.0, 1.0])
     }
 
@@ -1252,7 +1309,9 @@ mod tests {
 
     #[test]
     fn look_pose_matches_heading_and_tilt_definitions() {
-        for (h, t) in [(0.0, 0.0), (90.0, 0.0), (180.0, 30.0), (250.0, 45.0), (359.0, 89.0), (10.0, 90.0)] {
+        for (h, t) in
+            [(0.0, 0.0), (90.0, 0.0), (180.0, 30.0), (250.0, 45.0), (359.0, 89.0), (10.0, 90.0)]
+        {
             let p = look_pose(h, t, [0.0, 0.0, 40.0]);
             assert!((p.rotation.determinant() - 1.0).abs() < 1e-12);
             assert!(angle_diff(p.heading_deg(), h) < 1e-9, "{h} {t}: {}", p.heading_deg());
@@ -1260,7 +1319,10 @@ mod tests {
         }
         // Nadir, image top towards north: camera x = east, y = south, z = down.
         let p = look_pose(0.0, 0.0, [0.0, 0.0, 1.0]);
-        assert!((p.rotation - Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0)).norm() < 1e-12);
+        assert!(
+            (p.rotation - Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0)).norm()
+                < 1e-12
+        );
         // The fallback branch: z − y vertical (upside-down camera looking 45° down).
         let r = Matrix3::from_rows(&[
             Vector3::new(-1.0, 0.0, 0.0).transpose(),
@@ -1275,7 +1337,8 @@ mod tests {
     #[test]
     fn jacobi_finds_the_null_vector() {
         let mut rng = SplitMix64::new(3);
-        let rows: Vec<[f64; 9]> = (0..8).map(|_| std::array::from_fn(|_| rng.next_f64() - 0.5)).collect();
+        let rows: Vec<[f64; 9]> =
+            (0..8).map(|_| std::array::from_fn(|_| rng.next_f64() - 0.5)).collect();
         // A random 8×9 system has a one-dimensional null space.
         let mut ata = [[0.0; 9]; 9];
         for r in &rows {
@@ -1351,13 +1414,18 @@ mod tests {
             assert!(found_true as f64 >= 0.98 * true_in as f64, "case {k}: {found_true}/{true_in}");
             assert!(sol.inliers.len() - found_true <= 3, "case {k}: outliers accepted");
             // The predicted uncertainty covers the error.
-            assert!(err < 5.0 * sol.position_std_m().max(0.01), "case {k}: {err} vs σ {}", sol.position_std_m());
+            assert!(
+                err < 5.0 * sol.position_std_m().max(0.01),
+                "case {k}: {err} vs σ {}",
+                sol.position_std_m()
+            );
         }
     }
 
     #[test]
     fn brighton_like_camera_with_scaled_threshold() {
-        let (cam, _) = Camera::from_exif(4000, 2250, Some(3.61), Some(20.0), Some("FC300S")).unwrap();
+        let (cam, _) =
+            Camera::from_exif(4000, 2250, Some(3.61), Some(20.0), Some("FC300S")).unwrap();
         let truth = look_pose(212.0, 1.0, [100.0, -50.0, 40.0]);
         let s = scene(&cam, &truth, 400, 4.0, 0.4, 5);
         let p = params_for(&cam);
@@ -1427,7 +1495,10 @@ mod tests {
         let shifted: Vec<Correspondence> = s
             .corr
             .iter()
-            .map(|c| Correspondence { world_m: [c.world_m[0] + 587_000.0, c.world_m[1] + 5_187_000.0, 0.0], ..*c })
+            .map(|c| Correspondence {
+                world_m: [c.world_m[0] + 587_000.0, c.world_m[1] + 5_187_000.0, 0.0],
+                ..*c
+            })
             .collect();
         let utm = solve_planar_pnp(&shifted, &cam, &p).unwrap();
         let (a, b) = (local.solved().unwrap(), utm.solved().unwrap());
@@ -1447,7 +1518,10 @@ mod tests {
             })
             .collect();
         let out = solve_planar_pnp(&corr, &cam, &params_for(&cam)).unwrap();
-        assert!(matches!(out, PnpOutcome::Untrusted { rejection: PnpRejection::Degenerate { .. }, .. }), "{out:?}");
+        assert!(
+            matches!(out, PnpOutcome::Untrusted { rejection: PnpRejection::Degenerate { .. }, .. }),
+            "{out:?}"
+        );
     }
 
     #[test]
@@ -1503,7 +1577,10 @@ mod tests {
             c.world_m[2] = if i % 2 == 0 { 8.0 } else { -8.0 };
         }
         let out = solve_planar_pnp(&s.corr, &cam, &params_for(&cam)).unwrap();
-        assert!(matches!(out, PnpOutcome::Untrusted { rejection: PnpRejection::NotPlanar { .. }, .. }), "{out:?}");
+        assert!(
+            matches!(out, PnpOutcome::Untrusted { rejection: PnpRejection::NotPlanar { .. }, .. }),
+            "{out:?}"
+        );
     }
 
     #[test]
@@ -1528,7 +1605,10 @@ mod tests {
         let p = PnpParams { max_rmse_px: 2.0, ..params_for(&cam) };
         let out = solve_planar_pnp(&s.corr, &cam, &p).unwrap();
         match out {
-            PnpOutcome::Untrusted { rejection: PnpRejection::HighRmse { rmse_px, .. }, best: Some(best) } => {
+            PnpOutcome::Untrusted {
+                rejection: PnpRejection::HighRmse { rmse_px, .. },
+                best: Some(best),
+            } => {
                 assert!(rmse_px > 3.0 && rmse_px < 5.5, "{rmse_px}");
                 assert!(dist(best.centre_m, truth.centre()) < 1.0);
             }
@@ -1591,10 +1671,15 @@ mod tests {
     /// ground points (skipped when the data folder is absent).
     #[test]
     fn ortholoc_demo_pose_is_recovered() {
-        let root = std::env::var("SKYLOC_DATA").map(std::path::PathBuf::from).unwrap_or_else(|_| {
-            let local = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
-            if local.is_dir() { local } else { "/work/shared/data".into() }
-        });
+        let root =
+            std::env::var("SKYLOC_DATA").map(std::path::PathBuf::from).unwrap_or_else(|_| {
+                let local = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
+                if local.is_dir() {
+                    local
+                } else {
+                    "/work/shared/data".into()
+                }
+            });
         let dir = root.join("ortholoc-demo/gt");
         let (Ok(k), Ok(e)) = (
             std::fs::read_to_string(dir.join("urban_residential_intrinsics.json")),
@@ -1608,7 +1693,7 @@ mod tests {
         let kk = |r: usize, c: usize| k["intrinsics"][r][c].as_f64().unwrap();
         let ee = |r: usize, c: usize| e["pose_w2c"][r][c].as_f64().unwrap();
         let cam = Camera::new(1024, 768, kk(0, 0), kk(1, 1), kk(0, 2), kk(1, 2)).unwrap();
-        let r = Matrix3::from_fn(|i, j| ee(i, j));
+        let r = Matrix3::from_fn(ee);
         // The file's R is orthonormal to ~1e-7; project it onto SO(3).
         let svd = r.svd(true, true);
         let r = svd.u.unwrap() * svd.v_t.unwrap();
@@ -1617,7 +1702,8 @@ mod tests {
         assert!(dist(c, [-61.81, -16.03, 83.17]) < 0.01, "{c:?}");
         assert!((truth.tilt_deg() - 24.7).abs() < 0.1, "{}", truth.tilt_deg());
         let s = scene(&cam, &truth, 300, 1.0, 0.4, 18);
-        let out = solve_planar_pnp(&s.corr, &cam, &PnpParams { seed: 5, ..params_for(&cam) }).unwrap();
+        let out =
+            solve_planar_pnp(&s.corr, &cam, &PnpParams { seed: 5, ..params_for(&cam) }).unwrap();
         let sol = out.solved().unwrap_or_else(|| panic!("{out:?}"));
         assert!(dist(sol.centre_m, c) < 0.5, "{:?} vs {c:?}", sol.centre_m);
         assert!(rotation_angle(&sol.pose.rotation, &truth.rotation) < 0.01);
