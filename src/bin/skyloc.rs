@@ -118,7 +118,8 @@ fn photo_report(path: &Path) -> Result<PhotoReport> {
         metadata.focal_length_mm,
         metadata.focal_35mm_mm,
         metadata.model.as_deref(),
-    );
+    )
+    .with_context(|| path.display())?;
     Ok(PhotoReport { path: path.display().to_string(), metadata, camera, intrinsics_source })
 }
 
