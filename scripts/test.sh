@@ -25,7 +25,7 @@ step "wasm32 library build"
 cargo build --lib --target wasm32-unknown-unknown
 
 step "wasm-bindgen-test in headless Chromium"
-wasm-pack test --headless --chrome --chromedriver /usr/bin/chromedriver -- --test wasm_parity
+wasm-pack test --headless --chrome --chromedriver /usr/bin/chromedriver -- --test wasm_parity -- --nocapture
 
 step "Python oracle tests (OpenCV, pyproj)"
 "$VENV/bin/python" -m pytest -q tests/oracle

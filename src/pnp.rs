@@ -1668,7 +1668,7 @@ mod tests {
     }
 
     /// OrthoLoC's demo frame: real oblique intrinsics and pose, synthetic
-    /// ground points (skipped when the data folder is absent).
+    /// ground points. Needs the real data folder (fails without it).
     #[test]
     fn ortholoc_demo_pose_is_recovered() {
         let root =
@@ -1685,8 +1685,7 @@ mod tests {
             std::fs::read_to_string(dir.join("urban_residential_intrinsics.json")),
             std::fs::read_to_string(dir.join("urban_residential_extrinsics.json")),
         ) else {
-            eprintln!("ortholoc-demo not found under {}; skipped", root.display());
-            return;
+            panic!("ortholoc-demo not found under {} (set SKYLOC_DATA)", root.display());
         };
         let k: serde_json::Value = serde_json::from_str(&k).unwrap();
         let e: serde_json::Value = serde_json::from_str(&e).unwrap();

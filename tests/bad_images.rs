@@ -2,6 +2,7 @@
 //! its tests): each must give the right [`ErrorKind`] and a message naming
 //! the cause, never a panic. Corrupt *metadata* is not an error: the photo
 //! still reads, the field is `None` and a note says why.
+#![cfg(not(target_arch = "wasm32"))]
 
 use std::path::PathBuf;
 

@@ -1,5 +1,6 @@
 //! `geo` and `georef` against the real data in `shared/data` (read by path,
 //! never copied). Fails loudly when the data folder is missing.
+#![cfg(not(target_arch = "wasm32"))]
 
 use skyloc::geo::{self, LatLon, LocalFrame};
 use skyloc::georef::{self, Crs, RegionOptions, TileGeoref};

@@ -4,6 +4,7 @@
 //!
 //! Real data is read from `$SKYLOC_DATA`, else `<repo>/../shared/data`, else
 //! `/work/shared/data`; a missing folder fails the test.
+#![cfg(not(target_arch = "wasm32"))]
 
 use std::path::PathBuf;
 use std::time::Instant;

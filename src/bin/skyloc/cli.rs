@@ -1,18 +1,4 @@
-//! `skyloc` — the native command-line tool.
-//!
-//! Subcommands available now (the model-driven `bundle`, `locate`, `match` and
-//! `eval` arrive with the trained models):
-//!
-//! * `skyloc photo PHOTO...` — what skyloc reads from a photo: size, EXIF GNSS,
-//!   DJI XMP attitude and altitude, and the camera intrinsics it would use.
-//! * `skyloc region DIR` — the georeferenced tiles of a folder, their
-//!   footprints and ground sample distance; with `--photos`, where each
-//!   photo's own GNSS fix falls on them.
-//! * `skyloc pnp FILE` — pooled planar PnP on 2-D ↔ lat/lon correspondences
-//!   given as JSON (see `PnpRequest`), printing the position fix.
-//!
-//! Every subcommand takes `--json` for one machine-readable object on stdout.
-//! Exit status: 0 on success, 1 on bad input, 2 on usage errors, 3 internal.
+//! The subcommands of the `skyloc` tool (see `main.rs`).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -66,7 +52,7 @@ enum Command {
     },
 }
 
-fn main() -> ExitCode {
+pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let json = match &cli.command {
         Command::Photo { json, .. } | Command::Region { json, .. } | Command::Pnp { json, .. } => *json,
