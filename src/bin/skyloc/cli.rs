@@ -9,7 +9,7 @@ use serde_json::json;
 use skyloc::camera::Camera;
 use skyloc::fix::{fix_from_correspondences, FixParams, GroundCorrespondence};
 use skyloc::geo::LatLon;
-use skyloc::georef::{load_region_folder_with, RegionOptions, TileGeoref};
+use skyloc::georef::{load_region_folder_with, Crs, RegionOptions, TileGeoref};
 use skyloc::photo::{read_metadata, Limits, PhotoMetadata};
 use skyloc::{Error, ErrorKind, Result, ResultExt};
 
@@ -38,6 +38,9 @@ enum Command {
         /// Photos whose own GNSS fix should be placed on the tiles.
         #[arg(long, num_args = 1..)]
         photos: Vec<PathBuf>,
+        /// CRS override for files without (or with wrong) CRS tags: `EPSG:n` or `LOCAL`.
+        #[arg(long)]
+        crs: Option<String>,
         /// One JSON object on stdout.
         #[arg(long)]
         json: bool,
@@ -59,7 +62,7 @@ pub fn main() -> ExitCode {
     };
     let result = match cli.command {
         Command::Photo { photos, json } => cmd_photo(&photos, json),
-        Command::Region { dir, photos, json } => cmd_region(&dir, &photos, json),
+        Command::Region { dir, photos, crs, json } => cmd_region(&dir, &photos, crs.as_deref(), json),
         Command::Pnp { file, json } => cmd_pnp(&file, json),
     };
     match result {
@@ -151,16 +154,24 @@ fn fmt_opt(v: Option<f64>, unit: &str) -> String {
     v.map_or("-".into(), |v| format!("{v:.1} {unit}"))
 }
 
-fn cmd_region(dir: &Path, photos: &[PathBuf], json: bool) -> Result<()> {
-    let region = load_region_folder_with(dir, &RegionOptions::default())?;
+fn cmd_region(dir: &Path, photos: &[PathBuf], crs: Option<&str>, json: bool) -> Result<()> {
+    let crs_override = crs.map(Crs::parse).transpose().context("--crs")?;
+    let region = load_region_folder_with(dir, &RegionOptions { crs_override })?;
     let mut tiles = Vec::new();
     for (path, tile) in &region.tiles {
-        let centre = tile.centre_latlon().with_context(|| path.display())?;
+        // A local metric frame has no latitude/longitude: report its own coordinates.
+        let centre = match tile.transform.crs {
+            Crs::LocalMetric => {
+                let [x, y] = tile.transform.pixel_to_crs(tile.centre_pixel());
+                json!({"x": x, "y": y})
+            }
+            _ => centre_json(tile.centre_latlon().with_context(|| path.display())?),
+        };
         let footprint = tile.footprint_m().with_context(|| path.display())?;
         let gsd = tile.ground_sample_distance_m().with_context(|| path.display())?;
         tiles.push(json!({
             "path": path.display().to_string(), "name": tile.name, "width": tile.width, "height": tile.height,
-            "centre": centre_json(centre), "footprint_m": footprint, "gsd_m": gsd,
+            "crs": format!("{:?}", tile.transform.crs), "centre": centre, "footprint_m": footprint, "gsd_m": gsd,
         }));
     }
     let mut placed = Vec::new();
@@ -185,13 +196,15 @@ fn cmd_region(dir: &Path, photos: &[PathBuf], json: bool) -> Result<()> {
     }
     println!("{}: {} georeferenced tile(s)", dir.display(), region.tiles.len());
     for t in &tiles {
+        let c = &t["centre"];
+        let (a, b) = if c.get("lat").is_some() { (&c["lat"], &c["lon"]) } else { (&c["x"], &c["y"]) };
         println!(
             "  {:<24} {}×{} px  centre {:.6}, {:.6}  {:.0} m × {:.0} m  {:.3} m/px",
             t["name"].as_str().unwrap_or(""),
             t["width"],
             t["height"],
-            t["centre"]["lat"].as_f64().unwrap_or(f64::NAN),
-            t["centre"]["lon"].as_f64().unwrap_or(f64::NAN),
+            a.as_f64().unwrap_or(f64::NAN),
+            b.as_f64().unwrap_or(f64::NAN),
             t["footprint_m"][0].as_f64().unwrap_or(f64::NAN),
             t["footprint_m"][1].as_f64().unwrap_or(f64::NAN),
             t["gsd_m"].as_f64().unwrap_or(f64::NAN)
