@@ -45,7 +45,7 @@ fn workload(dim: usize) -> (Vec<[f64; 2]>, Vec<f32>, Vec<Tile>) {
     let q_desc: Vec<f32> = (0..KEYPOINTS).flat_map(|_| unit(&mut r, dim)).collect();
     let tiles = (0..CANDIDATES)
         .map(|_| {
-            let (angle, scale) = (r.next_f64() * 6.28, 0.4 + 0.2 * r.next_f64());
+            let (angle, scale) = (r.next_f64() * std::f64::consts::TAU, 0.4 + 0.2 * r.next_f64());
             let (c, s) = (angle.cos() * scale, angle.sin() * scale);
             let (tx, ty) = (250.0 + 40.0 * r.next_f64(), 250.0 + 40.0 * r.next_f64());
             let mut keypoints = Vec::with_capacity(KEYPOINTS);
