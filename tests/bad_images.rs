@@ -4,31 +4,16 @@
 //! still reads, the field is `None` and a note says why.
 #![cfg(not(target_arch = "wasm32"))]
 
-use std::path::PathBuf;
+#[path = "common/data.rs"]
+mod data;
+use data::read;
+
 
 use skyloc::photo::{decode_photo, read_metadata, sniff_format, Limits};
 use skyloc::rng::SplitMix64;
 use skyloc::{Error, ErrorKind};
 
-fn data_dir() -> PathBuf {
-    let candidates = [
-        std::env::var_os("SKYLOC_DATA").map(PathBuf::from),
-        Some(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data")),
-        Some(PathBuf::from("/work/shared/data")),
-    ];
-    candidates
-        .into_iter()
-        .flatten()
-        .find(|p| p.join("brighton-beach").is_dir())
-        .unwrap_or_else(|| {
-            panic!("data folder not found: set SKYLOC_DATA or provide <repo>/../shared/data")
-        })
-}
 
-fn read(rel: &str) -> Vec<u8> {
-    let path = data_dir().join(rel);
-    std::fs::read(&path).unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()))
-}
 
 fn expect_err(
     result: skyloc::Result<impl std::fmt::Debug>,

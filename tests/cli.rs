@@ -2,20 +2,16 @@
 //! folders, bad input, and the `pnp` tool on a known camera.
 #![cfg(not(target_arch = "wasm32"))]
 
-use std::path::PathBuf;
+#[path = "common/data.rs"]
+mod data;
+use data::data_dir;
+
 use std::process::{Command, Output};
 
 use skyloc::camera::Camera;
 use skyloc::geo::{LatLon, LocalFrame};
 use skyloc::pnp::Pose;
 
-fn data() -> PathBuf {
-    let p = std::env::var_os("SKYLOC_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
-    assert!(p.is_dir(), "real data folder {} is missing (set SKYLOC_DATA)", p.display());
-    p
-}
 
 fn skyloc(args: &[&str], stdin: Option<&str>) -> Output {
     use std::io::Write;
@@ -35,7 +31,7 @@ fn json(out: &Output) -> serde_json::Value {
 
 #[test]
 fn photo_reports_brighton_gnss_and_camera() {
-    let p = data().join("brighton-beach/images/DJI_0021.JPG");
+    let p = data_dir().join("brighton-beach/images/DJI_0021.JPG");
     let out = skyloc(&["photo", p.to_str().unwrap(), "--json"], None);
     assert!(out.status.success());
     let v = json(&out);
@@ -50,7 +46,7 @@ fn photo_reports_brighton_gnss_and_camera() {
 
 #[test]
 fn region_places_photo_gnss_on_the_orthophoto() {
-    let d = data().join("brighton-beach");
+    let d = data_dir().join("brighton-beach");
     let ref_dir = d.join("reference");
     let photo = d.join("images/DJI_0019.JPG");
     let out = skyloc(&["region", ref_dir.to_str().unwrap(), "--photos", photo.to_str().unwrap(), "--json"], None);

@@ -2,21 +2,15 @@
 //! never copied). Fails loudly when the data folder is missing.
 #![cfg(not(target_arch = "wasm32"))]
 
+#[path = "common/data.rs"]
+mod data;
+use data::data_dir;
+
 use skyloc::geo::{self, LatLon, LocalFrame};
 use skyloc::georef::{self, Crs, RegionOptions, TileGeoref};
 use skyloc::ErrorKind;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-fn data_dir() -> PathBuf {
-    let candidates = [
-        std::env::var_os("SKYLOC_DATA").map(PathBuf::from),
-        Some(Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data")),
-        Some(PathBuf::from("/work/shared/data")),
-    ];
-    candidates.into_iter().flatten().find(|p| p.is_dir()).unwrap_or_else(|| {
-        panic!("real data folder missing: set SKYLOC_DATA or provide ../shared/data")
-    })
-}
 
 fn read(p: &Path) -> Vec<u8> {
     std::fs::read(p).unwrap_or_else(|e| panic!("cannot read {}: {e}", p.display()))

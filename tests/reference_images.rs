@@ -2,34 +2,19 @@
 //! against their ground_truth.csv, the aero-vloc and OrthoLoC query images,
 //! and small synthetic images with each EXIF orientation.
 //!
-//! Real data is read from `$SKYLOC_DATA`, else `<repo>/../shared/data`, else
-//! `/work/shared/data`; a missing folder fails the test.
+//! Real data is read from `$SKYLOC_DATA`, else `<repo>/../shared/data`;
+//! a missing folder fails the test.
 #![cfg(not(target_arch = "wasm32"))]
 
-use std::path::PathBuf;
+#[path = "common/data.rs"]
+mod data;
+use data::read;
+
 use std::time::Instant;
 
 use skyloc::photo::{decode_photo, read_metadata, ImageFormat, Limits};
 
-fn data_dir() -> PathBuf {
-    let candidates = [
-        std::env::var_os("SKYLOC_DATA").map(PathBuf::from),
-        Some(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data")),
-        Some(PathBuf::from("/work/shared/data")),
-    ];
-    candidates
-        .into_iter()
-        .flatten()
-        .find(|p| p.join("brighton-beach").is_dir())
-        .unwrap_or_else(|| {
-            panic!("data folder not found: set SKYLOC_DATA or provide <repo>/../shared/data")
-        })
-}
 
-fn read(rel: &str) -> Vec<u8> {
-    let path = data_dir().join(rel);
-    std::fs::read(&path).unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()))
-}
 
 struct GroundTruth {
     filename: String,
