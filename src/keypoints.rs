@@ -225,7 +225,11 @@ impl Default for MapGeometry {
 /// `x_orig = (x_in + 0.5)·W/w − 0.5`, `y_orig = (y_in + 0.5)·H/h − 0.5`
 /// (crate pixel convention; the outer corners of both grids coincide).
 /// A zero size is treated as 1.
-pub fn input_to_original(p: [f64; 2], input_size: (u32, u32), original_size: (u32, u32)) -> [f64; 2] {
+pub fn input_to_original(
+    p: [f64; 2],
+    input_size: (u32, u32),
+    original_size: (u32, u32),
+) -> [f64; 2] {
     let sx = f64::from(original_size.0.max(1)) / f64::from(input_size.0.max(1));
     let sy = f64::from(original_size.1.max(1)) / f64::from(input_size.1.max(1));
     [(p[0] + 0.5) * sx - 0.5, (p[1] + 0.5) * sy - 0.5]
@@ -233,7 +237,11 @@ pub fn input_to_original(p: [f64; 2], input_size: (u32, u32), original_size: (u3
 
 /// Original-image pixel `p` → network-input pixel; the inverse of
 /// [`input_to_original`] with the same sizes.
-pub fn original_to_input(p: [f64; 2], input_size: (u32, u32), original_size: (u32, u32)) -> [f64; 2] {
+pub fn original_to_input(
+    p: [f64; 2],
+    input_size: (u32, u32),
+    original_size: (u32, u32),
+) -> [f64; 2] {
     input_to_original(p, original_size, input_size)
 }
 
@@ -405,7 +413,8 @@ fn detection_channels(map: &DenseMap, channel_max: &[f32], edge_ratio: f64) -> V
     let mut channel = vec![None; h * w];
     for c in 0..map.channels {
         let plane = map.plane(c);
-        for (index, ((slot, &v), &m)) in channel.iter_mut().zip(plane).zip(channel_max).enumerate() {
+        for (index, ((slot, &v), &m)) in channel.iter_mut().zip(plane).zip(channel_max).enumerate()
+        {
             if slot.is_some() || v != m {
                 continue;
             }
@@ -432,9 +441,7 @@ fn is_local_max(plane: &[f32], h: usize, w: usize, i: usize, j: usize, v: f32) -
     const OFFSETS: [(isize, isize); 8] =
         [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)];
     OFFSETS.iter().all(|&(di, dj)| {
-        neighbour(h, w, i, j, di, dj)
-            .and_then(|n| plane.get(n))
-            .is_none_or(|&u| u <= v)
+        neighbour(h, w, i, j, di, dj).and_then(|n| plane.get(n)).is_none_or(|&u| u <= v)
     })
 }
 
@@ -452,9 +459,7 @@ struct Derivatives {
 impl Derivatives {
     fn at(plane: &[f32], h: usize, w: usize, i: usize, j: usize) -> Self {
         let s = |di: isize, dj: isize| -> f64 {
-            neighbour(h, w, i, j, di, dj)
-                .and_then(|n| plane.get(n))
-                .map_or(0.0, |&v| f64::from(v))
+            neighbour(h, w, i, j, di, dj).and_then(|n| plane.get(n)).map_or(0.0, |&v| f64::from(v))
         };
         let centre = s(0, 0);
         let (up, down, left, right) = (s(-1, 0), s(1, 0), s(0, -1), s(0, 1));
@@ -486,7 +491,8 @@ fn subpixel_step(d: &Derivatives) -> Option<(f64, f64)> {
     let det = d.det();
     let step_i = -(d.djj * d.di - d.dij * d.dj) / det;
     let step_j = -(-d.dij * d.di + d.dii * d.dj) / det;
-    (step_i.abs() < MAX_SUBPIXEL_STEP && step_j.abs() < MAX_SUBPIXEL_STEP).then_some((step_i, step_j))
+    (step_i.abs() < MAX_SUBPIXEL_STEP && step_j.abs() < MAX_SUBPIXEL_STEP)
+        .then_some((step_i, step_j))
 }
 
 /// The four cells and weights of a bilinear sample at row `y`, column `x`.
@@ -575,10 +581,13 @@ pub fn soft_detection_score(map: &DenseMap) -> Vec<f32> {
         }
         let rows = padded.chunks_exact(pw);
         let triples = rows.clone().zip(rows.clone().skip(1)).zip(rows.skip(2));
-        let out_rows = gamma.chunks_exact_mut(w).zip(plane.chunks_exact(w)).zip(channel_max.chunks_exact(w));
+        let out_rows =
+            gamma.chunks_exact_mut(w).zip(plane.chunks_exact(w)).zip(channel_max.chunks_exact(w));
         for (((r0, r1), r2), ((g_row, a_row), mx_row)) in triples.zip(out_rows) {
             let windows = r0.windows(3).zip(r1.windows(3)).zip(r2.windows(3));
-            for (((w0, w1), w2), ((g, &a), &mx)) in windows.zip(g_row.iter_mut().zip(a_row).zip(mx_row)) {
+            for (((w0, w1), w2), ((g, &a), &mx)) in
+                windows.zip(g_row.iter_mut().zip(a_row).zip(mx_row))
+            {
                 let sum: f64 = w0.iter().chain(w1).chain(w2).sum();
                 let e = w1.get(1).copied().unwrap_or(1.0);
                 let beta = if mx > 0.0 { relu(a) / mx } else { 0.0 };
@@ -720,11 +729,8 @@ mod tests {
         let map = DenseMap::new(&data, c, h, w).unwrap();
         let maxima = channel_maxima(&map);
         let det = detection_channels(&map, &maxima, EDGE_RATIO);
-        let fired: Vec<(usize, usize)> = det
-            .iter()
-            .enumerate()
-            .filter_map(|(k, ch)| ch.map(|ch| (k, ch)))
-            .collect();
+        let fired: Vec<(usize, usize)> =
+            det.iter().enumerate().filter_map(|(k, ch)| ch.map(|ch| (k, ch))).collect();
         assert_eq!(fired, vec![(0, 0), (w - 1, 0), ((h - 1) * w, 0), (h * w - 1, 0)]);
         let d = Derivatives::at(map.plane(0), h, w, 0, 0);
         let det2 = d.det();
@@ -756,10 +762,8 @@ mod tests {
         let det = detection_channels(&map, &maxima, EDGE_RATIO);
         assert_eq!(det[3 * w + 3], Some(1));
         let kps = detect_cells(&map, &uncapped());
-        let at_peak = kps
-            .positions
-            .iter()
-            .position(|p| (p[0] - 3.2).abs() < 0.1 && (p[1] - 2.9).abs() < 0.1);
+        let at_peak =
+            kps.positions.iter().position(|p| (p[0] - 3.2).abs() < 0.1 && (p[1] - 2.9).abs() < 0.1);
         assert!(at_peak.is_some(), "{kps:?}");
     }
 
@@ -967,7 +971,8 @@ mod tests {
     fn random_maps_give_consistent_keypoints() {
         let mut rng = crate::rng::SplitMix64::new(11);
         let (c, h, w) = (8, 13, 17);
-        let data: Vec<f32> = (0..c * h * w).map(|_| (rng.next_f64() - 0.3).max(0.0) as f32).collect();
+        let data: Vec<f32> =
+            (0..c * h * w).map(|_| (rng.next_f64() - 0.3).max(0.0) as f32).collect();
         let kps = cells(&data, c, h, w, &uncapped());
         assert!(!kps.is_empty());
         assert_eq!(kps.descriptors.len(), kps.len() * c);
