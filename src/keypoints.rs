@@ -856,7 +856,7 @@ mod tests {
         let p = kps.positions[0];
         assert!((p[0] - (82.0 * 4000.0 / 224.0 - 0.5)).abs() < 1e-9, "{p:?}");
         assert!((p[1] - (42.0 * 2250.0 / 224.0 - 0.5)).abs() < 1e-9, "{p:?}");
-        assert!((p[0] - 1463.785_714_285_714).abs() < 1e-6 && (p[1] - 421.375).abs() < 1e-9);
+        assert!((p[0] - 1_463.785_714_285_714).abs() < 1e-6 && (p[1] - 421.375).abs() < 1e-9);
 
         // Round trips and corner alignment.
         let geo = MapGeometry::TEST;
