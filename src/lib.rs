@@ -19,6 +19,7 @@
 //! | [`georef`] | north-up georeferences of tiles, their file formats, pixel ↔ world |
 //! | [`camera`] | pinhole intrinsics, from EXIF or a documented default field of view |
 //! | [`photo`] | untrusted photo decoding with limits, EXIF orientation, GPS, DJI XMP |
+//! | [`inference`] | ONNX models run by tract (one optimized plan per input size) and the exact preprocessing |
 //! | [`matching`] | exact mutual nearest neighbours of L2-normalized descriptors |
 //! | [`adf`] | the adaptive distance filter (paper, legacy, off) |
 //! | [`transform2d`] | 2-D transform models and their least-squares fits |
@@ -48,6 +49,7 @@ pub mod geo;
 pub mod georef;
 pub mod camera;
 pub mod photo;
+pub mod inference;
 pub mod matching;
 pub mod adf;
 pub mod transform2d;
