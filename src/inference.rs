@@ -472,7 +472,7 @@ fn load_onnx(bytes: &[u8], (w, h): (u32, u32)) -> Result<Network> {
         .map_err(|e| Error::bad_input("ONNX model", format!("not a readable ONNX protobuf: {e:#}")))?;
     let model = onnx
         .model_for_proto_model(&proto)
-        .map_err(|e| Error::bad_input("ONNX model", format!("inconsistent graph: {e:#}")))?;
+        .map_err(|e| Error::bad_input("ONNX model", format!("not a valid ONNX graph: {e:#}")))?;
     drop(proto);
 
     let unknown: Vec<String> = model
