@@ -23,8 +23,11 @@ fn secs(t: Instant) -> f64 {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let path = args.first().ok_or("usage: bench_inference MODEL.onnx [--size S] [--runs N] [--nnef OUT]")?;
-    let opt = |name: &str| args.iter().position(|a| a == name).and_then(|i| args.get(i + 1)).cloned();
+    let path = args
+        .first()
+        .ok_or("usage: bench_inference MODEL.onnx [--size S] [--runs N] [--nnef OUT]")?;
+    let opt =
+        |name: &str| args.iter().position(|a| a == name).and_then(|i| args.get(i + 1)).cloned();
     let size: usize = opt("--size").map_or(Ok(224), |s| s.parse())?;
     let runs: usize = opt("--runs").map_or(Ok(5), |s| s.parse())?;
     let bytes = std::fs::read(path)?;
@@ -85,9 +88,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .iter()
             .zip(&first)
             .map(|(a, b)| {
-                let a = a.cast_to::<f32>().map(|t| t.to_plain_array_view::<f32>().map(|v| v.iter().copied().collect::<Vec<_>>()));
+                let a = a.cast_to::<f32>().map(|t| {
+                    t.to_plain_array_view::<f32>().map(|v| v.iter().copied().collect::<Vec<_>>())
+                });
                 match a {
-                    Ok(Ok(a)) => a.iter().zip(&b.data).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max),
+                    Ok(Ok(a)) => {
+                        a.iter().zip(&b.data).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max)
+                    }
                     _ => f32::NAN,
                 }
             })

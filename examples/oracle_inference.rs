@@ -27,8 +27,9 @@ struct Request {
 
 fn run(req: &Request) -> skyloc::Result<Value> {
     let bytes = std::fs::read(&req.rgb_path).map_err(|e| skyloc::Error::io(&req.rgb_path, &e))?;
-    let image = image::RgbImage::from_raw(req.width, req.height, bytes)
-        .ok_or_else(|| skyloc::Error::bad_input("rgb_path", "byte count is not width × height × 3"))?;
+    let image = image::RgbImage::from_raw(req.width, req.height, bytes).ok_or_else(|| {
+        skyloc::Error::bad_input("rgb_path", "byte count is not width × height × 3")
+    })?;
     let d = Normalization::default();
     let norm = Normalization { mean: req.mean.unwrap_or(d.mean), std: req.std.unwrap_or(d.std) };
     let size = (req.out_width, req.out_height);

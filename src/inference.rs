@@ -196,10 +196,7 @@ impl ResizePlan {
 
 fn check_network_size((w, h): (u32, u32)) -> Result<()> {
     if w == 0 || h == 0 {
-        return Err(Error::bad_input(
-            "network input size",
-            format!("{w} × {h} pixels is empty"),
-        ));
+        return Err(Error::bad_input("network input size", format!("{w} × {h} pixels is empty")));
     }
     let pixels = u64::from(w) * u64::from(h);
     if pixels > MAX_NETWORK_INPUT_PIXELS {
@@ -224,7 +221,11 @@ fn box_factor(source: u32, network: u32) -> u32 {
 ///
 /// Errors for an empty image or input size, an input size above
 /// [`MAX_NETWORK_INPUT_PIXELS`], or a non-finite or non-positive `norm`.
-pub fn preprocess(image: &RgbImage, input_size: (u32, u32), norm: &Normalization) -> Result<Vec<f32>> {
+pub fn preprocess(
+    image: &RgbImage,
+    input_size: (u32, u32),
+    norm: &Normalization,
+) -> Result<Vec<f32>> {
     norm.check()?;
     let plan = ResizePlan::new(image.dimensions(), input_size)?;
     let boxed = box_average(image, &plan);
@@ -447,10 +448,15 @@ impl Network {
 }
 
 fn to_output(name: &str, value: &TValue) -> Result<Output> {
-    let fail = |e: TractError| Error::internal(format!("network output {name:?}"), format!("{e:#}"));
+    let fail =
+        |e: TractError| Error::internal(format!("network output {name:?}"), format!("{e:#}"));
     let tensor = value.cast_to::<f32>().map_err(fail)?;
     let view = tensor.to_plain_array_view::<f32>().map_err(fail)?;
-    Ok(Output { name: name.to_owned(), shape: tensor.shape().to_vec(), data: view.iter().copied().collect() })
+    Ok(Output {
+        name: name.to_owned(),
+        shape: tensor.shape().to_vec(),
+        data: view.iter().copied().collect(),
+    })
 }
 
 /// Runs `f`, turning a panic inside tract into [`Error::Internal`].
@@ -467,9 +473,9 @@ fn guarded<T>(what: &str, f: impl FnOnce() -> Result<T>) -> Result<T> {
 
 fn load_onnx(bytes: &[u8], (w, h): (u32, u32)) -> Result<Network> {
     let onnx = tract_onnx::onnx();
-    let proto = onnx
-        .proto_model_for_read(&mut &bytes[..])
-        .map_err(|e| Error::bad_input("ONNX model", format!("not a readable ONNX protobuf: {e:#}")))?;
+    let proto = onnx.proto_model_for_read(&mut &bytes[..]).map_err(|e| {
+        Error::bad_input("ONNX model", format!("not a readable ONNX protobuf: {e:#}"))
+    })?;
     let model = onnx
         .model_for_proto_model(&proto)
         .map_err(|e| Error::bad_input("ONNX model", format!("not a valid ONNX graph: {e:#}")))?;
@@ -488,7 +494,9 @@ fn load_onnx(bytes: &[u8], (w, h): (u32, u32)) -> Result<Network> {
         ));
     }
 
-    let inputs = model.input_outlets().map_err(|e| Error::bad_input("ONNX model inputs", format!("{e:#}")))?;
+    let inputs = model
+        .input_outlets()
+        .map_err(|e| Error::bad_input("ONNX model inputs", format!("{e:#}")))?;
     let [input] = inputs else {
         return Err(Error::unsupported(
             "ONNX model inputs",
@@ -498,7 +506,9 @@ fn load_onnx(bytes: &[u8], (w, h): (u32, u32)) -> Result<Network> {
     let input_name = model.node(input.node).name.clone();
     let shape = [1usize, 3, h as usize, w as usize];
     check_input_fact(
-        model.outlet_fact(*input).map_err(|e| Error::bad_input("ONNX model input", format!("{e:#}")))?,
+        model
+            .outlet_fact(*input)
+            .map_err(|e| Error::bad_input("ONNX model input", format!("{e:#}")))?,
         &input_name,
         &shape,
     )?;
@@ -507,14 +517,22 @@ fn load_onnx(bytes: &[u8], (w, h): (u32, u32)) -> Result<Network> {
         .output_outlets()
         .map_err(|e| Error::bad_input("ONNX model outputs", format!("{e:#}")))?
         .iter()
-        .map(|o| model.outlet_label(*o).map(str::to_owned).unwrap_or_else(|| model.node(o.node).name.clone()))
+        .map(|o| {
+            model
+                .outlet_label(*o)
+                .map(str::to_owned)
+                .unwrap_or_else(|| model.node(o.node).name.clone())
+        })
         .collect();
     if output_names.is_empty() {
         return Err(Error::bad_input("ONNX model outputs", "the model has no outputs"));
     }
 
     let cannot = |stage: &str, e: TractError| {
-        Error::unsupported("ONNX model", format!("tract cannot {stage} the graph for input {shape:?}: {e:#}"))
+        Error::unsupported(
+            "ONNX model",
+            format!("tract cannot {stage} the graph for input {shape:?}: {e:#}"),
+        )
     };
     let typed = model
         .with_input_fact(0, f32::fact(shape).into())
@@ -541,7 +559,10 @@ fn check_input_fact(fact: &InferenceFact, name: &str, shape: &[usize; 4]) -> Res
     let what = || format!("ONNX model input {name:?}");
     if let Some(dt) = fact.datum_type.concretize() {
         if dt != f32::datum_type() {
-            return Err(Error::unsupported(what(), format!("element type {dt:?}; skyloc feeds f32")));
+            return Err(Error::unsupported(
+                what(),
+                format!("element type {dt:?}; skyloc feeds f32"),
+            ));
         }
     }
     let declared: Vec<Option<i64>> =
@@ -619,9 +640,14 @@ mod tests {
 
         let dense = find_output(&outputs, "dense").unwrap();
         assert_eq!(dense.shape, vec![1, 8, h, w]);
-        let max_diff = dense.data.iter().zip(&expected).map(|(&a, &b)| (f64::from(a) - b).abs()).fold(0.0, f64::max);
+        let max_diff = dense
+            .data
+            .iter()
+            .zip(&expected)
+            .map(|(&a, &b)| (f64::from(a) - b).abs())
+            .fold(0.0, f64::max);
         assert!(max_diff < 1e-5, "dense max |diff| = {max_diff}");
-        assert!(expected.iter().any(|&v| v == 0.0) && expected.iter().any(|&v| v > 1.0), "Relu exercised");
+        assert!(expected.contains(&0.0) && expected.iter().any(|&v| v > 1.0), "Relu exercised");
 
         let global = find_output(&outputs, "global").unwrap();
         assert_eq!(global.shape, vec![1, 8, 1, 1]);
@@ -709,7 +735,10 @@ mod tests {
     #[test]
     fn bad_sizes_are_rejected_before_loading() {
         assert_eq!(Network::from_onnx_bytes(TINY, (0, 8)).unwrap_err().kind(), ErrorKind::BadInput);
-        assert_eq!(Network::from_onnx_bytes(TINY, (4096, 4096)).unwrap_err().kind(), ErrorKind::Limits);
+        assert_eq!(
+            Network::from_onnx_bytes(TINY, (4096, 4096)).unwrap_err().kind(),
+            ErrorKind::Limits
+        );
     }
 
     fn normalized(v: f32, c: usize) -> f32 {
@@ -735,9 +764,10 @@ mod tests {
             let img = RgbImage::from_pixel(src.0, src.1, image::Rgb(rgb));
             let x = preprocess(&img, dst, &Normalization::default()).unwrap();
             assert_eq!(x.len(), 3 * (dst.0 * dst.1) as usize);
-            for c in 0..3 {
-                let want = normalized(f32::from(rgb[c]), c);
-                let worst = channel(&x, dst, c).iter().map(|v| (v - want).abs()).fold(0.0, f32::max);
+            for (c, &v) in rgb.iter().enumerate() {
+                let want = normalized(f32::from(v), c);
+                let worst =
+                    channel(&x, dst, c).iter().map(|v| (v - want).abs()).fold(0.0, f32::max);
                 assert!(worst < 1e-5, "{src:?}→{dst:?} channel {c}: {worst}");
             }
         }
@@ -766,7 +796,9 @@ mod tests {
     #[test]
     fn linear_gradient_is_reproduced_exactly_in_the_interior() {
         // I(x, y) = 2x + y on 100 × 60; to 40 × 24 (kx = ceil(100/80) = 2, ky = ceil(60/48) = 2).
-        let img = RgbImage::from_fn(100, 60, |x, y| image::Rgb([(2 * x + y) as u8, (x + 2 * y) as u8, 7]));
+        let img = RgbImage::from_fn(100, 60, |x, y| {
+            image::Rgb([(2 * x + y) as u8, (x + 2 * y) as u8, 7])
+        });
         let dst = (40, 24);
         let plan = ResizePlan::new((100, 60), dst).unwrap();
         assert_eq!(plan.box_factor, (2, 2));
@@ -788,7 +820,8 @@ mod tests {
     #[test]
     fn integer_box_then_exact_half_is_the_block_mean() {
         // 8 × 8 → 2 × 2: box 2 (8 > 4) to 4 × 4, then bilinear ×½ averages pairs: 4 × 4 block means.
-        let img = RgbImage::from_fn(8, 8, |x, y| image::Rgb([(x * 8 + y * 3) as u8, (x * y) as u8, 0]));
+        let img =
+            RgbImage::from_fn(8, 8, |x, y| image::Rgb([(x * 8 + y * 3) as u8, (x * y) as u8, 0]));
         let norm = Normalization { mean: [0.0; 3], std: [1.0; 3] };
         let x = preprocess(&img, (2, 2), &norm).unwrap();
         for c in 0..2 {
