@@ -41,7 +41,7 @@ impl<'a> DescriptorSet<'a> {
         if dim == 0 {
             return Err(Error::bad_input("descriptors", "dimension is 0"));
         }
-        if data.len() % dim != 0 {
+        if !data.len().is_multiple_of(dim) {
             return Err(Error::bad_input(
                 "descriptors",
                 format!(
