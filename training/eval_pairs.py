@@ -1,0 +1,166 @@
+#!/usr/bin/env python3
+"""Local-feature quality on held-out real cross-domain pairs, ours vs OpenCV ORB / SIFT.
+
+  python training/eval_pairs.py --ckpt training/runs/ship_v1/best.pt [--split val|all] [--out results.json]
+
+Sets (validation split from training/skyloc_train/data.make_split, i.e. held out by file):
+  akagi-uav-satellite  (UAV winter vs satellite summer, 192 px; GT homography UAV -> sat)
+  srif-optical-optical (aerial orthophotos at two dates; GT affine image1 -> image2)
+Per pair and method: matches = brute-force mutual nearest neighbours (cross-check);
+  correct = |H_gt(pA) - pB| <= 3 px (B pixels); precision = correct / matches;
+  RANSAC homography (cv2.findHomography, 5 px); success = mean corner error of A's four
+  corners under H_est vs H_gt < 5 px (also reported: max-corner variant).
+Baselines: ORB and SIFT with 2000 features, BF cross-check (Hamming / L2).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import cv2
+import numpy as np
+import torch
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from skyloc_train import data as D  # noqa: E402
+from skyloc_train.features import extract, load_net  # noqa: E402
+
+torch.set_num_threads(int(os.environ.get("SKYLOC_TRAIN_THREADS", "1")))
+cv2.setNumThreads(1)
+
+
+def apply_h(H, p):
+    q = np.concatenate([p, np.ones((len(p), 1))], 1) @ H.T
+    return q[:, :2] / q[:, 2:3]
+
+
+def mutual_nn(d1, d2):
+    s = d1 @ d2.T
+    a = s.argmax(1)
+    b = s.argmax(0)
+    i = np.nonzero(b[a] == np.arange(len(d1)))[0]
+    return i, a[i]
+
+
+def score(kA, kB, H_gt, wA, hA):
+    n = len(kA)
+    out = {"matches": n, "correct": 0, "precision": 0.0, "success": False, "corner_err": None,
+           "corner_err_max": None}
+    if n == 0:
+        return out
+    err = np.linalg.norm(apply_h(H_gt, kA) - kB, axis=1)
+    out["correct"] = int((err <= 3).sum())
+    out["precision"] = out["correct"] / n
+    if n >= 4:
+        H, inl = cv2.findHomography(kA.astype(np.float32), kB.astype(np.float32), cv2.RANSAC, 5.0)
+        if H is not None:
+            corners = np.array([[0, 0], [wA - 1, 0], [wA - 1, hA - 1], [0, hA - 1]], np.float64)
+            ce = np.linalg.norm(apply_h(H, corners) - apply_h(H_gt, corners), axis=1)
+            out["corner_err"] = float(ce.mean())
+            out["corner_err_max"] = float(ce.max())
+            out["success"] = bool(ce.mean() < 5)
+            out["inliers"] = int(inl.sum())
+    return out
+
+
+def classical(name, A, B):
+    gA = cv2.cvtColor(A, cv2.COLOR_RGB2GRAY)
+    gB = cv2.cvtColor(B, cv2.COLOR_RGB2GRAY)
+    if name == "orb":
+        det = cv2.ORB_create(2000)
+        norm = cv2.NORM_HAMMING
+    else:
+        det = cv2.SIFT_create(2000)
+        norm = cv2.NORM_L2
+    ka, da = det.detectAndCompute(gA, None)
+    kb, db = det.detectAndCompute(gB, None)
+    if da is None or db is None or len(ka) == 0 or len(kb) == 0:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    m = cv2.BFMatcher(norm, crossCheck=True).match(da, db)
+    pa = np.array([ka[x.queryIdx].pt for x in m]).reshape(-1, 2)
+    pb = np.array([kb[x.trainIdx].pt for x in m]).reshape(-1, 2)
+    return pa, pb
+
+
+def summarize(rows):
+    out = {}
+    for meth in sorted({r["method"] for r in rows}):
+        for s in sorted({r["set"] for r in rows}):
+            rr = [r for r in rows if r["method"] == meth and r["set"] == s]
+            if not rr:
+                continue
+            out[f"{s}/{meth}"] = {
+                "pairs": len(rr),
+                "mean_matches": float(np.mean([r["matches"] for r in rr])),
+                "mean_correct": float(np.mean([r["correct"] for r in rr])),
+                "median_correct": float(np.median([r["correct"] for r in rr])),
+                "precision": float(np.sum([r["correct"] for r in rr]) / max(1, np.sum([r["matches"] for r in rr]))),
+                "success": int(np.sum([r["success"] for r in rr])),
+                "success_maxcorner": int(np.sum([(r["corner_err_max"] or 1e9) < 5 for r in rr])),
+            }
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--ckpt", default=None, help="our model checkpoint (omit: baselines only)")
+    ap.add_argument("--split", default="val", choices=["val", "all"])
+    ap.add_argument("--sets", default="akagi-uav-satellite,srif-optical-optical")
+    ap.add_argument("--srif-size", type=int, default=448, help="network input size for srif images")
+    ap.add_argument("--akagi-size", type=int, default=224)
+    ap.add_argument("--max-kp", type=int, default=2000)
+    ap.add_argument("--desc", default="raw", choices=["raw", "relu"])
+    ap.add_argument("--methods", default="ours,orb,sift")
+    ap.add_argument("--limit", type=int, default=0)
+    ap.add_argument("--data", default=None)
+    ap.add_argument("--out", default=None)
+    a = ap.parse_args()
+    sources = D.load_sources(D.data_root(a.data))
+    split = D.make_split(sources)
+    methods = a.methods.split(",")
+    nets = {}
+    if a.ckpt and "ours" in methods:
+        for S in {a.akagi_size, a.srif_size}:
+            nets[S] = load_net(a.ckpt, S)
+    else:
+        methods = [m for m in methods if m != "ours"]
+    cache = D.ImageCache()
+    rows = []
+    t0 = time.time()
+    for s in a.sets.split(","):
+        lst = sources[s]
+        if a.split == "val":
+            keep = set(split["val"][s])
+            lst = [p for p in lst if p.name in keep]
+        lst = sorted(lst, key=lambda p: int(p.name))
+        if a.limit:
+            lst = lst[: a.limit]
+        S = a.akagi_size if s.startswith("akagi") else a.srif_size
+        for p in lst:
+            A, B = cache.rgb(p.a), cache.rgb(p.b)
+            for meth in methods:
+                if meth == "ours":
+                    ka, da, _ = extract(nets[S], A, a.max_kp, a.desc)
+                    kb, db, _ = extract(nets[S], B, a.max_kp, a.desc)
+                    if len(ka) and len(kb):
+                        i, j = mutual_nn(da, db)
+                        pa, pb = ka[i], kb[j]
+                    else:
+                        pa = pb = np.zeros((0, 2))
+                else:
+                    pa, pb = classical(meth, A, B)
+                r = score(pa, pb, p.H_ab, A.shape[1], A.shape[0])
+                r.update({"set": s, "pair": p.name, "method": meth})
+                rows.append(r)
+        print(f"{s}: {len(lst)} pairs done ({time.time() - t0:.0f}s)", flush=True)
+    summ = summarize(rows)
+    print(json.dumps(summ, indent=1))
+    if a.out:
+        json.dump({"args": vars(a), "summary": summ, "rows": rows}, open(a.out, "w"), indent=1)
+
+
+if __name__ == "__main__":
+    main()
