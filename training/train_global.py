@@ -129,7 +129,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--local-ckpt", required=True)
     ap.add_argument("--name", required=True)
-    ap.add_argument("--level", type=int, default=1)
+    ap.add_argument("--level", type=int, default=3, help="decoder level (3 = last, best measured)")
     ap.add_argument("--K", type=int, default=32)
     ap.add_argument("--dim", type=int, default=256)
     ap.add_argument("--steps", type=int, default=400)
