@@ -8,8 +8,6 @@
 //!
 //! Errors are reported as `{"error": "...", "kind": "..."}` with exit status 0.
 
-use std::io::Read;
-
 use serde::Deserialize;
 use serde_json::{json, Value};
 use skyloc::inference::{preprocess, Normalization, ResizePlan};
@@ -42,14 +40,9 @@ fn run(req: &Request) -> skyloc::Result<Value> {
     }))
 }
 
+#[path = "common/oracle_io.rs"]
+mod oracle_io;
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let mut input = String::new();
-    std::io::stdin().read_to_string(&mut input)?;
-    let req: Request = serde_json::from_str(&input)?;
-    let out = match run(&req) {
-        Ok(v) => v,
-        Err(e) => json!({ "error": e.to_string(), "kind": e.kind() }),
-    };
-    println!("{out}");
-    Ok(())
+    oracle_io::serve::<Request>(run)
 }

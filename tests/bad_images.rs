@@ -6,6 +6,9 @@
 
 #[path = "common/data.rs"]
 mod data;
+#[path = "common/png.rs"]
+mod png;
+use png::png_chunk;
 use data::read;
 
 
@@ -40,28 +43,6 @@ fn decode_err(bytes: &[u8], kind: ErrorKind, words: &[&str]) -> Error {
     )
 }
 
-fn crc32(bytes: &[u8]) -> u32 {
-    let mut crc = 0xFFFF_FFFFu32;
-    for &b in bytes {
-        crc ^= u32::from(b);
-        for _ in 0..8 {
-            crc = if crc & 1 != 0 {
-                (crc >> 1) ^ 0xEDB8_8320
-            } else {
-                crc >> 1
-            };
-        }
-    }
-    !crc
-}
-
-fn png_chunk(kind: &[u8; 4], data: &[u8]) -> Vec<u8> {
-    let mut c = u32::try_from(data.len()).unwrap().to_be_bytes().to_vec();
-    c.extend_from_slice(kind);
-    c.extend_from_slice(data);
-    c.extend_from_slice(&crc32(&c[4..]).to_be_bytes());
-    c
-}
 
 fn ihdr(width: u32, height: u32, bit_depth: u8, colour_type: u8) -> Vec<u8> {
     let mut d = width.to_be_bytes().to_vec();

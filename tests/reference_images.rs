@@ -8,6 +8,9 @@
 
 #[path = "common/data.rs"]
 mod data;
+#[path = "common/png.rs"]
+mod png;
+use png::png_chunk;
 use data::read;
 
 use std::time::Instant;
@@ -296,28 +299,6 @@ fn splice_jpeg_exif(jpeg: &[u8], tiff: &[u8]) -> Vec<u8> {
     out
 }
 
-fn crc32(bytes: &[u8]) -> u32 {
-    let mut crc = 0xFFFF_FFFFu32;
-    for &b in bytes {
-        crc ^= u32::from(b);
-        for _ in 0..8 {
-            crc = if crc & 1 != 0 {
-                (crc >> 1) ^ 0xEDB8_8320
-            } else {
-                crc >> 1
-            };
-        }
-    }
-    !crc
-}
-
-fn png_chunk(kind: &[u8; 4], data: &[u8]) -> Vec<u8> {
-    let mut c = u32::try_from(data.len()).unwrap().to_be_bytes().to_vec();
-    c.extend_from_slice(kind);
-    c.extend_from_slice(data);
-    c.extend_from_slice(&crc32(&c[4..]).to_be_bytes());
-    c
-}
 
 fn splice_png_exif(png: &[u8], tiff: &[u8]) -> Vec<u8> {
     let ihdr_end = 8 + 8 + 13 + 4;
