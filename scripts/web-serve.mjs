@@ -1,0 +1,135 @@
+#!/usr/bin/env node
+// A tiny static file server for the built demo (www/dist): 127.0.0.1 only, no dependencies.
+// Any static server works for the demo (see www/README.md); this one also sends the page's
+// Content-Security-Policy as a header, so the Web Worker (which a <meta> CSP does not cover)
+// runs under the same policy.
+//
+//   node scripts/web-serve.mjs [--root www/dist] [--port 8080] [--host 127.0.0.1]
+//
+// Also importable: `startServer({root, port, host}) -> Promise<{server, url}>` (the e2e test uses it).
+import http from 'node:http';
+import fs from 'node:fs';
+import path from 'node:path';
+import { fileURLToPath } from 'node:url';
+
+/** The policy the page declares in its <meta> tag, repeated as a header for the worker. */
+export const CSP = [
+  "default-src 'self'",
+  "script-src 'self' 'wasm-unsafe-eval'",
+  "worker-src 'self' blob:",
+  "connect-src 'self'",
+  "img-src 'self' blob:",
+  "style-src 'self'",
+  "font-src 'self'",
+  "object-src 'none'",
+  "base-uri 'self'",
+  "form-action 'none'",
+  "frame-ancestors 'none'",
+].join('; ');
+
+const MIME = {
+  '.html': 'text/html; charset=utf-8',
+  '.js': 'text/javascript; charset=utf-8',
+  '.mjs': 'text/javascript; charset=utf-8',
+  '.css': 'text/css; charset=utf-8',
+  '.json': 'application/json; charset=utf-8',
+  '.md': 'text/markdown; charset=utf-8',
+  '.txt': 'text/plain; charset=utf-8',
+  '.wasm': 'application/wasm',
+  '.png': 'image/png',
+  '.jpg': 'image/jpeg',
+  '.jpeg': 'image/jpeg',
+  '.svg': 'image/svg+xml',
+  '.ico': 'image/x-icon',
+  '.onnx': 'application/octet-stream',
+  '.skyb': 'application/octet-stream',
+};
+
+function resolveInside(root, urlPath) {
+  let rel;
+  try {
+    rel = decodeURIComponent(urlPath.split('?')[0].split('#')[0]);
+  } catch {
+    return null;
+  }
+  if (rel.includes('\0')) return null;
+  const full = path.resolve(root, '.' + path.posix.normalize('/' + rel));
+  if (full !== root && !full.startsWith(root + path.sep)) return null;
+  return full;
+}
+
+/** Starts serving `root`; resolves once listening. `port: 0` picks a free port. */
+export function startServer({ root, port = 8080, host = '127.0.0.1', log = false } = {}) {
+  const absRoot = path.resolve(root);
+  const server = http.createServer((req, res) => {
+    if (req.method !== 'GET' && req.method !== 'HEAD') {
+      res.writeHead(405, { Allow: 'GET, HEAD' }).end();
+      return;
+    }
+    let file = resolveInside(absRoot, req.url || '/');
+    if (file === null) {
+      res.writeHead(400).end('bad path');
+      return;
+    }
+    fs.stat(file, (err, st) => {
+      if (!err && st.isDirectory()) {
+        file = path.join(file, 'index.html');
+        st = fs.existsSync(file) ? fs.statSync(file) : null;
+      }
+      if (err || !st || !st.isFile()) {
+        if (log) console.log(`404 ${req.url}`);
+        res.writeHead(404, { 'Content-Type': 'text/plain; charset=utf-8' }).end('not found');
+        return;
+      }
+      const type = MIME[path.extname(file).toLowerCase()] || 'application/octet-stream';
+      res.writeHead(200, {
+        'Content-Type': type,
+        'Content-Length': st.size,
+        'Content-Security-Policy': CSP,
+        'X-Content-Type-Options': 'nosniff',
+        'Cross-Origin-Resource-Policy': 'same-origin',
+        'Cache-Control': 'no-cache',
+      });
+      if (log) console.log(`200 ${req.url} ${st.size}`);
+      if (req.method === 'HEAD') {
+        res.end();
+        return;
+      }
+      fs.createReadStream(file).pipe(res);
+    });
+  });
+  return new Promise((resolve, reject) => {
+    server.once('error', reject);
+    server.listen(port, host, () => {
+      const addr = server.address();
+      resolve({ server, url: `http://${host}:${addr.port}/` });
+    });
+  });
+}
+
+function parseArgs(argv) {
+  const here = path.dirname(fileURLToPath(import.meta.url));
+  const out = {
+    root: path.join(here, '..', 'www', 'dist'),
+    port: Number(process.env.PORT || 8080),
+    host: process.env.HOST || '127.0.0.1',
+  };
+  for (let i = 0; i < argv.length; i++) {
+    const a = argv[i];
+    if (a === '--root') out.root = argv[++i];
+    else if (a === '--port') out.port = Number(argv[++i]);
+    else if (a === '--host') out.host = argv[++i];
+    else throw new Error(`unknown argument ${a}`);
+  }
+  return out;
+}
+
+if (process.argv[1] && path.resolve(process.argv[1]) === fileURLToPath(import.meta.url)) {
+  const args = parseArgs(process.argv.slice(2));
+  if (!fs.existsSync(path.join(args.root, 'index.html'))) {
+    console.error(`no index.html in ${args.root}: run \`npm run build\` first`);
+    process.exit(1);
+  }
+  const { url } = await startServer({ ...args, log: !!process.env.SKYLOC_SERVE_LOG });
+  console.log(`skyloc demo: ${url}  (serving ${path.resolve(args.root)}; Ctrl-C stops)`);
+}

@@ -1,0 +1,192 @@
+// A stand-in for the WASM `Localizer`, used only with `?mock=1` in a build made with
+// SKYLOC_WEB_MOCK=1 (the default build leaves it out entirely). It follows the same contract
+// (tiles / tile_image / regions / locate with progress and error kinds) so the page can be
+// developed and tested before the real pipeline is ready. It does not localize anything: it reads
+// the photo's EXIF GPS and reports a point near it (clearly labelled engine "mock" in the page).
+
+import { readImageInfo, readExifGps } from './image-info.js';
+
+const REGION = { name: 'Brighton Beach (mock)', south: 46.8415, west: -91.9955, north: 46.8437, east: -91.9925 };
+const GRID = 8;
+const MAX_PIXELS = 100e6;
+
+let tileImages = null;
+
+function tileCorners(i, j) {
+  const dLat = (REGION.north - REGION.south) / GRID;
+  const dLon = (REGION.east - REGION.west) / GRID;
+  const n = REGION.north - i * dLat;
+  const s = n - dLat;
+  const w = REGION.west + j * dLon;
+  const e = w + dLon;
+  return [
+    [n, w],
+    [n, e],
+    [s, e],
+    [s, w],
+  ];
+}
+
+/** Draws the mock tiles once (async: OffscreenCanvas encoding is async). */
+export async function prepareMock() {
+  if (tileImages) return;
+  tileImages = [];
+  for (let k = 0; k < GRID * GRID; k++) {
+    const i = Math.floor(k / GRID);
+    const j = k % GRID;
+    const c = new OffscreenCanvas(128, 128);
+    const g = c.getContext('2d');
+    const hue = (i * 37 + j * 61) % 360;
+    g.fillStyle = `hsl(${hue} 30% 45%)`;
+    g.fillRect(0, 0, 128, 128);
+    g.strokeStyle = 'rgba(255,255,255,0.5)';
+    g.strokeRect(0.5, 0.5, 127, 127);
+    g.fillStyle = 'white';
+    g.font = '16px sans-serif';
+    g.fillText(`mock ${k}`, 10, 68);
+    const blob = await c.convertToBlob({ type: 'image/png' });
+    tileImages.push(new Uint8Array(await blob.arrayBuffer()));
+  }
+}
+
+function busy(ms) {
+  const end = performance.now() + ms;
+  while (performance.now() < end) {
+    /* simulate synchronous WASM work */
+  }
+}
+
+function hash32(bytes) {
+  let h = 2166136261;
+  const step = Math.max(1, Math.floor(bytes.length / 4096));
+  for (let i = 0; i < bytes.length; i += step) {
+    h ^= bytes[i];
+    h = Math.imul(h, 16777619) >>> 0;
+  }
+  return h >>> 0;
+}
+
+function offset(lat, lon, east, north) {
+  const R = 6378137;
+  return [lat + (north / R) * (180 / Math.PI), lon + (east / (R * Math.cos((lat * Math.PI) / 180))) * (180 / Math.PI)];
+}
+
+function distanceM(a, b) {
+  const R = 6371008.8;
+  const p1 = (a[0] * Math.PI) / 180;
+  const p2 = (b[0] * Math.PI) / 180;
+  const dp = p2 - p1;
+  const dl = ((b[1] - a[1]) * Math.PI) / 180;
+  const h = Math.sin(dp / 2) ** 2 + Math.cos(p1) * Math.cos(p2) * Math.sin(dl / 2) ** 2;
+  return 2 * R * Math.asin(Math.sqrt(h));
+}
+
+const TRAP = new TextEncoder().encode('SKYLOC_MOCK_TRAP');
+
+function containsTrap(bytes) {
+  outer: for (let i = 0; i + TRAP.length <= Math.min(bytes.length, 1 << 16); i++) {
+    for (let k = 0; k < TRAP.length; k++) if (bytes[i + k] !== TRAP[k]) continue outer;
+    return true;
+  }
+  return false;
+}
+
+export class MockLocalizer {
+  constructor(_model, _bundle) {
+    this.scale = Number(new URLSearchParams(self.location.search).get('mockscale') || 1);
+    this._tiles = [];
+    for (let k = 0; k < GRID * GRID; k++) {
+      const c = tileCorners(Math.floor(k / GRID), k % GRID);
+      this._tiles.push({
+        id: k,
+        name: `mock_${String(k).padStart(2, '0')}`,
+        region: REGION.name,
+        corners: c,
+        centre: [(c[0][0] + c[2][0]) / 2, (c[0][1] + c[2][1]) / 2],
+        image_mime: 'image/png',
+      });
+    }
+  }
+
+  tiles() {
+    return this._tiles.map((t) => ({ ...t }));
+  }
+
+  tile_image(id) {
+    if (!tileImages || !tileImages[id]) throw new Error(`bad_input: no tile ${id}`);
+    return tileImages[id];
+  }
+
+  regions() {
+    return [{ name: REGION.name, bounds: [[REGION.south, REGION.west], [REGION.north, REGION.east]], tiles: GRID * GRID }];
+  }
+
+  locate(bytes, progress) {
+    const t0 = performance.now();
+    const timings = {};
+    const stage = (name, total, ms) => {
+      const s = performance.now();
+      for (let d = 1; d <= total; d++) {
+        busy((ms * this.scale) / total);
+        progress({ stage: name, done: d, total, elapsed_ms: performance.now() - t0 });
+      }
+      timings[name] = performance.now() - s;
+    };
+    if (containsTrap(bytes)) throw new WebAssembly.RuntimeError('unreachable');
+    const info = readImageInfo(bytes);
+    if (!info.format) throw new Error('bad_input: not a JPEG or PNG image');
+    if (info.error) throw new Error(`bad_input: ${info.error}`);
+    if (info.width * info.height > MAX_PIXELS) {
+      throw new Error(`limits: the image is ${info.width} × ${info.height} px (${((info.width * info.height) / 1e6).toFixed(0)} MP); at most 100 MP`);
+    }
+    if (info.format === 'jpeg' && !info.complete) throw new Error('bad_input: the JPEG is truncated (no end-of-image marker)');
+    stage('decode', 1, 120);
+    const gps = info.format === 'jpeg' ? readExifGps(bytes) : null;
+    stage('global', 1, 150);
+    stage('features', 1, 250);
+    stage('rerank', 50, 300);
+    stage('pnp', 1, 40);
+    timings.total = performance.now() - t0;
+
+    const h = hash32(bytes);
+    const ranked = this._tiles
+      .map((t) => ({ t, d: gps ? distanceM(t.centre, [gps.lat, gps.lon]) : (h % 97) + t.id }))
+      .sort((a, b) => a.d - b.d);
+    const global_top50 = ranked.slice(0, 50).map((r, i) => ({ tile_id: r.t.id, rank: i + 1, distance: 0.6 + i * 0.01 }));
+    if (!gps) {
+      return {
+        status: 'not_localized',
+        reason: 'mock engine: the photo has no GPS to imitate a fix with',
+        lat: null, lon: null, height_m: null, heading_deg: null, inliers: 3,
+        covariance_m2: null, footprint: null,
+        top5: global_top50.slice(0, 5).map((g, i) => ({ tile_id: g.tile_id, rank: i + 1, global_rank: g.rank, score: 0.1, inliers: 3 })),
+        global_top50, photo_gps: null, gps_error_m: null, timings_ms: timings,
+      };
+    }
+    const e = ((h & 0xff) / 255 - 0.5) * 4;
+    const n = (((h >> 8) & 0xff) / 255 - 0.5) * 4;
+    const [lat, lon] = offset(gps.lat, gps.lon, e, n);
+    const heading = 45;
+    const height = 40;
+    const hw = (height * 2000) / 2340;
+    const hh = (height * 1125) / 2340;
+    const th = (heading * Math.PI) / 180;
+    const footprint = [[-hw, hh], [hw, hh], [hw, -hh], [-hw, -hh]].map(([x, y]) => {
+      const ee = x * Math.cos(th) + y * Math.sin(th);
+      const nn = -x * Math.sin(th) + y * Math.cos(th);
+      return offset(lat, lon, ee, nn);
+    });
+    return {
+      status: 'localized',
+      reason: null,
+      lat, lon, height_m: height, heading_deg: heading, inliers: 120 + (h % 50),
+      covariance_m2: [[4.0, 1.2], [1.2, 2.25]],
+      footprint,
+      top5: global_top50.slice(0, 5).map((g, i) => ({ tile_id: g.tile_id, rank: i + 1, global_rank: g.rank, score: 0.9 - i * 0.1, inliers: 80 - i * 10 })),
+      global_top50,
+      photo_gps: { lat: gps.lat, lon: gps.lon, alt_m: gps.alt_m },
+      gps_error_m: distanceM([lat, lon], [gps.lat, gps.lon]),
+      timings_ms: timings,
+    };
+  }
+}

@@ -1,0 +1,227 @@
+// The pipeline's Web Worker. It owns the WASM module, the model and the region bundle, and runs
+// `Localizer.locate` synchronously; the page stays responsive because all of that is here.
+//
+// Messages in:
+//   {type:'init', base, mock, cached?: {wasm?: ArrayBuffer|WebAssembly.Module, model, bundle}}
+//   {type:'locate', job, bytes: ArrayBuffer, name}
+// Messages out:
+//   {type:'load', asset, loaded, total}                 download progress (bytes)
+//   {type:'assets', wasm, model, bundle}                the downloaded bytes, for a fast respawn
+//   {type:'ready', engine, tiles, regions, images, timings, sizes}
+//   {type:'init-error', message}
+//   {type:'progress', job, ev}                          a pipeline stage reports
+//   {type:'result', job, report, wall_ms}
+//   {type:'error', job, message, fatal}                 fatal: the WASM instance is unusable
+
+/** The assets the worker loads, relative to the page's base URL. */
+const ASSETS = {
+  wasm: 'pkg/skyloc_bg.wasm',
+  model: 'models/skyloc.onnx',
+  bundle: 'bundle/default.skyb',
+};
+
+let localizer = null;
+let broken = false;
+
+function post(msg, transfer) {
+  self.postMessage(msg, transfer || []);
+}
+
+async function fetchWithProgress(asset, url) {
+  const res = await fetch(url, { cache: 'no-cache' });
+  if (!res.ok) {
+    throw new Error(`${asset}: ${url} answered HTTP ${res.status}${res.status === 404 ? ' (not built? run `npm run build`)' : ''}`);
+  }
+  const total = Number(res.headers.get('Content-Length')) || 0;
+  if (!res.body) {
+    const buf = await res.arrayBuffer();
+    post({ type: 'load', asset, loaded: buf.byteLength, total: buf.byteLength });
+    return buf;
+  }
+  const reader = res.body.getReader();
+  const chunks = [];
+  let loaded = 0;
+  let lastPost = 0;
+  post({ type: 'load', asset, loaded: 0, total });
+  for (;;) {
+    const { done, value } = await reader.read();
+    if (done) break;
+    chunks.push(value);
+    loaded += value.byteLength;
+    const now = performance.now();
+    if (now - lastPost > 50) {
+      lastPost = now;
+      post({ type: 'load', asset, loaded, total });
+    }
+  }
+  post({ type: 'load', asset, loaded, total: total || loaded });
+  const out = new Uint8Array(loaded);
+  let off = 0;
+  for (const c of chunks) {
+    out.set(c, off);
+    off += c.byteLength;
+  }
+  return out.buffer;
+}
+
+async function loadEngine(base, mock, wasmSource) {
+  if (mock) {
+    if (!__SKYLOC_MOCK__) throw new Error('this build has no mock engine (build with SKYLOC_WEB_MOCK=1)');
+    const m = await import('./mock-localizer.js');
+    return { engine: 'mock', Localizer: m.MockLocalizer, prepare: m.prepareMock };
+  }
+  const url = new URL('pkg/skyloc.js', base).href;
+  let mod;
+  try {
+    mod = await import(/* @vite-ignore */ url);
+  } catch (e) {
+    throw new Error(`wasm package: cannot load ${url} (${e.message}); run \`npm run build\``);
+  }
+  await mod.default({ module_or_path: wasmSource });
+  if (typeof mod.Localizer !== 'function') throw new Error('wasm package: no Localizer export');
+  return { engine: 'wasm', Localizer: mod.Localizer, prepare: null };
+}
+
+async function init({ base, mock, cached }) {
+  const t0 = performance.now();
+  const timings = {};
+  const sizes = {};
+  const fetched = {};
+  const need = mock ? ['model', 'bundle'] : ['wasm', 'model', 'bundle'];
+  const bytes = {};
+  await Promise.all(
+    need.map(async (asset) => {
+      const c = cached && cached[asset];
+      if (c) {
+        bytes[asset] = c;
+      } else {
+        const t = performance.now();
+        try {
+          bytes[asset] = await fetchWithProgress(asset, new URL(ASSETS[asset], base).href);
+        } catch (e) {
+          if (mock) {
+            bytes[asset] = new ArrayBuffer(0);
+            return;
+          }
+          throw e;
+        }
+        timings[`fetch_${asset}`] = performance.now() - t;
+        fetched[asset] = bytes[asset];
+      }
+      sizes[asset] = bytes[asset] instanceof ArrayBuffer ? bytes[asset].byteLength : null;
+    }),
+  );
+  timings.fetch_total = performance.now() - t0;
+  if (Object.keys(fetched).length) {
+    post({ type: 'assets', ...fetched });
+  }
+
+  let wasmSource = null;
+  if (!mock) {
+    const t = performance.now();
+    wasmSource = bytes.wasm instanceof WebAssembly.Module ? bytes.wasm : await WebAssembly.compile(bytes.wasm);
+    timings.compile = performance.now() - t;
+    if (!(bytes.wasm instanceof WebAssembly.Module)) post({ type: 'assets', wasm_module: wasmSource });
+  }
+  const t1 = performance.now();
+  const eng = await loadEngine(base, mock, wasmSource);
+  if (eng.prepare) await eng.prepare();
+  timings.instantiate = performance.now() - t1;
+
+  const t2 = performance.now();
+  try {
+    localizer = new eng.Localizer(new Uint8Array(bytes.model), new Uint8Array(bytes.bundle));
+  } catch (e) {
+    throw new Error(`loading the model and bundle failed: ${errMessage(e)}`);
+  }
+  timings.localizer = performance.now() - t2;
+
+  const tiles = localizer.tiles();
+  const regions = localizer.regions();
+  const images = [];
+  const transfer = [];
+  for (const t of tiles) {
+    try {
+      const img = localizer.tile_image(t.id);
+      const copy = img.slice();
+      images.push({ id: t.id, mime: t.image_mime, bytes: copy.buffer });
+      transfer.push(copy.buffer);
+    } catch (e) {
+      images.push({ id: t.id, mime: t.image_mime, bytes: null, error: errMessage(e) });
+    }
+  }
+  timings.worker_total = performance.now() - t0;
+  post({ type: 'ready', engine: eng.engine, tiles, regions, images, timings, sizes }, transfer);
+}
+
+function errMessage(e) {
+  if (e instanceof Error) return e.message;
+  if (typeof e === 'string') return e;
+  try {
+    return JSON.stringify(e);
+  } catch {
+    return String(e);
+  }
+}
+
+/** An error the Rust side raised on purpose carries one of these kinds; anything else is a trap. */
+const KINDS = /^(bad_input|unsupported|limits|internal|too_few_matches)\b/;
+
+function locate({ job, bytes }) {
+  if (!localizer || broken) {
+    post({ type: 'error', job, message: 'internal: the engine is not ready', fatal: true });
+    return;
+  }
+  const t0 = performance.now();
+  let lastPost = 0;
+  const progress = (ev) => {
+    const now = performance.now();
+    const final = ev && ev.done >= ev.total;
+    if (final || now - lastPost > 30) {
+      lastPost = now;
+      post({
+        type: 'progress',
+        job,
+        ev: { stage: ev.stage, done: ev.done, total: ev.total, elapsed_ms: ev.elapsed_ms },
+      });
+    }
+  };
+  try {
+    const report = localizer.locate(new Uint8Array(bytes), progress);
+    post({ type: 'result', job, report: plain(report), wall_ms: performance.now() - t0 });
+  } catch (e) {
+    const message = errMessage(e);
+    const deliberate = e instanceof Error && !(e instanceof WebAssembly.RuntimeError) && KINDS.test(message);
+    if (!deliberate) broken = true;
+    post({ type: 'error', job, message: deliberate ? message : `internal: the engine crashed (${message})`, fatal: !deliberate });
+  }
+}
+
+/** serde-wasm-bindgen may hand back Maps for maps; the page wants plain objects. */
+function plain(v) {
+  if (v instanceof Map) {
+    const o = {};
+    for (const [k, x] of v) o[k] = plain(x);
+    return o;
+  }
+  if (Array.isArray(v)) return v.map(plain);
+  if (v && typeof v === 'object' && !ArrayBuffer.isView(v)) {
+    const o = {};
+    for (const k of Object.keys(v)) o[k] = plain(v[k]);
+    return o;
+  }
+  return v;
+}
+
+self.onmessage = async (e) => {
+  const msg = e.data;
+  if (msg.type === 'init') {
+    try {
+      await init(msg);
+    } catch (err) {
+      post({ type: 'init-error', message: errMessage(err) });
+    }
+  } else if (msg.type === 'locate') {
+    locate(msg);
+  }
+};
