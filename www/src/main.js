@@ -232,7 +232,7 @@ function spawnWorker(reason) {
     onWorkerDied(w, e.message || 'the worker stopped');
   };
   w.onmessageerror = () => onWorkerDied(w, 'a message could not be read');
-  w.postMessage({ type: 'init', base: BASE, mock: MOCK, cached });
+  w.postMessage({ type: 'init', base: BASE, mock: MOCK, cached, mockScale: Number(params.get('mockscale') || 1) });
 }
 
 function onWorkerDied(w, why) {
@@ -321,7 +321,7 @@ function addFiles(files) {
     app.jobs.push(job);
     addHistory(job);
     if (f.size > MAX_FILE_BYTES) {
-      finishJob(job, { error: `limits: the file is ${mib(f.size)} MiB; the page accepts at most ${mib(MAX_FILE_BYTES)} MiB` });
+      finishJob(job, { error: `limits: the file is ${f.size} bytes (${mib(f.size)} MiB), more than the ${MAX_FILE_BYTES / 1048576} MiB the page accepts` });
       continue;
     }
     if (f.size === 0) {
@@ -394,8 +394,8 @@ function onProgress(job, ev) {
       li.classList.add('active');
       bar.max = ev.total || 1;
       bar.value = ev.done;
-      const kk = ev.stage === 'rerank' ? ` ${ev.done}/${ev.total}` : '';
-      li.querySelector('.st-time').textContent = `${kk} · ${fmt(ev.elapsed_ms, 0)} ms`;
+      const kk = ev.total > 1 ? `${ev.done}/${ev.total} · ` : '';
+      li.querySelector('.st-time').textContent = `${kk}at ${fmt(ev.elapsed_ms, 0)} ms`;
       if (ev.done >= ev.total) li.classList.add('done');
     }
   }
@@ -449,6 +449,12 @@ function finishJob(job, { report, error, wall_ms, cancelled }) {
     job.report = report;
   }
   job.file = null;
+  if (report && report.timings_ms && $('fix').dataset.job === String(job.id)) {
+    for (const li of $('stages').children) {
+      const t = report.timings_ms[li.dataset.stage];
+      if (Number.isFinite(t)) li.querySelector('.st-time').textContent = `${fmt(t, 0)} ms`;
+    }
+  }
   if ($('fix').dataset.job === String(job.id) || !app.current) {
     $('cancel').disabled = true;
     $('job-note').textContent = job.status === 'running' ? '' : `${job.status} after ${fmt((job.wall_ms || 0) / 1000, 2)} s`;
@@ -673,6 +679,7 @@ for (const ev of ['dragenter', 'dragover']) {
 drop.addEventListener('dragleave', () => drop.classList.remove('over'));
 drop.addEventListener('drop', (e) => {
   e.preventDefault();
+  e.stopPropagation();
   drop.classList.remove('over');
   if (e.dataTransfer && e.dataTransfer.files.length) addFiles([...e.dataTransfer.files]);
 });

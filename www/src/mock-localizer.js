@@ -93,7 +93,7 @@ function containsTrap(bytes) {
 
 export class MockLocalizer {
   constructor(_model, _bundle) {
-    this.scale = Number(new URLSearchParams(self.location.search).get('mockscale') || 1);
+    this.scale = Number(self.__skylocMockScale || 1);
     this._tiles = [];
     for (let k = 0; k < GRID * GRID; k++) {
       const c = tileCorners(Math.floor(k / GRID), k % GRID);

@@ -82,7 +82,8 @@ async function loadEngine(base, mock, wasmSource) {
   return { engine: 'wasm', Localizer: mod.Localizer, prepare: null };
 }
 
-async function init({ base, mock, cached }) {
+async function init({ base, mock, cached, mockScale }) {
+  self.__skylocMockScale = mockScale || 1;
   const t0 = performance.now();
   const timings = {};
   const sizes = {};

@@ -1,0 +1,539 @@
+#!/usr/bin/env node
+// End-to-end test (and benchmark) of the built browser demo (www/dist) in headless Chromium,
+// driven by playwright-core against Debian's /usr/bin/chromium. No extra dependencies.
+//
+//   node tests/e2e/run.mjs              the e2e test (exit code 0 = pass)
+//   node tests/e2e/run.mjs --bench N    benchmark: N timed runs of one photo, cold starts, sizes
+//   options: --mock (page ?mock=1; needs a SKYLOC_WEB_MOCK=1 build), --photo NAME, --headed,
+//            --dist DIR, --chromium PATH
+// Environment:
+//   SKYLOC_DATA                 real data (default <repo>/../shared/data, else /work/shared/data)
+//   SKYLOC_E2E_REQUIRE_FIX=0    do not require a localized fix within 10 m (still reported)
+//   SKYLOC_E2E_TIMEOUT_S        per-wait timeout, default 300
+//   SKYLOC_E2E_OUT              screenshots and bench JSON (default ~/.cache/skyloc/e2e)
+import fs from 'node:fs';
+import os from 'node:os';
+import path from 'node:path';
+import zlib from 'node:zlib';
+import { fileURLToPath } from 'node:url';
+import { chromium } from 'playwright-core';
+import { startServer } from '../../scripts/web-serve.mjs';
+
+const REPO = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '..', '..');
+/** A localized fix must be this close to the photo's EXIF GNSS position (metres; issue 5). */
+const MAX_FIX_ERROR_M = 10;
+/** The page refuses files above this (bytes); the test checks the boundary message. */
+const PAGE_MAX_BYTES = 64 * 1024 * 1024;
+
+const args = parseArgs(process.argv.slice(2));
+const TIMEOUT_MS = Number(process.env.SKYLOC_E2E_TIMEOUT_S || 300) * 1000;
+const REQUIRE_FIX = process.env.SKYLOC_E2E_REQUIRE_FIX !== '0';
+const OUT = process.env.SKYLOC_E2E_OUT || path.join(os.homedir(), '.cache', 'skyloc', 'e2e');
+const DATA = resolveData();
+const BRIGHTON = path.join(DATA, 'brighton-beach');
+
+function parseArgs(argv) {
+  const a = { bench: 0, mock: false, photo: 'DJI_0033.JPG', photo2: 'DJI_0024.JPG', headed: false, dist: path.join(REPO, 'www', 'dist'), chromium: '/usr/bin/chromium' };
+  for (let i = 0; i < argv.length; i++) {
+    const k = argv[i];
+    if (k === '--bench') a.bench = Number(argv[++i] || 5);
+    else if (k === '--mock') a.mock = true;
+    else if (k === '--photo') a.photo = argv[++i];
+    else if (k === '--headed') a.headed = true;
+    else if (k === '--dist') a.dist = path.resolve(argv[++i]);
+    else if (k === '--chromium') a.chromium = argv[++i];
+    else {
+      console.error(`unknown argument ${k}`);
+      process.exit(2);
+    }
+  }
+  return a;
+}
+
+function resolveData() {
+  const cands = [process.env.SKYLOC_DATA, path.join(REPO, '..', 'shared', 'data'), '/work/shared/data'].filter(Boolean);
+  return cands.find((p) => fs.existsSync(path.join(p, 'brighton-beach'))) || cands[0];
+}
+
+function groundTruth() {
+  const lines = fs.readFileSync(path.join(BRIGHTON, 'ground_truth.csv'), 'utf8').trim().split(/\r?\n/);
+  const head = lines[0].split(',');
+  const out = new Map();
+  for (const l of lines.slice(1)) {
+    const v = l.split(',');
+    const row = Object.fromEntries(head.map((h, i) => [h, v[i]]));
+    out.set(row.filename, { lat: Number(row.latitude), lon: Number(row.longitude) });
+  }
+  return out;
+}
+
+function haversineM(a, b) {
+  const R = 6371008.8;
+  const d = Math.PI / 180;
+  const h = Math.sin(((b.lat - a.lat) * d) / 2) ** 2 + Math.cos(a.lat * d) * Math.cos(b.lat * d) * Math.sin(((b.lon - a.lon) * d) / 2) ** 2;
+  return 2 * R * Math.asin(Math.min(1, Math.sqrt(h)));
+}
+
+const median = (xs) => {
+  const v = xs.filter(Number.isFinite).sort((p, q) => p - q);
+  if (!v.length) return null;
+  const m = v.length >> 1;
+  return v.length % 2 ? v[m] : (v[m - 1] + v[m]) / 2;
+};
+
+// ---------- checks bookkeeping ----------
+const results = [];
+function check(name, ok, detail = '') {
+  results.push({ name, ok: !!ok, detail });
+  console.log(`${ok ? 'ok  ' : 'FAIL'} ${name}${detail ? ` — ${detail}` : ''}`);
+  return !!ok;
+}
+function note(name, detail) {
+  console.log(`info ${name} — ${detail}`);
+}
+
+// ---------- browser plumbing ----------
+async function launch() {
+  return chromium.launch({
+    executablePath: args.chromium,
+    headless: !args.headed,
+    args: ['--no-sandbox', '--disable-gpu', '--disable-dev-shm-usage', '--disable-background-networking', '--disable-component-update', '--disable-sync', '--no-first-run', '--disable-quic'],
+  });
+}
+
+/** A fresh context whose every request is recorded; requests off the origin are recorded and blocked. */
+async function openPage(browser, origin) {
+  const context = await browser.newContext({ viewport: { width: 1400, height: 900 }, acceptDownloads: true });
+  const rec = { requests: [], offOrigin: [], console: [], pageErrors: [], workers: 0 };
+  const sameOrigin = (u) => {
+    if (u.startsWith('blob:')) return u.startsWith(`blob:${origin}`);
+    if (u.startsWith('data:')) return true;
+    try {
+      return new URL(u).origin === origin;
+    } catch {
+      return false;
+    }
+  };
+  await context.route('**/*', (route) => {
+    const u = route.request().url();
+    if (sameOrigin(u)) return route.continue();
+    rec.offOrigin.push(u);
+    return route.abort('blockedbyclient');
+  });
+  context.on('request', (r) => {
+    rec.requests.push(r.url());
+    if (!sameOrigin(r.url()) && !rec.offOrigin.includes(r.url())) rec.offOrigin.push(r.url());
+  });
+  const page = await context.newPage();
+  page.on('console', (m) => rec.console.push(`[${m.type()}] ${m.text()}`));
+  page.on('pageerror', (e) => rec.pageErrors.push(String(e)));
+  page.on('worker', (w) => {
+    rec.workers++;
+    w.on('console', (m) => rec.console.push(`[worker ${m.type()}] ${m.text()}`));
+  });
+  await page.addInitScript(() => {
+    window.__csp = [];
+    document.addEventListener('securitypolicyviolation', (e) => window.__csp.push(`${e.violatedDirective} ${e.blockedURI}`));
+  });
+  return { context, page, rec };
+}
+
+async function waitReady(page) {
+  await page.waitForSelector('body[data-worker="ready"], body[data-worker="error"]', { timeout: TIMEOUT_MS });
+  const state = await page.evaluate(() => ({
+    worker: document.body.dataset.worker,
+    engine: document.body.dataset.engine || null,
+    text: document.getElementById('engine-text').textContent,
+    info: window.__skyloc.readyInfo,
+    tiles: window.__skyloc.tiles.size,
+    regions: window.__skyloc.regions,
+  }));
+  return state;
+}
+
+/** Drops files onto the drop zone the way a browser does (DataTransfer + drop event). */
+async function dropFiles(page, files) {
+  const payload = files.map((f) => ({ name: f.name, type: f.type, b64: f.bytes.toString('base64') }));
+  await page.evaluate((list) => {
+    const dt = new DataTransfer();
+    for (const f of list) {
+      const bin = atob(f.b64);
+      const u = new Uint8Array(bin.length);
+      for (let i = 0; i < bin.length; i++) u[i] = bin.charCodeAt(i);
+      dt.items.add(new File([u], f.name, { type: f.type }));
+    }
+    const zone = document.getElementById('drop');
+    zone.dispatchEvent(new DragEvent('dragenter', { dataTransfer: dt, bubbles: true, cancelable: true }));
+    zone.dispatchEvent(new DragEvent('drop', { dataTransfer: dt, bubbles: true, cancelable: true }));
+  }, payload);
+}
+
+async function nextJobId(page) {
+  return page.evaluate(() => window.__skyloc.nextId);
+}
+
+/** Waits until #fix shows job `id` with a status; returns its data attributes and panel text. */
+async function waitFix(page, id) {
+  await page.waitForSelector(`#fix[data-job="${id}"][data-status]`, { timeout: TIMEOUT_MS, state: 'attached' });
+  return page.evaluate((jid) => {
+    const fix = document.getElementById('fix');
+    const job = window.__skyloc.jobs.find((j) => j.id === jid);
+    return {
+      ...fix.dataset,
+      panel: document.getElementById('result-body').innerText,
+      report: job && job.report ? job.report : null,
+      wall_ms: job ? job.wall_ms : null,
+      worker: document.body.dataset.worker,
+      respawns: window.__skyloc.respawns,
+    };
+  }, id);
+}
+
+async function waitWorkerReady(page) {
+  await page.waitForFunction(() => document.body.dataset.worker === 'ready' && window.__skyloc.workerReady, null, { timeout: TIMEOUT_MS });
+}
+
+function photo(name) {
+  const p = path.join(BRIGHTON, 'images', name);
+  return { name, type: 'image/jpeg', bytes: fs.readFileSync(p), path: p };
+}
+
+function checkFix(label, fix, gt) {
+  const status = fix.status;
+  if (status === 'localized') {
+    const err = haversineM({ lat: Number(fix.lat), lon: Number(fix.lon) }, gt);
+    const r = fix.report || {};
+    const detail = `fix ${Number(fix.lat).toFixed(7)}, ${Number(fix.lon).toFixed(7)}; EXIF GNSS ${gt.lat}, ${gt.lon}; error ${err.toFixed(2)} m; inliers ${r.inliers}; engine total ${r.timings_ms ? r.timings_ms.total?.toFixed(0) : '?'} ms`;
+    check(`${label}: localized within ${MAX_FIX_ERROR_M} m of EXIF GNSS`, err <= MAX_FIX_ERROR_M, detail);
+    return err;
+  }
+  const detail = `status ${status}${fix.reason ? ` (reason: ${fix.reason})` : ''}${fix.message ? ` (message: ${fix.message})` : ''}`;
+  if (REQUIRE_FIX) check(`${label}: localized within ${MAX_FIX_ERROR_M} m of EXIF GNSS`, false, detail);
+  else {
+    check(`${label}: a status is shown (localization not required: SKYLOC_E2E_REQUIRE_FIX=0)`, status === 'not_localized' || status === 'localized', detail);
+  }
+  return null;
+}
+
+// ---------- bad inputs (made on the fly in a temp dir, never committed) ----------
+function makeBadInputs(good) {
+  const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'skyloc-e2e-'));
+  const out = [];
+  const write = (name, type, bytes, expect, what) => {
+    fs.writeFileSync(path.join(dir, name), bytes);
+    out.push({ name, type, bytes, expect, what, path: path.join(dir, name) });
+  };
+  write('notes.txt', 'text/plain', Buffer.from('This is not a photo.\n'.repeat(50)), /^(bad_input|unsupported)\b/, 'a text file');
+  write('DJI_truncated.jpg', 'image/jpeg', good.bytes.subarray(0, Math.floor(good.bytes.length * 0.4)), /^(bad_input|unsupported)\b/, 'a truncated JPEG');
+  // The same JPEG claiming 12 000 × 9 000 px (108 MP) in its frame header.
+  const huge = Buffer.from(good.bytes);
+  const sof = findSof(huge);
+  if (sof >= 0) {
+    huge.writeUInt16BE(9000, sof + 5);
+    huge.writeUInt16BE(12000, sof + 7);
+    write('huge_108MP.jpg', 'image/jpeg', huge, /^(limits|bad_input|unsupported)\b/, 'a 108-megapixel JPEG');
+  }
+  write('bomb.png', 'image/png', pngBomb(), /^(limits|bad_input|unsupported)\b/, 'a PNG bomb (20 000 × 20 000 px in 40 KB)');
+  return { dir, files: out };
+}
+
+function findSof(b) {
+  let i = 2;
+  while (i + 9 < b.length && b[i] === 0xff) {
+    const m = b[i + 1];
+    const len = b.readUInt16BE(i + 2);
+    if (m >= 0xc0 && m <= 0xcf && m !== 0xc4 && m !== 0xc8 && m !== 0xcc) return i;
+    if (m === 0xda) return -1;
+    i += 2 + len;
+  }
+  return -1;
+}
+
+function crc32(buf) {
+  let c = ~0;
+  for (const x of buf) {
+    c ^= x;
+    for (let k = 0; k < 8; k++) c = c & 1 ? (c >>> 1) ^ 0xedb88320 : c >>> 1;
+  }
+  return ~c >>> 0;
+}
+
+function pngChunk(type, data) {
+  const len = Buffer.alloc(4);
+  len.writeUInt32BE(data.length);
+  const td = Buffer.concat([Buffer.from(type, 'ascii'), data]);
+  const crc = Buffer.alloc(4);
+  crc.writeUInt32BE(crc32(td));
+  return Buffer.concat([len, td, crc]);
+}
+
+/** 20 000 × 20 000 grey PNG whose IDAT holds the first 40 MB of zero rows, deflated to ~40 KB. */
+function pngBomb() {
+  const w = 20000;
+  const h = 20000;
+  const ihdr = Buffer.alloc(13);
+  ihdr.writeUInt32BE(w, 0);
+  ihdr.writeUInt32BE(h, 4);
+  ihdr[8] = 8;
+  ihdr[9] = 0;
+  const rows = Buffer.alloc((w + 1) * 2000);
+  const idat = zlib.deflateSync(rows, { level: 9 });
+  return Buffer.concat([Buffer.from([0x89, 0x50, 0x4e, 0x47, 0x0d, 0x0a, 0x1a, 0x0a]), pngChunk('IHDR', ihdr), pngChunk('IDAT', idat), pngChunk('IEND', Buffer.alloc(0))]);
+}
+
+// ---------- the e2e test ----------
+async function e2e(browser, origin) {
+  const { context, page, rec } = await openPage(browser, origin);
+  try {
+    await e2eSteps(page, context, rec, origin);
+  } catch (e) {
+    check('the test ran to the end', false, String(e.message || e).split('\n')[0]);
+    console.log(`console (last 30):\n    ${rec.console.slice(-30).join('\n    ')}`);
+    try {
+      fs.mkdirSync(OUT, { recursive: true });
+      await page.screenshot({ path: path.join(OUT, `failure${args.mock ? '-mock' : ''}.png`) });
+    } catch {
+      /* the page may be gone */
+    }
+  }
+}
+
+async function e2eSteps(page, context, rec, origin) {
+  const gt = groundTruth();
+  const url = origin + '/' + (args.mock ? '?mock=1' : '');
+  const tNav = Date.now();
+  await page.goto(url, { waitUntil: 'load' });
+  const ready = await waitReady(page);
+  const expectEngine = args.mock ? 'mock' : 'wasm';
+  if (!check('page loads and the worker gets ready', ready.worker === 'ready', ready.text)) {
+    await finish(page, context, rec, 'load-failed');
+    return;
+  }
+  check(`engine is ${expectEngine}`, ready.engine === expectEngine, `engine ${ready.engine}`);
+  note('cold start', `${(ready.info.cold_start_ms / 1000).toFixed(2)} s to worker-ready (wall ${((Date.now() - tNav) / 1000).toFixed(2)} s); worker timings ${JSON.stringify(roundAll(ready.info.timings))}; ${ready.tiles} tiles in ${ready.regions.length} region(s)`);
+  check('the bundle has tiles', ready.tiles > 0, `${ready.tiles} tiles`);
+  const overlays = await page.evaluate(() => document.querySelectorAll('img.leaflet-image-layer').length);
+  check('tiles are drawn as image overlays (the basemap)', overlays > 0, `${overlays} overlays`);
+
+  // 1. a real photo, dropped
+  const p1 = photo(args.photo);
+  let id = await nextJobId(page);
+  await dropFiles(page, [p1]);
+  const sawStage = page.waitForSelector('#stages li.active', { timeout: TIMEOUT_MS }).then(() => true, () => false);
+  const fix1 = await waitFix(page, id);
+  check('stages were reported while running', await sawStage);
+  note(`${p1.name}`, `status ${fix1.status}${fix1.reason ? `, reason ${fix1.reason}` : ''}${fix1.message ? `, message ${fix1.message}` : ''}; wall ${fix1.wall_ms?.toFixed(0)} ms`);
+  check(`${p1.name}: a status is shown`, ['localized', 'not_localized'].includes(fix1.status), `data-status=${fix1.status}`);
+  const err1 = checkFix(p1.name, fix1, gt.get(p1.name));
+  if (fix1.report) {
+    const t = fix1.report.timings_ms || {};
+    note('timings', `engine ${JSON.stringify(roundAll(t))}`);
+    check('report has the contract fields', ['status', 'top5', 'global_top50', 'timings_ms'].every((k) => k in fix1.report), Object.keys(fix1.report).join(','));
+    const markers = await page.evaluate(() => document.querySelectorAll('.leaflet-overlay-pane path').length);
+    note('map', `${markers} vector shapes drawn (top-50 markers, top-5 tiles, ellipse, footprint)`);
+  }
+  fs.mkdirSync(OUT, { recursive: true });
+  const shot = path.join(OUT, `brighton-${p1.name.replace(/\.[^.]+$/, '')}${args.mock ? '-mock' : ''}.png`);
+  await page.screenshot({ path: shot, fullPage: false });
+  note('screenshot', shot);
+
+  // 2. downloads
+  if (fix1.report) {
+    for (const label of ['Download JSON', 'Download GeoJSON']) {
+      const [dl] = await Promise.all([page.waitForEvent('download', { timeout: 10000 }), page.getByRole('button', { name: label }).click()]);
+      const p = await dl.path();
+      let ok = false;
+      try {
+        const j = JSON.parse(fs.readFileSync(p, 'utf8'));
+        ok = label.includes('Geo') ? j.type === 'FeatureCollection' && j.features.length > 0 : j.report && j.report.status === fix1.status;
+      } catch {
+        ok = false;
+      }
+      check(`${label} gives valid JSON`, ok, dl.suggestedFilename());
+    }
+  }
+
+  // 3. bad inputs: a clear message each, the worker survives
+  const bad = makeBadInputs(p1);
+  const respawns0 = await page.evaluate(() => window.__skyloc.respawns);
+  for (const f of bad.files) {
+    id = await nextJobId(page);
+    await page.setInputFiles('#file', f.path);
+    const fx = await waitFix(page, id);
+    check(`${f.what}: clear error message`, fx.status === 'error' && f.expect.test(fx.message || ''), `data-status=${fx.status}; message "${fx.message}"; panel "${fx.panel.split('\n').filter(Boolean).slice(1, 3).join(' / ')}"`);
+  }
+  await waitWorkerReady(page);
+  const respawns1 = await page.evaluate(() => window.__skyloc.respawns);
+  check('the worker survived the bad inputs (no restart needed)', respawns1 === respawns0, `restarts ${respawns1 - respawns0}`);
+  fs.rmSync(bad.dir, { recursive: true, force: true });
+
+  // 4. the page's own size limit
+  const tooBig = await page.evaluate((n) => {
+    const f = new File([new Uint8Array(n)], 'big.jpg', { type: 'image/jpeg' });
+    const id = window.__skyloc.nextId;
+    const dt = new DataTransfer();
+    dt.items.add(f);
+    document.getElementById('drop').dispatchEvent(new DragEvent('drop', { dataTransfer: dt, bubbles: true, cancelable: true }));
+    const fix = document.getElementById('fix');
+    return { id, status: fix.dataset.status, message: fix.dataset.message, job: fix.dataset.job };
+  }, PAGE_MAX_BYTES + 1);
+  check('files over 64 MiB are refused in the page', tooBig.status === 'error' && /^limits\b/.test(tooBig.message || '') && tooBig.job === String(tooBig.id), tooBig.message);
+
+  // 5. cancel mid-run: the worker is replaced, earlier results stay
+  id = await nextJobId(page);
+  await dropFiles(page, [p1]);
+  await page.waitForSelector('#stages li.active', { timeout: TIMEOUT_MS });
+  await page.click('#cancel');
+  const fc = await waitFix(page, id);
+  check('Cancel stops the run', fc.status === 'cancelled', `data-status=${fc.status}`);
+  const tRespawn = Date.now();
+  await waitWorkerReady(page);
+  note('respawn after cancel', `${((Date.now() - tRespawn) / 1000).toFixed(2)} s to ready again (from cached bytes)`);
+  const kept = await page.evaluate(() => window.__skyloc.jobs.filter((j) => j.report).length);
+  check('earlier results are kept in the list', kept >= 1, `${kept} results in the list`);
+
+  // 6. a following good photo still works
+  const p2 = photo(args.photo2);
+  id = await nextJobId(page);
+  await page.setInputFiles('#file', p2.path);
+  const fix2 = await waitFix(page, id);
+  check(`${p2.name} after the bad inputs and the cancel: a status is shown`, ['localized', 'not_localized'].includes(fix2.status), `data-status=${fix2.status}${fix2.message ? ` (${fix2.message})` : ''}`);
+  checkFix(p2.name, fix2, gt.get(p2.name));
+  const histItems = await page.evaluate(() => document.querySelectorAll('#history li[data-job]').length);
+  check('every photo is in the history list', histItems === (await nextJobId(page)) - 1, `${histItems} entries`);
+
+  const stall = await page.evaluate(() => window.__skyloc.maxStallMs);
+  check('the page never froze (longest main-thread stall < 2 s while running)', stall < 2000, `${stall.toFixed(0)} ms`);
+  const csp = await page.evaluate(() => window.__csp);
+  check('no Content-Security-Policy violations', csp.length === 0, csp.join('; '));
+  check('no uncaught page errors', rec.pageErrors.length === 0, rec.pageErrors.join('; '));
+  await page.screenshot({ path: path.join(OUT, `brighton-final${args.mock ? '-mock' : ''}.png`) });
+  await finish(page, context, rec, null, err1);
+}
+
+async function finish(page, context, rec, _why) {
+  const workerAssets = rec.requests.filter((u) => /skyloc\.onnx|default\.skyb|skyloc_bg\.wasm/.test(u));
+  check('no request left the origin', rec.offOrigin.length === 0, `${rec.requests.length} requests recorded (${workerAssets.length} of them the worker's asset fetches), off-origin: ${rec.offOrigin.join(', ') || 'none'}`);
+  if (results.some((r) => !r.ok)) {
+    const tail = rec.console.slice(-30).join('\n    ');
+    if (tail) console.log(`console (last 30):\n    ${tail}`);
+  }
+  await context.close();
+}
+
+function roundAll(o) {
+  if (!o) return o;
+  return Object.fromEntries(Object.entries(o).map(([k, v]) => [k, typeof v === 'number' ? Math.round(v * 10) / 10 : v]));
+}
+
+// ---------- benchmark ----------
+async function bench(browser, origin, n) {
+  const stages = ['decode', 'global', 'features', 'rerank', 'pnp', 'total'];
+  const url = origin + '/' + (args.mock ? '?mock=1' : '');
+  const colds = [];
+  const coldRuns = Math.min(3, Math.max(1, n));
+  for (let i = 0; i < coldRuns; i++) {
+    const { context, page } = await openPage(browser, origin);
+    await page.goto(url);
+    const r = await waitReady(page);
+    if (r.worker !== 'ready') throw new Error(`engine failed: ${r.text}`);
+    colds.push(r.info);
+    await context.close();
+  }
+  const { context, page } = await openPage(browser, origin);
+  await page.goto(url);
+  await waitReady(page);
+  const p = photo(args.photo);
+  const runs = [];
+  for (let i = 0; i <= n; i++) {
+    const id = await nextJobId(page);
+    await page.setInputFiles('#file', p.path);
+    const fx = await waitFix(page, id);
+    if (!fx.report) throw new Error(`run ${i}: ${fx.status} ${fx.message || ''}`);
+    if (i > 0) runs.push({ timings: fx.report.timings_ms, wall_ms: fx.wall_ms, status: fx.status, err: fx.report.gps_error_m });
+    process.stdout.write(`  run ${i === 0 ? 'warm-up' : i}: ${fx.status}, engine ${fx.report.timings_ms?.total?.toFixed(0)} ms, wall ${fx.wall_ms?.toFixed(0)} ms\n`);
+  }
+  const stall = await page.evaluate(() => window.__skyloc.maxStallMs);
+  await context.close();
+
+  const sizes = {};
+  for (const f of ['pkg/skyloc_bg.wasm', 'pkg/skyloc.js', 'models/skyloc.onnx', 'bundle/default.skyb']) {
+    const fp = path.join(args.dist, f);
+    if (!fs.existsSync(fp)) continue;
+    const b = fs.readFileSync(fp);
+    sizes[f] = { bytes: b.length, gzip9: zlib.gzipSync(b, { level: 9 }).length };
+  }
+  let page_bytes = 0;
+  let page_gzip = 0;
+  for (const f of fs.readdirSync(path.join(args.dist, 'assets')).concat(['index.html'])) {
+    const fp = fs.existsSync(path.join(args.dist, 'assets', f)) ? path.join(args.dist, 'assets', f) : path.join(args.dist, f);
+    const b = fs.readFileSync(fp);
+    page_bytes += b.length;
+    page_gzip += zlib.gzipSync(b, { level: 9 }).length;
+  }
+  sizes['page (html+js+css+assets)'] = { bytes: page_bytes, gzip9: page_gzip };
+
+  const out = {
+    when: new Date().toISOString(),
+    engine: args.mock ? 'mock' : 'wasm',
+    photo: args.photo,
+    runs: n,
+    machine: { cpus: os.cpus().length, cpu: os.cpus()[0]?.model, loadavg: os.loadavg().map((x) => x.toFixed(2)) },
+    median_ms: Object.fromEntries(stages.map((s) => [s, median(runs.map((r) => r.timings?.[s]))])),
+    median_wall_ms: median(runs.map((r) => r.wall_ms)),
+    cold_start_ms: { median: median(colds.map((c) => c.cold_start_ms)), runs: colds.map((c) => Math.round(c.cold_start_ms)) },
+    cold_start_worker_timings_ms: Object.fromEntries(Object.keys(colds[0].timings).map((k) => [k, median(colds.map((c) => c.timings[k]))])),
+    max_main_thread_stall_ms: stall,
+    statuses: runs.map((r) => r.status),
+    gps_error_m: runs.map((r) => r.err),
+    sizes,
+  };
+  console.log('\nbenchmark (medians):');
+  console.log(`  per stage (engine): ${stages.map((s) => `${s} ${fmtMs(out.median_ms[s])}`).join(', ')}`);
+  console.log(`  end to end (page: post → result): ${fmtMs(out.median_wall_ms)}`);
+  console.log(`  cold start to worker-ready: ${fmtMs(out.cold_start_ms.median)} (runs ${out.cold_start_ms.runs.join(', ')} ms); worker: ${Object.entries(out.cold_start_worker_timings_ms).map(([k, v]) => `${k} ${fmtMs(v)}`).join(', ')}`);
+  console.log(`  longest main-thread stall while running: ${fmtMs(stall)}`);
+  for (const [f, s] of Object.entries(sizes)) console.log(`  ${f}: ${(s.bytes / 1048576).toFixed(2)} MiB raw, ${(s.gzip9 / 1048576).toFixed(2)} MiB gzip -9`);
+  fs.mkdirSync(OUT, { recursive: true });
+  const file = path.join(OUT, `bench-${out.engine}-${out.when.replace(/[:.]/g, '-')}.json`);
+  fs.writeFileSync(file, JSON.stringify(out, null, 2) + '\n');
+  fs.writeFileSync(path.join(OUT, `bench-${out.engine}-latest.json`), JSON.stringify(out, null, 2) + '\n');
+  console.log(`  written: ${file}`);
+}
+
+function fmtMs(x) {
+  return Number.isFinite(x) ? `${x.toFixed(0)} ms` : '—';
+}
+
+// ---------- main ----------
+async function main() {
+  if (!fs.existsSync(path.join(args.dist, 'index.html'))) {
+    console.error(`no built page in ${args.dist}: run \`npm run build\` first`);
+    process.exit(1);
+  }
+  if (!fs.existsSync(path.join(BRIGHTON, 'ground_truth.csv'))) {
+    console.error(`no Brighton data under ${DATA} (set SKYLOC_DATA)`);
+    process.exit(1);
+  }
+  const { server, url } = await startServer({ root: args.dist, port: 0 });
+  const origin = url.replace(/\/$/, '');
+  console.log(`serving ${args.dist} at ${origin}; data ${DATA}; ${args.mock ? 'MOCK engine' : 'real WASM engine'}; require fix: ${REQUIRE_FIX}`);
+  const browser = await launch();
+  try {
+    if (args.bench) await bench(browser, origin, args.bench);
+    else await e2e(browser, origin);
+  } finally {
+    await browser.close();
+    server.close();
+  }
+  if (!args.bench) {
+    const failed = results.filter((r) => !r.ok);
+    console.log(`\n${results.length - failed.length}/${results.length} checks passed${failed.length ? `; FAILED: ${failed.map((f) => f.name).join('; ')}` : ''}`);
+    process.exit(failed.length ? 1 : 0);
+  }
+}
+
+main().catch((e) => {
+  console.error(e);
+  process.exit(1);
+});
