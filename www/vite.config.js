@@ -61,6 +61,7 @@ export default defineConfig({
     modulePreload: { polyfill: false },
     sourcemap: false,
     chunkSizeWarningLimit: 2000,
+    rollupOptions: { input: { main: path.join(here, 'index.html'), bench: path.join(here, 'bench.html') } },
   },
   server: { host: '127.0.0.1', port: 5173, strictPort: false },
 });

@@ -4,6 +4,7 @@
 //
 //   node tests/e2e/run.mjs              the e2e test (exit code 0 = pass)
 //   node tests/e2e/run.mjs --bench N    benchmark: N timed runs of one photo, cold starts, sizes
+//   node tests/e2e/run.mjs --bench-ort N bench.html: tract (WASM) vs onnxruntime-web, same ONNX, N runs
 //   options: --mock (page ?mock=1; needs a SKYLOC_WEB_MOCK=1 build), --photo NAME, --headed,
 //            --dist DIR, --chromium PATH
 // Environment:
@@ -33,10 +34,11 @@ const DATA = resolveData();
 const BRIGHTON = path.join(DATA, 'brighton-beach');
 
 function parseArgs(argv) {
-  const a = { bench: 0, mock: false, photo: 'DJI_0033.JPG', photo2: 'DJI_0024.JPG', headed: false, dist: path.join(REPO, 'www', 'dist'), chromium: '/usr/bin/chromium' };
+  const a = { bench: 0, benchOrt: 0, mock: false, photo: 'DJI_0033.JPG', photo2: 'DJI_0024.JPG', headed: false, dist: path.join(REPO, 'www', 'dist'), chromium: '/usr/bin/chromium' };
   for (let i = 0; i < argv.length; i++) {
     const k = argv[i];
     if (k === '--bench') a.bench = Number(argv[++i] || 5);
+    else if (k === '--bench-ort') a.benchOrt = Number(argv[++i] || 10);
     else if (k === '--mock') a.mock = true;
     else if (k === '--photo') a.photo = argv[++i];
     else if (k === '--headed') a.headed = true;
@@ -183,6 +185,7 @@ async function waitFix(page, id) {
       panel: document.getElementById('result-body').innerText,
       report: job && job.report ? job.report : null,
       wall_ms: job ? job.wall_ms : null,
+      page_ms: job ? job.page_ms : null,
       worker: document.body.dataset.worker,
       respawns: window.__skyloc.respawns,
     };
@@ -450,7 +453,7 @@ async function bench(browser, origin, n) {
     await page.setInputFiles('#file', p.path);
     const fx = await waitFix(page, id);
     if (!fx.report) throw new Error(`run ${i}: ${fx.status} ${fx.message || ''}`);
-    if (i > 0) runs.push({ timings: fx.report.timings_ms, wall_ms: fx.wall_ms, status: fx.status, err: fx.report.gps_error_m });
+    if (i > 0) runs.push({ timings: fx.report.timings_ms, wall_ms: fx.wall_ms, page_ms: fx.page_ms, status: fx.status, err: fx.report.gps_error_m });
     process.stdout.write(`  run ${i === 0 ? 'warm-up' : i}: ${fx.status}, engine ${fx.report.timings_ms?.total?.toFixed(0)} ms, wall ${fx.wall_ms?.toFixed(0)} ms\n`);
   }
   const stall = await page.evaluate(() => window.__skyloc.maxStallMs);
@@ -481,6 +484,7 @@ async function bench(browser, origin, n) {
     machine: { cpus: os.cpus().length, cpu: os.cpus()[0]?.model, loadavg: os.loadavg().map((x) => x.toFixed(2)) },
     median_ms: Object.fromEntries(stages.map((s) => [s, median(runs.map((r) => r.timings?.[s]))])),
     median_wall_ms: median(runs.map((r) => r.wall_ms)),
+    median_page_ms: median(runs.map((r) => r.page_ms)),
     cold_start_ms: { median: median(colds.map((c) => c.cold_start_ms)), runs: colds.map((c) => Math.round(c.cold_start_ms)) },
     cold_start_worker_timings_ms: Object.fromEntries(Object.keys(colds[0].timings).map((k) => [k, median(colds.map((c) => c.timings[k]))])),
     max_main_thread_stall_ms: stall,
@@ -490,7 +494,7 @@ async function bench(browser, origin, n) {
   };
   console.log('\nbenchmark (medians):');
   console.log(`  per stage (engine): ${stages.map((s) => `${s} ${fmtMs(out.median_ms[s])}`).join(', ')}`);
-  console.log(`  end to end (page: post → result): ${fmtMs(out.median_wall_ms)}`);
+  console.log(`  end to end: ${fmtMs(out.median_wall_ms)} in the worker (locate call), ${fmtMs(out.median_page_ms)} in the page (file chosen → result shown)`);
   console.log(`  cold start to worker-ready: ${fmtMs(out.cold_start_ms.median)} (runs ${out.cold_start_ms.runs.join(', ')} ms); worker: ${Object.entries(out.cold_start_worker_timings_ms).map(([k, v]) => `${k} ${fmtMs(v)}`).join(', ')}`);
   console.log(`  longest main-thread stall while running: ${fmtMs(stall)}`);
   for (const [f, s] of Object.entries(sizes)) console.log(`  ${f}: ${(s.bytes / 1048576).toFixed(2)} MiB raw, ${(s.gzip9 / 1048576).toFixed(2)} MiB gzip -9`);
@@ -499,6 +503,29 @@ async function bench(browser, origin, n) {
   fs.writeFileSync(file, JSON.stringify(out, null, 2) + '\n');
   fs.writeFileSync(path.join(OUT, `bench-${out.engine}-latest.json`), JSON.stringify(out, null, 2) + '\n');
   console.log(`  written: ${file}`);
+}
+
+async function benchOrt(browser, origin, n) {
+  const { context, page, rec } = await openPage(browser, origin);
+  const size = Number(process.env.SKYLOC_BENCH_SIZE || 224);
+  await page.goto(`${origin}/bench.html?auto=1&runs=${n}&size=${size}`);
+  await page.waitForSelector('#bench-result[data-json]', { timeout: TIMEOUT_MS, state: 'attached' });
+  const r = JSON.parse(await page.evaluate(() => document.getElementById('bench-result').dataset.json));
+  r.when = new Date().toISOString();
+  r.machine = { cpus: os.cpus().length, cpu: os.cpus()[0]?.model, loadavg: os.loadavg().map((x) => x.toFixed(2)) };
+  r.off_origin_requests = rec.offOrigin;
+  await context.close();
+  console.log(`\ninference benchmark, ${r.size}² input, ${n} runs (median / min / load):`);
+  for (const [k, v] of Object.entries(r.engines || {})) {
+    if (v.median_ms) console.log(`  ${k}: ${fmtMs(v.median_ms)} / ${fmtMs(v.min_ms)} / ${fmtMs(v.load_ms)}`);
+    else console.log(`  ${k}: ${v.missing || v.error}`);
+  }
+  if (r.ratio_tract_over_ort) console.log(`  tract / onnxruntime-web = ${r.ratio_tract_over_ort.toFixed(2)}`);
+  if (r.max_abs_diff) console.log(`  max |tract − ort| per output: ${JSON.stringify(r.max_abs_diff)}`);
+  if (r.error) console.log(`  error: ${r.error}`);
+  fs.mkdirSync(OUT, { recursive: true });
+  fs.writeFileSync(path.join(OUT, 'bench-ort-latest.json'), JSON.stringify(r, null, 2) + '\n');
+  console.log(`  written: ${path.join(OUT, 'bench-ort-latest.json')}`);
 }
 
 function fmtMs(x) {
@@ -520,13 +547,14 @@ async function main() {
   console.log(`serving ${args.dist} at ${origin}; data ${DATA}; ${args.mock ? 'MOCK engine' : 'real WASM engine'}; require fix: ${REQUIRE_FIX}`);
   const browser = await launch();
   try {
-    if (args.bench) await bench(browser, origin, args.bench);
+    if (args.benchOrt) await benchOrt(browser, origin, args.benchOrt);
+    else if (args.bench) await bench(browser, origin, args.bench);
     else await e2e(browser, origin);
   } finally {
     await browser.close();
     server.close();
   }
-  if (!args.bench) {
+  if (!args.bench && !args.benchOrt) {
     const failed = results.filter((r) => !r.ok);
     console.log(`\n${results.length - failed.length}/${results.length} checks passed${failed.length ? `; FAILED: ${failed.map((f) => f.name).join('; ')}` : ''}`);
     process.exit(failed.length ? 1 : 0);

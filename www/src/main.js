@@ -317,7 +317,7 @@ function onWorkerMessage(w, m) {
 // ---------- jobs ----------
 function addFiles(files) {
   for (const f of files) {
-    const job = { id: app.nextId++, name: f.name || 'pasted image', size: f.size, file: f, status: 'queued', events: {} };
+    const job = { id: app.nextId++, name: f.name || 'pasted image', size: f.size, file: f, status: 'queued', events: {}, created: performance.now() };
     app.jobs.push(job);
     addHistory(job);
     if (f.size > MAX_FILE_BYTES) {
@@ -438,6 +438,7 @@ async function preview(job) {
 function finishJob(job, { report, error, wall_ms, cancelled }) {
   job.end = performance.now();
   job.wall_ms = wall_ms ?? (job.t0 ? job.end - job.t0 : null);
+  job.page_ms = job.end - job.created;
   if (cancelled) {
     job.status = 'cancelled';
     job.error = 'cancelled by you';
