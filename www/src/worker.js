@@ -137,8 +137,8 @@ async function init({ base, mock, cached, mockScale }) {
   }
   timings.localizer = performance.now() - t2;
 
-  const tiles = localizer.tiles();
-  const regions = localizer.regions();
+  const tiles = plain(localizer.tiles());
+  const regions = plain(localizer.regions());
   const images = [];
   const transfer = [];
   for (const t of tiles) {
