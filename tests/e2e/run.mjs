@@ -395,6 +395,17 @@ async function e2eSteps(page, context, rec, origin) {
   const kept = await page.evaluate(() => window.__skyloc.jobs.filter((j) => j.report).length);
   check('earlier results are kept in the list', kept >= 1, `${kept} results in the list`);
 
+  // 5b. (mock only) a WASM trap: the page restarts the worker and keeps the results
+  if (args.mock) {
+    const r0 = await page.evaluate(() => window.__skyloc.respawns);
+    id = await nextJobId(page);
+    await dropFiles(page, [{ name: 'trap.jpg', type: 'image/jpeg', bytes: Buffer.concat([Buffer.from([0xff, 0xd8, 0xff]), Buffer.from('SKYLOC_MOCK_TRAP')]) }]);
+    const ft = await waitFix(page, id);
+    await waitWorkerReady(page);
+    const r1 = await page.evaluate(() => window.__skyloc.respawns);
+    check('a trapped engine is reported and restarted', ft.status === 'error' && /^internal:/.test(ft.message || '') && r1 === r0 + 1, `message "${ft.message}", restarts ${r1 - r0}`);
+  }
+
   // 6. a following good photo still works
   const p2 = photo(args.photo2);
   id = await nextJobId(page);
