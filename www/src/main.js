@@ -14,8 +14,8 @@ const MAX_FILE_BYTES = 64 * 1024 * 1024;
 const MAX_PREVIEW_PIXELS = 50e6;
 const STAGES = [
   ['decode', 'Decode photo'],
+  ['features', 'Network (features)'],
   ['global', 'Global retrieval'],
-  ['features', 'Local features'],
   ['rerank', 'Rerank'],
   ['pnp', 'PnP fix'],
 ];
@@ -161,7 +161,15 @@ function drawResult(job) {
         .addTo(fixLayer);
       grow(gps);
     }
-  } else if (r.photo_gps) {
+  } else {
+    if (Array.isArray(r.approximate) && r.approximate.length === 2) {
+      L.circleMarker(r.approximate, { radius: 10, color: '#d00000', weight: 2, dashArray: '3 3', fill: false })
+        .bindTooltip('coarse hint: centre of the best-supported tile (not a fix)')
+        .addTo(fixLayer);
+      grow(r.approximate);
+    }
+  }
+  if (r.status !== 'localized' && r.photo_gps) {
     const gps = [r.photo_gps.lat, r.photo_gps.lon];
     L.circleMarker(gps, { radius: 6, color: '#fff', weight: 2, fillColor: '#2b9348', fillOpacity: 1 })
       .bindTooltip("photo's own GPS", { permanent: true, direction: 'right' })
@@ -546,8 +554,9 @@ function show(job) {
         el('dd', { text: `${fmt(r.height_m, 1)} m` }),
         el('dt', { text: 'Heading' }),
         el('dd', { text: `${fmt(r.heading_deg, 1)}° (clockwise from north)` }),
+        ...(Number.isFinite(r.tilt_deg) ? [el('dt', { text: 'Tilt from nadir' }), el('dd', { text: `${fmt(r.tilt_deg, 1)}°` })] : []),
         el('dt', { text: 'Inliers' }),
-        el('dd', { text: String(r.inliers ?? '—') }),
+        el('dd', { text: `${r.inliers ?? '—'}${Number.isFinite(r.correspondences) ? ` of ${r.correspondences} correspondences` : ''}${Number.isFinite(r.rmse_px) ? `, RMSE ${fmt(r.rmse_px, 2)} px` : ''}` }),
         el('dt', { text: 'Uncertainty (95 %)' }),
         el('dd', { text: ellipseText(r.covariance_m2) }),
         ...(r.photo_gps
@@ -559,7 +568,12 @@ function show(job) {
     body.append(
       el('p', { class: 'status status-not_localized', text: 'Not localized' }),
       el('p', { class: 'reason', text: plainReason(r.reason) }),
-      el('dl', { class: 'kv' }, el('dt', { text: 'Inliers' }), el('dd', { text: String(r.inliers ?? '—') }), ...(r.photo_gps ? [el('dt', { text: "Photo's own GPS" }), el('dd', { text: `${fmt(r.photo_gps.lat, 7)}, ${fmt(r.photo_gps.lon, 7)}` })] : [])),
+      el(
+        'dl',
+        { class: 'kv' },
+        el('dt', { text: 'Inliers' }),
+        el('dd', { text: `${r.inliers ?? '—'}${Number.isFinite(r.correspondences) ? ` of ${r.correspondences} correspondences` : ''}` }),
+        ...(Array.isArray(r.approximate) ? [el('dt', { text: 'Coarse hint' }), el('dd', { text: `${fmt(r.approximate[0], 6)}, ${fmt(r.approximate[1], 6)} (best tile's centre, not a fix)` })] : []), ...(r.photo_gps ? [el('dt', { text: "Photo's own GPS" }), el('dd', { text: `${fmt(r.photo_gps.lat, 7)}, ${fmt(r.photo_gps.lon, 7)}` })] : [])),
     );
   }
   const t = r.timings_ms || {};
@@ -569,7 +583,7 @@ function show(job) {
       'details',
       {},
       el('summary', { text: 'Reranked top-5' }),
-      el('ol', {}, ...(r.top5 || []).map((c) => el('li', { text: `${app.tiles.get(c.tile_id)?.name ?? c.tile_id} — ${c.inliers} inliers, score ${fmt(c.score, 3)} (global #${c.global_rank})` }))),
+      el('ol', {}, ...(r.top5 || []).map((c) => el('li', { text: `${c.name ?? app.tiles.get(c.tile_id)?.name ?? c.tile_id} — ${c.inliers} inliers${Number.isFinite(c.matches) ? ` / ${c.matches} matches` : ''}${Number.isFinite(c.rotation_deg) && c.rotation_deg ? `, view rotated ${fmt(c.rotation_deg, 0)}°` : ''}, score ${fmt(c.score, 3)} (global #${c.global_rank})` }))),
     ),
     el(
       'div',

@@ -142,8 +142,8 @@ export class MockLocalizer {
     if (info.format === 'jpeg' && !info.complete) throw new Error('bad_input: the JPEG is truncated (no end-of-image marker)');
     stage('decode', 1, 120);
     const gps = info.format === 'jpeg' ? readExifGps(bytes) : null;
-    stage('global', 1, 150);
     stage('features', 1, 250);
+    stage('global', 1, 150);
     stage('rerank', 50, 300);
     stage('pnp', 1, 40);
     timings.total = performance.now() - t0;

@@ -202,13 +202,13 @@ function locate({ job, bytes }) {
 function plain(v) {
   if (v instanceof Map) {
     const o = {};
-    for (const [k, x] of v) o[k] = plain(x);
+    for (const [k, x] of v) o[k] = x === undefined ? null : plain(x);
     return o;
   }
   if (Array.isArray(v)) return v.map(plain);
   if (v && typeof v === 'object' && !ArrayBuffer.isView(v)) {
     const o = {};
-    for (const k of Object.keys(v)) o[k] = plain(v[k]);
+    for (const k of Object.keys(v)) o[k] = v[k] === undefined ? null : plain(v[k]);
     return o;
   }
   return v;
