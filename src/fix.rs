@@ -77,6 +77,10 @@ pub struct Fix {
     pub covariance_en_m2: Option<[[f64; 2]; 2]>,
     /// Plain-language reason when not localized.
     pub reason: Option<String>,
+    /// Where the photo's four corners (top-left, top-right, bottom-right,
+    /// bottom-left) meet the ground plane, WGS84 `[lat, lon]` degrees
+    /// (localized only; `None` when a corner ray misses the ground).
+    pub footprint_latlon: Option<Vec<[f64; 2]>>,
     /// Caller tile ids of the candidates that were pooled, best first.
     pub top_tiles: Vec<usize>,
 }
@@ -95,6 +99,7 @@ impl Fix {
             rmse_px: None,
             covariance_en_m2: None,
             reason: Some(reason.into()),
+            footprint_latlon: None,
             top_tiles: Vec::new(),
         }
     }
@@ -234,6 +239,26 @@ pub fn fix_from_correspondences(
     Ok(fix)
 }
 
+/// The photo corners' rays from the camera centre `centre_m` intersected
+/// with the ground plane `z = 0` of `frame`, as `[lat, lon]`; `None` when a
+/// ray does not point downwards.
+fn ground_footprint(pose: &crate::pnp::Pose, centre_m: [f64; 3], camera: &Camera, frame: &LocalFrame) -> Option<Vec<[f64; 2]>> {
+    let (w, h) = (f64::from(camera.width) - 0.5, f64::from(camera.height) - 0.5);
+    let mut out = Vec::with_capacity(4);
+    for px in [[-0.5, -0.5], [w, -0.5], [w, h], [-0.5, h]] {
+        let ray = camera.unproject_ray(px);
+        let r = &pose.rotation;
+        let d: Vec<f64> = (0..3).map(|i| r[(0, i)] * ray[0] + r[(1, i)] * ray[1] + r[(2, i)] * ray[2]).collect();
+        if d[2] >= -1e-9 {
+            return None;
+        }
+        let t = -centre_m[2] / d[2];
+        let ll = frame.local_to_latlon([centre_m[0] + t * d[0], centre_m[1] + t * d[1]]).ok()?;
+        out.push([ll.lat_deg, ll.lon_deg]);
+    }
+    Some(out)
+}
+
 fn solve_in_frame(
     correspondences: &[Correspondence],
     frame: &LocalFrame,
@@ -257,6 +282,7 @@ fn solve_in_frame(
             fix.inliers = s.inliers.len();
             fix.rmse_px = Some(s.rmse_px);
             fix.covariance_en_m2 = Some(s.covariance_en_m2);
+            fix.footprint_latlon = ground_footprint(&s.pose, s.centre_m, camera, frame);
             fix.reason = None;
         }
         PnpOutcome::Untrusted { rejection, best } => {

@@ -21,6 +21,9 @@
 //! | [`photo`] | untrusted photo decoding with limits, EXIF orientation, GPS, DJI XMP |
 //! | [`inference`] | ONNX models run by tract (one optimized plan per input size) and the exact preprocessing |
 //! | [`keypoints`] | hard detection, sub-pixel refinement and descriptors on a dense feature map; soft detection score |
+//! | [`views`] | query views: the photo brought to the tiles' scale and a trial rotation |
+//! | [`bundle`] | the versioned region bundle file: tiles, georeferences, precomputed features, images |
+//! | [`features`] | one network pass → global descriptor + keypoints of a tile or a query view |
 //! | [`matching`] | exact mutual nearest neighbours of L2-normalized descriptors |
 //! | [`adf`] | the adaptive distance filter (paper, legacy, off) |
 //! | [`transform2d`] | 2-D transform models and their least-squares fits |
@@ -28,6 +31,9 @@
 //! | [`rerank`] | F_dist / F_num reranking of the global candidates |
 //! | [`pnp`] | planar RANSAC PnP + Levenberg–Marquardt, covariance, trust checks |
 //! | [`fix`] | pooled top-5 inliers lifted to the ground → PnP → latitude/longitude, or an honest fallback |
+//! | [`retrieval`] | exact global top-K over the bundle's tile descriptors |
+//! | [`tiling`] | cutting large orthophotos into overlapping reference tiles |
+//! | [`localize`] | the whole pipeline for one photo: views → retrieval → rerank → PnP, with progress and timings |
 //! | [`metrics`] | recall@N and position-error statistics |
 //!
 //! ## Conventions
@@ -52,6 +58,9 @@ pub mod camera;
 pub mod photo;
 pub mod inference;
 pub mod keypoints;
+pub mod views;
+pub mod bundle;
+pub mod features;
 pub mod matching;
 pub mod adf;
 pub mod transform2d;
@@ -59,6 +68,9 @@ pub mod ransac;
 pub mod rerank;
 pub mod pnp;
 pub mod fix;
+pub mod retrieval;
+pub mod tiling;
+pub mod localize;
 pub mod metrics;
 
 pub use error::{Error, ErrorKind, Result, ResultExt};

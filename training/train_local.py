@@ -63,10 +63,10 @@ def build_val(a, sources, split):
     out = []
     for name, n in groups:
         if val_src.get(name):
-            sp = D.PairSampler({name: val_src[name]})
+            sp = D.PairSampler({name: val_src[name]}, shift_px=a.shift_px)
             out += [(name, s) for s in D.fixed_val_set(sp, n, seed=42)]
     if rest:
-        sp = D.PairSampler(rest)
+        sp = D.PairSampler(rest, shift_px=a.shift_px)
         out += [("other", s) for s in D.fixed_val_set(sp, a.val_n - len(out), seed=43)]
     return out
 
@@ -145,6 +145,9 @@ def main():
     ap.add_argument("--var-w", type=float, default=1.0, help="anti-collapse variance hinge weight (0 = off)")
     ap.add_argument("--cov-w", type=float, default=0.04, help="anti-collapse covariance weight")
     ap.add_argument("--device", default="auto", help="auto (cuda if available) | cpu | cuda")
+    ap.add_argument("--shift-px", type=float, default=16.0,
+                    help="relative crop shift range in px (16 = ship_v1; larger defeats the position shortcut)")
+    ap.add_argument("--init", default="", help="start from this checkpoint's weights (fresh optimizer, step 0)")
     ap.add_argument("--clip", type=float, default=1.0, help="grad-norm clip (0 = off)")
     a = ap.parse_args()
     if a.halve_every <= 0:
@@ -178,6 +181,12 @@ def main():
             torch.cuda.set_rng_state(ck["cuda_rng"])
         best = ck.get("best_val", best)
         print(f"resumed from {last} at step {step0}", flush=True)
+    elif a.init:
+        ini = torch.load(a.init, map_location="cpu", weights_only=False)
+        if ini["cfg"] != cfg.to_dict():
+            raise SystemExit(f"--init {a.init}: its config differs from --config/--cfg-json")
+        model.load_state_dict(ini["model"])
+        print(f"initialized weights from {a.init} (step {ini.get('step')}); fresh optimizer", flush=True)
     json.dump({**vars(a), "cfg": cfg.to_dict(), "params": count_params(model)},
               open(os.path.join(run_dir, "args.json"), "w"), indent=1)
 
@@ -188,7 +197,7 @@ def main():
     tr_src = D.apply_split(sources, split, "train")
     if a.only_sources:
         tr_src = {k: v for k, v in tr_src.items() if k in a.only_sources.split(",")}
-    train = D.PairSampler(tr_src)
+    train = D.PairSampler(tr_src, shift_px=a.shift_px)
     D.PHOTO_SCALE[0] = 1.0
     val = build_val(a, sources, split)
     print(f"params {count_params(model)}  cfg {cfg.to_dict()}", flush=True)

@@ -301,7 +301,7 @@ class Sample:
 class PairSampler:
     def __init__(self, sources: Dict[str, List[PairSpec]], weights: Optional[Dict[str, float]] = None,
                  crop: int = CROP, stride: int = STRIDE, min_corr: int = 128, rot360_prob: float = 0.5,
-                 keep_raw: bool = False):
+                 keep_raw: bool = False, shift_px: float = 16.0):
         self.sources = {k: v for k, v in sources.items() if v}
         w = weights or SOURCE_WEIGHTS
         self.names = sorted(self.sources)
@@ -309,6 +309,9 @@ class PairSampler:
         self.p = ww / ww.sum()
         self.crop, self.stride, self.min_corr = crop, stride, min_corr
         self.rot360_prob = rot360_prob
+        # Relative shift range of crop 2 (px). Small shifts let the network match by position in
+        # the crop (padding reveals it): ship_v1 (16 px) learned that shortcut.
+        self.shift_px = shift_px
         self.cache = ImageCache()
         self.keep_raw = keep_raw
         self.difficulty = 1.0  # curriculum in [0, 1]: scales rotation / scale / tilt ranges
@@ -362,7 +365,7 @@ class PairSampler:
         tilt = np.eye(3)
         tmax = (0.8 if p.synthetic else 0.4) / self.crop * d
         tilt[2, 0], tilt[2, 1] = rng.uniform(-tmax, tmax, 2)
-        sh = rng.uniform(-16, 16, 2)
+        sh = rng.uniform(-self.shift_px, self.shift_px, 2)
         G = _T(c0 + sh[0], c0 + sh[1]) @ _RS(th, sc) @ tilt @ _T(-c0, -c0)
         H2 = p.H_ab @ H1 @ G
         flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP

@@ -1,0 +1,556 @@
+//! The whole CurriculumLoc pipeline for one photo against a region bundle:
+//! decode → query views (scale and rotation priors) → network → global top-K
+//! → rerank (ADF + RANSAC + F_dist) → pooled PnP → fix.
+//!
+//! The library reads no clock: the caller's [`Observer`] supplies the time
+//! for the per-stage timings and receives progress (it can cancel by
+//! returning an error), so the same code runs natively and in a Web Worker.
+
+use crate::bundle::Bundle;
+use crate::camera::{Camera, IntrinsicsSource};
+use crate::error::{Error, Result, ResultExt};
+use crate::features::{Extractor, ImageFeatures};
+use crate::fix::{position_fix, FixParams, FixStatus};
+use crate::geo::{to_utm, LatLon};
+use crate::georef::TileGeoref;
+use crate::matching::DescriptorSet;
+use crate::photo::{decode_photo, Limits, Photo};
+use crate::rerank::{score_candidate, Features, RankedCandidate, RerankParams, RerankScore};
+use crate::retrieval::{top_k, DEFAULT_GLOBAL_TOP_K};
+use crate::views::{ShrunkPhoto, View};
+
+/// Query keypoints kept per view (highest scores).
+pub const DEFAULT_QUERY_KEYPOINTS: usize = 1024;
+
+/// A reranked candidate needs at least this many RANSAC inliers to take part
+/// in the pose: fewer are what random matches give an affine RANSAC.
+pub const MIN_CANDIDATE_INLIERS: usize = 8;
+
+/// Rotations tried without a yaw prior (0°, 90°, 180°, 270°).
+pub const DEFAULT_ROTATION_STEPS: u32 = 4;
+
+/// Gimbal pitch (degrees, −90 = nadir) within this of nadir lets relative
+/// altitude ÷ focal length stand for the photo's ground sample distance.
+pub const NADIR_PITCH_TOLERANCE_DEG: f64 = 20.0;
+
+/// Which in-plane rotations of the photo are tried.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RotationSearch {
+    /// With a DJI yaw: north-up and north-up + 180°; otherwise
+    /// [`DEFAULT_ROTATION_STEPS`] evenly spaced rotations.
+    Auto,
+    /// `n` evenly spaced rotations (1 = the photo as it is), ignoring yaw.
+    Steps(u32),
+}
+
+/// Settings of [`Localizer::locate`].
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct LocateOptions {
+    /// Tiles kept by global retrieval (paper: 50).
+    pub global_top_k: usize,
+    /// Query keypoints per view.
+    pub query_keypoints: usize,
+    /// Rotation search.
+    pub rotations: RotationSearch,
+    /// Use relative altitude ÷ focal length as the scale prior when the photo has them.
+    pub scale_prior: bool,
+    /// Reranking settings (ADF, RANSAC model and threshold, score).
+    pub rerank: RerankParams,
+    /// Minimum RANSAC inliers for a candidate to count.
+    pub min_candidate_inliers: usize,
+    /// Pose settings (pooled candidates: paper 5).
+    pub fix: FixParams,
+    /// RANSAC seed.
+    pub seed: u64,
+}
+
+impl Default for LocateOptions {
+    fn default() -> Self {
+        LocateOptions {
+            global_top_k: DEFAULT_GLOBAL_TOP_K,
+            query_keypoints: DEFAULT_QUERY_KEYPOINTS,
+            rotations: RotationSearch::Auto,
+            scale_prior: true,
+            rerank: RerankParams::default(),
+            min_candidate_inliers: MIN_CANDIDATE_INLIERS,
+            fix: FixParams::default(),
+            seed: 0x5EED_0001,
+        }
+    }
+}
+
+/// A pipeline stage, for progress reports.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
+    /// Decoding the photo and reading its metadata.
+    Decode,
+    /// Network passes over the query views (global descriptor + keypoints).
+    Features,
+    /// Global retrieval.
+    Global,
+    /// Reranking of the retrieved tiles.
+    Rerank,
+    /// Pooled PnP.
+    Pnp,
+}
+
+/// Progress of one stage: `done` of `total` units.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Progress {
+    /// The stage.
+    pub stage: Stage,
+    /// Units done.
+    pub done: usize,
+    /// Units in the stage.
+    pub total: usize,
+    /// Milliseconds since the run started.
+    pub elapsed_ms: f64,
+}
+
+/// The caller's clock and progress sink.
+pub trait Observer {
+    /// Milliseconds on a monotonic clock (any origin).
+    fn now_ms(&mut self) -> f64;
+    /// Receives progress; an `Err` cancels the run with that error.
+    fn progress(&mut self, _progress: Progress) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// An observer with no clock (timings read 0) and no progress.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Silent;
+
+impl Observer for Silent {
+    fn now_ms(&mut self) -> f64 {
+        0.0
+    }
+}
+
+/// Time spent per stage, milliseconds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct StageTimings {
+    /// Photo decoding.
+    pub decode: f64,
+    /// Network passes.
+    pub features: f64,
+    /// Global retrieval.
+    pub global: f64,
+    /// Reranking.
+    pub rerank: f64,
+    /// PnP and the fix.
+    pub pnp: f64,
+    /// End to end.
+    pub total: f64,
+}
+
+/// One of the global top-K.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct GlobalHit {
+    /// Tile id in the bundle.
+    pub tile_id: usize,
+    /// Rank, 0 = nearest.
+    pub rank: usize,
+    /// Descriptor distance.
+    pub distance: f32,
+}
+
+/// One of the reranked top-N.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct TopCandidate {
+    /// Tile id in the bundle.
+    pub tile_id: usize,
+    /// Tile name.
+    pub name: String,
+    /// Rank after reranking, 0 = best.
+    pub rank: usize,
+    /// Rank in the global retrieval.
+    pub global_rank: usize,
+    /// F_dist (S-frame pixels) or F_num.
+    pub score: f64,
+    /// RANSAC inliers.
+    pub inliers: usize,
+    /// Matches after the ADF.
+    pub matches: usize,
+    /// Rotation of the view that matched, degrees.
+    pub rotation_deg: f64,
+}
+
+/// A query view as used.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct ViewReport {
+    /// Rotation, degrees.
+    pub rotation_deg: f64,
+    /// Network pixels per photo pixel.
+    pub scale: f64,
+    /// Keypoints kept.
+    pub keypoints: usize,
+}
+
+/// The photo's own GNSS position, when its EXIF has one.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct PhotoGps {
+    /// Latitude, degrees.
+    pub lat: f64,
+    /// Longitude, degrees.
+    pub lon: f64,
+    /// EXIF altitude, metres.
+    pub alt_m: Option<f64>,
+}
+
+/// Outcome of one run ("not localized" is an outcome, not an error).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LocateStatus {
+    /// A trusted pose.
+    Localized,
+    /// No trustworthy position.
+    NotLocalized,
+}
+
+/// Everything [`Localizer::locate`] found, serializable as the CLI's and the
+/// worker's JSON.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct LocateReport {
+    /// Outcome.
+    pub status: LocateStatus,
+    /// Plain-language reason when not localized.
+    pub reason: Option<String>,
+    /// Camera centre latitude, WGS84 degrees.
+    pub lat: Option<f64>,
+    /// Camera centre longitude, WGS84 degrees.
+    pub lon: Option<f64>,
+    /// Camera height above the ground plane, metres.
+    pub height_m: Option<f64>,
+    /// Azimuth of the image's up direction, degrees clockwise from north.
+    pub heading_deg: Option<f64>,
+    /// Optical axis from nadir, degrees.
+    pub tilt_deg: Option<f64>,
+    /// PnP inliers.
+    pub inliers: usize,
+    /// Pooled correspondences.
+    pub correspondences: usize,
+    /// RMS reprojection error of the inliers, photo pixels.
+    pub rmse_px: Option<f64>,
+    /// East/north position covariance, m².
+    pub covariance_m2: Option<[[f64; 2]; 2]>,
+    /// Ground footprint corners `[lat, lon]` (TL, TR, BR, BL of the photo).
+    pub footprint: Option<Vec<[f64; 2]>>,
+    /// When not localized but one tile had support: its centre `[lat, lon]`
+    /// (a coarse hint, not a fix).
+    pub approximate: Option<[f64; 2]>,
+    /// Reranked top-N.
+    pub top5: Vec<TopCandidate>,
+    /// Global top-K.
+    pub global_top50: Vec<GlobalHit>,
+    /// EXIF GNSS of the photo.
+    pub photo_gps: Option<PhotoGps>,
+    /// Horizontal distance between the fix and the photo's GNSS, metres.
+    pub gps_error_m: Option<f64>,
+    /// The query views.
+    pub views: Vec<ViewReport>,
+    /// Intrinsics used, photo pixels.
+    pub camera: Camera,
+    /// Where the focal length came from.
+    pub intrinsics: IntrinsicsSource,
+    /// Ground metres per photo pixel from the scale prior, when used.
+    pub photo_gsd_m: Option<f64>,
+    /// Per-stage timings, milliseconds.
+    pub timings_ms: StageTimings,
+}
+
+/// The network and a bundle, ready to localize photos.
+#[derive(Clone, Debug)]
+pub struct Localizer {
+    extractor: Extractor,
+    bundle: Bundle,
+    georefs: Vec<TileGeoref>,
+    globals: Vec<f32>,
+    tile_gsd_m: f64,
+}
+
+struct Clock<'a> {
+    obs: &'a mut dyn Observer,
+    start: f64,
+    last: f64,
+}
+
+impl Clock<'_> {
+    fn lap(&mut self) -> f64 {
+        let now = self.obs.now_ms();
+        let d = now - self.last;
+        self.last = now;
+        d
+    }
+    fn report(&mut self, stage: Stage, done: usize, total: usize) -> Result<()> {
+        let elapsed_ms = self.obs.now_ms() - self.start;
+        self.obs.progress(Progress { stage, done, total, elapsed_ms })
+    }
+}
+
+impl Localizer {
+    /// Joins a model and a bundle made with it.
+    ///
+    /// Errors ([`Error::BadInput`]): a bundle made with another model, or
+    /// without tiles.
+    pub fn new(extractor: Extractor, bundle: Bundle) -> Result<Localizer> {
+        bundle.check_model(&extractor.model().sha256)?;
+        if bundle.tiles().is_empty() {
+            return Err(Error::bad_input("region bundle", "it has no tiles"));
+        }
+        let m = extractor.model();
+        if bundle.header().model.descriptor_dim != m.descriptor_dim || bundle.header().model.global_dim != m.global_dim {
+            return Err(Error::bad_input("region bundle", "its descriptor dimensions differ from the model's"));
+        }
+        let georefs = bundle.georefs();
+        let globals: Vec<f32> = bundle.tiles().iter().flat_map(|t| t.global.iter().copied()).collect();
+        let mut gsd: Vec<f64> = bundle.tiles().iter().map(|t| t.entry.network_gsd_m).collect();
+        gsd.sort_by(f64::total_cmp);
+        let tile_gsd_m = gsd[gsd.len() / 2];
+        Ok(Localizer { extractor, bundle, georefs, globals, tile_gsd_m })
+    }
+
+    /// The bundle.
+    pub fn bundle(&self) -> &Bundle {
+        &self.bundle
+    }
+
+    /// The feature extractor.
+    pub fn extractor(&self) -> &Extractor {
+        &self.extractor
+    }
+
+    /// Localizes the photo in `bytes` (JPEG or PNG, checked against `limits`).
+    ///
+    /// Errors: undecodable or over-limit photos ([`crate::photo::decode_photo`]),
+    /// a cancel from `observer`, internal failures. A photo that cannot be
+    /// placed is `Ok` with [`LocateStatus::NotLocalized`].
+    pub fn locate(&self, bytes: &[u8], limits: &Limits, opts: &LocateOptions, observer: &mut dyn Observer) -> Result<LocateReport> {
+        let start = observer.now_ms();
+        let mut clock = Clock { obs: observer, start, last: start };
+        clock.report(Stage::Decode, 0, 1)?;
+        let photo = decode_photo(bytes, limits).context("photo")?;
+        let decode = clock.lap();
+        let mut report = self.locate_photo_with(&photo, opts, &mut clock)?;
+        report.timings_ms.decode = decode;
+        report.timings_ms.total = clock.obs.now_ms() - start;
+        Ok(report)
+    }
+
+    /// [`Localizer::locate`] for an already decoded photo (timings from `observer`; decode 0).
+    pub fn locate_photo(&self, photo: &Photo, opts: &LocateOptions, observer: &mut dyn Observer) -> Result<LocateReport> {
+        let start = observer.now_ms();
+        let mut clock = Clock { obs: observer, start, last: start };
+        let mut report = self.locate_photo_with(photo, opts, &mut clock)?;
+        report.timings_ms.total = clock.obs.now_ms() - start;
+        Ok(report)
+    }
+
+    fn locate_photo_with(&self, photo: &Photo, opts: &LocateOptions, clock: &mut Clock) -> Result<LocateReport> {
+        let md = &photo.metadata;
+        let (w, h) = photo.image.dimensions();
+        let (camera, intrinsics) = Camera::from_exif(w, h, md.focal_length_mm, md.focal_35mm_mm, md.model.as_deref())?;
+        let photo_gsd_m = if opts.scale_prior { scale_prior_m(photo, &camera) } else { None };
+        let input = self.extractor.input_size();
+        let scale = match photo_gsd_m {
+            Some(g) => g / self.tile_gsd_m,
+            None => f64::from(input.0.min(input.1)) / f64::from(w.min(h)),
+        };
+        let rotations = rotations(photo, opts.rotations);
+        let shrunk = ShrunkPhoto::new(&photo.image, scale);
+        let mut views: Vec<(View, ImageFeatures)> = Vec::with_capacity(rotations.len());
+        for (i, &rot) in rotations.iter().enumerate() {
+            clock.report(Stage::Features, i, rotations.len())?;
+            let view = View::new((w, h), input, scale, rot)?;
+            let f = self.extractor.describe_view(&shrunk, &view, opts.query_keypoints)?;
+            views.push((view, f));
+        }
+        let t_features = clock.lap();
+
+        clock.report(Stage::Global, 0, 1)?;
+        let globals: Vec<Vec<f32>> = views.iter().map(|(_, f)| f.global.clone()).collect();
+        let hits = top_k(&globals, &self.globals, self.extractor.model().global_dim, opts.global_top_k.max(1))?;
+        let t_global = clock.lap();
+
+        let mut ranked: Vec<(RankedCandidate, f64)> = Vec::with_capacity(hits.len());
+        for (rank, hit) in hits.iter().enumerate() {
+            clock.report(Stage::Rerank, rank, hits.len())?;
+            let tile = self.bundle.tiles().get(hit.tile).ok_or_else(|| Error::internal("rerank", "tile id out of range"))?;
+            let tile_features = Features {
+                keypoints: &tile.keypoints,
+                descriptors: DescriptorSet::new(&tile.descriptors, self.extractor.model().descriptor_dim)?,
+                image_size: (tile.entry.georef.width, tile.entry.georef.height),
+            };
+            let mut best: Option<(RankedCandidate, f64)> = None;
+            for (view, f) in &views {
+                let q = Features {
+                    keypoints: &f.keypoints.positions,
+                    descriptors: DescriptorSet::new(&f.keypoints.descriptors, f.keypoints.dim)?,
+                    image_size: (w, h),
+                };
+                let mut c = score_candidate(&q, &tile_features, hit.tile, rank, &opts.rerank).with_context(|| format!("tile {}", tile.entry.georef.name))?;
+                if c.inliers.len() < opts.min_candidate_inliers {
+                    c = unsupported(c, opts.rerank.score);
+                }
+                if best.as_ref().is_none_or(|(b, _)| better(&c, b, opts.rerank.score)) {
+                    best = Some((c, view.rotation_deg));
+                }
+            }
+            if let Some(b) = best {
+                ranked.push(b);
+            }
+        }
+        clock.report(Stage::Rerank, hits.len(), hits.len())?;
+        match opts.rerank.score {
+            RerankScore::FDist => ranked.sort_by(|a, b| a.0.score.total_cmp(&b.0.score)),
+            RerankScore::FNum => ranked.sort_by(|a, b| b.0.score.total_cmp(&a.0.score)),
+        }
+        let t_rerank = clock.lap();
+
+        clock.report(Stage::Pnp, 0, 1)?;
+        let candidates: Vec<RankedCandidate> = ranked.iter().map(|(c, _)| c.clone()).collect();
+        let fix = position_fix(&candidates, &self.georefs, &camera, &opts.fix)?;
+        let t_pnp = clock.lap();
+
+        let photo_gps = md.gps.map(|g| PhotoGps { lat: g.lat_deg, lon: g.lon_deg, alt_m: g.altitude_m });
+        let localized = fix.status == FixStatus::Localized;
+        let (lat, lon) = if localized { (fix.lat_deg, fix.lon_deg) } else { (None, None) };
+        let gps_error_m = match (lat, lon, photo_gps) {
+            (Some(a), Some(b), Some(g)) => horizontal_distance_m(LatLon { lat_deg: a, lon_deg: b }, LatLon { lat_deg: g.lat, lon_deg: g.lon }),
+            _ => None,
+        };
+        let approximate = match (fix.status, fix.lat_deg, fix.lon_deg) {
+            (FixStatus::Fallback, Some(a), Some(b)) => Some([a, b]),
+            _ => None,
+        };
+        let top5 = ranked
+            .iter()
+            .take(opts.fix.candidates)
+            .enumerate()
+            .map(|(rank, (c, rot))| TopCandidate {
+                tile_id: c.tile,
+                name: self.georefs.get(c.tile).map(|g| g.name.clone()).unwrap_or_default(),
+                rank,
+                global_rank: c.global_rank,
+                score: c.score,
+                inliers: c.inliers.len(),
+                matches: c.matches,
+                rotation_deg: *rot,
+            })
+            .collect();
+        Ok(LocateReport {
+            status: if localized { LocateStatus::Localized } else { LocateStatus::NotLocalized },
+            reason: if localized { None } else { fix.reason.clone() },
+            lat,
+            lon,
+            height_m: fix.height_m.filter(|_| localized),
+            heading_deg: fix.heading_deg.filter(|_| localized),
+            tilt_deg: fix.tilt_deg.filter(|_| localized),
+            inliers: fix.inliers,
+            correspondences: fix.correspondences,
+            rmse_px: fix.rmse_px,
+            covariance_m2: fix.covariance_en_m2.filter(|_| localized),
+            footprint: fix.footprint_latlon.clone().filter(|_| localized),
+            approximate,
+            top5,
+            global_top50: hits.iter().enumerate().map(|(rank, h)| GlobalHit { tile_id: h.tile, rank, distance: h.distance }).collect(),
+            photo_gps,
+            gps_error_m,
+            views: views
+                .iter()
+                .map(|(v, f)| ViewReport { rotation_deg: v.rotation_deg, scale: v.scale, keypoints: f.keypoints.len() })
+                .collect(),
+            camera,
+            intrinsics,
+            photo_gsd_m,
+            timings_ms: StageTimings { decode: 0.0, features: t_features, global: t_global, rerank: t_rerank, pnp: t_pnp, total: 0.0 },
+        })
+    }
+}
+
+/// `c` with its RANSAC result discarded (too little support).
+fn unsupported(mut c: RankedCandidate, score: RerankScore) -> RankedCandidate {
+    c.inliers.clear();
+    c.transform = None;
+    c.score = match score {
+        RerankScore::FDist => f64::INFINITY,
+        RerankScore::FNum => 0.0,
+    };
+    c
+}
+
+fn better(a: &RankedCandidate, b: &RankedCandidate, score: RerankScore) -> bool {
+    match score {
+        RerankScore::FDist => a.score < b.score || (a.score == b.score && a.inliers.len() > b.inliers.len()),
+        RerankScore::FNum => a.score > b.score,
+    }
+}
+
+/// Ground metres per photo pixel of a nadir photo: DJI relative altitude ÷
+/// focal length in pixels, when the photo has both and its gimbal is within
+/// [`NADIR_PITCH_TOLERANCE_DEG`] of nadir (or reports no pitch).
+pub fn scale_prior_m(photo: &Photo, camera: &Camera) -> Option<f64> {
+    let dji = photo.metadata.dji?;
+    let alt = dji.relative_altitude_m.filter(|a| a.is_finite() && *a > 1.0)?;
+    if let Some(p) = dji.gimbal_pitch_deg {
+        if (p + 90.0).abs() > NADIR_PITCH_TOLERANCE_DEG {
+            return None;
+        }
+    }
+    Some(alt / camera.fx)
+}
+
+/// Rotations (degrees) of the rotation search for `photo`.
+pub fn rotations(photo: &Photo, search: RotationSearch) -> Vec<f64> {
+    let steps = |n: u32| (0..n.max(1)).map(|k| 360.0 * f64::from(k) / f64::from(n.max(1))).collect();
+    match search {
+        RotationSearch::Steps(n) => steps(n),
+        RotationSearch::Auto => {
+            let yaw = photo.metadata.dji.and_then(|d| d.gimbal_yaw_deg.or(d.flight_yaw_deg));
+            match yaw {
+                Some(y) if y.is_finite() => vec![wrap(-y), wrap(180.0 - y)],
+                _ => steps(DEFAULT_ROTATION_STEPS),
+            }
+        }
+    }
+}
+
+fn wrap(deg: f64) -> f64 {
+    let d = deg % 360.0;
+    if d < 0.0 {
+        d + 360.0
+    } else {
+        d
+    }
+}
+
+/// Planar distance in metres between two positions (UTM zone of `a`).
+pub fn horizontal_distance_m(a: LatLon, b: LatLon) -> Option<f64> {
+    let ua = to_utm(a).ok()?;
+    let ub = crate::geo::to_utm_in(b, ua.zone).ok()?;
+    Some(((ua.easting_m - ub.easting_m).powi(2) + (ua.northing_m - ub.northing_m).powi(2)).sqrt())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrap_and_rotation_steps() {
+        assert_eq!(wrap(-45.0), 315.0);
+        assert_eq!(wrap(725.0), 5.0);
+        let mut png = Vec::new();
+        image::DynamicImage::ImageRgb8(image::RgbImage::new(4, 4))
+            .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+            .unwrap();
+        let p = decode_photo(&png, &Limits::default()).unwrap();
+        assert_eq!(rotations(&p, RotationSearch::Steps(4)), vec![0.0, 90.0, 180.0, 270.0]);
+        assert_eq!(rotations(&p, RotationSearch::Auto).len(), DEFAULT_ROTATION_STEPS as usize);
+        let mut q = p.clone();
+        q.metadata.dji = Some(crate::photo::DjiXmp { gimbal_yaw_deg: Some(45.0), ..Default::default() });
+        assert_eq!(rotations(&q, RotationSearch::Auto), vec![315.0, 135.0]);
+    }
+}
