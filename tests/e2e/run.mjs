@@ -170,6 +170,18 @@ async function dropFiles(page, files) {
   }, payload);
 }
 
+/** Pastes a file the way a browser does (ClipboardEvent with clipboardData). */
+async function pasteFile(page, f) {
+  await page.evaluate((x) => {
+    const bin = atob(x.b64);
+    const u = new Uint8Array(bin.length);
+    for (let i = 0; i < bin.length; i++) u[i] = bin.charCodeAt(i);
+    const dt = new DataTransfer();
+    dt.items.add(new File([u], x.name, { type: x.type }));
+    window.dispatchEvent(new ClipboardEvent('paste', { clipboardData: dt, bubbles: true, cancelable: true }));
+  }, { name: f.name, type: f.type, b64: f.bytes.toString('base64') });
+}
+
 async function nextJobId(page) {
   return page.evaluate(() => window.__skyloc.nextId);
 }
@@ -359,11 +371,16 @@ async function e2eSteps(page, context, rec, origin) {
   // 3. bad inputs: a clear message each, the worker survives
   const bad = makeBadInputs(p1);
   const respawns0 = await page.evaluate(() => window.__skyloc.respawns);
-  for (const f of bad.files) {
+  for (const [i, f] of bad.files.entries()) {
     id = await nextJobId(page);
-    await page.setInputFiles('#file', f.path);
+    if (i === 0) await pasteFile(page, f);
+    else if (i === 1) {
+      // keyboard: focus the drop zone, press Enter, answer the file chooser
+      const [chooser] = await Promise.all([page.waitForEvent('filechooser', { timeout: 10000 }), page.focus('#drop').then(() => page.keyboard.press('Enter'))]);
+      await chooser.setFiles(f.path);
+    } else await page.setInputFiles('#file', f.path);
     const fx = await waitFix(page, id);
-    check(`${f.what}: clear error message`, fx.status === 'error' && f.expect.test(fx.message || ''), `data-status=${fx.status}; message "${fx.message}"; panel "${fx.panel.split('\n').filter(Boolean).slice(1, 3).join(' / ')}"`);
+    check(`${f.what} (${['pasted', 'keyboard file picker', 'file input', 'file input'][i] || 'file input'}): clear error message`, fx.status === 'error' && f.expect.test(fx.message || ''), `data-status=${fx.status}; message "${fx.message}"; panel "${fx.panel.split('\n').filter(Boolean).slice(1, 3).join(' / ')}"`);
   }
   await waitWorkerReady(page);
   const respawns1 = await page.evaluate(() => window.__skyloc.respawns);
