@@ -35,6 +35,7 @@
 //! | [`tiling`] | cutting large orthophotos into overlapping reference tiles |
 //! | [`localize`] | the whole pipeline for one photo: views → retrieval → rerank → PnP, with progress and timings |
 //! | [`metrics`] | recall@N and position-error statistics |
+//! | `wasm` | (wasm32 only) the JavaScript bindings the Web Worker calls |
 //!
 //! ## Conventions
 //!
@@ -72,5 +73,7 @@ pub mod retrieval;
 pub mod tiling;
 pub mod localize;
 pub mod metrics;
+#[cfg(target_arch = "wasm32")]
+pub mod wasm;
 
 pub use error::{Error, ErrorKind, Result, ResultExt};

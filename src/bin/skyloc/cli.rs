@@ -45,6 +45,83 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Build a region bundle: cut the georeferenced imagery of each folder into tiles and precompute their features.
+    Bundle {
+        /// Folders of georeferenced reference imagery (one region each).
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// ONNX model (default: $SKYLOC_MODEL or models/skyloc.onnx).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Output bundle file.
+        #[arg(long, short)]
+        out: PathBuf,
+        /// Ground side of a tile, metres.
+        #[arg(long, default_value_t = skyloc::tiling::DEFAULT_TILE_SIDE_M)]
+        tile_side_m: f64,
+        /// Overlap of neighbouring tiles, fraction of the side.
+        #[arg(long, default_value_t = skyloc::tiling::DEFAULT_TILE_OVERLAP)]
+        overlap: f64,
+        /// Keypoints kept per tile.
+        #[arg(long, default_value_t = 1024)]
+        max_keypoints: usize,
+        /// CRS override for files without (or with wrong) CRS tags: `EPSG:n` or `LOCAL`.
+        #[arg(long)]
+        crs: Option<String>,
+        /// One JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Localize photos against a region bundle.
+    Locate {
+        /// JPEG or PNG photos.
+        #[arg(required = true)]
+        photos: Vec<PathBuf>,
+        #[command(flatten)]
+        pipeline: crate::pipeline_cmds::PipelineArgs,
+        /// One JSON object per photo on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Match two images: keypoints, filtered matches, RANSAC inliers and the transform A → B.
+    Match {
+        /// First image (pixels of A are the transform's source).
+        a: PathBuf,
+        /// Second image.
+        b: PathBuf,
+        /// ONNX model (default: $SKYLOC_MODEL or models/skyloc.onnx).
+        #[arg(long = "onnx")]
+        onnx: Option<PathBuf>,
+        /// RANSAC model: euclidean, similarity, affine or projective.
+        #[arg(long, default_value = "affine")]
+        model: String,
+        /// Write a picture of the inlier matches here (PNG).
+        #[arg(long)]
+        png: Option<PathBuf>,
+        /// One JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Evaluate on query photos with ground truth: recall@N, position errors, per-query rows.
+    Eval {
+        /// CSV: `name,latitude,longitude[,...]` or `name,easting,northing` (with --zone).
+        #[arg(long)]
+        queries: PathBuf,
+        /// Folder of the query photos (default: `images/` beside the CSV, else the CSV's folder).
+        #[arg(long)]
+        images: Option<PathBuf>,
+        /// UTM zone of easting/northing CSVs, e.g. `37N`.
+        #[arg(long)]
+        zone: Option<String>,
+        #[command(flatten)]
+        pipeline: crate::pipeline_cmds::PipelineArgs,
+        /// Also write the per-query rows as CSV.
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        /// One JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
     /// Solve a pooled planar PnP from a JSON file of pixel ↔ lat/lon correspondences.
     Pnp {
         /// JSON file (`-` for stdin): {"camera": {...} | "image_size" + "hfov_deg", "points": [...]}.
@@ -58,12 +135,29 @@ enum Command {
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let json = match &cli.command {
-        Command::Photo { json, .. } | Command::Region { json, .. } | Command::Pnp { json, .. } => *json,
+        Command::Photo { json, .. }
+        | Command::Region { json, .. }
+        | Command::Pnp { json, .. }
+        | Command::Bundle { json, .. }
+        | Command::Locate { json, .. }
+        | Command::Match { json, .. }
+        | Command::Eval { json, .. } => *json,
     };
     let result = match cli.command {
         Command::Photo { photos, json } => cmd_photo(&photos, json),
         Command::Region { dir, photos, crs, json } => cmd_region(&dir, &photos, crs.as_deref(), json),
         Command::Pnp { file, json } => cmd_pnp(&file, json),
+        Command::Bundle { dirs, model, out, tile_side_m, overlap, max_keypoints, crs, json } => {
+            let model = model_or_default(model);
+            crate::pipeline_cmds::cmd_bundle(&dirs, &model, &out, tile_side_m, overlap, max_keypoints, crs.as_deref(), json)
+        }
+        Command::Locate { photos, pipeline, json } => crate::pipeline_cmds::cmd_locate(&photos, &pipeline, json),
+        Command::Match { a, b, onnx, model, png, json } => {
+            crate::pipeline_cmds::cmd_match(&a, &b, &model_or_default(onnx), &model, png.as_deref(), json)
+        }
+        Command::Eval { queries, images, zone, pipeline, csv, json } => {
+            crate::pipeline_cmds::cmd_eval(&queries, images.as_deref(), zone.as_deref(), &pipeline, csv.as_deref(), json)
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -81,7 +175,13 @@ pub fn main() -> ExitCode {
     }
 }
 
-fn read_file(path: &Path) -> Result<Vec<u8>> {
+fn model_or_default(model: Option<PathBuf>) -> PathBuf {
+    model
+        .or_else(|| std::env::var_os("SKYLOC_MODEL").map(PathBuf::from))
+        .unwrap_or_else(|| PathBuf::from("models/skyloc.onnx"))
+}
+
+pub fn read_file(path: &Path) -> Result<Vec<u8>> {
     if path.as_os_str() == "-" {
         let mut buf = Vec::new();
         std::io::Read::read_to_end(&mut std::io::stdin(), &mut buf).map_err(|e| Error::io("stdin", &e))?;

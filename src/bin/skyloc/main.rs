@@ -1,8 +1,12 @@
 //! `skyloc` — the native command-line tool.
 //!
-//! Subcommands available now (the model-driven `bundle`, `locate`, `match` and
-//! `eval` arrive with the trained models):
+//! Subcommands:
 //!
+//! * `skyloc bundle DIR... --out B` — cut georeferenced imagery into tiles and
+//!   precompute their features into one region bundle.
+//! * `skyloc locate PHOTO... --bundle B` — where was the drone?
+//! * `skyloc match A B` — keypoints, matches, RANSAC inliers, transform A → B.
+//! * `skyloc eval --bundle B --queries CSV` — recall@N and position errors.
 //! * `skyloc photo PHOTO...` — what skyloc reads from a photo: size, EXIF GNSS,
 //!   DJI XMP attitude and altitude, and the camera intrinsics it would use.
 //! * `skyloc region DIR` — the georeferenced tiles of a folder, their
@@ -17,6 +21,8 @@
 
 #[cfg(not(target_arch = "wasm32"))]
 mod cli;
+#[cfg(not(target_arch = "wasm32"))]
+mod pipeline_cmds;
 
 #[cfg(not(target_arch = "wasm32"))]
 fn main() -> std::process::ExitCode {

@@ -1,0 +1,434 @@
+//! The model-driven subcommands: `bundle`, `locate`, `match`, `eval`.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::Serialize;
+use serde_json::json;
+use skyloc::adf::AdfMode;
+use skyloc::bundle::{write_bundle, Bundle, BundleLimits, TileRecord, TilingInfo};
+use skyloc::features::Extractor;
+use skyloc::geo::{from_utm, to_utm, LatLon, Utm, UtmZone};
+use skyloc::georef::{load_region_folder_with, Crs, RegionOptions};
+use skyloc::localize::{horizontal_distance_m, LocateOptions, LocateReport, Localizer, Observer, Progress, RotationSearch};
+use skyloc::matching::DescriptorSet;
+use skyloc::metrics::{error_stats, recall_at_n, RECALL_N_VALUES, RECALL_RADII_M};
+use skyloc::photo::{decode_photo, Limits};
+use skyloc::rerank::{score_candidate, Features, RerankParams, RerankScore};
+use skyloc::tiling::{crop_georef, plan_tiles};
+use skyloc::transform2d::TransformModel;
+use skyloc::{Error, Result, ResultExt};
+
+use crate::cli::read_file;
+
+/// Shared pipeline switches (the paper's ablations).
+#[derive(clap::Args, Clone, Debug)]
+pub struct PipelineArgs {
+    /// ONNX model (default: $SKYLOC_MODEL or models/skyloc.onnx).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Region bundle made with `skyloc bundle` (default: $SKYLOC_BUNDLE).
+    #[arg(long)]
+    pub bundle: Option<PathBuf>,
+    /// Adaptive distance filter: paper, legacy or off.
+    #[arg(long, default_value = "paper")]
+    pub adf: String,
+    /// Rerank score: f_dist or f_num.
+    #[arg(long, default_value = "f_dist")]
+    pub score: String,
+    /// RANSAC model: euclidean, similarity, affine or projective.
+    #[arg(long = "ransac-model", default_value = "affine")]
+    pub ransac_model: String,
+    /// Rotation search: auto (DJI yaw prior when present, else 4) or a number of evenly spaced rotations.
+    #[arg(long, default_value = "auto")]
+    pub rotations: String,
+    /// Ignore the relative-altitude scale prior.
+    #[arg(long)]
+    pub no_scale_prior: bool,
+    /// Tiles kept by global retrieval.
+    #[arg(long, default_value_t = 50)]
+    pub top_k: usize,
+}
+
+impl PipelineArgs {
+    pub fn options(&self) -> Result<LocateOptions> {
+        let mut o = LocateOptions::default();
+        o.rerank = RerankParams {
+            adf: self.adf.parse::<AdfMode>()?,
+            score: self.score.parse::<RerankScore>()?,
+            ransac: skyloc::ransac::RansacParams { model: self.ransac_model.parse::<TransformModel>()?, ..Default::default() },
+        };
+        o.rotations = match self.rotations.as_str() {
+            "auto" => RotationSearch::Auto,
+            n => RotationSearch::Steps(
+                n.parse::<u32>().ok().filter(|n| (1..=36).contains(n)).ok_or_else(|| Error::bad_input("--rotations", format!("{n:?} is not auto or 1..=36")))?,
+            ),
+        };
+        o.scale_prior = !self.no_scale_prior;
+        o.global_top_k = self.top_k;
+        Ok(o)
+    }
+
+    pub fn model_path(&self) -> PathBuf {
+        self.model.clone().or_else(|| std::env::var_os("SKYLOC_MODEL").map(PathBuf::from)).unwrap_or_else(|| PathBuf::from("models/skyloc.onnx"))
+    }
+
+    pub fn bundle_path(&self) -> Result<PathBuf> {
+        self.bundle
+            .clone()
+            .or_else(|| std::env::var_os("SKYLOC_BUNDLE").map(PathBuf::from))
+            .ok_or_else(|| Error::bad_input("--bundle", "give a region bundle (or set SKYLOC_BUNDLE)"))
+    }
+
+    pub fn localizer(&self) -> Result<Localizer> {
+        let extractor = load_extractor(&self.model_path())?;
+        let path = self.bundle_path()?;
+        let bytes = read_file(&path)?;
+        let bundle = Bundle::from_bytes(&bytes, &BundleLimits::default()).with_context(|| path.display())?;
+        Localizer::new(extractor, bundle).with_context(|| path.display())
+    }
+}
+
+pub fn load_extractor(path: &Path) -> Result<Extractor> {
+    let bytes = read_file(path)?;
+    let name = path.file_stem().and_then(|s| s.to_str()).unwrap_or("model");
+    Extractor::from_onnx_bytes(&bytes, name).with_context(|| path.display())
+}
+
+/// Wall clock for the pipeline's timings.
+pub struct WallClock(Instant);
+
+impl WallClock {
+    pub fn new() -> Self {
+        WallClock(Instant::now())
+    }
+}
+
+impl Observer for WallClock {
+    fn now_ms(&mut self) -> f64 {
+        self.0.elapsed().as_secs_f64() * 1e3
+    }
+    fn progress(&mut self, _p: Progress) -> Result<()> {
+        Ok(())
+    }
+}
+
+fn region_name(dir: &Path) -> String {
+    let name = |p: &Path| p.file_name().and_then(|n| n.to_str()).unwrap_or("region").to_owned();
+    let n = name(dir);
+    if matches!(n.as_str(), "map" | "reference" | "tiles" | "ortho") {
+        dir.parent().map(name).unwrap_or(n)
+    } else {
+        n
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+pub fn cmd_bundle(
+    dirs: &[PathBuf],
+    model: &Path,
+    out: &Path,
+    tile_side_m: f64,
+    overlap: f64,
+    max_keypoints: usize,
+    crs: Option<&str>,
+    json: bool,
+) -> Result<()> {
+    let t0 = Instant::now();
+    let extractor = load_extractor(model)?;
+    let crs_override = crs.map(Crs::parse).transpose()?;
+    let mut records = Vec::new();
+    for dir in dirs {
+        let region = region_name(dir);
+        let folder = load_region_folder_with(dir, &RegionOptions { crs_override })?;
+        for (path, georef) in &folder.tiles {
+            let bytes = read_file(path)?;
+            let img = image::load_from_memory(&bytes)
+                .map_err(|e| Error::bad_input(path.display().to_string(), format!("cannot decode: {e}")))?
+                .to_rgb8();
+            if img.dimensions() != (georef.width, georef.height) {
+                return Err(Error::bad_input(path.display().to_string(), "image size differs from its georeference"));
+            }
+            let gsd = georef.ground_sample_distance_m().with_context(|| path.display())?;
+            let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("tile");
+            for rect in plan_tiles(img.dimensions(), gsd, tile_side_m, overlap)? {
+                let name = format!("{region}/{stem}@{},{}", rect.x0, rect.y0);
+                let tile_georef = crop_georef(georef, &rect, name.clone())?;
+                let crop = image::imageops::crop_imm(&img, rect.x0, rect.y0, rect.width, rect.height).to_image();
+                let f = extractor.describe_tile(&crop, max_keypoints).with_context(|| &name)?;
+                let mut jpeg = Vec::new();
+                image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 85)
+                    .encode_image(&crop)
+                    .map_err(|e| Error::internal("tile JPEG", e.to_string()))?;
+                let side_m = f64::from(rect.width.max(rect.height)) * gsd;
+                records.push(TileRecord {
+                    region: region.clone(),
+                    georef: tile_georef,
+                    network_gsd_m: side_m / f64::from(extractor.input_size().0),
+                    global: f.global,
+                    keypoints: f.keypoints.positions,
+                    scores: f.keypoints.scores,
+                    descriptors: f.keypoints.descriptors,
+                    image: jpeg,
+                    image_mime: "image/jpeg".into(),
+                });
+            }
+        }
+    }
+    let tiling = TilingInfo { tile_side_m, overlap, max_keypoints };
+    let bytes = write_bundle(extractor.model(), &tiling, &records)?;
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| Error::io(parent.display().to_string(), &e))?;
+    }
+    std::fs::write(out, &bytes).map_err(|e| Error::io(out.display().to_string(), &e))?;
+    let secs = t0.elapsed().as_secs_f64();
+    if json {
+        println!("{}", json!({"bundle": out.display().to_string(), "tiles": records.len(), "bytes": bytes.len(), "model": extractor.model(), "seconds": secs}));
+    } else {
+        println!("{}: {} tiles, {:.1} MB, model {} ({:.1} s)", out.display(), records.len(), bytes.len() as f64 / 1e6, extractor.model().name, secs);
+    }
+    Ok(())
+}
+
+pub fn cmd_locate(photos: &[PathBuf], args: &PipelineArgs, json: bool) -> Result<()> {
+    let loc = args.localizer()?;
+    let opts = args.options()?;
+    for p in photos {
+        let bytes = read_file(p)?;
+        let report = loc.locate(&bytes, &Limits::default(), &opts, &mut WallClock::new()).with_context(|| p.display())?;
+        if json {
+            let mut v = serde_json::to_value(&report).map_err(|e| Error::internal("report", e.to_string()))?;
+            v["photo"] = json!(p.display().to_string());
+            v["top5_names"] = json!(report.top5.iter().map(|c| c.name.clone()).collect::<Vec<_>>());
+            println!("{v}");
+        } else {
+            print_report(p, &report);
+        }
+    }
+    Ok(())
+}
+
+fn print_report(p: &Path, r: &LocateReport) {
+    println!("{}", p.display());
+    match (r.lat, r.lon) {
+        (Some(a), Some(b)) => println!("  localized   {a:.7}, {b:.7}  height {:.1} m  heading {:.1}°", r.height_m.unwrap_or(f64::NAN), r.heading_deg.unwrap_or(f64::NAN)),
+        _ => println!("  not localized: {}", r.reason.as_deref().unwrap_or("")),
+    }
+    if let Some(e) = r.gps_error_m {
+        println!("  error vs photo GNSS {e:.2} m");
+    }
+    println!("  inliers {} of {}; top-5 {:?}", r.inliers, r.correspondences, r.top5.iter().map(|c| (c.name.as_str(), c.inliers)).collect::<Vec<_>>());
+    let t = &r.timings_ms;
+    println!("  ms: decode {:.0} features {:.0} global {:.1} rerank {:.0} pnp {:.1} total {:.0}", t.decode, t.features, t.global, t.rerank, t.pnp, t.total);
+}
+
+#[derive(Serialize)]
+struct MatchOut {
+    a: String,
+    b: String,
+    keypoints: [usize; 2],
+    matches: usize,
+    inlier_count: usize,
+    transform: Option<[f64; 9]>,
+    model: String,
+    inliers: Vec<[[f64; 2]; 2]>,
+}
+
+pub fn cmd_match(a: &Path, b: &Path, model: &Path, ransac_model: &str, png: Option<&Path>, json: bool) -> Result<()> {
+    let ex = load_extractor(model)?;
+    let load = |p: &Path| -> Result<image::RgbImage> { Ok(decode_photo(&read_file(p)?, &Limits::default()).with_context(|| p.display())?.image) };
+    let (ia, ib) = (load(a)?, load(b)?);
+    let (fa, fb) = (ex.describe_tile(&ia, 0)?, ex.describe_tile(&ib, 0)?);
+    let params = RerankParams { ransac: skyloc::ransac::RansacParams { model: ransac_model.parse()?, ..Default::default() }, ..Default::default() };
+    let qa = Features { keypoints: &fa.keypoints.positions, descriptors: DescriptorSet::new(&fa.keypoints.descriptors, fa.keypoints.dim)?, image_size: ia.dimensions() };
+    let qb = Features { keypoints: &fb.keypoints.positions, descriptors: DescriptorSet::new(&fb.keypoints.descriptors, fb.keypoints.dim)?, image_size: ib.dimensions() };
+    let c = score_candidate(&qa, &qb, 0, 0, &params)?;
+    let out = MatchOut {
+        a: a.display().to_string(),
+        b: b.display().to_string(),
+        keypoints: [fa.keypoints.len(), fb.keypoints.len()],
+        matches: c.matches,
+        inlier_count: c.inliers.len(),
+        transform: c.transform.as_ref().map(|t| t.to_row_major()),
+        model: params.ransac.model.name().into(),
+        inliers: c.inliers.iter().map(|p| [p.query_px, p.tile_px]).collect(),
+    };
+    if let Some(png) = png {
+        draw_matches(&ia, &ib, &out.inliers, png)?;
+    }
+    if json {
+        println!("{}", serde_json::to_string(&out).map_err(|e| Error::internal("match", e.to_string()))?);
+    } else {
+        println!("{} keypoints / {} keypoints, {} matches, {} inliers ({})", out.keypoints[0], out.keypoints[1], out.matches, out.inlier_count, out.model);
+        if let Some(t) = out.transform {
+            println!("transform A→B [{:.4} {:.4} {:.2}; {:.4} {:.4} {:.2}; {:.6} {:.6} {:.4}]", t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8]);
+        }
+    }
+    Ok(())
+}
+
+/// Both images side by side at a common height of at most 800 px, inlier pairs joined by lines.
+fn draw_matches(a: &image::RgbImage, b: &image::RgbImage, pairs: &[[[f64; 2]; 2]], out: &Path) -> Result<()> {
+    let h = 800u32.min(a.height().max(b.height()));
+    let sa = f64::from(h) / f64::from(a.height());
+    let sb = f64::from(h) / f64::from(b.height());
+    let ra = image::imageops::resize(a, ((f64::from(a.width()) * sa).round() as u32).max(1), h, image::imageops::FilterType::Triangle);
+    let rb = image::imageops::resize(b, ((f64::from(b.width()) * sb).round() as u32).max(1), h, image::imageops::FilterType::Triangle);
+    let mut canvas = image::RgbImage::new(ra.width() + rb.width(), h);
+    image::imageops::replace(&mut canvas, &ra, 0, 0);
+    image::imageops::replace(&mut canvas, &rb, i64::from(ra.width()), 0);
+    for (k, [pa, pb]) in pairs.iter().enumerate() {
+        let colour = image::Rgb([(50 + k * 67 % 200) as u8, (255 - k * 31 % 200) as u8, (k * 97 % 255) as u8]);
+        let (x0, y0) = (pa[0] * sa, pa[1] * sa);
+        let (x1, y1) = (pb[0] * sb + f64::from(ra.width()), pb[1] * sb);
+        let n = ((x1 - x0).abs().max((y1 - y0).abs()).ceil() as usize).max(1);
+        for i in 0..=n {
+            let t = i as f64 / n as f64;
+            let (x, y) = (x0 + t * (x1 - x0), y0 + t * (y1 - y0));
+            if x >= 0.0 && y >= 0.0 && (x as u32) < canvas.width() && (y as u32) < canvas.height() {
+                canvas.put_pixel(x as u32, y as u32, colour);
+            }
+        }
+    }
+    canvas.save(out).map_err(|e| Error::bad_input(out.display().to_string(), e.to_string()))
+}
+
+/// One ground-truth query row.
+struct Query {
+    name: String,
+    truth: LatLon,
+}
+
+/// Reads `name,latitude,longitude[,...]` (header names `filename`/`name`,
+/// `latitude`/`lat`, `longitude`/`lon`) or `name,easting,northing` with `zone`.
+fn read_queries(csv: &Path, zone: Option<&str>) -> Result<Vec<Query>> {
+    let text = String::from_utf8(read_file(csv)?).map_err(|_| Error::bad_input(csv.display().to_string(), "not UTF-8"))?;
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    let header: Vec<String> = lines.next().unwrap_or("").split(',').map(|h| h.trim().to_ascii_lowercase()).collect();
+    let col = |names: &[&str]| header.iter().position(|h| names.contains(&h.as_str()));
+    let name_c = col(&["filename", "name", "image", "file"]).ok_or_else(|| Error::bad_input(csv.display().to_string(), "no filename/name column"))?;
+    let ll = (col(&["latitude", "lat"]), col(&["longitude", "lon"]));
+    let en = (col(&["easting", "e"]), col(&["northing", "n"]));
+    let zone = zone.map(parse_zone).transpose()?;
+    let mut out = Vec::new();
+    for (i, line) in lines.enumerate() {
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        let ctx = || format!("{} row {}", csv.display(), i + 2);
+        let num = |c: usize| -> Result<f64> { f.get(c).and_then(|v| v.parse::<f64>().ok()).ok_or_else(|| Error::bad_input(ctx(), format!("column {} is not a number", c + 1))) };
+        let name = f.get(name_c).ok_or_else(|| Error::bad_input(ctx(), "missing name"))?.to_string();
+        let truth = match (ll, en, zone) {
+            ((Some(a), Some(b)), _, _) => LatLon::new(num(a)?, num(b)?).with_context(ctx)?,
+            (_, (Some(e), Some(n)), Some(z)) => from_utm(&Utm { zone: z, easting_m: num(e)?, northing_m: num(n)? }).with_context(ctx)?,
+            (_, (Some(_), Some(_)), None) => return Err(Error::bad_input(csv.display().to_string(), "easting/northing need --zone (e.g. 37N)")),
+            _ => return Err(Error::bad_input(csv.display().to_string(), "no latitude/longitude or easting/northing columns")),
+        };
+        out.push(Query { name, truth });
+    }
+    Ok(out)
+}
+
+fn parse_zone(z: &str) -> Result<UtmZone> {
+    let (num, hemi) = z.split_at(z.len().saturating_sub(1));
+    let n: u8 = num.parse().map_err(|_| Error::bad_input("--zone", format!("{z:?} is not like 37N")))?;
+    match hemi {
+        "N" | "n" => UtmZone::new(n, true),
+        "S" | "s" => UtmZone::new(n, false),
+        _ => Err(Error::bad_input("--zone", format!("{z:?} is not like 37N"))),
+    }
+}
+
+#[derive(Serialize)]
+struct EvalRow {
+    name: String,
+    status: String,
+    lat: Option<f64>,
+    lon: Option<f64>,
+    error_m: Option<f64>,
+    inliers: usize,
+    top1_tile: Option<String>,
+    top1_inliers: usize,
+    global_top1_distance_m: Option<f64>,
+    reason: Option<String>,
+    total_ms: f64,
+}
+
+pub fn cmd_eval(queries_csv: &Path, images: Option<&Path>, zone: Option<&str>, args: &PipelineArgs, csv_out: Option<&Path>, json: bool) -> Result<()> {
+    let loc = args.localizer()?;
+    let opts = args.options()?;
+    let queries = read_queries(queries_csv, zone)?;
+    let base = csv_dir(queries_csv);
+    let images = images.map(Path::to_path_buf).unwrap_or_else(|| if base.join("images").is_dir() { base.join("images") } else { base.clone() });
+    let centres: Vec<LatLon> = loc.bundle().georefs().iter().map(|g| g.centre_latlon()).collect::<Result<_>>()?;
+    let zone0 = to_utm(queries.first().map(|q| q.truth).ok_or_else(|| Error::bad_input("queries", "none"))?)?.zone;
+    let planar = |p: LatLon| -> Result<[f64; 2]> { let u = skyloc::geo::to_utm_in(p, zone0)?; Ok([u.easting_m, u.northing_m]) };
+    let db: Vec<[f64; 2]> = centres.iter().map(|&c| planar(c)).collect::<Result<_>>()?;
+    let mut rows = Vec::new();
+    let (mut ranked_global, mut ranked_rerank, mut qpos) = (Vec::new(), Vec::new(), Vec::new());
+    for q in &queries {
+        let path = images.join(&q.name);
+        let bytes = read_file(&path)?;
+        let r = loc.locate(&bytes, &Limits::default(), &opts, &mut WallClock::new()).with_context(|| path.display())?;
+        let mut rr: Vec<usize> = r.top5.iter().map(|c| c.tile_id).collect();
+        rr.extend(r.global_top50.iter().map(|h| h.tile_id).filter(|t| !r.top5.iter().any(|c| c.tile_id == *t)));
+        ranked_global.push(r.global_top50.iter().map(|h| h.tile_id).collect::<Vec<_>>());
+        ranked_rerank.push(rr);
+        qpos.push(planar(q.truth)?);
+        let error_m = match (r.lat, r.lon) {
+            (Some(a), Some(b)) => horizontal_distance_m(LatLon { lat_deg: a, lon_deg: b }, q.truth),
+            _ => None,
+        };
+        let top1 = r.top5.first();
+        rows.push(EvalRow {
+            name: q.name.clone(),
+            status: if r.lat.is_some() { "localized".into() } else { "not_localized".into() },
+            lat: r.lat,
+            lon: r.lon,
+            error_m,
+            inliers: r.inliers,
+            top1_tile: top1.map(|c| c.name.clone()),
+            top1_inliers: top1.map_or(0, |c| c.inliers),
+            global_top1_distance_m: r.global_top50.first().and_then(|h| centres.get(h.tile_id)).and_then(|&c| horizontal_distance_m(c, q.truth)),
+            reason: r.reason.clone(),
+            total_ms: r.timings_ms.total,
+        });
+        if !json {
+            eprintln!("{}: {} error {}", q.name, rows.last().map_or("", |r| r.status.as_str()), error_m.map_or("-".into(), |e| format!("{e:.2} m")));
+        }
+    }
+    let mut recall = serde_json::Map::new();
+    for radius in RECALL_RADII_M {
+        let g = recall_at_n(&ranked_global, &qpos, &db, &RECALL_N_VALUES, radius)?;
+        let r = recall_at_n(&ranked_rerank, &qpos, &db, &RECALL_N_VALUES, radius)?;
+        recall.insert(format!("global@{radius}m"), json!(g));
+        recall.insert(format!("reranked@{radius}m"), json!(r));
+    }
+    let stats = error_stats(&rows.iter().map(|r| r.error_m).collect::<Vec<_>>());
+    let options = serde_json::to_value(&opts).map_err(|e| Error::internal("options", e.to_string()))?;
+    if let Some(out) = csv_out {
+        let mut s = String::from("name,status,lat,lon,error_m,inliers,top1_tile,top1_inliers,global_top1_distance_m,total_ms\n");
+        for r in &rows {
+            let o = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.8}"));
+            s += &format!("{},{},{},{},{},{},{},{},{},{:.1}\n", r.name, r.status, o(r.lat), o(r.lon), o(r.error_m), r.inliers, r.top1_tile.clone().unwrap_or_default(), r.top1_inliers, o(r.global_top1_distance_m), r.total_ms);
+        }
+        std::fs::write(out, s).map_err(|e| Error::io(out.display().to_string(), &e))?;
+    }
+    if json {
+        println!("{}", json!({"queries": rows, "recall_n": RECALL_N_VALUES, "recall": recall, "error": stats, "options": options}));
+        return Ok(());
+    }
+    println!("{:<16} {:<14} {:>9} {:>8} {:<34}", "query", "status", "error_m", "inliers", "top-1 tile");
+    for r in &rows {
+        println!("{:<16} {:<14} {:>9} {:>8} {:<34}", r.name, r.status, r.error_m.map_or("-".into(), |e| format!("{e:.2}")), r.inliers, r.top1_tile.clone().unwrap_or_default());
+    }
+    println!("recall@{:?}", RECALL_N_VALUES);
+    for (k, v) in &recall {
+        println!("  {k:<16} {v}");
+    }
+    let f = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.2}"));
+    println!("localized {}/{} ({:.0} %); error m: mean {} median {} RMSE {} max {}", stats.localized, stats.queries, stats.percent_localized, f(stats.mean_m), f(stats.median_m), f(stats.rmse_m), f(stats.max_m));
+    Ok(())
+}
+
+fn csv_dir(p: &Path) -> PathBuf {
+    p.parent().filter(|d| !d.as_os_str().is_empty()).map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."))
+}

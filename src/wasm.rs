@@ -1,0 +1,156 @@
+//! JavaScript bindings for the browser Web Worker (`wasm32` only).
+//!
+//! The worker creates one [`Localizer`] from the model's and the bundle's
+//! bytes, then calls `locate(photoBytes, progress)` per photo. Errors become
+//! JS `Error`s whose message starts with the error kind (`bad_input:`,
+//! `unsupported:`, `limits:`, `internal:`) so the page can word its message;
+//! a failed run leaves the localizer usable for the next photo.
+
+use js_sys::{Function, Reflect};
+use serde::Serialize;
+use wasm_bindgen::prelude::*;
+
+use crate::bundle::{Bundle, BundleLimits};
+use crate::error::{Error, ErrorKind};
+use crate::features::Extractor;
+use crate::localize::{LocateOptions, Observer, Progress};
+use crate::photo::Limits;
+
+fn js_error(e: &Error) -> JsError {
+    let kind = match e.kind() {
+        ErrorKind::BadInput => "bad_input",
+        ErrorKind::Unsupported => "unsupported",
+        ErrorKind::Limits => "limits",
+        ErrorKind::Internal => "internal",
+    };
+    JsError::new(&format!("{kind}: {e}"))
+}
+
+fn to_js<T: Serialize>(v: &T) -> Result<JsValue, JsError> {
+    v.serialize(&serde_wasm_bindgen::Serializer::json_compatible())
+        .map_err(|e| js_error(&Error::internal("serializing for JavaScript", e.to_string())))
+}
+
+/// The pipeline, loaded in the worker.
+#[wasm_bindgen]
+pub struct Localizer {
+    inner: crate::localize::Localizer,
+}
+
+#[derive(Serialize)]
+struct TileInfo {
+    id: usize,
+    name: String,
+    region: String,
+    corners: Vec<[f64; 2]>,
+    centre: [f64; 2],
+    image_mime: String,
+}
+
+#[derive(Serialize)]
+struct RegionInfo {
+    name: String,
+    bounds: [[f64; 2]; 2],
+    tiles: usize,
+}
+
+struct JsObserver<'a> {
+    progress: &'a Function,
+}
+
+fn now_ms() -> f64 {
+    let perf = Reflect::get(&js_sys::global(), &JsValue::from_str("performance")).ok();
+    let now = perf.as_ref().and_then(|p| Reflect::get(p, &JsValue::from_str("now")).ok().map(|f| (p.clone(), f)));
+    match now {
+        Some((p, f)) if f.is_function() => Function::from(f).call0(&p).ok().and_then(|v| v.as_f64()).unwrap_or_else(js_sys::Date::now),
+        _ => js_sys::Date::now(),
+    }
+}
+
+impl Observer for JsObserver<'_> {
+    fn now_ms(&mut self) -> f64 {
+        now_ms()
+    }
+
+    fn progress(&mut self, p: Progress) -> crate::Result<()> {
+        let ev = p.serialize(&serde_wasm_bindgen::Serializer::json_compatible()).map_err(|e| Error::internal("progress", e.to_string()))?;
+        match self.progress.call1(&JsValue::NULL, &ev) {
+            Ok(v) if v.as_bool() == Some(false) => Err(Error::bad_input("run", "cancelled by the user")),
+            _ => Ok(()),
+        }
+    }
+}
+
+#[wasm_bindgen]
+impl Localizer {
+    /// Loads the ONNX model and the region bundle (checked: format,
+    /// checksum, model identity).
+    #[wasm_bindgen(constructor)]
+    pub fn new(model: &[u8], bundle: &[u8]) -> Result<Localizer, JsError> {
+        let extractor = Extractor::from_onnx_bytes(model, "skyloc").map_err(|e| js_error(&e))?;
+        let bundle = Bundle::from_bytes(bundle, &BundleLimits::default()).map_err(|e| js_error(&e))?;
+        let inner = crate::localize::Localizer::new(extractor, bundle).map_err(|e| js_error(&e))?;
+        Ok(Localizer { inner })
+    }
+
+    /// The tiles: id, name, region, corners `[lat, lon]` (TL, TR, BR, BL of
+    /// the image), centre, image MIME type.
+    pub fn tiles(&self) -> Result<JsValue, JsError> {
+        let mut out = Vec::new();
+        for (id, t) in self.inner.bundle().tiles().iter().enumerate() {
+            let g = &t.entry.georef;
+            let corners = g.corners_latlon().map_err(|e| js_error(&e))?;
+            let c = g.centre_latlon().map_err(|e| js_error(&e))?;
+            out.push(TileInfo {
+                id,
+                name: g.name.clone(),
+                region: t.entry.region.clone(),
+                corners: corners.iter().map(|p| [p.lat_deg, p.lon_deg]).collect(),
+                centre: [c.lat_deg, c.lon_deg],
+                image_mime: t.entry.image_mime.clone(),
+            });
+        }
+        to_js(&out)
+    }
+
+    /// Image bytes of tile `id`.
+    pub fn tile_image(&self, id: usize) -> Result<Vec<u8>, JsError> {
+        self.inner
+            .bundle()
+            .image(id)
+            .map(<[u8]>::to_vec)
+            .ok_or_else(|| js_error(&Error::bad_input("tile_image", format!("no tile {id}"))))
+    }
+
+    /// The regions: name, bounds `[[south, west], [north, east]]`, tile count.
+    pub fn regions(&self) -> Result<JsValue, JsError> {
+        let mut out: Vec<RegionInfo> = Vec::new();
+        for t in self.inner.bundle().tiles() {
+            let corners = t.entry.georef.corners_latlon().map_err(|e| js_error(&e))?;
+            let r = match out.iter_mut().position(|r| r.name == t.entry.region) {
+                Some(i) => &mut out[i],
+                None => {
+                    out.push(RegionInfo { name: t.entry.region.clone(), bounds: [[90.0, 180.0], [-90.0, -180.0]], tiles: 0 });
+                    let last = out.len() - 1;
+                    &mut out[last]
+                }
+            };
+            r.tiles += 1;
+            for p in corners {
+                r.bounds[0][0] = r.bounds[0][0].min(p.lat_deg);
+                r.bounds[0][1] = r.bounds[0][1].min(p.lon_deg);
+                r.bounds[1][0] = r.bounds[1][0].max(p.lat_deg);
+                r.bounds[1][1] = r.bounds[1][1].max(p.lon_deg);
+            }
+        }
+        to_js(&out)
+    }
+
+    /// Localizes one photo (JPEG/PNG bytes). `progress` is called with
+    /// `{stage, done, total, elapsed_ms}`; returning `false` cancels.
+    pub fn locate(&self, photo: &[u8], progress: &Function) -> Result<JsValue, JsError> {
+        let mut obs = JsObserver { progress };
+        let report = self.inner.locate(photo, &Limits::default(), &LocateOptions::default(), &mut obs).map_err(|e| js_error(&e))?;
+        to_js(&report)
+    }
+}
