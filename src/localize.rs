@@ -26,6 +26,20 @@ pub const DEFAULT_QUERY_KEYPOINTS: usize = 1024;
 /// in the pose: fewer are what random matches give an affine RANSAC.
 pub const MIN_CANDIDATE_INLIERS: usize = 8;
 
+/// A pose needs at least this many PnP inliers to be reported as localized
+/// (the PnP solver itself needs 6; a pooled RANSAC over spurious matches
+/// reaches 6 too often — measured on Brighton with a weak model: one photo
+/// "localized" 34 m off with 6 inliers).
+pub const MIN_POSE_INLIERS: usize = 12;
+
+/// When the photo records its height above the take-off point, the PnP
+/// height may differ from it by at most this fraction ...
+pub const MAX_HEIGHT_DISAGREEMENT: f64 = 0.35;
+
+/// ... or this many metres, whichever is larger (take-off point vs ground
+/// under the photo, barometer drift).
+pub const MIN_HEIGHT_TOLERANCE_M: f64 = 8.0;
+
 /// Rotations tried without a yaw prior (0°, 90°, 180°, 270°).
 pub const DEFAULT_ROTATION_STEPS: u32 = 4;
 
@@ -75,7 +89,10 @@ impl Default for LocateOptions {
             scale_prior: true,
             rerank: RerankParams::default(),
             min_candidate_inliers: MIN_CANDIDATE_INLIERS,
-            fix: FixParams::default(),
+            fix: FixParams {
+                pnp: crate::pnp::PnpParams { min_inliers: MIN_POSE_INLIERS, ..Default::default() },
+                ..FixParams::default()
+            },
             seed: 0x5EED_0001,
         }
     }
@@ -412,7 +429,18 @@ impl Localizer {
 
         clock.report(Stage::Pnp, 0, 1)?;
         let candidates: Vec<RankedCandidate> = ranked.iter().map(|(c, _)| c.clone()).collect();
-        let fix = position_fix(&candidates, &self.georefs, &camera, &opts.fix)?;
+        let mut fix = position_fix(&candidates, &self.georefs, &camera, &opts.fix)?;
+        let recorded = md.dji.and_then(|d| d.relative_altitude_m).filter(|a| a.is_finite() && *a > 0.0);
+        if let (FixStatus::Localized, Some(h), Some(alt)) = (fix.status, fix.height_m, recorded) {
+            if (h - alt).abs() > (MAX_HEIGHT_DISAGREEMENT * alt).max(MIN_HEIGHT_TOLERANCE_M) {
+                fix.status = FixStatus::Fallback;
+                fix.lat_deg = None;
+                fix.lon_deg = None;
+                fix.reason = Some(format!(
+                    "the camera pose is not trustworthy: its height {h:.0} m disagrees with the photo's recorded {alt:.0} m above take-off"
+                ));
+            }
+        }
         let t_pnp = clock.lap();
 
         let photo_gps = md.gps.map(|g| PhotoGps { lat: g.lat_deg, lon: g.lon_deg, alt_m: g.altitude_m });

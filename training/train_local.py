@@ -147,6 +147,8 @@ def main():
     ap.add_argument("--device", default="auto", help="auto (cuda if available) | cpu | cuda")
     ap.add_argument("--shift-px", type=float, default=16.0,
                     help="relative crop shift range in px (16 = ship_v1; larger defeats the position shortcut)")
+    ap.add_argument("--region-refs", default="", help="comma list of data folders whose reference/*.png join training as source region-reference")
+    ap.add_argument("--region-weight", type=float, default=0.3, help="sampling weight of region-reference")
     ap.add_argument("--init", default="", help="start from this checkpoint's weights (fresh optimizer, step 0)")
     ap.add_argument("--clip", type=float, default=1.0, help="grad-norm clip (0 = off)")
     a = ap.parse_args()
@@ -191,13 +193,13 @@ def main():
               open(os.path.join(run_dir, "args.json"), "w"), indent=1)
 
     root = D.data_root(a.data)
-    sources = D.load_sources(root)
+    sources = D.load_sources(root, [r for r in a.region_refs.split(",") if r])
     split = D.make_split(sources)
     json.dump(split, open(os.path.join(run_dir, "split.json"), "w"), indent=1)
     tr_src = D.apply_split(sources, split, "train")
     if a.only_sources:
         tr_src = {k: v for k, v in tr_src.items() if k in a.only_sources.split(",")}
-    train = D.PairSampler(tr_src, shift_px=a.shift_px)
+    train = D.PairSampler(tr_src, weights={**D.SOURCE_WEIGHTS, "region-reference": a.region_weight}, shift_px=a.shift_px)
     D.PHOTO_SCALE[0] = 1.0
     val = build_val(a, sources, split)
     print(f"params {count_params(model)}  cfg {cfg.to_dict()}", flush=True)

@@ -24,7 +24,7 @@ import json
 import math
 import os
 from dataclasses import dataclass
-from typing import Dict, List, Optional
+from typing import Sequence, Dict, List, Optional
 
 import cv2
 import numpy as np
@@ -62,7 +62,11 @@ def _ident():
     return np.eye(3)
 
 
-def load_sources(root: str) -> Dict[str, List[PairSpec]]:
+def load_sources(root: str, region_refs: Sequence[str] = ()) -> Dict[str, List[PairSpec]]:
+    """All pair sources. `region_refs` names data folders whose reference imagery (never their
+    UAV query photos) is added as its own synthetic-homography source "region-reference": the
+    reference map a deployment localizes against is always available for self-supervised
+    adaptation."""
     P = os.path.join(root, "pairs")
     out: Dict[str, List[PairSpec]] = {}
 
@@ -147,6 +151,12 @@ def load_sources(root: str) -> Dict[str, List[PairSpec]]:
     for f in sorted(glob.glob(os.path.join(root, "ortholoc-demo", "reference", "*.tif"))):
         lst.append(PairSpec("synthetic", "ortholoc-demo/" + os.path.basename(f), f, f, _ident(), synthetic=True))
     out["synthetic"] = lst
+    reg = []
+    for name in region_refs:
+        for f in sorted(glob.glob(os.path.join(root, name, "reference", "*.png"))):
+            reg.append(PairSpec("synthetic", name + "/reference/" + os.path.basename(f), f, f, _ident(), synthetic=True))
+    if reg:
+        out["region-reference"] = reg
     return out
 
 
