@@ -99,3 +99,97 @@ fn pnp_tool_recovers_a_known_camera() {
     assert!((v["height_m"].as_f64().unwrap() - 80.0).abs() < 1e-3);
     assert!((v["heading_deg"].as_f64().unwrap() - 90.0).abs() < 1e-3, "{v}");
 }
+
+fn temp_dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("skyloc-cli-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn model() -> String {
+    concat!(env!("CARGO_MANIFEST_DIR"), "/models/skyloc.onnx").to_owned()
+}
+
+/// A Brighton bundle built by the CLI into `dir`.
+fn brighton_bundle(dir: &std::path::Path) -> String {
+    let out = dir.join("brighton.skyb");
+    let refs = data_dir().join("brighton-beach/reference");
+    let o = skyloc(&["bundle", refs.to_str().unwrap(), "--model", &model(), "--out", out.to_str().unwrap(), "--json"], None);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    let v = json(&o);
+    assert_eq!(v["tiles"], 4);
+    assert_eq!(v["model"]["descriptor_dim"], 128);
+    out.to_str().unwrap().to_owned()
+}
+
+#[test]
+fn bundle_then_locate_prints_the_documented_json_and_a_damaged_bundle_is_refused() {
+    let dir = temp_dir("locate");
+    let bundle = brighton_bundle(&dir);
+    let photo = data_dir().join("brighton-beach/images/DJI_0033.JPG");
+    let o = skyloc(&["locate", photo.to_str().unwrap(), "--bundle", &bundle, "--model", &model(), "--json"], None);
+    assert!(o.status.success());
+    let v = json(&o);
+    for key in ["status", "lat", "lon", "height_m", "heading_deg", "inliers", "covariance_m2", "top5", "global_top50", "timings_ms", "photo_gps"] {
+        assert!(v.get(key).is_some(), "missing {key}: {v}");
+    }
+    assert!(["localized", "not_localized"].contains(&v["status"].as_str().unwrap()));
+    assert_eq!(v["global_top50"].as_array().unwrap().len(), 4, "a 4-tile bundle retrieves all 4");
+    assert!(v["timings_ms"]["total"].as_f64().unwrap() > 0.0);
+
+    let bytes = std::fs::read(&bundle).unwrap();
+    let cut = dir.join("cut.skyb");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let o = skyloc(&["locate", photo.to_str().unwrap(), "--bundle", cut.to_str().unwrap(), "--model", &model(), "--json"], None);
+    assert_eq!(o.status.code(), Some(1));
+    let v = json(&o);
+    assert_eq!(v["status"], "error");
+    assert!(v["error"].as_str().unwrap().contains("region bundle"), "{v}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn match_recovers_a_known_translation() {
+    let dir = temp_dir("match");
+    let img = image::open(data_dir().join("aero-vloc-sample/map/0.png")).unwrap().to_rgb8();
+    let a = image::imageops::crop_imm(&img, 300, 400, 448, 448).to_image();
+    let b = image::imageops::crop_imm(&img, 340, 424, 448, 448).to_image();
+    let (pa, pb) = (dir.join("a.png"), dir.join("b.png"));
+    a.save(&pa).unwrap();
+    b.save(&pb).unwrap();
+    let png = dir.join("m.png");
+    let o = skyloc(&["match", pa.to_str().unwrap(), pb.to_str().unwrap(), "--onnx", &model(), "--model", "similarity", "--png", png.to_str().unwrap(), "--json"], None);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    let v = json(&o);
+    let n = v["inlier_count"].as_u64().unwrap();
+    assert_eq!(n as usize, v["inliers"].as_array().unwrap().len());
+    assert!(n >= 10, "{n} inliers on a pure translation");
+    let t: Vec<f64> = v["transform"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    // B = A − (40, 24): the centre of A lands 40 px left, 24 px up in B.
+    let (x, y) = (223.5, 223.5);
+    let w = t[6] * x + t[7] * y + t[8];
+    let (bx, by) = ((t[0] * x + t[1] * y + t[2]) / w, (t[3] * x + t[4] * y + t[5]) / w);
+    println!("centre maps to ({bx:.2}, {by:.2}), expected (183.5, 199.5); {n} inliers");
+    assert!((bx - 183.5).abs() < 3.0 && (by - 199.5).abs() < 3.0, "({bx}, {by})");
+    assert!(image::open(&png).is_ok());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn eval_reports_rows_recall_and_errors_for_every_query() {
+    let dir = temp_dir("eval");
+    let bundle = brighton_bundle(&dir);
+    let csv = data_dir().join("brighton-beach/ground_truth.csv");
+    let rows = dir.join("rows.csv");
+    let o = skyloc(&["eval", "--queries", csv.to_str().unwrap(), "--bundle", &bundle, "--model", &model(), "--csv", rows.to_str().unwrap(), "--json"], None);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    let v = json(&o);
+    assert_eq!(v["queries"].as_array().unwrap().len(), 12);
+    assert_eq!(v["error"]["queries"], 12);
+    // 4 overlapping 100 m tiles cover the 106 m orthophoto, their centres within 6 m of
+    // (576720, 5188170) UTM 15N: every query but DJI_0018 (54 m west of them, off the
+    // orthophoto) has one within 50 m, so recall@5 at 50 m is 11/12 whatever the ranking.
+    assert_eq!(v["recall"]["global@50m"][1], 11.0 / 12.0, "{}", v["recall"]);
+    assert_eq!(std::fs::read_to_string(&rows).unwrap().lines().count(), 13);
+    std::fs::remove_dir_all(&dir).ok();
+}
