@@ -400,6 +400,7 @@ async function e2eSteps(page, context, rec, origin) {
   check('files over 64 MiB are refused in the page', tooBig.status === 'error' && /^limits\b/.test(tooBig.message || '') && tooBig.job === String(tooBig.id), tooBig.message);
 
   // 5. cancel mid-run: the worker is replaced, earlier results stay
+  const finishedBefore = await page.evaluate(() => window.__skyloc.jobs.filter((j) => !['queued', 'running'].includes(j.status)).length);
   id = await nextJobId(page);
   await dropFiles(page, [p1]);
   await page.waitForSelector('#stages li.active', { timeout: TIMEOUT_MS });
@@ -409,8 +410,8 @@ async function e2eSteps(page, context, rec, origin) {
   const tRespawn = Date.now();
   await waitWorkerReady(page);
   note('respawn after cancel', `${((Date.now() - tRespawn) / 1000).toFixed(2)} s to ready again (from cached bytes)`);
-  const kept = await page.evaluate(() => window.__skyloc.jobs.filter((j) => j.report).length);
-  check('earlier results are kept in the list', kept >= 1, `${kept} results in the list`);
+  const kept = await page.evaluate(() => [...document.querySelectorAll('#history li[data-job]')].filter((li) => !/queued|running/.test(li.textContent)).length);
+  check('earlier results are kept in the list', kept === finishedBefore + 1, `${kept} finished entries in the list (${finishedBefore} before the cancel, + the cancelled one)`);
 
   // 5b. (mock only) a WASM trap: the page restarts the worker and keeps the results
   if (args.mock) {

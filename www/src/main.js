@@ -491,7 +491,12 @@ const KIND_TEXT = {
 
 function explainError(msg) {
   const m = /^([a-z_]+):\s*(.*)$/s.exec(msg || '');
-  if (m && KIND_TEXT[m[1]]) return { kind: m[1], text: `${KIND_TEXT[m[1]]}: ${m[2]}` };
+  if (m && KIND_TEXT[m[1]]) {
+    // The engine's own text may repeat the kind ("bad_input: bad input: photo: photo: …").
+    let rest = m[2].replace(/^(bad[ _]input|unsupported|limits?( exceeded)?|internal( error)?):\s*/i, '');
+    rest = rest.replace(/^(\w[\w ]*): \1: /, '$1: ');
+    return { kind: m[1], text: `${KIND_TEXT[m[1]]}: ${rest}` };
+  }
   return { kind: 'error', text: msg || 'unknown error' };
 }
 
