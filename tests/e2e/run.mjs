@@ -460,7 +460,7 @@ function roundAll(o) {
 
 // ---------- benchmark ----------
 async function bench(browser, origin, n) {
-  const stages = ['decode', 'global', 'features', 'rerank', 'pnp', 'total'];
+  const stages = ['decode', 'features', 'global', 'rerank', 'pnp', 'total'];
   const url = origin + '/' + (args.mock ? '?mock=1' : '');
   const colds = [];
   const coldRuns = Math.min(3, Math.max(1, n));
@@ -481,7 +481,11 @@ async function bench(browser, origin, n) {
     const id = await nextJobId(page);
     await page.setInputFiles('#file', p.path);
     const fx = await waitFix(page, id);
-    if (!fx.report) throw new Error(`run ${i}: ${fx.status} ${fx.message || ''}`);
+    if (!fx.report) {
+      if (i > 0) runs.push({ wall_ms: fx.wall_ms, page_ms: fx.page_ms, status: fx.status, error: fx.message });
+      process.stdout.write(`  run ${i === 0 ? 'warm-up' : i}: ${fx.status} (${fx.message}), wall ${fx.wall_ms?.toFixed(0)} ms\n`);
+      continue;
+    }
     if (i > 0) runs.push({ timings: fx.report.timings_ms, wall_ms: fx.wall_ms, page_ms: fx.page_ms, status: fx.status, err: fx.report.gps_error_m });
     process.stdout.write(`  run ${i === 0 ? 'warm-up' : i}: ${fx.status}, engine ${fx.report.timings_ms?.total?.toFixed(0)} ms, wall ${fx.wall_ms?.toFixed(0)} ms\n`);
   }
@@ -497,13 +501,13 @@ async function bench(browser, origin, n) {
   }
   let page_bytes = 0;
   let page_gzip = 0;
-  for (const f of fs.readdirSync(path.join(args.dist, 'assets')).concat(['index.html'])) {
+  for (const f of fs.readdirSync(path.join(args.dist, 'assets')).filter((x) => !/^(bench|ort-wasm)/.test(x)).concat(['index.html'])) {
     const fp = fs.existsSync(path.join(args.dist, 'assets', f)) ? path.join(args.dist, 'assets', f) : path.join(args.dist, f);
     const b = fs.readFileSync(fp);
     page_bytes += b.length;
     page_gzip += zlib.gzipSync(b, { level: 9 }).length;
   }
-  sizes['page (html+js+css+assets)'] = { bytes: page_bytes, gzip9: page_gzip };
+  sizes['page (index.html + assets, without bench.html and onnxruntime-web)'] = { bytes: page_bytes, gzip9: page_gzip };
 
   const out = {
     when: new Date().toISOString(),
@@ -517,11 +521,19 @@ async function bench(browser, origin, n) {
     cold_start_ms: { median: median(colds.map((c) => c.cold_start_ms)), runs: colds.map((c) => Math.round(c.cold_start_ms)) },
     cold_start_worker_timings_ms: Object.fromEntries(Object.keys(colds[0].timings).map((k) => [k, median(colds.map((c) => c.timings[k]))])),
     max_main_thread_stall_ms: stall,
+    bundle: (() => {
+      try {
+        return JSON.parse(fs.readFileSync(path.join(args.dist, 'build-info.json'), 'utf8')).sizes['bundle/default.skyb'];
+      } catch {
+        return null;
+      }
+    })(),
     statuses: runs.map((r) => r.status),
+    errors: runs.filter((r) => r.error).map((r) => r.error),
     gps_error_m: runs.map((r) => r.err),
     sizes,
   };
-  console.log('\nbenchmark (medians):');
+  console.log(`\nbenchmark (medians of ${n} runs; ${runs.filter((r) => r.timings).length} gave a report):`);
   console.log(`  per stage (engine): ${stages.map((s) => `${s} ${fmtMs(out.median_ms[s])}`).join(', ')}`);
   console.log(`  end to end: ${fmtMs(out.median_wall_ms)} in the worker (locate call), ${fmtMs(out.median_page_ms)} in the page (file chosen → result shown)`);
   console.log(`  cold start to worker-ready: ${fmtMs(out.cold_start_ms.median)} (runs ${out.cold_start_ms.runs.join(', ')} ms); worker: ${Object.entries(out.cold_start_worker_timings_ms).map(([k, v]) => `${k} ${fmtMs(v)}`).join(', ')}`);

@@ -135,6 +135,7 @@ function drawResult(job) {
       .addTo(top5Layer);
     L.circleMarker(t.centre, { radius: 9, color: '#ff8c00', weight: 3, fill: false }).addTo(top5Layer);
     grow(t.centre);
+    if (c.rank === 1) t.corners.forEach(grow);
   }
   if (r.status === 'localized' && Number.isFinite(r.lat) && Number.isFinite(r.lon)) {
     const fix = [r.lat, r.lon];
@@ -461,7 +462,12 @@ function finishJob(job, { report, error, wall_ms, cancelled }) {
   if (report && report.timings_ms && $('fix').dataset.job === String(job.id)) {
     for (const li of $('stages').children) {
       const t = report.timings_ms[li.dataset.stage];
-      if (Number.isFinite(t)) li.querySelector('.st-time').textContent = `${fmt(t, 0)} ms`;
+      if (Number.isFinite(t)) {
+        li.querySelector('.st-time').textContent = `${fmt(t, 0)} ms`;
+        const bar = li.querySelector('progress');
+        bar.value = bar.max;
+        li.classList.add('done');
+      }
     }
   }
   if ($('fix').dataset.job === String(job.id) || !app.current) {
