@@ -100,15 +100,16 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
 pub struct TileEntry {
     /// Region the tile belongs to (the source folder's name).
     pub region: String,
-    /// The tile's georeference; `georef.width × georef.height` is the size of
-    /// its image in the bundle, and keypoints are in that image's pixels.
+    /// The tile's georeference; keypoints are in its `width × height` pixels.
     pub georef: TileGeoref,
     /// Ground metres per network-input pixel when the tile is fed whole to the
     /// network (the scale query photos are brought to).
     pub network_gsd_m: f64,
     /// Number of keypoints `n`.
     pub keypoints: usize,
-    /// MIME type of the image bytes (`image/jpeg` or `image/png`).
+    /// MIME type of the image bytes (`image/jpeg` or `image/png`). The image
+    /// is a display rendering covering exactly the tile's extent, at any
+    /// resolution (keypoints refer to `georef`'s pixels, not to it).
     pub image_mime: String,
     /// Payload offset of the global descriptor.
     pub global_offset: u64,

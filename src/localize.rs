@@ -40,6 +40,10 @@ pub const MAX_HEIGHT_DISAGREEMENT: f64 = 0.35;
 /// under the photo, barometer drift).
 pub const MIN_HEIGHT_TOLERANCE_M: f64 = 8.0;
 
+/// Candidates pool their inliers into one pose only when their tiles lie
+/// within this distance (metres) of the best supported tile.
+pub const POOL_RADIUS_M: f64 = 1000.0;
+
 /// Rotations tried without a yaw prior (0°, 90°, 180°, 270°).
 pub const DEFAULT_ROTATION_STEPS: u32 = 4;
 
@@ -428,7 +432,7 @@ impl Localizer {
         let t_rerank = clock.lap();
 
         clock.report(Stage::Pnp, 0, 1)?;
-        let candidates: Vec<RankedCandidate> = ranked.iter().map(|(c, _)| c.clone()).collect();
+        let candidates = self.poolable(ranked.iter().map(|(c, _)| c.clone()).collect(), opts.fix.candidates)?;
         let mut fix = position_fix(&candidates, &self.georefs, &camera, &opts.fix)?;
         let recorded = md.dji.and_then(|d| d.relative_altitude_m).filter(|a| a.is_finite() && *a > 0.0);
         if let (FixStatus::Localized, Some(h), Some(alt)) = (fix.status, fix.height_m, recorded) {
@@ -496,6 +500,30 @@ impl Localizer {
             photo_gsd_m,
             timings_ms: StageTimings { decode: 0.0, features: t_features, global: t_global, rerank: t_rerank, pnp: t_pnp, total: 0.0 },
         })
+    }
+}
+
+impl Localizer {
+    /// `ranked` with the inliers of the first `count` candidates dropped when
+    /// their tile lies more than [`POOL_RADIUS_M`] from the best supported
+    /// tile: one photo shows one place, and tiles of another region cannot
+    /// even be expressed in the pose's local frame.
+    fn poolable(&self, mut ranked: Vec<RankedCandidate>, count: usize) -> Result<Vec<RankedCandidate>> {
+        let centre = |id: usize| -> Result<LatLon> {
+            self.georefs.get(id).ok_or_else(|| Error::internal("pool", "tile id out of range"))?.centre_latlon()
+        };
+        let Some(top) = ranked.iter().take(count).find(|c| !c.inliers.is_empty()).map(|c| c.tile) else {
+            return Ok(ranked);
+        };
+        let top_centre = centre(top)?;
+        for c in ranked.iter_mut().take(count) {
+            let near = horizontal_distance_m(top_centre, centre(c.tile)?).is_some_and(|d| d <= POOL_RADIUS_M);
+            if !near {
+                c.inliers.clear();
+                c.transform = None;
+            }
+        }
+        Ok(ranked)
     }
 }
 

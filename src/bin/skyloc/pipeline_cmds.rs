@@ -113,6 +113,13 @@ impl Observer for WallClock {
     }
 }
 
+/// Longest side of the map image stored per tile (the map shows tiles at
+/// most a few hundred pixels wide; features come from the full-resolution crop).
+const DISPLAY_IMAGE_SIDE_PX: u32 = 320;
+
+/// JPEG quality of the stored map images.
+const DISPLAY_JPEG_QUALITY: u8 = 80;
+
 fn region_name(dir: &Path) -> String {
     let name = |p: &Path| p.file_name().and_then(|n| n.to_str()).unwrap_or("region").to_owned();
     let n = name(dir);
@@ -157,8 +164,15 @@ pub fn cmd_bundle(
                 let crop = image::imageops::crop_imm(&img, rect.x0, rect.y0, rect.width, rect.height).to_image();
                 let f = extractor.describe_tile(&crop, max_keypoints).with_context(|| &name)?;
                 let mut jpeg = Vec::new();
-                image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 85)
-                    .encode_image(&crop)
+                let scale = (f64::from(DISPLAY_IMAGE_SIDE_PX) / f64::from(crop.width().max(crop.height()))).min(1.0);
+                let display = image::imageops::resize(
+                    &crop,
+                    ((f64::from(crop.width()) * scale).round() as u32).max(1),
+                    ((f64::from(crop.height()) * scale).round() as u32).max(1),
+                    image::imageops::FilterType::Triangle,
+                );
+                image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, DISPLAY_JPEG_QUALITY)
+                    .encode_image(&display)
                     .map_err(|e| Error::internal("tile JPEG", e.to_string()))?;
                 let side_m = f64::from(rect.width.max(rect.height)) * gsd;
                 records.push(TileRecord {
