@@ -48,14 +48,17 @@ if [ -z "$MODEL" ]; then
 fi
 [ -n "$MODEL" ] && [ -f "$MODEL" ] || { [ "$MOCK" = 1 ] && warn "no model in models/" || die "no ONNX model in models/"; }
 
-BUNDLE="${SKYLOC_BUNDLE:-$HOME/.cache/skyloc/bundle/default.skyb}"
-if [ ! -f "$BUNDLE" ]; then
+if [ -n "${SKYLOC_BUNDLE:-}" ]; then
+  BUNDLE="$SKYLOC_BUNDLE"
+  [ -f "$BUNDLE" ] || die "SKYLOC_BUNDLE=$BUNDLE does not exist"
+else
+  BUNDLE="$HOME/.cache/skyloc/bundle/default.skyb"
   if [ -f scripts/build-bundle.sh ]; then
-    say "building the region bundle (scripts/build-bundle.sh)"
-    nice bash scripts/build-bundle.sh
-  else
-    warn "no region bundle at $BUNDLE and no scripts/build-bundle.sh yet: the page will say the bundle is missing"
+    # Idempotent: rebuilds only when the model, the bundle code or the data changed.
+    say "region bundle (scripts/build-bundle.sh)"
+    env -u SKYLOC_BUNDLE nice bash scripts/build-bundle.sh
   fi
+  [ -f "$BUNDLE" ] || warn "no region bundle at $BUNDLE (and no scripts/build-bundle.sh to make one): the page will say the bundle is missing"
 fi
 
 # 3. the page

@@ -12,6 +12,8 @@ import { toGeoJSON } from './export.js';
 const MAX_FILE_BYTES = 64 * 1024 * 1024;
 /** Photos above this many pixels get no preview (decoding them on the page costs too much memory). */
 const MAX_PREVIEW_PIXELS = 50e6;
+/** The map fits the result's features within this distance of the fix or best tile (metres). */
+const FIT_RADIUS_M = 3000;
 const STAGES = [
   ['decode', 'Decode photo'],
   ['features', 'Network (features)'],
@@ -114,11 +116,21 @@ function drawResult(job) {
   fixLayer.clearLayers();
   const r = job && job.report;
   if (!r) return;
+  const g = r.global_top50 || [];
+  // The view fits what is near the answer: a bundle can span continents, and far-off
+  // candidates would zoom the map out until the tiles vanish.
+  const best = (r.top5 || []).find((c) => c.rank === 1) || g[0];
+  const anchor =
+    r.status === 'localized' && Number.isFinite(r.lat) ? [r.lat, r.lon]
+    : Array.isArray(r.approximate) ? r.approximate
+    : best && app.tiles.get(best.tile_id) ? app.tiles.get(best.tile_id).centre
+    : r.photo_gps ? [r.photo_gps.lat, r.photo_gps.lon]
+    : null;
   let bounds = null;
   const grow = (b) => {
+    if (anchor && distanceM(anchor, b) > FIT_RADIUS_M) return;
     bounds = bounds ? bounds.extend(b) : L.latLngBounds(b, b);
   };
-  const g = r.global_top50 || [];
   for (const c of g) {
     const t = app.tiles.get(c.tile_id);
     if (!t) continue;
