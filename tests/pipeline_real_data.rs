@@ -14,12 +14,13 @@ mod data;
 
 use std::sync::OnceLock;
 
-use skyloc::bundle::{write_bundle, Bundle, BundleLimits, TileRecord, TilingInfo};
+use skyloc::bundle::{write_bundle, Bundle, BundleLimits, TilingInfo};
 use skyloc::features::Extractor;
 use skyloc::georef::{load_region_folder_with, RegionOptions};
 use skyloc::localize::{LocateOptions, LocateStatus, Localizer, Silent};
 use skyloc::photo::Limits;
-use skyloc::tiling::{crop_georef, plan_tiles, DEFAULT_TILE_OVERLAP, DEFAULT_TILE_SIDE_M};
+use skyloc::reference::describe_reference_image;
+use skyloc::tiling::{DEFAULT_TILE_OVERLAP, DEFAULT_TILE_SIDE_M};
 
 /// A fix reported as localized must be at least this close to the photo's
 /// GNSS (metres): beyond it the trust checks have let a wrong pose through.
@@ -38,27 +39,13 @@ fn bundle_bytes(rel_dir: &str, region: &str) -> Vec<u8> {
     let ex = extractor();
     let dir = data::data_dir().join(rel_dir);
     let folder = load_region_folder_with(&dir, &RegionOptions::default()).unwrap();
+    let tiling = TilingInfo { tile_side_m: DEFAULT_TILE_SIDE_M, overlap: DEFAULT_TILE_OVERLAP, max_keypoints: 512 };
     let mut records = Vec::new();
     for (path, georef) in &folder.tiles {
         let img = image::open(path).unwrap().to_rgb8();
-        let gsd = georef.ground_sample_distance_m().unwrap();
-        for rect in plan_tiles(img.dimensions(), gsd, DEFAULT_TILE_SIDE_M, DEFAULT_TILE_OVERLAP).unwrap() {
-            let crop = image::imageops::crop_imm(&img, rect.x0, rect.y0, rect.width, rect.height).to_image();
-            let f = ex.describe_tile(&crop, 512).unwrap();
-            records.push(TileRecord {
-                region: region.into(),
-                georef: crop_georef(georef, &rect, format!("{region}@{},{}", rect.x0, rect.y0)).unwrap(),
-                network_gsd_m: f64::from(rect.width) * gsd / 224.0,
-                global: f.global,
-                keypoints: f.keypoints.positions,
-                scores: f.keypoints.scores,
-                descriptors: f.keypoints.descriptors,
-                image: vec![0xFF, 0xD8],
-                image_mime: "image/jpeg".into(),
-            });
-        }
+        records.extend(describe_reference_image(&ex, &img, georef, region, "t", &tiling).unwrap());
     }
-    write_bundle(ex.model(), &TilingInfo { tile_side_m: DEFAULT_TILE_SIDE_M, overlap: DEFAULT_TILE_OVERLAP, max_keypoints: 512 }, &records).unwrap()
+    write_bundle(ex.model(), &tiling, &records).unwrap()
 }
 
 fn brighton() -> &'static Localizer {

@@ -5,6 +5,8 @@
 
 #[path = "common/golden_problem.rs"]
 mod golden_problem;
+#[path = "common/golden_pipeline.rs"]
+mod golden_pipeline;
 
 use golden_problem::{compare, solve, GoldenAnswer};
 use wasm_bindgen_test::*;
@@ -29,4 +31,17 @@ fn golden_geometry_matches_native() {
     let worst = compare(&got, &want).unwrap();
     console_log!("golden geometry: max relative difference wasm vs native = {worst:e}");
     assert!(worst <= MAX_RELATIVE_DIFFERENCE, "wasm differs from native by {worst:e}");
+}
+
+/// The whole pipeline in the browser — tract inference of the committed model,
+/// bundle building, keypoints, rerank, PnP — gives the native answer: network
+/// outputs within `NETWORK_TOLERANCE`, the same status, top-5 and fix.
+#[wasm_bindgen_test]
+fn golden_pipeline_matches_native() {
+    let want: golden_pipeline::PipelineAnswer = serde_json::from_str(include_str!("golden/pipeline_fix.json")).unwrap();
+    let got = golden_pipeline::solve();
+    match golden_pipeline::compare(&got, &want) {
+        Ok(worst) => console_log!("golden pipeline: wasm vs native network outputs max |Δ| = {worst:e}; status {} top-5 {}", got.report["status"], got.report["top5"].as_array().map_or(0, |a| a.len())),
+        Err(e) => panic!("wasm differs from native: {e}"),
+    }
 }

@@ -6,7 +6,7 @@ use std::time::Instant;
 use serde::Serialize;
 use serde_json::json;
 use skyloc::adf::AdfMode;
-use skyloc::bundle::{write_bundle, Bundle, BundleLimits, TileRecord, TilingInfo};
+use skyloc::bundle::{write_bundle, Bundle, BundleLimits, TilingInfo};
 use skyloc::features::Extractor;
 use skyloc::geo::{from_utm, to_utm, LatLon, Utm, UtmZone};
 use skyloc::georef::{load_region_folder_with, Crs, RegionOptions};
@@ -15,7 +15,7 @@ use skyloc::matching::DescriptorSet;
 use skyloc::metrics::{error_stats, recall_at_n, RECALL_N_VALUES, RECALL_RADII_M};
 use skyloc::photo::{decode_photo, Limits};
 use skyloc::rerank::{score_candidate, Features, RerankParams, RerankScore};
-use skyloc::tiling::{crop_georef, plan_tiles};
+use skyloc::reference::describe_reference_image;
 use skyloc::transform2d::TransformModel;
 use skyloc::{Error, Result, ResultExt};
 
@@ -113,13 +113,6 @@ impl Observer for WallClock {
     }
 }
 
-/// Longest side of the map image stored per tile (the map shows tiles at
-/// most a few hundred pixels wide; features come from the full-resolution crop).
-const DISPLAY_IMAGE_SIDE_PX: u32 = 320;
-
-/// JPEG quality of the stored map images.
-const DISPLAY_JPEG_QUALITY: u8 = 80;
-
 fn region_name(dir: &Path) -> String {
     let name = |p: &Path| p.file_name().and_then(|n| n.to_str()).unwrap_or("region").to_owned();
     let n = name(dir);
@@ -145,6 +138,7 @@ pub fn cmd_bundle(
     let extractor = load_extractor(model)?;
     let crs_override = crs.map(Crs::parse).transpose()?;
     let mut records = Vec::new();
+    let tiling = TilingInfo { tile_side_m, overlap, max_keypoints };
     for dir in dirs {
         let region = region_name(dir);
         let folder = load_region_folder_with(dir, &RegionOptions { crs_override })?;
@@ -153,43 +147,10 @@ pub fn cmd_bundle(
             let img = image::load_from_memory(&bytes)
                 .map_err(|e| Error::bad_input(path.display().to_string(), format!("cannot decode: {e}")))?
                 .to_rgb8();
-            if img.dimensions() != (georef.width, georef.height) {
-                return Err(Error::bad_input(path.display().to_string(), "image size differs from its georeference"));
-            }
-            let gsd = georef.ground_sample_distance_m().with_context(|| path.display())?;
             let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("tile");
-            for rect in plan_tiles(img.dimensions(), gsd, tile_side_m, overlap)? {
-                let name = format!("{region}/{stem}@{},{}", rect.x0, rect.y0);
-                let tile_georef = crop_georef(georef, &rect, name.clone())?;
-                let crop = image::imageops::crop_imm(&img, rect.x0, rect.y0, rect.width, rect.height).to_image();
-                let f = extractor.describe_tile(&crop, max_keypoints).with_context(|| &name)?;
-                let mut jpeg = Vec::new();
-                let scale = (f64::from(DISPLAY_IMAGE_SIDE_PX) / f64::from(crop.width().max(crop.height()))).min(1.0);
-                let display = image::imageops::resize(
-                    &crop,
-                    ((f64::from(crop.width()) * scale).round() as u32).max(1),
-                    ((f64::from(crop.height()) * scale).round() as u32).max(1),
-                    image::imageops::FilterType::Triangle,
-                );
-                image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, DISPLAY_JPEG_QUALITY)
-                    .encode_image(&display)
-                    .map_err(|e| Error::internal("tile JPEG", e.to_string()))?;
-                let side_m = f64::from(rect.width.max(rect.height)) * gsd;
-                records.push(TileRecord {
-                    region: region.clone(),
-                    georef: tile_georef,
-                    network_gsd_m: side_m / f64::from(extractor.input_size().0),
-                    global: f.global,
-                    keypoints: f.keypoints.positions,
-                    scores: f.keypoints.scores,
-                    descriptors: f.keypoints.descriptors,
-                    image: jpeg,
-                    image_mime: "image/jpeg".into(),
-                });
-            }
+            records.extend(describe_reference_image(&extractor, &img, georef, &region, stem, &tiling).with_context(|| path.display())?);
         }
     }
-    let tiling = TilingInfo { tile_side_m, overlap, max_keypoints };
     let bytes = write_bundle(extractor.model(), &tiling, &records)?;
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).map_err(|e| Error::io(parent.display().to_string(), &e))?;

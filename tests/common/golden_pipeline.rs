@@ -1,0 +1,87 @@
+//! The golden pipeline problem shared by the native test (`golden_pipeline.rs`)
+//! and the browser test (`wasm_parity.rs`): the committed model, a bundle of
+//! the Brighton orthophoto (4 tiles) built in memory, and the Brighton photo
+//! DJI_0033 localized against it with the default options.
+//!
+//! The inputs are compiled in from `<repo>/../shared/data` (the browser test
+//! cannot read files); a missing data folder fails the build of the test.
+#![allow(dead_code)]
+
+use skyloc::bundle::{write_bundle, Bundle, BundleLimits, TilingInfo};
+use skyloc::features::Extractor;
+use skyloc::georef::{parse_sidecar_json, TileGeoref};
+use skyloc::localize::{LocateOptions, Localizer, Silent};
+use skyloc::photo::Limits;
+use skyloc::reference::describe_reference_image;
+
+const MODEL: &[u8] = include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/models/skyloc.onnx"));
+const ORTHO: &[u8] = include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/brighton-beach/reference/orthophoto.png"));
+const ORTHO_GEOREF: &str = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/brighton-beach/reference/orthophoto_georef.json"));
+const PHOTO: &[u8] = include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/brighton-beach/images/DJI_0033.JPG"));
+
+/// Network outputs are compared within this (absolute, per value): tract's
+/// kernels differ between x86-64 and wasm32 in summation order.
+pub const NETWORK_TOLERANCE: f64 = 1e-4;
+
+/// What the problem produces.
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+pub struct PipelineAnswer {
+    /// Global descriptor of tile 0.
+    pub tile0_global: Vec<f32>,
+    /// First 32 keypoints of tile 0, tile pixels.
+    pub tile0_keypoints: Vec<[f64; 2]>,
+    /// The report, as JSON (timings are 0: no clock).
+    pub report: serde_json::Value,
+}
+
+pub fn solve() -> PipelineAnswer {
+    let ex = Extractor::from_onnx_bytes(MODEL, "skyloc").unwrap();
+    let img = image::load_from_memory(ORTHO).unwrap().to_rgb8();
+    let t = parse_sidecar_json(ORTHO_GEOREF).unwrap();
+    let georef = TileGeoref::new("orthophoto", img.width(), img.height(), t).unwrap();
+    let tiling = TilingInfo { tile_side_m: 100.0, overlap: 0.5, max_keypoints: 512 };
+    let records = describe_reference_image(&ex, &img, &georef, "brighton-beach", "orthophoto", &tiling).unwrap();
+    let tile0_global = records[0].global.clone();
+    let tile0_keypoints = records[0].keypoints.iter().take(32).copied().collect();
+    let bytes = write_bundle(ex.model(), &tiling, &records).unwrap();
+    let loc = Localizer::new(ex, Bundle::from_bytes(&bytes, &BundleLimits::default()).unwrap()).unwrap();
+    let r = loc.locate(PHOTO, &Limits::default(), &LocateOptions::default(), &mut Silent).unwrap();
+    PipelineAnswer { tile0_global, tile0_keypoints, report: serde_json::to_value(&r).unwrap() }
+}
+
+/// Differences that matter between two answers, or `Err` naming the first
+/// that is out of tolerance: network outputs within [`NETWORK_TOLERANCE`];
+/// the same status, reason, top-5 tiles and inlier count; a localized fix
+/// within 1e-7° (about 1 cm).
+pub fn compare(got: &PipelineAnswer, want: &PipelineAnswer) -> Result<f64, String> {
+    let mut worst = 0.0f64;
+    for (a, b) in got.tile0_global.iter().zip(&want.tile0_global) {
+        worst = worst.max(f64::from((a - b).abs()));
+    }
+    for (a, b) in got.tile0_keypoints.iter().zip(&want.tile0_keypoints) {
+        worst = worst.max((a[0] - b[0]).abs()).max((a[1] - b[1]).abs());
+    }
+    if worst > NETWORK_TOLERANCE || got.tile0_global.len() != want.tile0_global.len() {
+        return Err(format!("network outputs differ by {worst:e}"));
+    }
+    let (g, w) = (&got.report, &want.report);
+    for key in ["status", "reason", "inliers", "correspondences"] {
+        if g[key] != w[key] {
+            return Err(format!("{key}: {} vs {}", g[key], w[key]));
+        }
+    }
+    let ids = |v: &serde_json::Value| v["top5"].as_array().map(|a| a.iter().map(|c| c["tile_id"].clone()).collect::<Vec<_>>());
+    if ids(g) != ids(w) {
+        return Err(format!("top-5 differ: {:?} vs {:?}", ids(g), ids(w)));
+    }
+    for key in ["lat", "lon"] {
+        if let (Some(a), Some(b)) = (g[key].as_f64(), w[key].as_f64()) {
+            if (a - b).abs() > 1e-7 {
+                return Err(format!("{key}: {a} vs {b}"));
+            }
+        } else if g[key] != w[key] {
+            return Err(format!("{key}: {} vs {}", g[key], w[key]));
+        }
+    }
+    Ok(worst)
+}

@@ -1,0 +1,25 @@
+//! The golden pipeline problem natively (`tests/common/golden_pipeline.rs`):
+//! its answer equals the recorded one (`tests/golden/pipeline_fix.json`), which
+//! the browser test compares against too. Rebless after a model change with
+//! `SKYLOC_BLESS=1 cargo test --test golden_pipeline`.
+#![cfg(not(target_arch = "wasm32"))]
+
+#[path = "common/golden_pipeline.rs"]
+mod golden_pipeline;
+
+use golden_pipeline::{compare, solve, PipelineAnswer};
+
+const GOLDEN: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/golden/pipeline_fix.json");
+
+#[test]
+fn golden_pipeline_matches_the_recorded_answer() {
+    let a = solve();
+    if std::env::var_os("SKYLOC_BLESS").is_some() {
+        std::fs::write(GOLDEN, serde_json::to_string_pretty(&a).unwrap()).unwrap();
+    }
+    let text = std::fs::read_to_string(GOLDEN).expect("golden file (run once with SKYLOC_BLESS=1)");
+    let want: PipelineAnswer = serde_json::from_str(&text).unwrap();
+    let worst = compare(&a, &want).unwrap();
+    assert_eq!(worst, 0.0, "native network outputs drifted from the recording by {worst:e}");
+    assert_eq!(a.report["views"].as_array().unwrap().len(), 2);
+}
