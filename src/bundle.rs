@@ -251,6 +251,15 @@ pub fn write_bundle(model: &ModelIdentity, tiling: &TilingInfo, tiles: &[TileRec
     Ok(out)
 }
 
+/// `body` (magic, version, header length, header, payload) followed by its
+/// SHA-256: a complete bundle file. Lets tests and the fuzzer build bundles
+/// whose structure, not checksum, is wrong.
+pub fn seal(body: &[u8]) -> Vec<u8> {
+    let mut out = body.to_vec();
+    out.extend_from_slice(&Sha256::digest(body));
+    out
+}
+
 fn quantize(v: f32) -> i8 {
     (v * DESCRIPTOR_QUANT_SCALE).round().clamp(-127.0, 127.0) as i8
 }
@@ -533,8 +542,7 @@ mod tests {
         out.extend_from_slice(&(json.len() as u32).to_le_bytes());
         out.extend_from_slice(&json);
         out.extend_from_slice(&bytes[16 + hl..bytes.len() - 32]);
-        let d = Sha256::digest(&out);
-        out.extend_from_slice(&d);
+        let out = seal(&out);
         let e = Bundle::from_bytes(&out, &BundleLimits::default()).unwrap_err().to_string();
         assert!(e.contains("tile 0") && e.contains("outside"), "{e}");
         let limits = BundleLimits { max_keypoints_per_tile: 100, ..BundleLimits::default() };
