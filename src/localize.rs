@@ -353,7 +353,7 @@ impl Localizer {
         let start = observer.now_ms();
         let mut clock = Clock { obs: observer, start, last: start };
         clock.report(Stage::Decode, 0, 1)?;
-        let photo = decode_photo(bytes, limits).context("photo")?;
+        let photo = decode_photo(bytes, limits)?;
         let decode = clock.lap();
         let mut report = self.locate_photo_with(&photo, opts, &mut clock)?;
         report.timings_ms.decode = decode;

@@ -13,17 +13,19 @@ use wasm_bindgen::prelude::*;
 use crate::bundle::{Bundle, BundleLimits};
 use crate::error::{Error, ErrorKind};
 use crate::features::Extractor;
+use crate::inference::Network;
 use crate::localize::{LocateOptions, Observer, Progress};
 use crate::photo::Limits;
 
 fn js_error(e: &Error) -> JsError {
-    let kind = match e.kind() {
-        ErrorKind::BadInput => "bad_input",
-        ErrorKind::Unsupported => "unsupported",
-        ErrorKind::Limits => "limits",
-        ErrorKind::Internal => "internal",
+    let (kind, shown) = match e.kind() {
+        ErrorKind::BadInput => ("bad_input", "bad input: "),
+        ErrorKind::Unsupported => ("unsupported", "unsupported: "),
+        ErrorKind::Limits => ("limits", "limit exceeded: "),
+        ErrorKind::Internal => ("internal", "internal error: "),
     };
-    JsError::new(&format!("{kind}: {e}"))
+    let text = e.to_string();
+    JsError::new(&format!("{kind}: {}", text.strip_prefix(shown).unwrap_or(&text)))
 }
 
 fn to_js<T: Serialize>(v: &T) -> Result<JsValue, JsError> {
@@ -153,4 +155,33 @@ impl Localizer {
         let report = self.inner.locate(photo, &Limits::default(), &LocateOptions::default(), &mut obs).map_err(|e| js_error(&e))?;
         to_js(&report)
     }
+}
+
+#[derive(Serialize)]
+struct BenchOutputs {
+    load_ms: f64,
+    run_ms: Vec<f64>,
+    outputs: std::collections::BTreeMap<String, Vec<f32>>,
+}
+
+/// Times tract on an ONNX model for the page's tract-vs-onnxruntime-web
+/// benchmark: load + optimize once, then `runs` runs on `input` (NCHW `f32`,
+/// `shape` = `[1, 3, H, W]`). Returns `{load_ms, run_ms: [...], outputs: {name: values}}`.
+#[wasm_bindgen]
+pub fn bench_model(model: &[u8], input: &[f32], shape: &[u32], runs: u32) -> Result<JsValue, JsError> {
+    let [1, 3, h, w] = shape else {
+        return Err(js_error(&Error::bad_input("bench_model", "shape must be [1, 3, H, W]")));
+    };
+    let t0 = now_ms();
+    let net = Network::from_onnx_bytes(model, (*w, *h)).map_err(|e| js_error(&e))?;
+    let load_ms = now_ms() - t0;
+    let mut run_ms = Vec::new();
+    let mut last = Vec::new();
+    for _ in 0..runs.max(1) {
+        let t = now_ms();
+        last = net.run(input).map_err(|e| js_error(&e))?;
+        run_ms.push(now_ms() - t);
+    }
+    let outputs = last.into_iter().map(|o| (o.name, o.data)).collect();
+    to_js(&BenchOutputs { load_ms, run_ms, outputs })
 }
