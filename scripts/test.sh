@@ -5,6 +5,8 @@
 #   3. the library for wasm32-unknown-unknown
 #   4. wasm-bindgen-test in headless Debian Chromium (native vs wasm parity)
 #   5. Python oracle tests: OpenCV / pyproj against our answers on the same inputs
+#   6. the browser demo end to end (scripts/web-test.sh): page build (WASM + default bundle),
+#      Playwright driving headless Chromium, real photo, bad files, no off-origin request
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -29,3 +31,9 @@ wasm-pack test --headless --chrome --chromedriver /usr/bin/chromedriver -- --tes
 
 step "Python oracle tests (OpenCV, pyproj)"
 "$VENV/bin/python" -m pytest -q tests/oracle
+
+step "browser demo end to end (Playwright, headless Chromium)"
+# The shipped model cannot localize the Brighton photos yet (docs/results.md): the e2e checks
+# everything else and prints the status it got; set SKYLOC_E2E_REQUIRE_FIX=1 to demand the fix
+# within 10 m of the photo's GNSS (it fails today).
+SKYLOC_E2E_REQUIRE_FIX="${SKYLOC_E2E_REQUIRE_FIX:-0}" bash scripts/web-test.sh
