@@ -336,7 +336,9 @@ pub fn cmd_eval(queries_csv: &Path, images: Option<&Path>, zone: Option<&str>, a
     let centres: Vec<LatLon> = loc.bundle().georefs().iter().map(|g| g.centre_latlon()).collect::<Result<_>>()?;
     let zone0 = to_utm(queries.first().map(|q| q.truth).ok_or_else(|| Error::bad_input("queries", "none"))?)?.zone;
     let planar = |p: LatLon| -> Result<[f64; 2]> { let u = skyloc::geo::to_utm_in(p, zone0)?; Ok([u.easting_m, u.northing_m]) };
-    let db: Vec<[f64; 2]> = centres.iter().map(|&c| planar(c)).collect::<Result<_>>()?;
+    // Tiles of other regions cannot be expressed in the queries' UTM zone; they are placed
+    // far away (never positives), which is what they are.
+    let db: Vec<[f64; 2]> = centres.iter().map(|&c| planar(c).unwrap_or([FAR_AWAY_M, FAR_AWAY_M])).collect();
     let mut rows = Vec::new();
     let (mut ranked_global, mut ranked_rerank, mut qpos) = (Vec::new(), Vec::new(), Vec::new());
     for q in &queries {
@@ -403,6 +405,9 @@ pub fn cmd_eval(queries_csv: &Path, images: Option<&Path>, zone: Option<&str>, a
     println!("localized {}/{} ({:.0} %); error m: mean {} median {} RMSE {} max {}", stats.localized, stats.queries, stats.percent_localized, f(stats.mean_m), f(stats.median_m), f(stats.rmse_m), f(stats.max_m));
     Ok(())
 }
+
+/// Planar position used for tiles outside the queries' UTM zone, metres.
+const FAR_AWAY_M: f64 = 1e10;
 
 fn csv_dir(p: &Path) -> PathBuf {
     p.parent().filter(|d| !d.as_os_str().is_empty()).map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."))
