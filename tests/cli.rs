@@ -193,3 +193,37 @@ fn eval_reports_rows_recall_and_errors_for_every_query() {
     assert_eq!(std::fs::read_to_string(&rows).unwrap().lines().count(), 13);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn eval_reads_easting_northing_csvs_with_a_zone_like_latitude_longitude_ones() {
+    let dir = temp_dir("eval-en");
+    let bundle = brighton_bundle(&dir);
+    let gt = std::fs::read_to_string(data_dir().join("brighton-beach/ground_truth.csv")).unwrap();
+    let header: Vec<&str> = gt.lines().next().unwrap().split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+    let (name, lat, lon, e, n) = (col("filename"), col("latitude"), col("longitude"), col("utm15n_easting"), col("utm15n_northing"));
+    let (mut ll, mut en) = (String::from("name,latitude,longitude\n"), String::from("name,easting,northing\n"));
+    for line in gt.lines().skip(1).take(3) {
+        let f: Vec<&str> = line.split(',').collect();
+        ll += &format!("{},{},{}\n", f[name], f[lat], f[lon]);
+        en += &format!("{},{},{}\n", f[name], f[e], f[n]);
+    }
+    let (pll, pen) = (dir.join("ll.csv"), dir.join("en.csv"));
+    std::fs::write(&pll, ll).unwrap();
+    std::fs::write(&pen, en).unwrap();
+    let images = data_dir().join("brighton-beach/images");
+    let m = model();
+    let run = |csv: &std::path::Path, zone: Option<&str>| {
+        let mut args = vec!["eval", "--queries", csv.to_str().unwrap(), "--images", images.to_str().unwrap(), "--bundle", &bundle, "--model", &m, "--json"];
+        args.extend(zone.map(|z| ["--zone", z]).into_iter().flatten());
+        let o = skyloc(&args, None);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+        json(&o)
+    };
+    let (a, b) = (run(&pll, None), run(&pen, Some("15N")));
+    assert_eq!(a["recall"], b["recall"]);
+    assert_eq!(a["queries"].as_array().unwrap().len(), 3);
+    let o = skyloc(&["eval", "--queries", pen.to_str().unwrap(), "--images", images.to_str().unwrap(), "--bundle", &bundle, "--model", &m, "--json"], None);
+    assert_eq!(o.status.code(), Some(1), "easting/northing without --zone is refused");
+    std::fs::remove_dir_all(&dir).ok();
+}
