@@ -1,7 +1,8 @@
 //! Per-stage time of one real photo against the default region bundle, for
-//! three rotation-search settings measured in the same run (medians of
+//! four rotation-search settings measured in the same run (medians of
 //! `SKYLOC_BENCH_RUNS`, default 5): the default (DJI yaw prior → 2 views),
-//! a 4-rotation search, and no search (1 view). Not a test: it prints medians.
+//! a 4-rotation search, no search (1 view), and a 4-rotation search that reranks
+//! only the view the global retrieval chose per tile. Not a test: it prints medians.
 //!
 //! Run: `bash scripts/build-bundle.sh && cargo bench --bench locate`
 //! (env: `SKYLOC_BUNDLE`, default `$HOME/.cache/skyloc/bundle/default.skyb`;
@@ -55,10 +56,15 @@ fn main() {
     let photo = std::fs::read(&photo_path).expect("photo");
     println!("photo {} against {} ({tiles} tiles, {:.1} MB); model load + optimize {model_ms:.0} ms, bundle load + check {bundle_ms:.0} ms; {runs} runs each", photo_path.display(), bundle_path.display(), bytes.len() as f64 / 1e6);
     println!("{:<22} {:>8} {:>9} {:>8} {:>8} {:>7} {:>8}  views  status", "setting", "decode", "features", "global", "rerank", "pnp", "total");
-    let settings = [("default (yaw prior)", RotationSearch::Auto), ("4 rotations", RotationSearch::Steps(4)), ("1 view (no search)", RotationSearch::Steps(1))];
+    let settings = [
+        ("default (yaw prior)", RotationSearch::Auto, true),
+        ("4 rotations", RotationSearch::Steps(4), true),
+        ("1 view (no search)", RotationSearch::Steps(1), true),
+        ("4 rot., view by global", RotationSearch::Steps(4), false),
+    ];
     let mut totals = Vec::new();
-    for (name, rot) in settings {
-        let opts = LocateOptions { rotations: rot, ..LocateOptions::default() };
+    for (name, rot, all_views) in settings {
+        let opts = LocateOptions { rotations: rot, rerank_all_views: all_views, ..LocateOptions::default() };
         let mut t: Vec<StageTimings> = Vec::new();
         let mut last = None;
         for _ in 0..runs {
@@ -75,5 +81,10 @@ fn main() {
             m(|s| s.decode), m(|s| s.features), m(|s| s.global), m(|s| s.rerank), m(|s| s.pnp), total, r.views.len(), r.status
         );
     }
-    println!("ratios of total time to the default: 4 rotations {:.2}×, 1 view {:.2}×", totals[1] / totals[0], totals[2] / totals[0]);
+    println!(
+        "ratios of total time to the default: 4 rotations {:.2}×, 1 view {:.2}×, 4 rotations reranking the global's view {:.2}×",
+        totals[1] / totals[0],
+        totals[2] / totals[0],
+        totals[3] / totals[0]
+    );
 }

@@ -26,6 +26,7 @@ done
 for r in 1 4 8; do
   "$S" eval --queries "$BR" --bundle "$B" --rotations $r --json > "$OUT/rotations_$r.json"
 done
+"$S" eval --queries "$BR" --bundle "$B" --rotations 4 --rerank-views global --json > "$OUT/rotations_4_global_view.json"
 "$S" eval --queries "$BR" --bundle "$B" --no-scale-prior --json > "$OUT/no_scale_prior.json"
 "$S" eval --queries "$DATA/aero-vloc-sample/queries/queries.csv" --images "$DATA/aero-vloc-sample/queries" --bundle "$B" --json > "$OUT/aero_vloc.json"
 # A photo from elsewhere: the aero-vloc query against a Brighton-only bundle.

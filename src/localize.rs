@@ -72,6 +72,10 @@ pub struct LocateOptions {
     pub query_keypoints: usize,
     /// Rotation search.
     pub rotations: RotationSearch,
+    /// Rerank every view against every retrieved tile (default), or only the
+    /// view whose global descriptor was nearest to the tile (1/views of the cost;
+    /// relies on the global descriptor telling rotations apart).
+    pub rerank_all_views: bool,
     /// Use relative altitude ÷ focal length as the scale prior when the photo has them.
     pub scale_prior: bool,
     /// Reranking settings (ADF, RANSAC model and threshold, score).
@@ -90,6 +94,7 @@ impl Default for LocateOptions {
             global_top_k: DEFAULT_GLOBAL_TOP_K,
             query_keypoints: DEFAULT_QUERY_KEYPOINTS,
             rotations: RotationSearch::Auto,
+            rerank_all_views: true,
             scale_prior: true,
             rerank: RerankParams::default(),
             min_candidate_inliers: MIN_CANDIDATE_INLIERS,
@@ -406,7 +411,10 @@ impl Localizer {
                 image_size: (tile.entry.georef.width, tile.entry.georef.height),
             };
             let mut best: Option<(RankedCandidate, f64)> = None;
-            for (view, f) in &views {
+            for (vi, (view, f)) in views.iter().enumerate() {
+                if !opts.rerank_all_views && vi != hit.view {
+                    continue;
+                }
                 let q = Features {
                     keypoints: &f.keypoints.positions,
                     descriptors: DescriptorSet::new(&f.keypoints.descriptors, f.keypoints.dim)?,

@@ -42,6 +42,9 @@ pub struct PipelineArgs {
     /// Rotation search: auto (DJI yaw prior when present, else 4) or a number of evenly spaced rotations.
     #[arg(long, default_value = "auto")]
     pub rotations: String,
+    /// Which views are reranked per tile: all, or only the one the global retrieval matched (global).
+    #[arg(long, default_value = "all")]
+    pub rerank_views: String,
     /// Ignore the relative-altitude scale prior.
     #[arg(long)]
     pub no_scale_prior: bool,
@@ -65,6 +68,11 @@ impl PipelineArgs {
             ),
         };
         o.scale_prior = !self.no_scale_prior;
+        o.rerank_all_views = match self.rerank_views.as_str() {
+            "all" => true,
+            "global" => false,
+            v => return Err(Error::bad_input("--rerank-views", format!("{v:?} is not all or global"))),
+        };
         o.global_top_k = self.top_k;
         Ok(o)
     }
