@@ -29,7 +29,7 @@ pub struct Retrieved {
 ///
 /// Errors ([`Error::BadInput`]) for a dimension mismatch or no view.
 pub fn top_k(views: &[Vec<f32>], tiles: &[f32], dim: usize, k: usize) -> Result<Vec<Retrieved>> {
-    if dim == 0 || tiles.len() % dim != 0 || views.iter().any(|v| v.len() != dim) {
+    if dim == 0 || !tiles.len().is_multiple_of(dim) || views.iter().any(|v| v.len() != dim) {
         return Err(Error::bad_input("global retrieval", "descriptor dimensions differ"));
     }
     if views.is_empty() {

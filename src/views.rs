@@ -46,7 +46,7 @@ impl View {
         if photo_size.0 == 0 || photo_size.1 == 0 || input_size.0 == 0 || input_size.1 == 0 {
             return Err(Error::bad_input("view", "an image size is empty"));
         }
-        if !(scale.is_finite() && scale > 0.0) || !rotation_deg.is_finite() {
+        if !(scale.is_finite() && scale > 0.0 && rotation_deg.is_finite()) {
             return Err(Error::bad_input("view", format!("scale {scale} / rotation {rotation_deg}° is invalid")));
         }
         Ok(View { photo_size, input_size, scale, rotation_deg })

@@ -55,25 +55,29 @@ pub struct PipelineArgs {
 
 impl PipelineArgs {
     pub fn options(&self) -> Result<LocateOptions> {
-        let mut o = LocateOptions::default();
-        o.rerank = RerankParams {
-            adf: self.adf.parse::<AdfMode>()?,
-            score: self.score.parse::<RerankScore>()?,
-            ransac: skyloc::ransac::RansacParams { model: self.ransac_model.parse::<TransformModel>()?, ..Default::default() },
-        };
-        o.rotations = match self.rotations.as_str() {
+        let rotations = match self.rotations.as_str() {
             "auto" => RotationSearch::Auto,
             n => RotationSearch::Steps(
                 n.parse::<u32>().ok().filter(|n| (1..=36).contains(n)).ok_or_else(|| Error::bad_input("--rotations", format!("{n:?} is not auto or 1..=36")))?,
             ),
         };
-        o.scale_prior = !self.no_scale_prior;
-        o.rerank_all_views = match self.rerank_views.as_str() {
+        let rerank_all_views = match self.rerank_views.as_str() {
             "all" => true,
             "global" => false,
             v => return Err(Error::bad_input("--rerank-views", format!("{v:?} is not all or global"))),
         };
-        o.global_top_k = self.top_k;
+        let o = LocateOptions {
+            rerank: RerankParams {
+                adf: self.adf.parse::<AdfMode>()?,
+                score: self.score.parse::<RerankScore>()?,
+                ransac: skyloc::ransac::RansacParams { model: self.ransac_model.parse::<TransformModel>()?, ..Default::default() },
+            },
+            rotations,
+            rerank_all_views,
+            scale_prior: !self.no_scale_prior,
+            global_top_k: self.top_k,
+            ..LocateOptions::default()
+        };
         Ok(o)
     }
 
