@@ -48,6 +48,12 @@ pub struct PipelineArgs {
     /// Ignore the relative-altitude scale prior.
     #[arg(long)]
     pub no_scale_prior: bool,
+    /// PnP inliers a fix needs to count as localized.
+    #[arg(long, default_value_t = skyloc::localize::MIN_POSE_INLIERS)]
+    pub min_pose_inliers: usize,
+    /// RANSAC inliers a reranked tile needs to take part in the pose.
+    #[arg(long, default_value_t = skyloc::localize::MIN_CANDIDATE_INLIERS)]
+    pub min_tile_inliers: usize,
     /// Tiles kept by global retrieval.
     #[arg(long, default_value_t = 50)]
     pub top_k: usize,
@@ -66,7 +72,10 @@ impl PipelineArgs {
             "global" => false,
             v => return Err(Error::bad_input("--rerank-views", format!("{v:?} is not all or global"))),
         };
+        let mut fix = LocateOptions::default().fix;
+        fix.pnp.min_inliers = self.min_pose_inliers.max(skyloc::pnp::MIN_INLIERS);
         let o = LocateOptions {
+            fix,
             rerank: RerankParams {
                 adf: self.adf.parse::<AdfMode>()?,
                 score: self.score.parse::<RerankScore>()?,
@@ -76,6 +85,7 @@ impl PipelineArgs {
             rerank_all_views,
             scale_prior: !self.no_scale_prior,
             global_top_k: self.top_k,
+            min_candidate_inliers: self.min_tile_inliers,
             ..LocateOptions::default()
         };
         Ok(o)
