@@ -82,8 +82,10 @@ fn ms(d: Duration) -> f64 {
 }
 
 fn main() {
-    let dim: usize = std::env::var("SKYLOC_BENCH_DIM").ok().and_then(|s| s.parse().ok()).unwrap_or(128);
-    let runs: usize = std::env::var("SKYLOC_BENCH_RUNS").ok().and_then(|s| s.parse().ok()).unwrap_or(7);
+    let dim: usize =
+        std::env::var("SKYLOC_BENCH_DIM").ok().and_then(|s| s.parse().ok()).unwrap_or(128);
+    let runs: usize =
+        std::env::var("SKYLOC_BENCH_RUNS").ok().and_then(|s| s.parse().ok()).unwrap_or(7);
     let (q_kp, q_desc, tiles) = workload(dim);
     let qd = DescriptorSet::new(&q_desc, dim).expect("query descriptors");
     let camera = Camera::from_hfov(QUERY_SIZE.0, QUERY_SIZE.1, 70.0).expect("camera");
@@ -91,7 +93,8 @@ fn main() {
     let (mut t_nn, mut t_adf, mut t_ransac, mut t_pnp) = (vec![], vec![], vec![], vec![]);
     let mut last_inliers = 0usize;
     for _ in 0..runs {
-        let (mut nn_total, mut adf_total, mut ransac_total) = (Duration::ZERO, Duration::ZERO, Duration::ZERO);
+        let (mut nn_total, mut adf_total, mut ransac_total) =
+            (Duration::ZERO, Duration::ZERO, Duration::ZERO);
         let mut pooled: Vec<Correspondence> = Vec::new();
         for (rank, tile) in tiles.iter().enumerate() {
             let td = DescriptorSet::new(&tile.descriptors, dim).expect("tile descriptors");
@@ -100,9 +103,13 @@ fn main() {
             let t1 = Instant::now();
             let kept = adaptive_distance_filter(&nn, AdfMode::Paper);
             let t2 = Instant::now();
-            let src: Vec<[f64; 2]> = kept.iter().map(|m| to_frame(QUERY_SIZE, q_kp[m.query])).collect();
-            let dst: Vec<[f64; 2]> = kept.iter().map(|m| to_frame(TILE_SIZE, tile.keypoints[m.reference])).collect();
-            let fit = ransac(&src, &dst, &RansacParams { seed: rank as u64, ..RansacParams::default() }).expect("ransac");
+            let src: Vec<[f64; 2]> =
+                kept.iter().map(|m| to_frame(QUERY_SIZE, q_kp[m.query])).collect();
+            let dst: Vec<[f64; 2]> =
+                kept.iter().map(|m| to_frame(TILE_SIZE, tile.keypoints[m.reference])).collect();
+            let fit =
+                ransac(&src, &dst, &RansacParams { seed: rank as u64, ..RansacParams::default() })
+                    .expect("ransac");
             let t3 = Instant::now();
             nn_total += t1 - t0;
             adf_total += t2 - t1;
@@ -115,7 +122,11 @@ fn main() {
                         let [x, y] = tile.keypoints[m.reference];
                         pooled.push(Correspondence {
                             image_px: q_kp[m.query],
-                            world_m: [0.2 * (x - 250.0) + 60.0 * rank as f64, -0.2 * (y - 250.0), 0.0],
+                            world_m: [
+                                0.2 * (x - 250.0) + 60.0 * rank as f64,
+                                -0.2 * (y - 250.0),
+                                0.0,
+                            ],
                         });
                     }
                 }
@@ -130,7 +141,10 @@ fn main() {
         t_adf.push(adf_total);
         t_ransac.push(ransac_total);
     }
-    let total = median(t_nn.clone()) + median(t_adf.clone()) + median(t_ransac.clone()) + median(t_pnp.clone());
+    let total = median(t_nn.clone())
+        + median(t_adf.clone())
+        + median(t_ransac.clone())
+        + median(t_pnp.clone());
     println!("geometry benchmark: {CANDIDATES} candidates × {KEYPOINTS} keypoints, descriptor dim {dim}, {runs} runs (median)");
     println!("  stage                         median ms   share");
     for (name, v) in [
@@ -140,7 +154,11 @@ fn main() {
         ("pooled PnP (top 5)", &t_pnp),
     ] {
         let m = median(v.clone());
-        println!("  {name:<28} {:>10.2}   {:>4.1} %", ms(m), 100.0 * m.as_secs_f64() / total.as_secs_f64());
+        println!(
+            "  {name:<28} {:>10.2}   {:>4.1} %",
+            ms(m),
+            100.0 * m.as_secs_f64() / total.as_secs_f64()
+        );
     }
     println!("  {:<28} {:>10.2}", "total", ms(total));
     println!("  pooled PnP correspondences: {last_inliers}");

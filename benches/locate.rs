@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use skyloc::bundle::{Bundle, BundleLimits};
 use skyloc::features::Extractor;
-use skyloc::localize::{LocateOptions, Localizer, Observer, RotationSearch, StageTimings};
+use skyloc::localize::{Localizer, LocateOptions, Observer, RotationSearch, StageTimings};
 use skyloc::photo::Limits;
 
 struct Clock(Instant);
@@ -37,25 +37,38 @@ fn median(mut v: Vec<f64>) -> f64 {
 fn main() {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let home = std::env::var("HOME").unwrap_or_default();
-    let bundle_path = std::env::var("SKYLOC_BUNDLE").map(PathBuf::from).unwrap_or_else(|_| PathBuf::from(home).join(".cache/skyloc/bundle/default.skyb"));
-    let model_path = std::env::var("SKYLOC_MODEL").map(PathBuf::from).unwrap_or_else(|_| root.join("models/skyloc.onnx"));
-    let data = std::env::var("SKYLOC_DATA").map(PathBuf::from).unwrap_or_else(|_| root.join("../shared/data"));
-    let photo_path = std::env::var("SKYLOC_BENCH_PHOTO").map(PathBuf::from).unwrap_or_else(|_| data.join("brighton-beach/images/DJI_0033.JPG"));
-    let runs: usize = std::env::var("SKYLOC_BENCH_RUNS").ok().and_then(|v| v.parse().ok()).unwrap_or(5);
+    let bundle_path = std::env::var("SKYLOC_BUNDLE")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| PathBuf::from(home).join(".cache/skyloc/bundle/default.skyb"));
+    let model_path = std::env::var("SKYLOC_MODEL")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| root.join("models/skyloc.onnx"));
+    let data = std::env::var("SKYLOC_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| root.join("../shared/data"));
+    let photo_path = std::env::var("SKYLOC_BENCH_PHOTO")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| data.join("brighton-beach/images/DJI_0033.JPG"));
+    let runs: usize =
+        std::env::var("SKYLOC_BENCH_RUNS").ok().and_then(|v| v.parse().ok()).unwrap_or(5);
 
     let t = Instant::now();
     let model = std::fs::read(&model_path).expect("model");
     let extractor = Extractor::from_onnx_bytes(&model, "skyloc").expect("model loads");
     let model_ms = t.elapsed().as_secs_f64() * 1e3;
     let t = Instant::now();
-    let bytes = std::fs::read(&bundle_path).unwrap_or_else(|e| panic!("{}: {e} (run scripts/build-bundle.sh)", bundle_path.display()));
+    let bytes = std::fs::read(&bundle_path)
+        .unwrap_or_else(|e| panic!("{}: {e} (run scripts/build-bundle.sh)", bundle_path.display()));
     let bundle = Bundle::from_bytes(&bytes, &BundleLimits::default()).expect("bundle loads");
     let bundle_ms = t.elapsed().as_secs_f64() * 1e3;
     let tiles = bundle.tiles().len();
     let loc = Localizer::new(extractor, bundle).expect("localizer");
     let photo = std::fs::read(&photo_path).expect("photo");
     println!("photo {} against {} ({tiles} tiles, {:.1} MB); model load + optimize {model_ms:.0} ms, bundle load + check {bundle_ms:.0} ms; {runs} runs each", photo_path.display(), bundle_path.display(), bytes.len() as f64 / 1e6);
-    println!("{:<22} {:>8} {:>9} {:>8} {:>8} {:>7} {:>8}  views  status", "setting", "decode", "features", "global", "rerank", "pnp", "total");
+    println!(
+        "{:<22} {:>8} {:>9} {:>8} {:>8} {:>7} {:>8}  views  status",
+        "setting", "decode", "features", "global", "rerank", "pnp", "total"
+    );
     let settings = [
         ("default (yaw prior)", RotationSearch::Auto, true),
         ("4 rotations", RotationSearch::Steps(4), true),
@@ -64,11 +77,17 @@ fn main() {
     ];
     let mut totals = Vec::new();
     for (name, rot, all_views) in settings {
-        let opts = LocateOptions { rotations: rot, rerank_all_views: all_views, ..LocateOptions::default() };
+        let opts = LocateOptions {
+            rotations: rot,
+            rerank_all_views: all_views,
+            ..LocateOptions::default()
+        };
         let mut t: Vec<StageTimings> = Vec::new();
         let mut last = None;
         for _ in 0..runs {
-            let r = loc.locate(&photo, &Limits::default(), &opts, &mut Clock(Instant::now())).expect("locate");
+            let r = loc
+                .locate(&photo, &Limits::default(), &opts, &mut Clock(Instant::now()))
+                .expect("locate");
             t.push(r.timings_ms);
             last = Some(r);
         }
@@ -78,7 +97,14 @@ fn main() {
         totals.push(total);
         println!(
             "{name:<22} {:>8.1} {:>9.1} {:>8.2} {:>8.1} {:>7.1} {:>8.1}  {:>5}  {:?}",
-            m(|s| s.decode), m(|s| s.features), m(|s| s.global), m(|s| s.rerank), m(|s| s.pnp), total, r.views.len(), r.status
+            m(|s| s.decode),
+            m(|s| s.features),
+            m(|s| s.global),
+            m(|s| s.rerank),
+            m(|s| s.pnp),
+            total,
+            r.views.len(),
+            r.status
         );
     }
     println!(

@@ -72,10 +72,7 @@ fn run(req: &Request) -> skyloc::Result<Value> {
             let r = DescriptorSet::new(&r, rd)?;
             Ok(json!({ "matches": nearest_neighbours(&q, &r)? }))
         }
-        other => Err(skyloc::Error::bad_input(
-            "op",
-            format!("unknown op {other:?}"),
-        )),
+        other => Err(skyloc::Error::bad_input("op", format!("unknown op {other:?}"))),
     }
 }
 

@@ -67,15 +67,9 @@ impl FromStr for AdfMode {
 
     /// Parses `paper`, `legacy` or `off` (ASCII case-insensitive).
     fn from_str(s: &str) -> Result<Self> {
-        AdfMode::ALL
-            .into_iter()
-            .find(|m| m.name().eq_ignore_ascii_case(s.trim()))
-            .ok_or_else(|| {
-                Error::bad_input(
-                    "ADF mode",
-                    format!("{s:?} is not one of paper, legacy, off"),
-                )
-            })
+        AdfMode::ALL.into_iter().find(|m| m.name().eq_ignore_ascii_case(s.trim())).ok_or_else(
+            || Error::bad_input("ADF mode", format!("{s:?} is not one of paper, legacy, off")),
+        )
     }
 }
 
@@ -110,10 +104,7 @@ pub fn mean_gap(matches: &[NnMatch]) -> f64 {
 /// This equals `Σ_j g_j / N^(N−j+1)` ≈ `g_N / N` (spec §5.2). 0 when no gap
 /// is finite.
 pub fn legacy_tau(matches: &[NnMatch]) -> f64 {
-    let n = matches
-        .iter()
-        .filter(|m| forward_gap(m).is_finite())
-        .count();
+    let n = matches.iter().filter(|m| forward_gap(m).is_finite()).count();
     let mut tau = 0.0f64;
     for g in matches.iter().map(forward_gap).filter(|g| g.is_finite()) {
         tau = (tau + g) / n as f64;
@@ -128,11 +119,7 @@ pub fn adaptive_distance_filter(matches: &[NnMatch], mode: AdfMode) -> Vec<NnMat
     match mode {
         AdfMode::Paper => {
             let tau = mean_gap(matches);
-            matches
-                .iter()
-                .filter(|m| m.mutual && forward_gap(m) > tau)
-                .copied()
-                .collect()
+            matches.iter().filter(|m| m.mutual && forward_gap(m) > tau).copied().collect()
         }
         AdfMode::Legacy => {
             let tau = legacy_tau(matches);
@@ -188,23 +175,10 @@ mod tests {
         assert_eq!(legacy_tau(&four()), 0.013671875);
         // With many matches τ ≈ g_N / N, far below the mean gap.
         let many: Vec<NnMatch> = (0..1000)
-            .map(|i| {
-                m(
-                    i,
-                    0.5,
-                    0.5 + 0.15 * ((i % 7) as f32 + 1.0) / 4.0,
-                    0.5,
-                    0.7,
-                    true,
-                )
-            })
+            .map(|i| m(i, 0.5, 0.5 + 0.15 * ((i % 7) as f32 + 1.0) / 4.0, 0.5, 0.7, true))
             .collect();
         let (tau, last) = (legacy_tau(&many), forward_gap(&many[999]));
-        assert!(
-            (tau - last / 1000.0).abs() < 1e-2 * last / 1000.0,
-            "{tau} vs {}",
-            last / 1000.0
-        );
+        assert!((tau - last / 1000.0).abs() < 1e-2 * last / 1000.0, "{tau} vs {}", last / 1000.0);
         assert!(tau < mean_gap(&many) / 100.0);
     }
 
@@ -225,10 +199,7 @@ mod tests {
         let mut v = four();
         // τ ≈ 0.0137: queries 0, 1, 2 pass, 3 (zero gap) fails.
         let kept = adaptive_distance_filter(&v, AdfMode::Legacy);
-        assert_eq!(
-            kept.iter().map(|k| k.query).collect::<Vec<_>>(),
-            vec![0, 1, 2]
-        );
+        assert_eq!(kept.iter().map(|k| k.query).collect::<Vec<_>>(), vec![0, 1, 2]);
         v[1].reverse_second_distance = v[1].reverse_distance + 0.01;
         v[2].mutual = false;
         let kept = adaptive_distance_filter(&v, AdfMode::Legacy);
@@ -240,10 +211,7 @@ mod tests {
         let mut v = four();
         v[2].mutual = false;
         let kept = adaptive_distance_filter(&v, AdfMode::Off);
-        assert_eq!(
-            kept.iter().map(|k| k.query).collect::<Vec<_>>(),
-            vec![0, 1, 3]
-        );
+        assert_eq!(kept.iter().map(|k| k.query).collect::<Vec<_>>(), vec![0, 1, 3]);
         assert!(adaptive_distance_filter(&[], AdfMode::Paper).is_empty());
     }
 

@@ -181,7 +181,11 @@ pub struct TileRecord {
 ///
 /// Errors ([`Error::BadInput`]): a tile whose descriptor counts disagree with
 /// its keypoints or with `model`'s dimensions, or non-finite values.
-pub fn write_bundle(model: &ModelIdentity, tiling: &TilingInfo, tiles: &[TileRecord]) -> Result<Vec<u8>> {
+pub fn write_bundle(
+    model: &ModelIdentity,
+    tiling: &TilingInfo,
+    tiles: &[TileRecord],
+) -> Result<Vec<u8>> {
     let mut payload: Vec<u8> = Vec::new();
     let mut entries = Vec::with_capacity(tiles.len());
     let mut regions: Vec<String> = Vec::new();
@@ -189,10 +193,24 @@ pub fn write_bundle(model: &ModelIdentity, tiling: &TilingInfo, tiles: &[TileRec
         let what = || format!("bundle tile {id} ({})", t.georef.name);
         let n = t.keypoints.len();
         if t.global.len() != model.global_dim {
-            return Err(Error::bad_input(what(), format!("global descriptor has {} values, the model {}", t.global.len(), model.global_dim)));
+            return Err(Error::bad_input(
+                what(),
+                format!(
+                    "global descriptor has {} values, the model {}",
+                    t.global.len(),
+                    model.global_dim
+                ),
+            ));
         }
         if t.scores.len() != n || t.descriptors.len() != n * model.descriptor_dim {
-            return Err(Error::bad_input(what(), format!("{n} keypoints, {} scores, {} descriptor values", t.scores.len(), t.descriptors.len())));
+            return Err(Error::bad_input(
+                what(),
+                format!(
+                    "{n} keypoints, {} scores, {} descriptor values",
+                    t.scores.len(),
+                    t.descriptors.len()
+                ),
+            ));
         }
         let finite = t.global.iter().chain(&t.scores).chain(&t.descriptors).all(|v| v.is_finite())
             && t.keypoints.iter().all(|p| p[0].is_finite() && p[1].is_finite());
@@ -238,8 +256,10 @@ pub fn write_bundle(model: &ModelIdentity, tiling: &TilingInfo, tiles: &[TileRec
         tiles: entries,
         payload_bytes: payload.len() as u64,
     };
-    let json = serde_json::to_vec(&header).map_err(|e| Error::internal("bundle header", e.to_string()))?;
-    let header_len = u32::try_from(json.len()).map_err(|_| Error::limit("bundle header bytes", u64::from(u32::MAX), json.len() as u64))?;
+    let json =
+        serde_json::to_vec(&header).map_err(|e| Error::internal("bundle header", e.to_string()))?;
+    let header_len = u32::try_from(json.len())
+        .map_err(|_| Error::limit("bundle header bytes", u64::from(u32::MAX), json.len() as u64))?;
     let mut out = Vec::with_capacity(PREFIX_BYTES + json.len() + payload.len() + DIGEST_BYTES);
     out.extend_from_slice(&MAGIC);
     out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
@@ -353,25 +373,40 @@ fn parse(bytes: &[u8], limits: &BundleLimits) -> Result<Bundle> {
     }
     let version = read_u32(bytes, 8)?;
     if version != FORMAT_VERSION {
-        return Err(Error::unsupported("format version", format!("version {version}; this build reads version {FORMAT_VERSION}")));
+        return Err(Error::unsupported(
+            "format version",
+            format!("version {version}; this build reads version {FORMAT_VERSION}"),
+        ));
     }
     let (body, digest) = bytes.split_at(bytes.len() - DIGEST_BYTES);
     if Sha256::digest(body).as_slice() != digest {
-        return Err(Error::bad_input("checksum", "the SHA-256 does not match: the file is truncated or corrupt"));
+        return Err(Error::bad_input(
+            "checksum",
+            "the SHA-256 does not match: the file is truncated or corrupt",
+        ));
     }
     let header_len = u64::from(read_u32(bytes, 12)?);
     if header_len > limits.max_header_bytes {
         return Err(Error::limit("header bytes", limits.max_header_bytes, header_len));
     }
     let header_end = PREFIX_BYTES + header_len as usize;
-    let json = body.get(PREFIX_BYTES..header_end).ok_or_else(|| Error::bad_input("header", "runs past the end of the file"))?;
-    let header: BundleHeader = serde_json::from_slice(json).map_err(|e| Error::bad_input("header", e.to_string()))?;
+    let json = body
+        .get(PREFIX_BYTES..header_end)
+        .ok_or_else(|| Error::bad_input("header", "runs past the end of the file"))?;
+    let header: BundleHeader =
+        serde_json::from_slice(json).map_err(|e| Error::bad_input("header", e.to_string()))?;
     if header.format != "skyloc-bundle" {
-        return Err(Error::bad_input("header", format!("format {:?} is not \"skyloc-bundle\"", header.format)));
+        return Err(Error::bad_input(
+            "header",
+            format!("format {:?} is not \"skyloc-bundle\"", header.format),
+        ));
     }
     let payload = &body[header_end..];
     if payload.len() as u64 != header.payload_bytes {
-        return Err(Error::bad_input("payload", format!("{} bytes, the header says {}", payload.len(), header.payload_bytes)));
+        return Err(Error::bad_input(
+            "payload",
+            format!("{} bytes, the header says {}", payload.len(), header.payload_bytes),
+        ));
     }
     let (d, g) = (header.model.descriptor_dim, header.model.global_dim);
     for (what, dim) in [("descriptor dimension", d), ("global dimension", g)] {
@@ -396,10 +431,19 @@ fn parse(bytes: &[u8], limits: &BundleLimits) -> Result<Bundle> {
     Ok(Bundle { header, tiles, images })
 }
 
-fn read_tile(payload: &[u8], e: &TileEntry, d: usize, g: usize, limits: &BundleLimits) -> Result<(Tile, Vec<u8>)> {
+fn read_tile(
+    payload: &[u8],
+    e: &TileEntry,
+    d: usize,
+    g: usize,
+    limits: &BundleLimits,
+) -> Result<(Tile, Vec<u8>)> {
     e.georef.validate()?;
     if !(e.network_gsd_m.is_finite() && e.network_gsd_m > 0.0) {
-        return Err(Error::bad_input("network_gsd_m", format!("{} is not a positive number", e.network_gsd_m)));
+        return Err(Error::bad_input(
+            "network_gsd_m",
+            format!("{} is not a positive number", e.network_gsd_m),
+        ));
     }
     let n = e.keypoints;
     if n as u64 > limits.max_keypoints_per_tile {
@@ -413,10 +457,12 @@ fn read_tile(payload: &[u8], e: &TileEntry, d: usize, g: usize, limits: &BundleL
     if !global.iter().chain(&xy).chain(&scores).all(|v| v.is_finite()) {
         return Err(Error::bad_input("features", "a value is not finite"));
     }
-    let keypoints: Vec<[f64; 2]> = xy.chunks_exact(2).map(|p| [f64::from(p[0]), f64::from(p[1])]).collect();
+    let keypoints: Vec<[f64; 2]> =
+        xy.chunks_exact(2).map(|p| [f64::from(p[0]), f64::from(p[1])]).collect();
     let mut descriptors = Vec::with_capacity(n * d);
     for row in q.chunks_exact(d) {
-        let v: Vec<f32> = row.iter().map(|&b| f32::from(b as i8) / DESCRIPTOR_QUANT_SCALE).collect();
+        let v: Vec<f32> =
+            row.iter().map(|&b| f32::from(b as i8) / DESCRIPTOR_QUANT_SCALE).collect();
         let norm = v.iter().map(|x| x * x).sum::<f32>().sqrt();
         if norm <= 0.0 {
             return Err(Error::bad_input("descriptors", "a descriptor is all zeros"));
@@ -432,7 +478,12 @@ fn section<'a>(payload: &'a [u8], what: &str, offset: u64, len: u64) -> Result<&
         .ok()
         .zip(usize::try_from(end).ok())
         .and_then(|(a, b)| payload.get(a..b))
-        .ok_or_else(|| Error::bad_input(what, format!("bytes {offset}..{end} lie outside the {}-byte payload", payload.len())))
+        .ok_or_else(|| {
+            Error::bad_input(
+                what,
+                format!("bytes {offset}..{end} lie outside the {}-byte payload", payload.len()),
+            )
+        })
 }
 
 fn f32s(bytes: &[u8]) -> Vec<f32> {
@@ -453,7 +504,13 @@ mod tests {
     use crate::rng::SplitMix64;
 
     fn model() -> ModelIdentity {
-        ModelIdentity { sha256: sha256_hex(b"model"), name: "m".into(), input_size: (224, 224), descriptor_dim: 8, global_dim: 4 }
+        ModelIdentity {
+            sha256: sha256_hex(b"model"),
+            name: "m".into(),
+            input_size: (224, 224),
+            descriptor_dim: 8,
+            global_dim: 4,
+        }
     }
 
     fn unit_rows(seed: u64, n: usize, d: usize) -> Vec<f32> {
@@ -473,7 +530,13 @@ mod tests {
                 name: name.into(),
                 width: 200,
                 height: 100,
-                transform: GeoTransform { crs: Crs::LocalMetric, origin_x: 10.0, origin_y: 20.0, pixel_width: 0.5, pixel_height: 0.5 },
+                transform: GeoTransform {
+                    crs: Crs::LocalMetric,
+                    origin_x: 10.0,
+                    origin_y: 20.0,
+                    pixel_width: 0.5,
+                    pixel_height: 0.5,
+                },
             },
             network_gsd_m: 0.45,
             global: unit_rows(1, 1, 4),
@@ -520,7 +583,10 @@ mod tests {
     fn every_truncation_and_every_flipped_byte_is_rejected_without_panic() {
         let bytes = write_bundle(&model(), &tiling(), &[record("a", 3)]).unwrap();
         for cut in 0..bytes.len() {
-            assert!(Bundle::from_bytes(&bytes[..cut], &BundleLimits::default()).is_err(), "cut {cut}");
+            assert!(
+                Bundle::from_bytes(&bytes[..cut], &BundleLimits::default()).is_err(),
+                "cut {cut}"
+            );
         }
         for at in (0..bytes.len()).step_by(7) {
             let mut b = bytes.clone();
@@ -555,7 +621,10 @@ mod tests {
         assert!(e.to_string().contains("not a skyloc region bundle"), "{e}");
         let mut bytes = write_bundle(&model(), &tiling(), &[record("a", 1)]).unwrap();
         bytes[8] = 9;
-        assert_eq!(Bundle::from_bytes(&bytes, &BundleLimits::default()).unwrap_err().kind(), crate::ErrorKind::Unsupported);
+        assert_eq!(
+            Bundle::from_bytes(&bytes, &BundleLimits::default()).unwrap_err().kind(),
+            crate::ErrorKind::Unsupported
+        );
     }
 
     #[test]

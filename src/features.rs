@@ -56,7 +56,10 @@ impl Extractor {
             _ => {
                 return Err(Error::bad_input(
                     "ONNX model outputs",
-                    format!("dense {:?} / global {:?} are not [1, D, h, w] / [1, G]", dense.shape, global.shape),
+                    format!(
+                        "dense {:?} / global {:?} are not [1, D, h, w] / [1, G]",
+                        dense.shape, global.shape
+                    ),
                 ))
             }
         };
@@ -117,7 +120,12 @@ impl Extractor {
     /// Features of one view of a photo; keypoints in the photo's pixels,
     /// only those that see the photo's interior
     /// ([`View::sees_photo_interior`]), at most `max_keypoints` (0 = all).
-    pub fn describe_view(&self, photo: &ShrunkPhoto, view: &View, max_keypoints: usize) -> Result<ImageFeatures> {
+    pub fn describe_view(
+        &self,
+        photo: &ShrunkPhoto,
+        view: &View,
+        max_keypoints: usize,
+    ) -> Result<ImageFeatures> {
         if view.input_size != self.input_size() {
             return Err(Error::bad_input("view", "its input size is not the network's"));
         }

@@ -123,7 +123,12 @@ impl fmt::Display for Fix {
             writeln!(f, "heading     {h:.1}°")?;
         }
         if let Some(c) = self.covariance_en_m2 {
-            writeln!(f, "σ east/north {:.2} m / {:.2} m", c[0][0].max(0.0).sqrt(), c[1][1].max(0.0).sqrt())?;
+            writeln!(
+                f,
+                "σ east/north {:.2} m / {:.2} m",
+                c[0][0].max(0.0).sqrt(),
+                c[1][1].max(0.0).sqrt()
+            )?;
         }
         write!(f, "inliers     {} of {}", self.inliers, self.correspondences)?;
         if let Some(r) = self.rmse_px {
@@ -165,10 +170,14 @@ pub fn pooled_correspondences(
     let mut out = Vec::new();
     for c in ranked.iter().take(count) {
         let tile = tiles.get(c.tile).ok_or_else(|| {
-            Error::bad_input("reranked candidates", format!("tile id {} has no georeference", c.tile))
+            Error::bad_input(
+                "reranked candidates",
+                format!("tile id {} has no georeference", c.tile),
+            )
         })?;
         for pair in &c.inliers {
-            let world_m = lift_to_ground(tile, frame, pair.tile_px).with_context(|| format!("tile {}", tile.name))?;
+            let world_m = lift_to_ground(tile, frame, pair.tile_px)
+                .with_context(|| format!("tile {}", tile.name))?;
             out.push(Correspondence { image_px: pair.query_px, world_m });
         }
     }
@@ -190,11 +199,13 @@ pub fn position_fix(
     let supported: Vec<&RankedCandidate> =
         ranked.iter().take(params.candidates).filter(|c| !c.inliers.is_empty()).collect();
     let Some(top) = supported.first() else {
-        return Ok(Fix::not_localized("no reference tile shares enough consistent matches with the photo"));
+        return Ok(Fix::not_localized(
+            "no reference tile shares enough consistent matches with the photo",
+        ));
     };
-    let top_tile = tiles
-        .get(top.tile)
-        .ok_or_else(|| Error::bad_input("reranked candidates", format!("tile id {} has no georeference", top.tile)))?;
+    let top_tile = tiles.get(top.tile).ok_or_else(|| {
+        Error::bad_input("reranked candidates", format!("tile id {} has no georeference", top.tile))
+    })?;
     let top_centre = top_tile.centre_latlon().with_context(|| format!("tile {}", top_tile.name))?;
     let frame = LocalFrame::from_latlon(top_centre)?;
     let correspondences = pooled_correspondences(ranked, tiles, &frame, params.candidates)?;
@@ -230,7 +241,13 @@ pub fn fix_from_correspondences(
             Ok(Correspondence { image_px: p.image_px, world_m: [e, n, 0.0] })
         })
         .collect::<Result<Vec<_>>>()?;
-    let mut fix = solve_in_frame(&correspondences, &frame, camera, params, LatLon { lat_deg: 0.0, lon_deg: 0.0 })?;
+    let mut fix = solve_in_frame(
+        &correspondences,
+        &frame,
+        camera,
+        params,
+        LatLon { lat_deg: 0.0, lon_deg: 0.0 },
+    )?;
     if fix.status == FixStatus::Fallback {
         fix.status = FixStatus::NotLocalized;
         fix.lat_deg = None;
@@ -242,13 +259,19 @@ pub fn fix_from_correspondences(
 /// The photo corners' rays from the camera centre `centre_m` intersected
 /// with the ground plane `z = 0` of `frame`, as `[lat, lon]`; `None` when a
 /// ray does not point downwards.
-fn ground_footprint(pose: &crate::pnp::Pose, centre_m: [f64; 3], camera: &Camera, frame: &LocalFrame) -> Option<Vec<[f64; 2]>> {
+fn ground_footprint(
+    pose: &crate::pnp::Pose,
+    centre_m: [f64; 3],
+    camera: &Camera,
+    frame: &LocalFrame,
+) -> Option<Vec<[f64; 2]>> {
     let (w, h) = (f64::from(camera.width) - 0.5, f64::from(camera.height) - 0.5);
     let mut out = Vec::with_capacity(4);
     for px in [[-0.5, -0.5], [w, -0.5], [w, h], [-0.5, h]] {
         let ray = camera.unproject_ray(px);
         let r = &pose.rotation;
-        let d: Vec<f64> = (0..3).map(|i| r[(0, i)] * ray[0] + r[(1, i)] * ray[1] + r[(2, i)] * ray[2]).collect();
+        let d: Vec<f64> =
+            (0..3).map(|i| r[(0, i)] * ray[0] + r[(1, i)] * ray[1] + r[(2, i)] * ray[2]).collect();
         if d[2] >= -1e-9 {
             return None;
         }
@@ -349,7 +372,12 @@ mod tests {
                 let w = lift_to_ground(t, &frame, px).unwrap();
                 if let Some(q) = pose.project(&camera, w) {
                     if q[0] >= 0.0 && q[1] >= 0.0 && q[0] < 1000.0 && q[1] < 750.0 {
-                        inliers.push(InlierPair { query_kp: k, tile_kp: k, query_px: q, tile_px: px });
+                        inliers.push(InlierPair {
+                            query_kp: k,
+                            tile_kp: k,
+                            query_px: q,
+                            tile_px: px,
+                        });
                     }
                 }
             }
@@ -388,7 +416,9 @@ mod tests {
             inliers: vec![],
             transform: None,
         };
-        let fix = position_fix(std::slice::from_ref(&empty), &tiles, &camera, &FixParams::default()).unwrap();
+        let fix =
+            position_fix(std::slice::from_ref(&empty), &tiles, &camera, &FixParams::default())
+                .unwrap();
         assert_eq!(fix.status, FixStatus::NotLocalized);
         assert!(fix.lat_deg.is_none());
 
@@ -418,7 +448,12 @@ mod tests {
             global_rank: 0,
             matches: 1,
             score: 1.0,
-            inliers: vec![InlierPair { query_kp: 0, tile_kp: 0, query_px: [1.0, 1.0], tile_px: [1.0, 1.0] }],
+            inliers: vec![InlierPair {
+                query_kp: 0,
+                tile_kp: 0,
+                query_px: [1.0, 1.0],
+                tile_px: [1.0, 1.0],
+            }],
             transform: None,
         };
         let e = position_fix(&[c], &[], &camera, &FixParams::default()).unwrap_err();

@@ -52,29 +52,29 @@
 //!   caller-given seed; no code path reads a clock, a file or a thread in the
 //!   library, so the `wasm32` build computes what the native build does.
 
+pub mod adf;
+pub mod bundle;
+pub mod camera;
 pub mod error;
-pub mod rng;
+pub mod features;
+pub mod fix;
 pub mod geo;
 pub mod georef;
-pub mod camera;
-pub mod photo;
 pub mod inference;
 pub mod keypoints;
-pub mod views;
-pub mod bundle;
-pub mod features;
-pub mod matching;
-pub mod adf;
-pub mod transform2d;
-pub mod ransac;
-pub mod rerank;
-pub mod pnp;
-pub mod fix;
-pub mod retrieval;
-pub mod tiling;
-pub mod reference;
 pub mod localize;
+pub mod matching;
 pub mod metrics;
+pub mod photo;
+pub mod pnp;
+pub mod ransac;
+pub mod reference;
+pub mod rerank;
+pub mod retrieval;
+pub mod rng;
+pub mod tiling;
+pub mod transform2d;
+pub mod views;
 #[cfg(target_arch = "wasm32")]
 pub mod wasm;
 

@@ -328,11 +328,17 @@ impl Localizer {
             return Err(Error::bad_input("region bundle", "it has no tiles"));
         }
         let m = extractor.model();
-        if bundle.header().model.descriptor_dim != m.descriptor_dim || bundle.header().model.global_dim != m.global_dim {
-            return Err(Error::bad_input("region bundle", "its descriptor dimensions differ from the model's"));
+        if bundle.header().model.descriptor_dim != m.descriptor_dim
+            || bundle.header().model.global_dim != m.global_dim
+        {
+            return Err(Error::bad_input(
+                "region bundle",
+                "its descriptor dimensions differ from the model's",
+            ));
         }
         let georefs = bundle.georefs();
-        let globals: Vec<f32> = bundle.tiles().iter().flat_map(|t| t.global.iter().copied()).collect();
+        let globals: Vec<f32> =
+            bundle.tiles().iter().flat_map(|t| t.global.iter().copied()).collect();
         let mut gsd: Vec<f64> = bundle.tiles().iter().map(|t| t.entry.network_gsd_m).collect();
         gsd.sort_by(f64::total_cmp);
         let tile_gsd_m = gsd[gsd.len() / 2];
@@ -354,7 +360,13 @@ impl Localizer {
     /// Errors: undecodable or over-limit photos ([`crate::photo::decode_photo`]),
     /// a cancel from `observer`, internal failures. A photo that cannot be
     /// placed is `Ok` with [`LocateStatus::NotLocalized`].
-    pub fn locate(&self, bytes: &[u8], limits: &Limits, opts: &LocateOptions, observer: &mut dyn Observer) -> Result<LocateReport> {
+    pub fn locate(
+        &self,
+        bytes: &[u8],
+        limits: &Limits,
+        opts: &LocateOptions,
+        observer: &mut dyn Observer,
+    ) -> Result<LocateReport> {
         let start = observer.now_ms();
         let mut clock = Clock { obs: observer, start, last: start };
         clock.report(Stage::Decode, 0, 1)?;
@@ -367,7 +379,12 @@ impl Localizer {
     }
 
     /// [`Localizer::locate`] for an already decoded photo (timings from `observer`; decode 0).
-    pub fn locate_photo(&self, photo: &Photo, opts: &LocateOptions, observer: &mut dyn Observer) -> Result<LocateReport> {
+    pub fn locate_photo(
+        &self,
+        photo: &Photo,
+        opts: &LocateOptions,
+        observer: &mut dyn Observer,
+    ) -> Result<LocateReport> {
         let start = observer.now_ms();
         let mut clock = Clock { obs: observer, start, last: start };
         let mut report = self.locate_photo_with(photo, opts, &mut clock)?;
@@ -375,10 +392,16 @@ impl Localizer {
         Ok(report)
     }
 
-    fn locate_photo_with(&self, photo: &Photo, opts: &LocateOptions, clock: &mut Clock) -> Result<LocateReport> {
+    fn locate_photo_with(
+        &self,
+        photo: &Photo,
+        opts: &LocateOptions,
+        clock: &mut Clock,
+    ) -> Result<LocateReport> {
         let md = &photo.metadata;
         let (w, h) = photo.image.dimensions();
-        let (camera, intrinsics) = Camera::from_exif(w, h, md.focal_length_mm, md.focal_35mm_mm, md.model.as_deref())?;
+        let (camera, intrinsics) =
+            Camera::from_exif(w, h, md.focal_length_mm, md.focal_35mm_mm, md.model.as_deref())?;
         let photo_gsd_m = if opts.scale_prior { scale_prior_m(photo, &camera) } else { None };
         let input = self.extractor.input_size();
         let scale = match photo_gsd_m {
@@ -398,16 +421,28 @@ impl Localizer {
 
         clock.report(Stage::Global, 0, 1)?;
         let globals: Vec<Vec<f32>> = views.iter().map(|(_, f)| f.global.clone()).collect();
-        let hits = top_k(&globals, &self.globals, self.extractor.model().global_dim, opts.global_top_k.max(1))?;
+        let hits = top_k(
+            &globals,
+            &self.globals,
+            self.extractor.model().global_dim,
+            opts.global_top_k.max(1),
+        )?;
         let t_global = clock.lap();
 
         let mut ranked: Vec<(RankedCandidate, f64)> = Vec::with_capacity(hits.len());
         for (rank, hit) in hits.iter().enumerate() {
             clock.report(Stage::Rerank, rank, hits.len())?;
-            let tile = self.bundle.tiles().get(hit.tile).ok_or_else(|| Error::internal("rerank", "tile id out of range"))?;
+            let tile = self
+                .bundle
+                .tiles()
+                .get(hit.tile)
+                .ok_or_else(|| Error::internal("rerank", "tile id out of range"))?;
             let tile_features = Features {
                 keypoints: &tile.keypoints,
-                descriptors: DescriptorSet::new(&tile.descriptors, self.extractor.model().descriptor_dim)?,
+                descriptors: DescriptorSet::new(
+                    &tile.descriptors,
+                    self.extractor.model().descriptor_dim,
+                )?,
                 image_size: (tile.entry.georef.width, tile.entry.georef.height),
             };
             let mut best: Option<(RankedCandidate, f64)> = None;
@@ -420,7 +455,8 @@ impl Localizer {
                     descriptors: DescriptorSet::new(&f.keypoints.descriptors, f.keypoints.dim)?,
                     image_size: (w, h),
                 };
-                let mut c = score_candidate(&q, &tile_features, hit.tile, rank, &opts.rerank).with_context(|| format!("tile {}", tile.entry.georef.name))?;
+                let mut c = score_candidate(&q, &tile_features, hit.tile, rank, &opts.rerank)
+                    .with_context(|| format!("tile {}", tile.entry.georef.name))?;
                 if c.inliers.len() < opts.min_candidate_inliers {
                     c = unsupported(c, opts.rerank.score);
                 }
@@ -440,9 +476,11 @@ impl Localizer {
         let t_rerank = clock.lap();
 
         clock.report(Stage::Pnp, 0, 1)?;
-        let candidates = self.poolable(ranked.iter().map(|(c, _)| c.clone()).collect(), opts.fix.candidates)?;
+        let candidates =
+            self.poolable(ranked.iter().map(|(c, _)| c.clone()).collect(), opts.fix.candidates)?;
         let mut fix = position_fix(&candidates, &self.georefs, &camera, &opts.fix)?;
-        let recorded = md.dji.and_then(|d| d.relative_altitude_m).filter(|a| a.is_finite() && *a > 0.0);
+        let recorded =
+            md.dji.and_then(|d| d.relative_altitude_m).filter(|a| a.is_finite() && *a > 0.0);
         if let (FixStatus::Localized, Some(h), Some(alt)) = (fix.status, fix.height_m, recorded) {
             if (h - alt).abs() > (MAX_HEIGHT_DISAGREEMENT * alt).max(MIN_HEIGHT_TOLERANCE_M) {
                 fix.status = FixStatus::Fallback;
@@ -455,11 +493,15 @@ impl Localizer {
         }
         let t_pnp = clock.lap();
 
-        let photo_gps = md.gps.map(|g| PhotoGps { lat: g.lat_deg, lon: g.lon_deg, alt_m: g.altitude_m });
+        let photo_gps =
+            md.gps.map(|g| PhotoGps { lat: g.lat_deg, lon: g.lon_deg, alt_m: g.altitude_m });
         let localized = fix.status == FixStatus::Localized;
         let (lat, lon) = if localized { (fix.lat_deg, fix.lon_deg) } else { (None, None) };
         let gps_error_m = match (lat, lon, photo_gps) {
-            (Some(a), Some(b), Some(g)) => horizontal_distance_m(LatLon { lat_deg: a, lon_deg: b }, LatLon { lat_deg: g.lat, lon_deg: g.lon }),
+            (Some(a), Some(b), Some(g)) => horizontal_distance_m(
+                LatLon { lat_deg: a, lon_deg: b },
+                LatLon { lat_deg: g.lat, lon_deg: g.lon },
+            ),
             _ => None,
         };
         let approximate = match (fix.status, fix.lat_deg, fix.lon_deg) {
@@ -496,17 +538,32 @@ impl Localizer {
             footprint: fix.footprint_latlon.clone().filter(|_| localized),
             approximate,
             top5,
-            global_top50: hits.iter().enumerate().map(|(rank, h)| GlobalHit { tile_id: h.tile, rank, distance: h.distance }).collect(),
+            global_top50: hits
+                .iter()
+                .enumerate()
+                .map(|(rank, h)| GlobalHit { tile_id: h.tile, rank, distance: h.distance })
+                .collect(),
             photo_gps,
             gps_error_m,
             views: views
                 .iter()
-                .map(|(v, f)| ViewReport { rotation_deg: v.rotation_deg, scale: v.scale, keypoints: f.keypoints.len() })
+                .map(|(v, f)| ViewReport {
+                    rotation_deg: v.rotation_deg,
+                    scale: v.scale,
+                    keypoints: f.keypoints.len(),
+                })
                 .collect(),
             camera,
             intrinsics,
             photo_gsd_m,
-            timings_ms: StageTimings { decode: 0.0, features: t_features, global: t_global, rerank: t_rerank, pnp: t_pnp, total: 0.0 },
+            timings_ms: StageTimings {
+                decode: 0.0,
+                features: t_features,
+                global: t_global,
+                rerank: t_rerank,
+                pnp: t_pnp,
+                total: 0.0,
+            },
         })
     }
 }
@@ -516,16 +573,25 @@ impl Localizer {
     /// their tile lies more than [`POOL_RADIUS_M`] from the best supported
     /// tile: one photo shows one place, and tiles of another region cannot
     /// even be expressed in the pose's local frame.
-    fn poolable(&self, mut ranked: Vec<RankedCandidate>, count: usize) -> Result<Vec<RankedCandidate>> {
+    fn poolable(
+        &self,
+        mut ranked: Vec<RankedCandidate>,
+        count: usize,
+    ) -> Result<Vec<RankedCandidate>> {
         let centre = |id: usize| -> Result<LatLon> {
-            self.georefs.get(id).ok_or_else(|| Error::internal("pool", "tile id out of range"))?.centre_latlon()
+            self.georefs
+                .get(id)
+                .ok_or_else(|| Error::internal("pool", "tile id out of range"))?
+                .centre_latlon()
         };
-        let Some(top) = ranked.iter().take(count).find(|c| !c.inliers.is_empty()).map(|c| c.tile) else {
+        let Some(top) = ranked.iter().take(count).find(|c| !c.inliers.is_empty()).map(|c| c.tile)
+        else {
             return Ok(ranked);
         };
         let top_centre = centre(top)?;
         for c in ranked.iter_mut().take(count) {
-            let near = horizontal_distance_m(top_centre, centre(c.tile)?).is_some_and(|d| d <= POOL_RADIUS_M);
+            let near = horizontal_distance_m(top_centre, centre(c.tile)?)
+                .is_some_and(|d| d <= POOL_RADIUS_M);
             if !near {
                 c.inliers.clear();
                 c.transform = None;
@@ -548,7 +614,9 @@ fn unsupported(mut c: RankedCandidate, score: RerankScore) -> RankedCandidate {
 
 fn better(a: &RankedCandidate, b: &RankedCandidate, score: RerankScore) -> bool {
     match score {
-        RerankScore::FDist => a.score < b.score || (a.score == b.score && a.inliers.len() > b.inliers.len()),
+        RerankScore::FDist => {
+            a.score < b.score || (a.score == b.score && a.inliers.len() > b.inliers.len())
+        }
         RerankScore::FNum => a.score > b.score,
     }
 }
@@ -569,7 +637,8 @@ pub fn scale_prior_m(photo: &Photo, camera: &Camera) -> Option<f64> {
 
 /// Rotations (degrees) of the rotation search for `photo`.
 pub fn rotations(photo: &Photo, search: RotationSearch) -> Vec<f64> {
-    let steps = |n: u32| (0..n.max(1)).map(|k| 360.0 * f64::from(k) / f64::from(n.max(1))).collect();
+    let steps =
+        |n: u32| (0..n.max(1)).map(|k| 360.0 * f64::from(k) / f64::from(n.max(1))).collect();
     match search {
         RotationSearch::Steps(n) => steps(n),
         RotationSearch::Auto => {
@@ -614,7 +683,8 @@ mod tests {
         assert_eq!(rotations(&p, RotationSearch::Steps(4)), vec![0.0, 90.0, 180.0, 270.0]);
         assert_eq!(rotations(&p, RotationSearch::Auto).len(), DEFAULT_ROTATION_STEPS as usize);
         let mut q = p.clone();
-        q.metadata.dji = Some(crate::photo::DjiXmp { gimbal_yaw_deg: Some(45.0), ..Default::default() });
+        q.metadata.dji =
+            Some(crate::photo::DjiXmp { gimbal_yaw_deg: Some(45.0), ..Default::default() });
         assert_eq!(rotations(&q, RotationSearch::Auto), vec![315.0, 135.0]);
     }
 }

@@ -44,10 +44,7 @@ impl<'a> DescriptorSet<'a> {
         if !data.len().is_multiple_of(dim) {
             return Err(Error::bad_input(
                 "descriptors",
-                format!(
-                    "{} values are not a whole number of rows of {dim}",
-                    data.len()
-                ),
+                format!("{} values are not a whole number of rows of {dim}", data.len()),
             ));
         }
         if let Some(i) = data.iter().position(|v| !v.is_finite()) {
@@ -77,9 +74,7 @@ impl<'a> DescriptorSet<'a> {
     /// Row `i`; an empty slice when `i >= len()`.
     pub fn row(&self, i: usize) -> &'a [f32] {
         let start = i.saturating_mul(self.dim);
-        self.data
-            .get(start..start.saturating_add(self.dim))
-            .unwrap_or(&[])
+        self.data.get(start..start.saturating_add(self.dim)).unwrap_or(&[])
     }
 
     /// All values, row-major.
@@ -119,11 +114,7 @@ struct Top2 {
 }
 
 impl Top2 {
-    const EMPTY: Top2 = Top2 {
-        best: f32::NEG_INFINITY,
-        second: f32::NEG_INFINITY,
-        index: 0,
-    };
+    const EMPTY: Top2 = Top2 { best: f32::NEG_INFINITY, second: f32::NEG_INFINITY, index: 0 };
 
     /// Offers `dot` of row `index`; rows must be offered in ascending index
     /// order, so a strict comparison keeps the lowest index on ties.
@@ -195,7 +186,8 @@ fn dot4(q: &[f32], r0: &[f32], r1: &[f32], r2: &[f32], r3: &[f32]) -> [f32; 4] {
     let mut a = [[0.0f32; LANES]; 4];
     for c in 0..n {
         let x = lane_chunk(q, c);
-        let (y0, y1, y2, y3) = (lane_chunk(r0, c), lane_chunk(r1, c), lane_chunk(r2, c), lane_chunk(r3, c));
+        let (y0, y1, y2, y3) =
+            (lane_chunk(r0, c), lane_chunk(r1, c), lane_chunk(r2, c), lane_chunk(r3, c));
         for k in 0..LANES {
             a[0][k] += x[k] * y0[k];
             a[1][k] += x[k] * y1[k];
@@ -256,11 +248,7 @@ pub fn nearest_neighbours(
             Some(r) => r,
             None => return Err(Error::internal("nearest neighbours", "block out of range")),
         };
-        for ((qi, q), fwd) in query
-            .as_slice()
-            .chunks_exact(dim)
-            .enumerate()
-            .zip(forward.iter_mut())
+        for ((qi, q), fwd) in query.as_slice().chunks_exact(dim).enumerate().zip(forward.iter_mut())
         {
             let quads = block.chunks_exact(4 * dim);
             let rest = quads.remainder();
@@ -308,9 +296,7 @@ mod tests {
 
     fn random_unit_rows(seed: u64, n: usize, dim: usize) -> Vec<f32> {
         let mut r = SplitMix64::new(seed);
-        let mut v: Vec<f32> = (0..n * dim)
-            .map(|_| (r.next_f64() * 2.0 - 1.0) as f32)
-            .collect();
+        let mut v: Vec<f32> = (0..n * dim).map(|_| (r.next_f64() * 2.0 - 1.0) as f32).collect();
         for row in v.chunks_exact_mut(dim) {
             let norm = row.iter().map(|x| x * x).sum::<f32>().sqrt();
             row.iter_mut().for_each(|x| *x /= norm);
@@ -321,9 +307,8 @@ mod tests {
     /// The whole similarity matrix, then plain argmax scans.
     fn naive(q: &DescriptorSet, r: &DescriptorSet) -> Vec<NnMatch> {
         let (nq, nr) = (q.len(), r.len());
-        let s: Vec<Vec<f32>> = (0..nq)
-            .map(|i| (0..nr).map(|j| dot(q.row(i), r.row(j))).collect())
-            .collect();
+        let s: Vec<Vec<f32>> =
+            (0..nq).map(|i| (0..nr).map(|j| dot(q.row(i), r.row(j))).collect()).collect();
         let top2 = |vals: &mut dyn Iterator<Item = f32>| {
             let vals: Vec<f32> = vals.collect();
             let mut best = 0;
@@ -382,11 +367,7 @@ mod tests {
                     .map(|(a, b)| ((a - b) as f64).powi(2))
                     .sum::<f64>()
                     .sqrt();
-                assert!(
-                    (d64 - m.distance as f64).abs() < 1e-3,
-                    "{d64} vs {}",
-                    m.distance
-                );
+                assert!((d64 - m.distance as f64).abs() < 1e-3, "{d64} vs {}", m.distance);
             }
         }
     }
@@ -417,10 +398,7 @@ mod tests {
     fn ties_go_to_the_lowest_index_and_single_rows_have_no_second() {
         let q = [1.0f32, 0.0];
         let r = [0.0f32, 1.0, 1.0, 0.0, 1.0, 0.0];
-        let (qs, rs) = (
-            DescriptorSet::new(&q, 2).unwrap(),
-            DescriptorSet::new(&r, 2).unwrap(),
-        );
+        let (qs, rs) = (DescriptorSet::new(&q, 2).unwrap(), DescriptorSet::new(&r, 2).unwrap());
         let m = nearest_neighbours(&qs, &rs).unwrap();
         assert_eq!(m.len(), 1);
         assert_eq!(m[0].reference, 1);
@@ -429,10 +407,7 @@ mod tests {
         assert_eq!(m[0].reverse_second_distance, f32::INFINITY);
         assert!(m[0].mutual);
         let one = DescriptorSet::new(&r[2..4], 2).unwrap();
-        assert_eq!(
-            nearest_neighbours(&qs, &one).unwrap()[0].second_distance,
-            f32::INFINITY
-        );
+        assert_eq!(nearest_neighbours(&qs, &one).unwrap()[0].second_distance, f32::INFINITY);
     }
 
     #[test]
@@ -447,9 +422,6 @@ mod tests {
         assert_eq!(nearest_neighbours(&a, &e).unwrap(), vec![]);
         assert_eq!(nearest_neighbours(&e, &a).unwrap(), vec![]);
         let b = DescriptorSet::new(&[1.0, 0.0], 2).unwrap();
-        assert!(matches!(
-            nearest_neighbours(&a, &b),
-            Err(Error::BadInput { .. })
-        ));
+        assert!(matches!(nearest_neighbours(&a, &b), Err(Error::BadInput { .. })));
     }
 }

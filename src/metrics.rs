@@ -25,10 +25,9 @@ fn check_positions(what: &str, pts: &[[f64; 2]]) -> Result<()> {
         .iter()
         .position(|p| !(p[0].abs() <= MAX_POSITION_ABS_M && p[1].abs() <= MAX_POSITION_ABS_M))
     {
-        Some(i) => Err(Error::bad_input(
-            what,
-            format!("position {i} is not finite or out of range"),
-        )),
+        Some(i) => {
+            Err(Error::bad_input(what, format!("position {i} is not finite or out of range")))
+        }
         None => Ok(()),
     }
 }
@@ -76,10 +75,8 @@ pub fn recall_at_n(
     check_positions("recall query positions", query_positions_m)?;
     check_positions("recall database positions", database_positions_m)?;
     let nd = database_positions_m.len();
-    if let Some((q, &d)) = ranked
-        .iter()
-        .enumerate()
-        .find_map(|(q, l)| l.iter().find(|&&d| d >= nd).map(|d| (q, d)))
+    if let Some((q, &d)) =
+        ranked.iter().enumerate().find_map(|(q, l)| l.iter().find(|&&d| d >= nd).map(|d| (q, d)))
     {
         return Err(Error::bad_input(
             "recall",
@@ -100,19 +97,13 @@ pub fn recall_at_n(
     let mut positive = vec![false; nd];
     for (list, qp) in ranked.iter().zip(query_positions_m) {
         let Some(tree) = &tree else { break };
-        let found = tree
-            .query(qp)
-            .within::<SquaredEuclidean<f64>>(r2)
-            .unsorted()
-            .execute();
+        let found = tree.query(qp).within::<SquaredEuclidean<f64>>(r2).unsorted().execute();
         for r in &found {
             if let Some(p) = positive.get_mut(r.item as usize) {
                 *p = true;
             }
         }
-        let first = list
-            .iter()
-            .position(|&d| positive.get(d).copied().unwrap_or(false));
+        let first = list.iter().position(|&d| positive.get(d).copied().unwrap_or(false));
         if let Some(rank) = first {
             for (h, &n) in hits.iter_mut().zip(n_values) {
                 if rank < n {
@@ -155,20 +146,13 @@ pub struct ErrorStats {
 /// Statistics of `errors_m` (one entry per query, metres; `None` = not
 /// localized). A non-finite or negative error counts as not localized.
 pub fn error_stats(errors_m: &[Option<f64>]) -> ErrorStats {
-    let mut e: Vec<f64> = errors_m
-        .iter()
-        .flatten()
-        .copied()
-        .filter(|v| v.is_finite() && *v >= 0.0)
-        .collect();
+    let mut e: Vec<f64> =
+        errors_m.iter().flatten().copied().filter(|v| v.is_finite() && *v >= 0.0).collect();
     e.sort_by(f64::total_cmp);
     let queries = errors_m.len();
     let localized = e.len();
-    let percent_localized = if queries == 0 {
-        0.0
-    } else {
-        100.0 * localized as f64 / queries as f64
-    };
+    let percent_localized =
+        if queries == 0 { 0.0 } else { 100.0 * localized as f64 / queries as f64 };
     let n = localized as f64;
     let mean_m = (localized > 0).then(|| e.iter().sum::<f64>() / n);
     let rmse_m = (localized > 0).then(|| (e.iter().map(|v| v * v).sum::<f64>() / n).sqrt());
@@ -181,15 +165,7 @@ pub fn error_stats(errors_m: &[Option<f64>]) -> ErrorStats {
         },
     };
     let max_m = e.last().copied();
-    ErrorStats {
-        queries,
-        localized,
-        percent_localized,
-        mean_m,
-        median_m,
-        rmse_m,
-        max_m,
-    }
+    ErrorStats { queries, localized, percent_localized, mean_m, median_m, rmse_m, max_m }
 }
 
 #[cfg(test)]
@@ -213,13 +189,7 @@ mod tests {
             l.insert(rank - 1, p);
             l
         };
-        let mut ranked = vec![
-            place(0, 1),
-            place(5, 3),
-            place(9, 7),
-            place(20, 15),
-            place(33, 40),
-        ];
+        let mut ranked = vec![place(0, 1), place(5, 3), place(9, 7), place(20, 15), place(33, 40)];
         ranked.push((0..50).filter(|&d| d != 50).collect());
         let r = recall_at_n(&ranked, &queries, &database, &RECALL_N_VALUES, 4.0).unwrap();
         let sixth = 1.0 / 6.0;
@@ -234,9 +204,8 @@ mod tests {
         // The reference code's index bug only ever counted the first ≤ 5 queries.
         let database = db(20);
         let queries: Vec<[f64; 2]> = (0..10).map(|q| database[q]).collect();
-        let ranked: Vec<Vec<usize>> = (0..10)
-            .map(|q| if q >= 5 { vec![q] } else { vec![19] })
-            .collect();
+        let ranked: Vec<Vec<usize>> =
+            (0..10).map(|q| if q >= 5 { vec![q] } else { vec![19] }).collect();
         let r = recall_at_n(&ranked, &queries, &database, &[1, 5], 1.0).unwrap();
         assert_eq!(r, vec![0.5, 0.5]);
     }
@@ -245,14 +214,8 @@ mod tests {
     fn radius_is_inclusive_and_lists_may_be_short() {
         let database = vec![[3.0, 4.0], [100.0, 0.0]];
         let queries = vec![[0.0, 0.0]];
-        assert_eq!(
-            recall_at_n(&[vec![0]], &queries, &database, &[1], 5.0).unwrap(),
-            vec![1.0]
-        );
-        assert_eq!(
-            recall_at_n(&[vec![0]], &queries, &database, &[1], 4.999).unwrap(),
-            vec![0.0]
-        );
+        assert_eq!(recall_at_n(&[vec![0]], &queries, &database, &[1], 5.0).unwrap(), vec![1.0]);
+        assert_eq!(recall_at_n(&[vec![0]], &queries, &database, &[1], 4.999).unwrap(), vec![0.0]);
         assert_eq!(
             recall_at_n(&[vec![1, 0]], &queries, &database, &[1, 2, 50], 5.0).unwrap(),
             vec![0.0, 1.0, 1.0]
@@ -263,32 +226,17 @@ mod tests {
         );
         // Several database entries at one spot, all positive.
         let dup = vec![[1.0, 1.0]; 40];
-        assert_eq!(
-            recall_at_n(&[vec![39]], &queries, &dup, &[1], 2.0).unwrap(),
-            vec![1.0]
-        );
+        assert_eq!(recall_at_n(&[vec![39]], &queries, &dup, &[1], 2.0).unwrap(), vec![1.0]);
     }
 
     #[test]
     fn utm_magnitudes_and_both_radii() {
         let database = vec![[500_000.0, 4_000_000.0], [500_030.0, 4_000_000.0]];
         let queries = vec![[500_000.0, 4_000_040.0]];
-        let r20 = recall_at_n(
-            &[vec![1, 0]],
-            &queries,
-            &database,
-            &[1, 2],
-            RECALL_RADII_M[0],
-        )
-        .unwrap();
-        let r50 = recall_at_n(
-            &[vec![1, 0]],
-            &queries,
-            &database,
-            &[1, 2],
-            RECALL_RADII_M[1],
-        )
-        .unwrap();
+        let r20 =
+            recall_at_n(&[vec![1, 0]], &queries, &database, &[1, 2], RECALL_RADII_M[0]).unwrap();
+        let r50 =
+            recall_at_n(&[vec![1, 0]], &queries, &database, &[1, 2], RECALL_RADII_M[1]).unwrap();
         assert_eq!(r20, vec![0.0, 0.0]);
         assert_eq!(r50, vec![1.0, 1.0]);
     }
@@ -303,22 +251,12 @@ mod tests {
         assert!(recall_at_n(&[vec![0]], &q, &d, &[0], 1.0).is_err());
         assert!(recall_at_n(&[vec![0]], &q, &d, &[1], -1.0).is_err());
         assert!(recall_at_n(&[vec![0]], &[[f64::NAN, 0.0]], &d, &[1], 1.0).is_err());
-        assert_eq!(
-            recall_at_n(&[vec![]], &q, &[], &[1], 1.0).unwrap(),
-            vec![0.0]
-        );
+        assert_eq!(recall_at_n(&[vec![]], &q, &[], &[1], 1.0).unwrap(), vec![0.0]);
     }
 
     #[test]
     fn error_statistics() {
-        let s = error_stats(&[
-            Some(3.0),
-            None,
-            Some(4.0),
-            Some(12.0),
-            Some(f64::NAN),
-            Some(1.0),
-        ]);
+        let s = error_stats(&[Some(3.0), None, Some(4.0), Some(12.0), Some(f64::NAN), Some(1.0)]);
         assert_eq!((s.queries, s.localized), (6, 4));
         assert!((s.percent_localized - 200.0 / 3.0).abs() < 1e-12);
         assert_eq!(s.mean_m, Some(5.0));
@@ -329,12 +267,7 @@ mod tests {
         assert_eq!(odd.median_m, Some(2.0));
         let none = error_stats(&[None, None]);
         assert_eq!(
-            (
-                none.localized,
-                none.percent_localized,
-                none.mean_m,
-                none.max_m
-            ),
+            (none.localized, none.percent_localized, none.mean_m, none.max_m),
             (0, 0.0, None, None)
         );
         assert_eq!(error_stats(&[]).percent_localized, 0.0);

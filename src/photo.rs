@@ -217,10 +217,7 @@ pub fn sniff_format(bytes: &[u8]) -> Result<ImageFormat> {
     if bytes.starts_with(JPEG_SOI) {
         return Ok(ImageFormat::Jpeg);
     }
-    Err(Error::bad_input(
-        "photo",
-        format!("not a JPEG or PNG image: {}", describe_bytes(bytes)),
-    ))
+    Err(Error::bad_input("photo", format!("not a JPEG or PNG image: {}", describe_bytes(bytes))))
 }
 
 fn describe_bytes(bytes: &[u8]) -> String {
@@ -255,9 +252,9 @@ fn describe_bytes(bytes: &[u8]) -> String {
     let text = match std::str::from_utf8(head) {
         Ok(s) => Some(s),
         // A multi-byte character cut off by the 512-byte window.
-        Err(e) if e.error_len().is_none() => head
-            .get(..e.valid_up_to())
-            .and_then(|h| std::str::from_utf8(h).ok()),
+        Err(e) if e.error_len().is_none() => {
+            head.get(..e.valid_up_to()).and_then(|h| std::str::from_utf8(h).ok())
+        }
         Err(_) => None,
     };
     let is_text = text.is_some_and(|s| s.chars().all(|c| !c.is_control() || c.is_whitespace()));
@@ -376,9 +373,7 @@ fn scan_jpeg(bytes: &[u8]) -> Result<Container<'_>> {
         pos = end;
     }
     let Some((sof_marker, width, height)) = frame else {
-        return Err(jpeg_bad(
-            "corrupt: no frame header (SOF) before the image data",
-        ));
+        return Err(jpeg_bad("corrupt: no frame header (SOF) before the image data"));
     };
     if height == 0 {
         return Err(Error::unsupported(
@@ -395,10 +390,7 @@ fn scan_jpeg(bytes: &[u8]) -> Result<Container<'_>> {
         height: u32::from(height),
         exif,
         xmp,
-        jpeg: sos_offset.map(|sos_offset| JpegFrame {
-            sof_marker,
-            sos_offset,
-        }),
+        jpeg: sos_offset.map(|sos_offset| JpegFrame { sof_marker, sos_offset }),
         notes: Vec::new(),
     })
 }
@@ -499,10 +491,7 @@ fn scan_png(bytes: &[u8]) -> Result<Container<'_>> {
         match kind {
             b"IHDR" if first => {
                 let (Some(w), Some(h)) = (be_u32(data, 0), be_u32(data, 4)) else {
-                    return Err(png_bad(format!(
-                        "corrupt: IHDR is {} bytes, not 13",
-                        data.len()
-                    )));
+                    return Err(png_bad(format!("corrupt: IHDR is {} bytes, not 13", data.len())));
                 };
                 if w == 0 || h == 0 {
                     return Err(png_bad(format!("corrupt: IHDR gives a {w} x {h} image")));
@@ -524,15 +513,7 @@ fn scan_png(bytes: &[u8]) -> Result<Container<'_>> {
     let Some((width, height)) = dims else {
         return Err(png_bad("truncated: the file ends before the IHDR chunk"));
     };
-    Ok(Container {
-        format: ImageFormat::Png,
-        width,
-        height,
-        exif,
-        xmp,
-        jpeg: None,
-        notes,
-    })
+    Ok(Container { format: ImageFormat::Png, width, height, exif, xmp, jpeg: None, notes })
 }
 
 /// The text of an iTXt chunk whose keyword is `XML:com.adobe.xmp`, when
@@ -554,18 +535,10 @@ fn png_xmp_itxt<'a>(data: &'a [u8], notes: &mut Vec<String>) -> Option<&'a [u8]>
 
 fn check_size(limits: &Limits, width: u32, height: u32) -> Result<()> {
     if width > limits.max_dimension {
-        return Err(Error::limit(
-            "photo width",
-            limits.max_dimension.into(),
-            width.into(),
-        ));
+        return Err(Error::limit("photo width", limits.max_dimension.into(), width.into()));
     }
     if height > limits.max_dimension {
-        return Err(Error::limit(
-            "photo height",
-            limits.max_dimension.into(),
-            height.into(),
-        ));
+        return Err(Error::limit("photo height", limits.max_dimension.into(), height.into()));
     }
     let pixels = u64::from(width) * u64::from(height);
     if pixels > limits.max_pixels {
@@ -602,13 +575,8 @@ pub fn read_metadata(bytes: &[u8], limits: &Limits) -> Result<PhotoMetadata> {
 
 fn metadata_from(container: &Container<'_>) -> PhotoMetadata {
     let mut notes = container.notes.clone();
-    let exif = container
-        .exif
-        .and_then(|block| parse_exif(block, &mut notes));
-    let tags = exif
-        .as_ref()
-        .map(|e| exif_tags(e, &mut notes))
-        .unwrap_or_default();
+    let exif = container.exif.and_then(|block| parse_exif(block, &mut notes));
+    let tags = exif.as_ref().map(|e| exif_tags(e, &mut notes)).unwrap_or_default();
     let dji = match container.xmp {
         Some(xmp) if xmp.len() > MAX_XMP_BYTES => {
             notes.push(format!(
@@ -707,9 +675,7 @@ fn exif_tags(e: &exif::Exif, notes: &mut Vec<String>) -> ExifTags {
         None => 1,
         Some(o @ 1..=8) => o as u16,
         Some(o) => {
-            notes.push(format!(
-                "EXIF Orientation {o} is not in 1..=8; treated as 1"
-            ));
+            notes.push(format!("EXIF Orientation {o} is not in 1..=8; treated as 1"));
             1
         }
     };
@@ -725,9 +691,7 @@ fn exif_tags(e: &exif::Exif, notes: &mut Vec<String>) -> ExifTags {
     };
     let focal_length_mm = focal(first_rational(Tag::FocalLength), "FocalLength", notes);
     let focal_35mm_mm = focal(
-        field(Tag::FocalLengthIn35mmFilm)
-            .and_then(|v| v.get_uint(0))
-            .map(f64::from),
+        field(Tag::FocalLengthIn35mmFilm).and_then(|v| v.get_uint(0)).map(f64::from),
         "FocalLengthIn35mmFilm",
         notes,
     );
@@ -833,29 +797,21 @@ fn gps_fix(e: &exif::Exif, notes: &mut Vec<String>) -> Option<GpsFix> {
                 None | Some(0) => Some(1.0),
                 Some(1) => Some(-1.0),
                 Some(r) => {
-                    notes.push(format!(
-                        "EXIF GPSAltitudeRef {r} is not 0 or 1; altitude ignored"
-                    ));
+                    notes.push(format!("EXIF GPSAltitudeRef {r} is not 0 or 1; altitude ignored"));
                     None
                 }
             };
             match (sign, rational(num, denom)) {
                 (Some(s), Some(a)) if a <= MAX_ABS_ALTITUDE_M => Some(s * a),
                 (Some(_), _) => {
-                    notes.push(format!(
-                        "EXIF GPSAltitude {num}/{denom} is invalid; ignored"
-                    ));
+                    notes.push(format!("EXIF GPSAltitude {num}/{denom} is invalid; ignored"));
                     None
                 }
                 (None, _) => None,
             }
         }
     };
-    Some(GpsFix {
-        lat_deg: lat,
-        lon_deg: lon,
-        altitude_m,
-    })
+    Some(GpsFix { lat_deg: lat, lon_deg: lon, altitude_m })
 }
 
 fn find(haystack: &[u8], needle: &[u8]) -> Option<usize> {
@@ -932,10 +888,7 @@ fn value_after_name(rest: &[u8]) -> Option<f64> {
     let (raw, terminator) = if first == b'>' {
         (after, b'<')
     } else {
-        let rest = rest
-            .trim_ascii_start()
-            .strip_prefix(b"=")?
-            .trim_ascii_start();
+        let rest = rest.trim_ascii_start().strip_prefix(b"=")?.trim_ascii_start();
         let (&quote, rest) = rest.split_first()?;
         if quote != b'"' && quote != b'\'' {
             return None;
@@ -952,10 +905,7 @@ fn value_after_name(rest: &[u8]) -> Option<f64> {
 /// including `inf` and `NaN`.
 fn parse_signed_decimal(text: &[u8]) -> Option<f64> {
     let text = text.trim_ascii();
-    let unsigned = text
-        .strip_prefix(b"+")
-        .or_else(|| text.strip_prefix(b"-"))
-        .unwrap_or(text);
+    let unsigned = text.strip_prefix(b"+").or_else(|| text.strip_prefix(b"-")).unwrap_or(text);
     if !unsigned.first()?.is_ascii_digit() && unsigned.first() != Some(&b'.') {
         return None;
     }
@@ -1004,9 +954,7 @@ pub fn decode_photo(bytes: &[u8], limits: &Limits) -> Result<Photo> {
     image_limits.max_alloc = Some(limits.max_alloc_bytes);
     let mut reader = image::ImageReader::with_format(Cursor::new(bytes), format.to_image());
     reader.limits(image_limits);
-    let decoder = reader
-        .into_decoder()
-        .map_err(|e| map_image_error(e, format, limits))?;
+    let decoder = reader.into_decoder().map_err(|e| map_image_error(e, format, limits))?;
 
     let (w, h) = image::ImageDecoder::dimensions(&decoder);
     if (w, h) != (container.width, container.height) {
@@ -1027,19 +975,9 @@ pub fn decode_photo(bytes: &[u8], limits: &Limits) -> Result<Photo> {
         Some(_) => bytes.len() as u64,
         None => 0,
     };
-    let peak = peak_alloc_estimate(
-        pixels,
-        decoded,
-        is_rgb8,
-        metadata.orientation,
-        decoder_extra,
-    );
+    let peak = peak_alloc_estimate(pixels, decoded, is_rgb8, metadata.orientation, decoder_extra);
     if peak > limits.max_alloc_bytes {
-        return Err(Error::limit(
-            "photo decoder allocation",
-            limits.max_alloc_bytes,
-            peak,
-        ));
+        return Err(Error::limit("photo decoder allocation", limits.max_alloc_bytes, peak));
     }
     let dynamic = image::DynamicImage::from_decoder(decoder)
         .map_err(|e| map_image_error(e, format, limits))?;
@@ -1059,25 +997,15 @@ fn peak_alloc_estimate(
     decoder_extra: u64,
 ) -> u64 {
     let rgb = pixels.saturating_mul(3);
-    let conversion = if is_rgb8 {
-        decoded
-    } else {
-        decoded.saturating_add(rgb)
-    };
-    let rotation = if orientation >= 5 {
-        rgb.saturating_mul(2)
-    } else {
-        0
-    };
+    let conversion = if is_rgb8 { decoded } else { decoded.saturating_add(rgb) };
+    let rotation = if orientation >= 5 { rgb.saturating_mul(2) } else { 0 };
     conversion.max(rotation).saturating_add(decoder_extra)
 }
 
 /// Applies EXIF orientation `orientation` (1..=8; others are treated as 1)
 /// to stored pixels, giving the upright image.
 fn orient(img: image::RgbImage, orientation: u16) -> image::RgbImage {
-    let Some(o) = u8::try_from(orientation)
-        .ok()
-        .and_then(image::metadata::Orientation::from_exif)
+    let Some(o) = u8::try_from(orientation).ok().and_then(image::metadata::Orientation::from_exif)
     else {
         return img;
     };
@@ -1120,14 +1048,8 @@ mod tests {
 
     #[test]
     fn sniffs_magic_bytes_and_names_what_else_was_seen() {
-        assert_eq!(
-            sniff_format(b"\x89PNG\r\n\x1a\nrest").unwrap(),
-            ImageFormat::Png
-        );
-        assert_eq!(
-            sniff_format(b"\xff\xd8\xff\xe0").unwrap(),
-            ImageFormat::Jpeg
-        );
+        assert_eq!(sniff_format(b"\x89PNG\r\n\x1a\nrest").unwrap(), ImageFormat::Png);
+        assert_eq!(sniff_format(b"\xff\xd8\xff\xe0").unwrap(), ImageFormat::Jpeg);
         let msg = |b: &[u8]| sniff_format(b).unwrap_err().to_string();
         assert!(msg(b"").contains("empty"), "{}", msg(b""));
         assert!(msg(b"lat,lon\n1,2\n").contains("looks like text"));
@@ -1142,13 +1064,7 @@ mod tests {
 
     #[test]
     fn dms_closed_form_and_hemispheres() {
-        let v = dms_coordinate(
-            &[(46, 1), (50, 1), (3375, 100)],
-            Some(b'N'),
-            b'N',
-            b'S',
-            90.0,
-        );
+        let v = dms_coordinate(&[(46, 1), (50, 1), (3375, 100)], Some(b'N'), b'N', b'S', 90.0);
         assert!((v.unwrap() - (46.0 + 50.0 / 60.0 + 33.75 / 3600.0)).abs() < 1e-12);
         let v = dms_coordinate(&[(91, 1), (59, 1), (0, 1)], Some(b'W'), b'E', b'W', 180.0);
         assert!((v.unwrap() + (91.0 + 59.0 / 60.0)).abs() < 1e-12);
@@ -1231,10 +1147,7 @@ mod tests {
         let mut progressive = sos.to_vec();
         progressive.extend_from_slice(&[0x55, 0xFF, 0xC4, 0x00, 0x04, 0xFF, 0xD9]);
         progressive.extend_from_slice(&sos);
-        assert!(
-            !jpeg_reaches_eoi(&progressive, 0),
-            "FF D9 inside a DHT is not EOI"
-        );
+        assert!(!jpeg_reaches_eoi(&progressive, 0), "FF D9 inside a DHT is not EOI");
         progressive.extend_from_slice(&[0x01, 0xFF, 0xD9]);
         assert!(jpeg_reaches_eoi(&progressive, 0));
     }
@@ -1243,8 +1156,6 @@ mod tests {
     fn jpeg_process_names() {
         assert_eq!(unsupported_jpeg_process(0xC0), None);
         assert_eq!(unsupported_jpeg_process(0xC2), None);
-        assert!(unsupported_jpeg_process(0xCA)
-            .unwrap()
-            .contains("progressive arithmetic"));
+        assert!(unsupported_jpeg_process(0xCA).unwrap().contains("progressive arithmetic"));
     }
 }

@@ -1671,9 +1671,10 @@ mod tests {
     /// ground points. Needs the real data folder (fails without it).
     #[test]
     fn ortholoc_demo_pose_is_recovered() {
-        let root = std::env::var("SKYLOC_DATA").map(std::path::PathBuf::from).unwrap_or_else(|_| {
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data")
-        });
+        let root =
+            std::env::var("SKYLOC_DATA").map(std::path::PathBuf::from).unwrap_or_else(|_| {
+                std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data")
+            });
         let dir = root.join("ortholoc-demo/gt");
         let (Ok(k), Ok(e)) = (
             std::fs::read_to_string(dir.join("urban_residential_intrinsics.json")),

@@ -192,22 +192,11 @@ pub fn ransac(
     if src.len() != dst.len() {
         return Err(Error::bad_input(
             "RANSAC",
-            format!(
-                "{} source points but {} destination points",
-                src.len(),
-                dst.len()
-            ),
+            format!("{} source points but {} destination points", src.len(), dst.len()),
         ));
     }
-    if !src
-        .iter()
-        .chain(dst)
-        .all(|p| p[0].is_finite() && p[1].is_finite())
-    {
-        return Err(Error::bad_input(
-            "RANSAC",
-            "a point coordinate is not finite",
-        ));
+    if !src.iter().chain(dst).all(|p| p[0].is_finite() && p[1].is_finite()) {
+        return Err(Error::bad_input("RANSAC", "a point coordinate is not finite"));
     }
     let model = params.model;
     let s = model.min_samples();
@@ -218,9 +207,8 @@ pub fn ransac(
     let thr = params.threshold_px;
     let mut rng = SplitMix64::new(params.seed);
     let mut idx = [0usize; 4];
-    let sample = idx
-        .get_mut(..s)
-        .ok_or_else(|| Error::internal("RANSAC", "sample size above 4"))?;
+    let sample =
+        idx.get_mut(..s).ok_or_else(|| Error::internal("RANSAC", "sample size above 4"))?;
     let (mut ss, mut sd) = ([[0.0f64; 2]; 4], [[0.0f64; 2]; 4]);
 
     let mut best: Option<(usize, f64, Transform2)> = None;
@@ -252,11 +240,7 @@ pub fn ransac(
         };
         if better {
             best = Some((count, cost, t));
-            needed = needed.min(required_trials(
-                count as f64 / n as f64,
-                s,
-                params.confidence,
-            ));
+            needed = needed.min(required_trials(count as f64 / n as f64, s, params.confidence));
         }
     }
 
@@ -275,11 +259,8 @@ pub fn ransac(
         let new_inliers = inlier_set(&t.to_row_major(), src, dst, thr);
         // The first refit replaces the hypothesis unless it loses all support;
         // later refits are kept only while the inlier count grows.
-        let accept = if refit == 0 {
-            new_inliers.len() > s
-        } else {
-            new_inliers.len() > inliers.len()
-        };
+        let accept =
+            if refit == 0 { new_inliers.len() > s } else { new_inliers.len() > inliers.len() };
         if !accept {
             break;
         }
@@ -290,11 +271,7 @@ pub fn ransac(
             break;
         }
     }
-    Ok(Some(RansacFit {
-        transform,
-        inliers,
-        trials,
-    }))
+    Ok(Some(RansacFit { transform, inliers, trials }))
 }
 
 #[cfg(test)]
@@ -313,17 +290,9 @@ mod tests {
         let (c, s) = (0.4f64.cos(), 0.4f64.sin());
         match model {
             TransformModel::Euclidean => Matrix3::new(c, -s, 60.0, s, c, -35.0, 0.0, 0.0, 1.0),
-            TransformModel::Similarity => Matrix3::new(
-                0.8 * c,
-                -0.8 * s,
-                60.0,
-                0.8 * s,
-                0.8 * c,
-                -35.0,
-                0.0,
-                0.0,
-                1.0,
-            ),
+            TransformModel::Similarity => {
+                Matrix3::new(0.8 * c, -0.8 * s, 60.0, 0.8 * s, 0.8 * c, -35.0, 0.0, 0.0, 1.0)
+            }
             TransformModel::Affine => Matrix3::new(0.9, 0.15, 25.0, -0.2, 1.1, 40.0, 0.0, 0.0, 1.0),
             TransformModel::Projective => {
                 Matrix3::new(0.95, 0.1, 20.0, -0.05, 1.05, 10.0, 3e-4, -2e-4, 1.0)
@@ -378,11 +347,7 @@ mod tests {
             for (seed, outliers) in [(1u64, 0.3), (2, 0.6)] {
                 let m = truth(model);
                 let (src, dst, good) = data(seed, 300, outliers, &m);
-                let params = RansacParams {
-                    model,
-                    seed,
-                    ..Default::default()
-                };
+                let params = RansacParams { model, seed, ..Default::default() };
                 let fit = ransac(&src, &dst, &params).unwrap().unwrap();
                 let e = corner_error(&fit.transform.matrix, &m);
                 assert!(e < 3.0, "{model} {outliers}: corner error {e}");
@@ -401,9 +366,7 @@ mod tests {
         let a = ransac(&src, &dst, &p).unwrap().unwrap();
         let b = ransac(&src, &dst, &p).unwrap().unwrap();
         assert_eq!(a, b);
-        let c = ransac(&src, &dst, &RansacParams { seed: 99, ..p })
-            .unwrap()
-            .unwrap();
+        let c = ransac(&src, &dst, &RansacParams { seed: 99, ..p }).unwrap().unwrap();
         assert_eq!(a.inliers, c.inliers);
     }
 
@@ -411,15 +374,9 @@ mod tests {
     fn confidence_one_runs_all_trials_and_early_stop_runs_fewer() {
         let m = truth(TransformModel::Affine);
         let (src, dst, _) = data(6, 100, 0.2, &m);
-        let all = RansacParams {
-            confidence: 1.0,
-            max_trials: 300,
-            ..Default::default()
-        };
+        let all = RansacParams { confidence: 1.0, max_trials: 300, ..Default::default() };
         assert_eq!(ransac(&src, &dst, &all).unwrap().unwrap().trials, 300);
-        let early = ransac(&src, &dst, &RansacParams::default())
-            .unwrap()
-            .unwrap();
+        let early = ransac(&src, &dst, &RansacParams::default()).unwrap().unwrap();
         assert!(early.trials < 50, "{}", early.trials);
     }
 
@@ -444,12 +401,9 @@ mod tests {
         assert_eq!(ransac(&src, &src, &p).unwrap(), None);
         // Pure noise: no three-point hypothesis explains a fourth pair.
         let mut r = SplitMix64::new(3);
-        let src: Vec<[f64; 2]> = (0..8)
-            .map(|i| [i as f64 * 60.0, (i * i % 7) as f64 * 70.0])
-            .collect();
-        let dst: Vec<[f64; 2]> = (0..8)
-            .map(|_| [r.next_f64() * 1e5, r.next_f64() * 1e5])
-            .collect();
+        let src: Vec<[f64; 2]> =
+            (0..8).map(|i| [i as f64 * 60.0, (i * i % 7) as f64 * 70.0]).collect();
+        let dst: Vec<[f64; 2]> = (0..8).map(|_| [r.next_f64() * 1e5, r.next_f64() * 1e5]).collect();
         assert_eq!(ransac(&src, &dst, &p).unwrap(), None);
         // All pairs identical: every sample is degenerate.
         let same = [[5.0, 5.0]; 10];
@@ -461,26 +415,15 @@ mod tests {
         let m = truth(TransformModel::Affine);
         let src = [[0.0, 0.0], [100.0, 0.0], [0.0, 100.0], [80.0, 90.0]];
         let dst: Vec<[f64; 2]> = src.iter().map(|&p| apply_matrix(&m, p).unwrap()).collect();
-        let fit = ransac(&src, &dst, &RansacParams::default())
-            .unwrap()
-            .unwrap();
+        let fit = ransac(&src, &dst, &RansacParams::default()).unwrap().unwrap();
         assert_eq!(fit.inliers, vec![0, 1, 2, 3]);
         assert!(corner_error(&fit.transform.matrix, &m) < 1e-6);
         // Collinear data: affine samples are all degenerate.
         let line: Vec<[f64; 2]> = (0..20).map(|i| [i as f64, 2.0 * i as f64]).collect();
-        assert_eq!(
-            ransac(&line, &line, &RansacParams::default()).unwrap(),
-            None
-        );
+        assert_eq!(ransac(&line, &line, &RansacParams::default()).unwrap(), None);
         // ... but a similarity fits them.
-        let sim = RansacParams {
-            model: TransformModel::Similarity,
-            ..Default::default()
-        };
-        assert_eq!(
-            ransac(&line, &line, &sim).unwrap().unwrap().inliers.len(),
-            20
-        );
+        let sim = RansacParams { model: TransformModel::Similarity, ..Default::default() };
+        assert_eq!(ransac(&line, &line, &sim).unwrap().unwrap().inliers.len(), 20);
     }
 
     #[test]
@@ -494,9 +437,7 @@ mod tests {
             src.push(copy.0);
             dst.push(copy.1);
         }
-        let fit = ransac(&src, &dst, &RansacParams::default())
-            .unwrap()
-            .unwrap();
+        let fit = ransac(&src, &dst, &RansacParams::default()).unwrap().unwrap();
         assert_eq!(fit.inliers.len(), 100);
         assert!(corner_error(&fit.transform.matrix, &m) < 3.0);
     }
@@ -504,24 +445,15 @@ mod tests {
     #[test]
     fn threshold_is_strict() {
         // Identity data plus one pair exactly 20 px off: not an inlier.
-        let mut src: Vec<[f64; 2]> = (0..10)
-            .map(|i| [(i * 37 % 11) as f64 * 40.0, (i * 13 % 7) as f64 * 60.0])
-            .collect();
+        let mut src: Vec<[f64; 2]> =
+            (0..10).map(|i| [(i * 37 % 11) as f64 * 40.0, (i * 13 % 7) as f64 * 60.0]).collect();
         let mut dst = src.clone();
         src.push([200.0, 200.0]);
         dst.push([220.0, 200.0]);
-        let fit = ransac(&src, &dst, &RansacParams::default())
-            .unwrap()
-            .unwrap();
+        let fit = ransac(&src, &dst, &RansacParams::default()).unwrap().unwrap();
         assert_eq!(fit.inliers, (0..10).collect::<Vec<_>>());
-        let loose = RansacParams {
-            threshold_px: 20.000001,
-            ..Default::default()
-        };
-        assert_eq!(
-            ransac(&src, &dst, &loose).unwrap().unwrap().inliers.len(),
-            11
-        );
+        let loose = RansacParams { threshold_px: 20.000001, ..Default::default() };
+        assert_eq!(ransac(&src, &dst, &loose).unwrap().unwrap().inliers.len(), 11);
     }
 
     #[test]
@@ -533,22 +465,10 @@ mod tests {
         b[2][1] = f64::INFINITY;
         assert!(ransac(&a, &b, &p).is_err());
         for bad in [
-            RansacParams {
-                threshold_px: 0.0,
-                ..p.clone()
-            },
-            RansacParams {
-                threshold_px: f64::NAN,
-                ..p.clone()
-            },
-            RansacParams {
-                max_trials: 0,
-                ..p.clone()
-            },
-            RansacParams {
-                confidence: 1.5,
-                ..p.clone()
-            },
+            RansacParams { threshold_px: 0.0, ..p.clone() },
+            RansacParams { threshold_px: f64::NAN, ..p.clone() },
+            RansacParams { max_trials: 0, ..p.clone() },
+            RansacParams { confidence: 1.5, ..p.clone() },
         ] {
             assert!(matches!(ransac(&a, &a, &bad), Err(Error::BadInput { .. })));
         }

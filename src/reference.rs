@@ -30,13 +30,17 @@ pub fn describe_reference_image(
     tiling: &TilingInfo,
 ) -> Result<Vec<TileRecord>> {
     if image.dimensions() != (georef.width, georef.height) {
-        return Err(Error::bad_input(format!("{region}/{stem}"), "image size differs from its georeference"));
+        return Err(Error::bad_input(
+            format!("{region}/{stem}"),
+            "image size differs from its georeference",
+        ));
     }
     let gsd = georef.ground_sample_distance_m().with_context(|| format!("{region}/{stem}"))?;
     let mut out = Vec::new();
     for rect in plan_tiles(image.dimensions(), gsd, tiling.tile_side_m, tiling.overlap)? {
         let name = format!("{region}/{stem}@{},{}", rect.x0, rect.y0);
-        let crop = image::imageops::crop_imm(image, rect.x0, rect.y0, rect.width, rect.height).to_image();
+        let crop =
+            image::imageops::crop_imm(image, rect.x0, rect.y0, rect.width, rect.height).to_image();
         let f = extractor.describe_tile(&crop, tiling.max_keypoints).with_context(|| &name)?;
         let side_m = f64::from(rect.width.max(rect.height)) * gsd;
         out.push(TileRecord {
@@ -56,7 +60,9 @@ pub fn describe_reference_image(
 
 /// The tile downscaled to at most [`DISPLAY_IMAGE_SIDE_PX`] and JPEG-encoded.
 pub fn display_jpeg(tile: &RgbImage) -> Result<Vec<u8>> {
-    let scale = (f64::from(DISPLAY_IMAGE_SIDE_PX) / f64::from(tile.width().max(tile.height()).max(1))).min(1.0);
+    let scale = (f64::from(DISPLAY_IMAGE_SIDE_PX)
+        / f64::from(tile.width().max(tile.height()).max(1)))
+    .min(1.0);
     let display = image::imageops::resize(
         tile,
         ((f64::from(tile.width()) * scale).round() as u32).max(1),

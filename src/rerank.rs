@@ -77,10 +77,9 @@ impl FromStr for RerankScore {
         match s.trim().to_ascii_lowercase().as_str() {
             "f_dist" | "fdist" => Ok(RerankScore::FDist),
             "f_num" | "fnum" => Ok(RerankScore::FNum),
-            _ => Err(Error::bad_input(
-                "rerank score",
-                format!("{s:?} is not one of f_dist, f_num"),
-            )),
+            _ => {
+                Err(Error::bad_input("rerank score", format!("{s:?} is not one of f_dist, f_num")))
+            }
         }
     }
 }
@@ -113,21 +112,11 @@ impl Features<'_> {
         if self.image_size.0 == 0 || self.image_size.1 == 0 {
             return Err(Error::bad_input(
                 "features",
-                format!(
-                    "image size {}×{} is empty",
-                    self.image_size.0, self.image_size.1
-                ),
+                format!("image size {}×{} is empty", self.image_size.0, self.image_size.1),
             ));
         }
-        if !self
-            .keypoints
-            .iter()
-            .all(|p| p[0].is_finite() && p[1].is_finite())
-        {
-            return Err(Error::bad_input(
-                "features",
-                "a keypoint coordinate is not finite",
-            ));
+        if !self.keypoints.iter().all(|p| p[0].is_finite() && p[1].is_finite()) {
+            return Err(Error::bad_input("features", "a keypoint coordinate is not finite"));
         }
         Ok(())
     }
@@ -138,17 +127,7 @@ impl Features<'_> {
 pub fn frame_matrix(image_size: (u32, u32)) -> Matrix3<f64> {
     let kx = FDIST_FRAME_PX / f64::from(image_size.0.max(1));
     let ky = FDIST_FRAME_PX / f64::from(image_size.1.max(1));
-    Matrix3::new(
-        kx,
-        0.0,
-        0.5 * kx - 0.5,
-        0.0,
-        ky,
-        0.5 * ky - 0.5,
-        0.0,
-        0.0,
-        1.0,
-    )
+    Matrix3::new(kx, 0.0, 0.5 * kx - 0.5, 0.0, ky, 0.5 * ky - 0.5, 0.0, 0.0, 1.0)
 }
 
 /// Own pixel `p` of an image of `image_size` in the S-frame.
@@ -232,14 +211,7 @@ fn empty_candidate(
         RerankScore::FDist => f64::INFINITY,
         RerankScore::FNum => 0.0,
     };
-    RankedCandidate {
-        tile,
-        global_rank,
-        matches,
-        score,
-        inliers: Vec::new(),
-        transform: None,
-    }
+    RankedCandidate { tile, global_rank, matches, score, inliers: Vec::new(), transform: None }
 }
 
 /// Matches, filters, fits and scores one candidate tile against the query
@@ -263,10 +235,9 @@ pub fn score_candidate(
 
     let (mut src, mut dst, mut kps) = (Vec::new(), Vec::new(), Vec::new());
     for m in &kept {
-        if let (Some(&q), Some(&r)) = (
-            query.keypoints.get(m.query),
-            tile.keypoints.get(m.reference),
-        ) {
+        if let (Some(&q), Some(&r)) =
+            (query.keypoints.get(m.query), tile.keypoints.get(m.reference))
+        {
             src.push(to_frame(query.image_size, q));
             dst.push(to_frame(tile.image_size, r));
             kps.push((m.query, m.reference, q, r));
@@ -279,12 +250,7 @@ pub fn score_candidate(
     let Some(fit) =
         ransac(&src, &dst, &ransac_params).with_context(|| format!("tile {tile_id}"))?
     else {
-        return Ok(empty_candidate(
-            tile_id,
-            global_rank,
-            kept.len(),
-            params.score,
-        ));
+        return Ok(empty_candidate(tile_id, global_rank, kept.len(), params.score));
     };
 
     let mut inliers = Vec::with_capacity(fit.inliers.len());
@@ -292,21 +258,11 @@ pub fn score_candidate(
     for &i in &fit.inliers {
         if let (Some(s), Some(d), Some(&(qk, tk, qp, tp))) = (src.get(i), dst.get(i), kps.get(i)) {
             sum += ((s[0] - d[0]) * (s[0] - d[0]) + (s[1] - d[1]) * (s[1] - d[1])).sqrt();
-            inliers.push(InlierPair {
-                query_kp: qk,
-                tile_kp: tk,
-                query_px: qp,
-                tile_px: tp,
-            });
+            inliers.push(InlierPair { query_kp: qk, tile_kp: tk, query_px: qp, tile_px: tp });
         }
     }
     if inliers.is_empty() {
-        return Ok(empty_candidate(
-            tile_id,
-            global_rank,
-            kept.len(),
-            params.score,
-        ));
+        return Ok(empty_candidate(tile_id, global_rank, kept.len(), params.score));
     }
     let score = match params.score {
         RerankScore::FDist => sum / inliers.len() as f64,
@@ -363,9 +319,7 @@ mod tests {
     /// `n` random unit descriptors of dimension 16.
     fn descriptors(seed: u64, n: usize) -> Vec<f32> {
         let mut r = SplitMix64::new(seed);
-        let mut v: Vec<f32> = (0..n * 16)
-            .map(|_| (r.next_f64() * 2.0 - 1.0) as f32)
-            .collect();
+        let mut v: Vec<f32> = (0..n * 16).map(|_| (r.next_f64() * 2.0 - 1.0) as f32).collect();
         for row in v.chunks_exact_mut(16) {
             let norm = row.iter().map(|x| x * x).sum::<f32>().sqrt();
             row.iter_mut().for_each(|x| *x /= norm);
@@ -375,9 +329,7 @@ mod tests {
 
     fn keypoints(seed: u64, n: usize, w: f64, h: f64) -> Vec<[f64; 2]> {
         let mut r = SplitMix64::new(seed);
-        (0..n)
-            .map(|_| [r.next_f64() * w, r.next_f64() * h])
-            .collect()
+        (0..n).map(|_| [r.next_f64() * w, r.next_f64() * h]).collect()
     }
 
     struct Tile {
@@ -408,19 +360,11 @@ mod tests {
                 [(s[0] + shift + 0.5) / 2.0 - 0.5, (s[1] + 0.5) / 2.0 - 0.5]
             })
             .collect();
-        Tile {
-            kps,
-            desc: query.desc.clone(),
-            size: (250, 250),
-        }
+        Tile { kps, desc: query.desc.clone(), size: (250, 250) }
     }
 
     fn query() -> Tile {
-        Tile {
-            kps: keypoints(1, 60, 1000.0, 1000.0),
-            desc: descriptors(2, 60),
-            size: (1000, 1000),
-        }
+        Tile { kps: keypoints(1, 60, 1000.0, 1000.0), desc: descriptors(2, 60), size: (1000, 1000) }
     }
 
     #[test]
@@ -454,30 +398,17 @@ mod tests {
     fn unrelated_and_tiny_candidates_score_infinity() {
         let q = query();
         // Unrelated descriptors on one spot: every RANSAC sample is degenerate.
-        let junk = Tile {
-            kps: vec![[100.0, 100.0]; 60],
-            desc: descriptors(6, 60),
-            size: (250, 250),
-        };
-        let tiny = Tile {
-            kps: q.kps[..2].to_vec(),
-            desc: q.desc[..32].to_vec(),
-            size: (1000, 1000),
-        };
-        let empty = Tile {
-            kps: vec![],
-            desc: vec![],
-            size: (100, 100),
-        };
+        let junk =
+            Tile { kps: vec![[100.0, 100.0]; 60], desc: descriptors(6, 60), size: (250, 250) };
+        let tiny =
+            Tile { kps: q.kps[..2].to_vec(), desc: q.desc[..32].to_vec(), size: (1000, 1000) };
+        let empty = Tile { kps: vec![], desc: vec![], size: (100, 100) };
         for t in [&junk, &tiny, &empty] {
             let c = score_candidate(&q.features(), &t.features(), 0, 0, &RerankParams::default())
                 .unwrap();
             assert_eq!(c.score, f64::INFINITY);
             assert!(c.inliers.is_empty() && c.transform.is_none());
-            let p = RerankParams {
-                score: RerankScore::FNum,
-                ..Default::default()
-            };
+            let p = RerankParams { score: RerankScore::FNum, ..Default::default() };
             let c = score_candidate(&q.features(), &t.features(), 0, 0, &p).unwrap();
             assert_eq!(c.score, 0.0);
         }
@@ -501,36 +432,19 @@ mod tests {
             (13, far2.features()),
         ];
         let r = rerank(&q.features(), &cands, &RerankParams::default()).unwrap();
-        assert_eq!(
-            r.iter().map(|c| c.tile).collect::<Vec<_>>(),
-            vec![12, 11, 13, 10]
-        );
-        assert_eq!(
-            r.iter().map(|c| c.global_rank).collect::<Vec<_>>(),
-            vec![2, 1, 3, 0]
-        );
-        let p = RerankParams {
-            score: RerankScore::FNum,
-            ..Default::default()
-        };
+        assert_eq!(r.iter().map(|c| c.tile).collect::<Vec<_>>(), vec![12, 11, 13, 10]);
+        assert_eq!(r.iter().map(|c| c.global_rank).collect::<Vec<_>>(), vec![2, 1, 3, 0]);
+        let p = RerankParams { score: RerankScore::FNum, ..Default::default() };
         let r = rerank(&q.features(), &cands, &p).unwrap();
         // Equal inlier counts keep the global order; the junk tile is last.
-        assert_eq!(
-            r.iter().map(|c| c.tile).collect::<Vec<_>>(),
-            vec![11, 12, 13, 10]
-        );
+        assert_eq!(r.iter().map(|c| c.tile).collect::<Vec<_>>(), vec![11, 12, 13, 10]);
     }
 
     #[test]
     fn a_candidate_does_not_depend_on_the_others() {
         let q = query();
         let t = shifted_tile(&q, 5.0);
-        let alone = rerank(
-            &q.features(),
-            &[(1, t.features())],
-            &RerankParams::default(),
-        )
-        .unwrap();
+        let alone = rerank(&q.features(), &[(1, t.features())], &RerankParams::default()).unwrap();
         let direct =
             score_candidate(&q.features(), &t.features(), 1, 0, &RerankParams::default()).unwrap();
         assert_eq!(alone[0], direct);
@@ -543,27 +457,11 @@ mod tests {
         let q = query();
         let mut bad = shifted_tile(&q, 1.0);
         bad.kps.pop();
-        assert!(score_candidate(
-            &q.features(),
-            &bad.features(),
-            4,
-            0,
-            &RerankParams::default()
-        )
-        .is_err());
-        let zero = Tile {
-            kps: vec![],
-            desc: vec![],
-            size: (0, 10),
-        };
-        assert!(score_candidate(
-            &q.features(),
-            &zero.features(),
-            4,
-            0,
-            &RerankParams::default()
-        )
-        .is_err());
+        assert!(score_candidate(&q.features(), &bad.features(), 4, 0, &RerankParams::default())
+            .is_err());
+        let zero = Tile { kps: vec![], desc: vec![], size: (0, 10) };
+        assert!(score_candidate(&q.features(), &zero.features(), 4, 0, &RerankParams::default())
+            .is_err());
         let other_dim = vec![0.5f32; 8];
         let kps = [[0.0, 0.0]];
         let f = Features {
@@ -577,23 +475,11 @@ mod tests {
     #[test]
     fn own_pixel_model_classes() {
         use TransformModel::*;
-        assert_eq!(
-            own_pixel_model(Euclidean, (2.0, 2.0), (2.0, 2.0)),
-            Euclidean
-        );
-        assert_eq!(
-            own_pixel_model(Euclidean, (2.0, 2.0), (1.0, 1.0)),
-            Similarity
-        );
+        assert_eq!(own_pixel_model(Euclidean, (2.0, 2.0), (2.0, 2.0)), Euclidean);
+        assert_eq!(own_pixel_model(Euclidean, (2.0, 2.0), (1.0, 1.0)), Similarity);
         assert_eq!(own_pixel_model(Similarity, (2.0, 1.0), (1.0, 1.0)), Affine);
-        assert_eq!(
-            own_pixel_model(Projective, (2.0, 1.0), (1.0, 1.0)),
-            Projective
-        );
+        assert_eq!(own_pixel_model(Projective, (2.0, 1.0), (1.0, 1.0)), Projective);
         assert_eq!("fnum".parse::<RerankScore>().unwrap(), RerankScore::FNum);
-        assert_eq!(
-            serde_json::to_string(&RerankScore::FDist).unwrap(),
-            "\"f_dist\""
-        );
+        assert_eq!(serde_json::to_string(&RerankScore::FDist).unwrap(), "\"f_dist\"");
     }
 }

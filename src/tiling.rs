@@ -37,16 +37,30 @@ fn starts(len: u32, size: u32, overlap: f64) -> Vec<u32> {
     }
     let step = (f64::from(size) * (1.0 - overlap)).max(1.0);
     let n = (f64::from(len - size) / step).ceil() as u32 + 1;
-    (0..n).map(|i| ((f64::from(len - size) * f64::from(i) / f64::from(n - 1)).round()) as u32).collect()
+    (0..n)
+        .map(|i| ((f64::from(len - size) * f64::from(i) / f64::from(n - 1)).round()) as u32)
+        .collect()
 }
 
 /// Rectangles of square tiles of ground side `side_m` (clipped to the image)
 /// covering an image of `size` pixels with ground sample distance `gsd_m`.
 ///
 /// Errors ([`Error::BadInput`]) for non-positive sizes, or an overlap outside `[0, 0.9]`.
-pub fn plan_tiles(size: (u32, u32), gsd_m: f64, side_m: f64, overlap: f64) -> Result<Vec<TileRect>> {
-    if size.0 == 0 || size.1 == 0 || !(gsd_m > 0.0 && gsd_m.is_finite()) || !(side_m > 0.0 && side_m.is_finite()) {
-        return Err(Error::bad_input("tiling", format!("image {size:?}, GSD {gsd_m} m, side {side_m} m")));
+pub fn plan_tiles(
+    size: (u32, u32),
+    gsd_m: f64,
+    side_m: f64,
+    overlap: f64,
+) -> Result<Vec<TileRect>> {
+    if size.0 == 0
+        || size.1 == 0
+        || !(gsd_m > 0.0 && gsd_m.is_finite())
+        || !(side_m > 0.0 && side_m.is_finite())
+    {
+        return Err(Error::bad_input(
+            "tiling",
+            format!("image {size:?}, GSD {gsd_m} m, side {side_m} m"),
+        ));
     }
     if !(0.0..=0.9).contains(&overlap) {
         return Err(Error::bad_input("tiling", format!("overlap {overlap} is outside [0, 0.9]")));
@@ -92,13 +106,28 @@ mod tests {
         assert!(xs.windows(2).all(|p| p[1] - p[0] <= side / 2));
         let small = plan_tiles((212, 212), 0.5, 100.0, 0.5).unwrap();
         assert_eq!(small.len(), 4);
-        assert_eq!(plan_tiles((50, 40), 0.5, 100.0, 0.5).unwrap(), vec![TileRect { x0: 0, y0: 0, width: 50, height: 40 }]);
+        assert_eq!(
+            plan_tiles((50, 40), 0.5, 100.0, 0.5).unwrap(),
+            vec![TileRect { x0: 0, y0: 0, width: 50, height: 40 }]
+        );
         assert!(plan_tiles((50, 40), 0.5, 100.0, 0.95).is_err());
     }
 
     #[test]
     fn crop_georef_moves_the_origin_only() {
-        let src = TileGeoref::new("s", 1000, 800, GeoTransform { crs: Crs::LocalMetric, origin_x: 100.0, origin_y: 500.0, pixel_width: 0.5, pixel_height: 0.25 }).unwrap();
+        let src = TileGeoref::new(
+            "s",
+            1000,
+            800,
+            GeoTransform {
+                crs: Crs::LocalMetric,
+                origin_x: 100.0,
+                origin_y: 500.0,
+                pixel_width: 0.5,
+                pixel_height: 0.25,
+            },
+        )
+        .unwrap();
         let rect = TileRect { x0: 10, y0: 20, width: 100, height: 100 };
         let t = crop_georef(&src, &rect, "c".into()).unwrap();
         let a = t.transform.pixel_to_crs([3.0, 4.0]);

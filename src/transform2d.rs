@@ -134,10 +134,7 @@ pub struct Transform2 {
 impl Transform2 {
     /// The identity of `model`.
     pub fn identity(model: TransformModel) -> Self {
-        Self {
-            model,
-            matrix: Matrix3::identity(),
-        }
+        Self { model, matrix: Matrix3::identity() }
     }
 
     /// Maps source pixel `p` to the destination; `None` when `p` maps to
@@ -216,29 +213,15 @@ pub fn fit(model: TransformModel, src: &[[f64; 2]], dst: &[[f64; 2]]) -> Result<
     if src.len() != dst.len() {
         return Err(Error::bad_input(
             "transform fit",
-            format!(
-                "{} source points but {} destination points",
-                src.len(),
-                dst.len()
-            ),
+            format!("{} source points but {} destination points", src.len(), dst.len()),
         ));
     }
     let needed = model.min_samples();
     if src.len() < needed {
-        return Err(Error::TooFewMatches {
-            needed,
-            got: src.len(),
-        });
+        return Err(Error::TooFewMatches { needed, got: src.len() });
     }
-    if !src
-        .iter()
-        .chain(dst)
-        .all(|p| p[0].is_finite() && p[1].is_finite())
-    {
-        return Err(Error::bad_input(
-            "transform fit",
-            "a point coordinate is not finite",
-        ));
+    if !src.iter().chain(dst).all(|p| p[0].is_finite() && p[1].is_finite()) {
+        return Err(Error::bad_input("transform fit", "a point coordinate is not finite"));
     }
     let matrix = match model {
         TransformModel::Euclidean => fit_umeyama(src, dst, false)?,
@@ -247,10 +230,7 @@ pub fn fit(model: TransformModel, src: &[[f64; 2]], dst: &[[f64; 2]]) -> Result<
         TransformModel::Projective => fit_projective(src, dst)?,
     };
     if !matrix.iter().all(|v| v.is_finite()) {
-        return Err(Error::bad_input(
-            "transform fit",
-            "the fit is numerically degenerate",
-        ));
+        return Err(Error::bad_input("transform fit", "the fit is numerically degenerate"));
     }
     Ok(Transform2 { model, matrix })
 }
@@ -355,68 +335,40 @@ fn fit_affine(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Result<Matrix3<f64>> {
     }
     let n = src.len() as f64;
     let s = Matrix2::new(ss[0], ss[1], ss[1], ss[2]);
-    let s_inv = s
-        .try_inverse()
-        .ok_or_else(|| degenerate("source points are collinear"))?;
+    let s_inv = s.try_inverse().ok_or_else(|| degenerate("source points are collinear"))?;
     let a = Matrix2::new(b00 / n, b01 / n, b10 / n, b11 / n) * s_inv;
     let tx = md[0] - (a[(0, 0)] * ms[0] + a[(0, 1)] * ms[1]);
     let ty = md[1] - (a[(1, 0)] * ms[0] + a[(1, 1)] * ms[1]);
-    Ok(Matrix3::new(
-        a[(0, 0)],
-        a[(0, 1)],
-        tx,
-        a[(1, 0)],
-        a[(1, 1)],
-        ty,
-        0.0,
-        0.0,
-        1.0,
-    ))
+    Ok(Matrix3::new(a[(0, 0)], a[(0, 1)], tx, a[(1, 0)], a[(1, 1)], ty, 0.0, 0.0, 1.0))
 }
 
 /// Hartley's normalization: centroid to the origin, mean distance √2.
 fn hartley(pts: &[[f64; 2]]) -> Result<Matrix3<f64>> {
     let (m, _) = moments(pts);
-    let mean_dist = pts
-        .iter()
-        .map(|p| (sq(p[0] - m[0]) + sq(p[1] - m[1])).sqrt())
-        .sum::<f64>()
+    let mean_dist = pts.iter().map(|p| (sq(p[0] - m[0]) + sq(p[1] - m[1])).sqrt()).sum::<f64>()
         / pts.len() as f64;
     if !above(mean_dist, 0.0) {
         return Err(degenerate("points coincide"));
     }
     let k = std::f64::consts::SQRT_2 / mean_dist;
-    Ok(Matrix3::new(
-        k,
-        0.0,
-        -k * m[0],
-        0.0,
-        k,
-        -k * m[1],
-        0.0,
-        0.0,
-        1.0,
-    ))
+    Ok(Matrix3::new(k, 0.0, -k * m[0], 0.0, k, -k * m[1], 0.0, 0.0, 1.0))
 }
 
 /// True when some three of the four points are (numerically) collinear: the
 /// triangle's doubled area is tiny relative to its squared longest side.
 fn any_three_collinear(p: &[[f64; 2]]) -> bool {
     const TRIPLES: [[usize; 3]; 4] = [[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]];
-    TRIPLES
-        .iter()
-        .any(|&[i, j, k]| match (p.get(i), p.get(j), p.get(k)) {
-            (Some(a), Some(b), Some(c)) => {
-                let (ux, uy) = (b[0] - a[0], b[1] - a[1]);
-                let (vx, vy) = (c[0] - a[0], c[1] - a[1]);
-                let area2 = (ux * vy - uy * vx).abs();
-                let l2 = (ux * ux + uy * uy)
-                    .max(vx * vx + vy * vy)
-                    .max(sq(c[0] - b[0]) + sq(c[1] - b[1]));
-                !above(area2, DEGENERACY_REL_TOL.sqrt() * l2)
-            }
-            _ => true,
-        })
+    TRIPLES.iter().any(|&[i, j, k]| match (p.get(i), p.get(j), p.get(k)) {
+        (Some(a), Some(b), Some(c)) => {
+            let (ux, uy) = (b[0] - a[0], b[1] - a[1]);
+            let (vx, vy) = (c[0] - a[0], c[1] - a[1]);
+            let area2 = (ux * vy - uy * vx).abs();
+            let l2 =
+                (ux * ux + uy * uy).max(vx * vx + vy * vy).max(sq(c[0] - b[0]) + sq(c[1] - b[1]));
+            !above(area2, DEGENERACY_REL_TOL.sqrt() * l2)
+        }
+        _ => true,
+    })
 }
 
 fn fit_projective(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Result<Matrix3<f64>> {
@@ -434,14 +386,8 @@ fn fit_projective(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Result<Matrix3<f64>> {
     // [−x −y −1 0 0 0 ux uy u] and [0 0 0 −x −y −1 vx vy v].
     let mut ata = SMatrix::<f64, 9, 9>::zeros();
     for (s, d) in src.iter().zip(dst) {
-        let (x, y) = (
-            ts[(0, 0)] * s[0] + ts[(0, 2)],
-            ts[(1, 1)] * s[1] + ts[(1, 2)],
-        );
-        let (u, v) = (
-            td[(0, 0)] * d[0] + td[(0, 2)],
-            td[(1, 1)] * d[1] + td[(1, 2)],
-        );
+        let (x, y) = (ts[(0, 0)] * s[0] + ts[(0, 2)], ts[(1, 1)] * s[1] + ts[(1, 2)]);
+        let (u, v) = (td[(0, 0)] * d[0] + td[(0, 2)], td[(1, 1)] * d[1] + td[(1, 2)]);
         let r1 = [-x, -y, -1.0, 0.0, 0.0, 0.0, u * x, u * y, u];
         let r2 = [0.0, 0.0, 0.0, -x, -y, -1.0, v * x, v * y, v];
         for i in 0..9 {
@@ -457,9 +403,7 @@ fn fit_projective(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Result<Matrix3<f64>> {
     }
     let svd = nalgebra::linalg::SVD::try_new_unordered(ata, false, true, f64::EPSILON, 0)
         .ok_or_else(|| Error::internal("projective fit", "SVD did not converge"))?;
-    let v_t = svd
-        .v_t
-        .ok_or_else(|| Error::internal("projective fit", "SVD without V"))?;
+    let v_t = svd.v_t.ok_or_else(|| Error::internal("projective fit", "SVD without V"))?;
     let sv = svd.singular_values;
     let mut order: [usize; 9] = [0, 1, 2, 3, 4, 5, 6, 7, 8];
     order.sort_by(|&a, &b| sv[a].total_cmp(&sv[b]));
@@ -474,15 +418,9 @@ fn fit_projective(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Result<Matrix3<f64>> {
     if !above(hn.determinant().abs(), DEGENERACY_REL_TOL.sqrt()) {
         return Err(degenerate("the homography is singular"));
     }
-    let td_inv = td
-        .try_inverse()
-        .ok_or_else(|| degenerate("points coincide"))?;
+    let td_inv = td.try_inverse().ok_or_else(|| degenerate("points coincide"))?;
     let m = td_inv * hn * ts;
-    let scale = if m[(2, 2)].abs() > MIN_HOMOGENEOUS_W * m.norm() {
-        m[(2, 2)]
-    } else {
-        m.norm()
-    };
+    let scale = if m[(2, 2)].abs() > MIN_HOMOGENEOUS_W * m.norm() { m[(2, 2)] } else { m.norm() };
     Ok(m / scale)
 }
 
@@ -515,9 +453,8 @@ mod tests {
 
     fn cloud(seed: u64, n: usize, m: &Matrix3<f64>, noise: f64) -> (Vec<[f64; 2]>, Vec<[f64; 2]>) {
         let mut r = SplitMix64::new(seed);
-        let src: Vec<[f64; 2]> = (0..n)
-            .map(|_| [r.next_f64() * 500.0, r.next_f64() * 500.0])
-            .collect();
+        let src: Vec<[f64; 2]> =
+            (0..n).map(|_| [r.next_f64() * 500.0, r.next_f64() * 500.0]).collect();
         let dst = src
             .iter()
             .map(|&p| {
@@ -530,13 +467,7 @@ mod tests {
 
     fn max_corner_error(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
         let mut e: f64 = 0.0;
-        for p in [
-            [0.0, 0.0],
-            [500.0, 0.0],
-            [0.0, 500.0],
-            [500.0, 500.0],
-            [250.0, 250.0],
-        ] {
+        for p in [[0.0, 0.0], [500.0, 0.0], [0.0, 500.0], [500.0, 500.0], [250.0, 250.0]] {
             let (x, y) = (apply_matrix(a, p).unwrap(), apply_matrix(b, p).unwrap());
             e = e.max(((x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2)).sqrt());
         }
@@ -549,22 +480,16 @@ mod tests {
             let m = truth(model);
             let (src, dst) = cloud(1, 20, &m, 0.0);
             let t = fit(model, &src, &dst).unwrap();
-            assert!(
-                max_corner_error(&t.matrix, &m) < 1e-8,
-                "{model}: {}",
-                t.matrix
-            );
+            assert!(max_corner_error(&t.matrix, &m) < 1e-8, "{model}: {}", t.matrix);
             assert_eq!(t.model, model);
         }
     }
 
     #[test]
     fn minimal_samples_are_exact() {
-        for model in [
-            TransformModel::Similarity,
-            TransformModel::Affine,
-            TransformModel::Projective,
-        ] {
+        for model in
+            [TransformModel::Similarity, TransformModel::Affine, TransformModel::Projective]
+        {
             let m = truth(model);
             let (src, dst) = cloud(2, model.min_samples(), &m, 0.0);
             let t = fit(model, &src, &dst).unwrap();
@@ -614,13 +539,8 @@ mod tests {
     fn degenerate_configurations_are_errors() {
         let coincident = [[3.0, 4.0]; 5];
         let collinear: Vec<[f64; 2]> = (0..5).map(|i| [i as f64, 2.0 * i as f64 + 1.0]).collect();
-        let good: Vec<[f64; 2]> = vec![
-            [0.0, 0.0],
-            [10.0, 0.0],
-            [0.0, 10.0],
-            [10.0, 10.0],
-            [5.0, 3.0],
-        ];
+        let good: Vec<[f64; 2]> =
+            vec![[0.0, 0.0], [10.0, 0.0], [0.0, 10.0], [10.0, 10.0], [5.0, 3.0]];
         for model in TransformModel::ALL {
             let e = fit(model, &coincident, &good).unwrap_err();
             assert!(matches!(e, Error::BadInput { .. }), "{model}: {e}");
@@ -646,10 +566,7 @@ mod tests {
         // Three of four collinear in a minimal projective sample.
         let src = [[0.0, 0.0], [1.0, 1.0], [2.0, 2.0], [0.0, 5.0]];
         let dst = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
-        assert!(matches!(
-            fit(TransformModel::Projective, &src, &dst),
-            Err(Error::BadInput { .. })
-        ));
+        assert!(matches!(fit(TransformModel::Projective, &src, &dst), Err(Error::BadInput { .. })));
         // Collinear minimal affine sample.
         let src = [[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]];
         assert!(matches!(
@@ -661,10 +578,7 @@ mod tests {
     #[test]
     fn bad_lengths_counts_and_values() {
         let p = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
-        assert!(matches!(
-            fit(TransformModel::Affine, &p, &p[..2]),
-            Err(Error::BadInput { .. })
-        ));
+        assert!(matches!(fit(TransformModel::Affine, &p, &p[..2]), Err(Error::BadInput { .. })));
         assert_eq!(
             fit(TransformModel::Affine, &p[..2], &p[..2]).unwrap_err(),
             Error::TooFewMatches { needed: 3, got: 2 }
@@ -674,10 +588,7 @@ mod tests {
             Error::TooFewMatches { needed: 4, got: 3 }
         );
         let nan = [[0.0, 0.0], [f64::NAN, 0.0], [0.0, 1.0]];
-        assert!(matches!(
-            fit(TransformModel::Affine, &nan, &p),
-            Err(Error::BadInput { .. })
-        ));
+        assert!(matches!(fit(TransformModel::Affine, &nan, &p), Err(Error::BadInput { .. })));
     }
 
     #[test]
@@ -689,10 +600,7 @@ mod tests {
         assert_eq!(t.apply([0.0, 3.0]), None);
         assert_eq!(t.residual([0.0, 3.0], [0.0, 0.0]), f64::INFINITY);
         assert_eq!(t.apply([2.0, 4.0]), Some([1.0, 2.0]));
-        assert_eq!(
-            Transform2::identity(TransformModel::Affine).to_row_major()[4],
-            1.0
-        );
+        assert_eq!(Transform2::identity(TransformModel::Affine).to_row_major()[4], 1.0);
     }
 
     #[test]
@@ -701,10 +609,7 @@ mod tests {
             assert_eq!(m.to_string().parse::<TransformModel>().unwrap(), m);
             assert_eq!(serde_json::to_string(&m).unwrap(), format!("\"{m}\""));
         }
-        assert_eq!(
-            "AFFINE".parse::<TransformModel>().unwrap(),
-            TransformModel::Affine
-        );
+        assert_eq!("AFFINE".parse::<TransformModel>().unwrap(), TransformModel::Affine);
         assert!("homography".parse::<TransformModel>().is_err());
         assert_eq!(TransformModel::default(), TransformModel::Affine);
         assert_eq!(TransformModel::ALL.map(|m| m.min_samples()), [2, 2, 3, 4]);

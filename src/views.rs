@@ -42,12 +42,20 @@ pub struct View {
 impl View {
     /// A validated view. Errors ([`Error::BadInput`]) for empty sizes or a
     /// scale / angle that is not finite and positive.
-    pub fn new(photo_size: (u32, u32), input_size: (u32, u32), scale: f64, rotation_deg: f64) -> Result<View> {
+    pub fn new(
+        photo_size: (u32, u32),
+        input_size: (u32, u32),
+        scale: f64,
+        rotation_deg: f64,
+    ) -> Result<View> {
         if photo_size.0 == 0 || photo_size.1 == 0 || input_size.0 == 0 || input_size.1 == 0 {
             return Err(Error::bad_input("view", "an image size is empty"));
         }
         if !(scale.is_finite() && scale > 0.0 && rotation_deg.is_finite()) {
-            return Err(Error::bad_input("view", format!("scale {scale} / rotation {rotation_deg}° is invalid")));
+            return Err(Error::bad_input(
+                "view",
+                format!("scale {scale} / rotation {rotation_deg}° is invalid"),
+            ));
         }
         Ok(View { photo_size, input_size, scale, rotation_deg })
     }
@@ -105,9 +113,16 @@ impl ShrunkPhoto {
     /// pixels per photo pixel, > 0).
     pub fn new(photo: &RgbImage, scale: f64) -> ShrunkPhoto {
         let k = if scale.is_finite() && scale > 0.0 { (1.0 / scale).floor().max(1.0) } else { 1.0 };
-        let k = (k.min(f64::from(u32::MAX)) as u32).clamp(1, photo.width().min(photo.height()).max(1));
+        let k =
+            (k.min(f64::from(u32::MAX)) as u32).clamp(1, photo.width().min(photo.height()).max(1));
         let (bw, bh) = (photo.width() / k, photo.height() / k);
-        ShrunkPhoto { photo_size: photo.dimensions(), k, width: bw as usize, height: bh as usize, hwc: box_average(photo, k, bw, bh) }
+        ShrunkPhoto {
+            photo_size: photo.dimensions(),
+            k,
+            width: bw as usize,
+            height: bh as usize,
+            hwc: box_average(photo, k, bw, bh),
+        }
     }
 }
 
@@ -176,7 +191,8 @@ fn bilinear(img: &[f32], w: usize, h: usize, x: f64, y: f64) -> Option<[f32; 3]>
     let (x0, y0) = (xc.floor() as usize, yc.floor() as usize);
     let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
     let (fx, fy) = ((xc - x0 as f64) as f32, (yc - y0 as f64) as f32);
-    let at = |xx: usize, yy: usize, c: usize| img.get((yy * w + xx) * 3 + c).copied().unwrap_or(0.0);
+    let at =
+        |xx: usize, yy: usize, c: usize| img.get((yy * w + xx) * 3 + c).copied().unwrap_or(0.0);
     let mut out = [0.0f32; 3];
     for (c, o) in out.iter_mut().enumerate() {
         let top = at(x0, y0, c) * (1.0 - fx) + at(x1, y0, c) * fx;
@@ -224,7 +240,12 @@ mod tests {
         assert_eq!(chw[0..8], [0.0; 8]);
         assert!((chw[2 * 8 + 3] - 90.0).abs() < 1e-3);
         assert!((chw[64 + 3 * 8 + 5] - 60.0).abs() < 1e-3);
-        assert!(render_view(&ShrunkPhoto::new(&img, 1.0), &View::new((9, 4), (8, 8), 1.0, 0.0).unwrap(), &norm).is_err());
+        assert!(render_view(
+            &ShrunkPhoto::new(&img, 1.0),
+            &View::new((9, 4), (8, 8), 1.0, 0.0).unwrap(),
+            &norm
+        )
+        .is_err());
     }
 
     #[test]

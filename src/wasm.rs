@@ -62,9 +62,15 @@ struct JsObserver<'a> {
 
 fn now_ms() -> f64 {
     let perf = Reflect::get(&js_sys::global(), &JsValue::from_str("performance")).ok();
-    let now = perf.as_ref().and_then(|p| Reflect::get(p, &JsValue::from_str("now")).ok().map(|f| (p.clone(), f)));
+    let now = perf
+        .as_ref()
+        .and_then(|p| Reflect::get(p, &JsValue::from_str("now")).ok().map(|f| (p.clone(), f)));
     match now {
-        Some((p, f)) if f.is_function() => Function::from(f).call0(&p).ok().and_then(|v| v.as_f64()).unwrap_or_else(js_sys::Date::now),
+        Some((p, f)) if f.is_function() => Function::from(f)
+            .call0(&p)
+            .ok()
+            .and_then(|v| v.as_f64())
+            .unwrap_or_else(js_sys::Date::now),
         _ => js_sys::Date::now(),
     }
 }
@@ -75,9 +81,13 @@ impl Observer for JsObserver<'_> {
     }
 
     fn progress(&mut self, p: Progress) -> crate::Result<()> {
-        let ev = p.serialize(&serde_wasm_bindgen::Serializer::json_compatible()).map_err(|e| Error::internal("progress", e.to_string()))?;
+        let ev = p
+            .serialize(&serde_wasm_bindgen::Serializer::json_compatible())
+            .map_err(|e| Error::internal("progress", e.to_string()))?;
         match self.progress.call1(&JsValue::NULL, &ev) {
-            Ok(v) if v.as_bool() == Some(false) => Err(Error::bad_input("run", "cancelled by the user")),
+            Ok(v) if v.as_bool() == Some(false) => {
+                Err(Error::bad_input("run", "cancelled by the user"))
+            }
             _ => Ok(()),
         }
     }
@@ -90,7 +100,8 @@ impl Localizer {
     #[wasm_bindgen(constructor)]
     pub fn new(model: &[u8], bundle: &[u8]) -> Result<Localizer, JsError> {
         let extractor = Extractor::from_onnx_bytes(model, "skyloc").map_err(|e| js_error(&e))?;
-        let bundle = Bundle::from_bytes(bundle, &BundleLimits::default()).map_err(|e| js_error(&e))?;
+        let bundle =
+            Bundle::from_bytes(bundle, &BundleLimits::default()).map_err(|e| js_error(&e))?;
         let inner = crate::localize::Localizer::new(extractor, bundle).map_err(|e| js_error(&e))?;
         Ok(Localizer { inner })
     }
@@ -132,7 +143,11 @@ impl Localizer {
             let r = match out.iter_mut().position(|r| r.name == t.entry.region) {
                 Some(i) => &mut out[i],
                 None => {
-                    out.push(RegionInfo { name: t.entry.region.clone(), bounds: [[90.0, 180.0], [-90.0, -180.0]], tiles: 0 });
+                    out.push(RegionInfo {
+                        name: t.entry.region.clone(),
+                        bounds: [[90.0, 180.0], [-90.0, -180.0]],
+                        tiles: 0,
+                    });
                     let last = out.len() - 1;
                     &mut out[last]
                 }
@@ -152,7 +167,10 @@ impl Localizer {
     /// `{stage, done, total, elapsed_ms}`; returning `false` cancels.
     pub fn locate(&self, photo: &[u8], progress: &Function) -> Result<JsValue, JsError> {
         let mut obs = JsObserver { progress };
-        let report = self.inner.locate(photo, &Limits::default(), &LocateOptions::default(), &mut obs).map_err(|e| js_error(&e))?;
+        let report = self
+            .inner
+            .locate(photo, &Limits::default(), &LocateOptions::default(), &mut obs)
+            .map_err(|e| js_error(&e))?;
         to_js(&report)
     }
 }
@@ -168,7 +186,12 @@ struct BenchOutputs {
 /// benchmark: load + optimize once, then `runs` runs on `input` (NCHW `f32`,
 /// `shape` = `[1, 3, H, W]`). Returns `{load_ms, run_ms: [...], outputs: {name: values}}`.
 #[wasm_bindgen]
-pub fn bench_model(model: &[u8], input: &[f32], shape: &[u32], runs: u32) -> Result<JsValue, JsError> {
+pub fn bench_model(
+    model: &[u8],
+    input: &[f32],
+    shape: &[u32],
+    runs: u32,
+) -> Result<JsValue, JsError> {
     let [1, 3, h, w] = shape else {
         return Err(js_error(&Error::bad_input("bench_model", "shape must be [1, 3, H, W]")));
     };

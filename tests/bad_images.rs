@@ -8,15 +8,12 @@
 mod data;
 #[path = "common/png.rs"]
 mod png;
-use png::png_chunk;
 use data::read;
-
+use png::png_chunk;
 
 use skyloc::photo::{decode_photo, read_metadata, sniff_format, Limits};
 use skyloc::rng::SplitMix64;
 use skyloc::{Error, ErrorKind};
-
-
 
 fn expect_err(
     result: skyloc::Result<impl std::fmt::Debug>,
@@ -36,13 +33,8 @@ fn expect_err(
 }
 
 fn decode_err(bytes: &[u8], kind: ErrorKind, words: &[&str]) -> Error {
-    expect_err(
-        decode_photo(bytes, &Limits::default()).map(|p| p.image.dimensions()),
-        kind,
-        words,
-    )
+    expect_err(decode_photo(bytes, &Limits::default()).map(|p| p.image.dimensions()), kind, words)
 }
-
 
 fn ihdr(width: u32, height: u32, bit_depth: u8, colour_type: u8) -> Vec<u8> {
     let mut d = width.to_be_bytes().to_vec();
@@ -85,11 +77,7 @@ fn zlib_zeros(n: u64) -> Vec<u8> {
             }
         }
     }
-    let mut w = Bits {
-        out: vec![0x78, 0x01],
-        acc: 0,
-        used: 0,
-    };
+    let mut w = Bits { out: vec![0x78, 0x01], acc: 0, used: 0 };
     w.bit(1);
     w.bit(1);
     w.bit(0);
@@ -125,10 +113,7 @@ fn zero_png(width: u32, height: u32, bit_depth: u8, colour_type: u8) -> Vec<u8> 
     };
     let row = 1 + u64::from(width) * channels * u64::from(bit_depth) / 8;
     let idat = zlib_zeros(row * u64::from(height));
-    png_file(&[
-        ihdr(width, height, bit_depth, colour_type),
-        png_chunk(b"IDAT", &idat),
-    ])
+    png_file(&[ihdr(width, height, bit_depth, colour_type), png_chunk(b"IDAT", &idat)])
 }
 
 /// A minimal JPEG header: SOI, SOF0 with the given size and 3 components,
@@ -143,23 +128,18 @@ fn jpeg_header(width: u16, height: u16) -> Vec<u8> {
 }
 
 fn small_jpeg() -> Vec<u8> {
-    let img = image::RgbImage::from_fn(64, 48, |x, y| {
-        image::Rgb([(x * 4) as u8, (y * 5) as u8, 90])
-    });
+    let img =
+        image::RgbImage::from_fn(64, 48, |x, y| image::Rgb([(x * 4) as u8, (y * 5) as u8, 90]));
     let mut jpeg = Vec::new();
-    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 90)
-        .encode_image(&img)
-        .unwrap();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 90).encode_image(&img).unwrap();
     jpeg
 }
 
 fn small_png() -> Vec<u8> {
-    let img = image::RgbImage::from_fn(40, 30, |x, y| {
-        image::Rgb([(x * 6) as u8, (y * 8) as u8, 17])
-    });
+    let img =
+        image::RgbImage::from_fn(40, 30, |x, y| image::Rgb([(x * 6) as u8, (y * 8) as u8, 17]));
     let mut png = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-        .unwrap();
+    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).unwrap();
     png
 }
 
@@ -178,10 +158,7 @@ fn splice_jpeg_exif(jpeg: &[u8], tiff: &[u8]) -> Vec<u8> {
 type Entry = (u16, u16, u32, Vec<u8>);
 
 fn rationals(values: &[(u32, u32)]) -> Vec<u8> {
-    values
-        .iter()
-        .flat_map(|&(n, d)| [n.to_be_bytes(), d.to_be_bytes()].concat())
-        .collect()
+    values.iter().flat_map(|&(n, d)| [n.to_be_bytes(), d.to_be_bytes()].concat()).collect()
 }
 
 /// A big-endian TIFF block: IFD0 with `ifd0` entries plus a GPS IFD pointer
@@ -190,12 +167,7 @@ fn tiff(ifd0: &[Entry], gps: &[Entry]) -> Vec<u8> {
     let ifd_len = |n: usize| 2 + 12 * n + 4;
     let n0 = ifd0.len() + usize::from(!gps.is_empty());
     let gps_at = 8 + ifd_len(n0);
-    let mut data_at = gps_at
-        + if gps.is_empty() {
-            0
-        } else {
-            ifd_len(gps.len())
-        };
+    let mut data_at = gps_at + if gps.is_empty() { 0 } else { ifd_len(gps.len()) };
     let mut data = Vec::new();
     let mut write_ifd = |out: &mut Vec<u8>, entries: &[Entry], extra: Option<Entry>| {
         let mut all: Vec<Entry> = entries.to_vec();
@@ -219,14 +191,8 @@ fn tiff(ifd0: &[Entry], gps: &[Entry]) -> Vec<u8> {
         out.extend_from_slice(&0u32.to_be_bytes());
     };
     let mut out = b"MM\0\x2a\0\0\0\x08".to_vec();
-    let pointer = (!gps.is_empty()).then(|| {
-        (
-            0x8825,
-            4,
-            1,
-            u32::try_from(gps_at).unwrap().to_be_bytes().to_vec(),
-        )
-    });
+    let pointer = (!gps.is_empty())
+        .then(|| (0x8825, 4, 1, u32::try_from(gps_at).unwrap().to_be_bytes().to_vec()));
     write_ifd(&mut out, ifd0, pointer);
     if !gps.is_empty() {
         write_ifd(&mut out, gps, None);
@@ -253,16 +219,8 @@ fn gps_entries(
 
 #[test]
 fn empty_input_is_not_an_image() {
-    decode_err(
-        b"",
-        ErrorKind::BadInput,
-        &["not a JPEG or PNG image", "empty"],
-    );
-    expect_err(
-        read_metadata(b"", &Limits::default()),
-        ErrorKind::BadInput,
-        &["empty"],
-    );
+    decode_err(b"", ErrorKind::BadInput, &["not a JPEG or PNG image", "empty"]);
+    expect_err(read_metadata(b"", &Limits::default()), ErrorKind::BadInput, &["empty"]);
 }
 
 #[test]
@@ -280,16 +238,8 @@ fn random_bytes_are_not_an_image() {
 #[test]
 fn text_file_is_named_as_text() {
     let csv = b"filename,latitude,longitude\nDJI_0018.JPG,46.84,-91.99\n";
-    decode_err(
-        csv,
-        ErrorKind::BadInput,
-        &["not a JPEG or PNG image", "looks like text"],
-    );
-    expect_err(
-        sniff_format(b"{\"json\": true}"),
-        ErrorKind::BadInput,
-        &["looks like text"],
-    );
+    decode_err(csv, ErrorKind::BadInput, &["not a JPEG or PNG image", "looks like text"]);
+    expect_err(sniff_format(b"{\"json\": true}"), ErrorKind::BadInput, &["looks like text"]);
 }
 
 #[test]
@@ -306,10 +256,7 @@ fn truncated_brighton_jpeg_is_refused() {
         let err = decode_err(cut, ErrorKind::BadInput, &["JPEG image data", "truncated"]);
         println!("{percent} %: {err}");
         let meta = read_metadata(cut, &Limits::default()).unwrap();
-        assert!(
-            meta.gps.is_some() && meta.dji.is_some(),
-            "header metadata survives truncation"
-        );
+        assert!(meta.gps.is_some() && meta.dji.is_some(), "header metadata survives truncation");
     }
 }
 
@@ -343,11 +290,7 @@ fn png_truncated_anywhere_is_refused() {
         assert_eq!(err.kind(), ErrorKind::BadInput, "length {len}: {err}");
     }
     let tile = read("aero-vloc-sample/map/0.png");
-    let err = decode_err(
-        &tile[..tile.len() / 2],
-        ErrorKind::BadInput,
-        &["PNG image data"],
-    );
+    let err = decode_err(&tile[..tile.len() / 2], ErrorKind::BadInput, &["PNG image data"]);
     println!("half a PNG tile: {err}");
 }
 
@@ -377,17 +320,10 @@ fn png_with_corrupt_deflate_data_is_refused() {
 
 #[test]
 fn png_ihdr_claiming_100k_by_100k_is_refused_before_decoding() {
-    let png = png_file(&[
-        ihdr(100_000, 100_000, 8, 2),
-        png_chunk(b"IDAT", &zlib_zeros(10)),
-    ]);
+    let png = png_file(&[ihdr(100_000, 100_000, 8, 2), png_chunk(b"IDAT", &zlib_zeros(10))]);
     let err = decode_err(&png, ErrorKind::Limits, &["photo width", "100000", "16384"]);
     assert_eq!(err, Error::limit("photo width", 16_384, 100_000));
-    expect_err(
-        read_metadata(&png, &Limits::default()),
-        ErrorKind::Limits,
-        &["photo width"],
-    );
+    expect_err(read_metadata(&png, &Limits::default()), ErrorKind::Limits, &["photo width"]);
 }
 
 #[test]
@@ -402,18 +338,12 @@ fn zero_bomb_encoder_is_a_valid_png() {
 #[test]
 fn png_bomb_over_pixel_limit_is_refused_before_inflating() {
     let png = zero_png(12_000, 12_000, 8, 0);
-    println!(
-        "12000 x 12000 zero PNG: {} bytes compressed, 144 MB decoded",
-        png.len()
-    );
+    println!("12000 x 12000 zero PNG: {} bytes compressed, 144 MB decoded", png.len());
     assert!(png.len() < 1_000_000);
     let err = decode_err(&png, ErrorKind::Limits, &["photo pixels"]);
     assert_eq!(err, Error::limit("photo pixels", 60_000_000, 144_000_000));
     let png = zero_png(20_000, 20_000, 8, 0);
-    println!(
-        "20000 x 20000 zero PNG: {} bytes compressed, 400 MB decoded",
-        png.len()
-    );
+    println!("20000 x 20000 zero PNG: {} bytes compressed, 400 MB decoded", png.len());
     assert!(png.len() < 3_000_000);
     decode_err(&png, ErrorKind::Limits, &["photo width", "20000"]);
 }
@@ -423,35 +353,22 @@ fn png_bomb_over_allocation_limit_is_refused_before_inflating() {
     let png = zero_png(7_500, 7_500, 16, 6);
     let err = decode_err(&png, ErrorKind::Limits, &["photo decoder allocation"]);
     let want = 7_500u64 * 7_500 * (8 + 3);
-    assert_eq!(
-        err,
-        Error::limit("photo decoder allocation", 512 * 1024 * 1024, want)
-    );
+    assert_eq!(err, Error::limit("photo decoder allocation", 512 * 1024 * 1024, want));
 }
 
 #[test]
 fn jpeg_sof_claiming_65000_by_65000_is_refused() {
-    let err = decode_err(
-        &jpeg_header(65_000, 65_000),
-        ErrorKind::Limits,
-        &["photo width", "65000"],
-    );
+    let err =
+        decode_err(&jpeg_header(65_000, 65_000), ErrorKind::Limits, &["photo width", "65000"]);
     assert_eq!(err, Error::limit("photo width", 16_384, 65_000));
 }
 
 #[test]
 fn hundred_megapixel_header_is_refused() {
     let want = Error::limit("photo pixels", 60_000_000, 12_000 * 8_334);
-    let err = decode_err(
-        &jpeg_header(12_000, 8_334),
-        ErrorKind::Limits,
-        &["photo pixels"],
-    );
+    let err = decode_err(&jpeg_header(12_000, 8_334), ErrorKind::Limits, &["photo pixels"]);
     assert_eq!(err, want);
-    let png = png_file(&[
-        ihdr(12_000, 8_334, 8, 2),
-        png_chunk(b"IDAT", &zlib_zeros(10)),
-    ]);
+    let png = png_file(&[ihdr(12_000, 8_334, 8, 2), png_chunk(b"IDAT", &zlib_zeros(10))]);
     assert_eq!(read_metadata(&png, &Limits::default()).unwrap_err(), want);
 }
 
@@ -463,16 +380,10 @@ fn current_48_megapixel_drone_header_passes() {
 
 #[test]
 fn file_over_byte_limit_is_refused() {
-    let limits = Limits {
-        max_bytes: 1000,
-        ..Limits::default()
-    };
+    let limits = Limits { max_bytes: 1000, ..Limits::default() };
     let jpeg = small_jpeg();
-    let err = expect_err(
-        decode_photo(&jpeg, &limits).map(|_| ()),
-        ErrorKind::Limits,
-        &["photo bytes"],
-    );
+    let err =
+        expect_err(decode_photo(&jpeg, &limits).map(|_| ()), ErrorKind::Limits, &["photo bytes"]);
     assert_eq!(err, Error::limit("photo bytes", 1000, jpeg.len() as u64));
 }
 
@@ -482,10 +393,7 @@ fn arithmetic_coded_jpeg_is_unsupported() {
     let sof = jpeg.windows(2).position(|w| w == b"\xff\xc0").unwrap();
     jpeg[sof + 1] = 0xCA;
     decode_err(&jpeg, ErrorKind::Unsupported, &["progressive arithmetic"]);
-    assert!(
-        read_metadata(&jpeg, &Limits::default()).is_ok(),
-        "metadata does not need the pixels"
-    );
+    assert!(read_metadata(&jpeg, &Limits::default()).is_ok(), "metadata does not need the pixels");
 }
 
 #[test]
@@ -498,18 +406,10 @@ fn corrupt_exif_offsets_are_notes_not_errors() {
     println!("notes: {:?}", meta.notes);
     assert_eq!((meta.gps, meta.model, meta.orientation), (None, None, 1));
     assert!(meta.dji.is_some(), "the XMP is independent of the EXIF");
-    assert!(
-        meta.notes.iter().any(|n| n.contains("EXIF")),
-        "{:?}",
-        meta.notes
-    );
+    assert!(meta.notes.iter().any(|n| n.contains("EXIF")), "{:?}", meta.notes);
 
-    let mut gps = gps_entries(
-        &[(46, 1), (50, 1), (3375, 100)],
-        b"N",
-        &[(91, 1), (59, 1), (0, 1)],
-        b"W",
-    );
+    let mut gps =
+        gps_entries(&[(46, 1), (50, 1), (3375, 100)], b"N", &[(91, 1), (59, 1), (0, 1)], b"W");
     gps[1].3[4..8].copy_from_slice(&1u32.to_be_bytes());
     let mut block = tiff(&[], &gps);
     let gps_ifd = u32::from_be_bytes(block[18..22].try_into().unwrap());
@@ -528,11 +428,7 @@ fn garbage_exif_block_is_a_note() {
     let photo = decode_photo(&bytes, &Limits::default()).unwrap();
     assert_eq!(photo.image.dimensions(), (64, 48));
     assert!(
-        photo
-            .metadata
-            .notes
-            .iter()
-            .any(|n| n.contains("EXIF unreadable")),
+        photo.metadata.notes.iter().any(|n| n.contains("EXIF unreadable")),
         "{:?}",
         photo.metadata.notes
     );
@@ -541,11 +437,9 @@ fn garbage_exif_block_is_a_note() {
 #[test]
 fn gps_absent_is_none() {
     let orientation_only = tiff(&[(0x0112, 3, 1, 1u16.to_be_bytes().to_vec())], &[]);
-    let meta = read_metadata(
-        &splice_jpeg_exif(&small_jpeg(), &orientation_only),
-        &Limits::default(),
-    )
-    .unwrap();
+    let meta =
+        read_metadata(&splice_jpeg_exif(&small_jpeg(), &orientation_only), &Limits::default())
+            .unwrap();
     assert_eq!(meta.gps, None);
     assert!(meta.notes.is_empty(), "{:?}", meta.notes);
     let meta = read_metadata(&small_jpeg(), &Limits::default()).unwrap();
@@ -554,78 +448,39 @@ fn gps_absent_is_none() {
 
 #[test]
 fn synthetic_gps_reads_signs_and_altitude() {
-    let gps = gps_entries(
-        &[(10, 1), (30, 1), (36, 1)],
-        b"S",
-        &[(120, 1), (15, 1), (900, 100)],
-        b"W",
-    );
-    let meta = read_metadata(
-        &splice_jpeg_exif(&small_jpeg(), &tiff(&[], &gps)),
-        &Limits::default(),
-    )
-    .unwrap();
+    let gps =
+        gps_entries(&[(10, 1), (30, 1), (36, 1)], b"S", &[(120, 1), (15, 1), (900, 100)], b"W");
+    let meta =
+        read_metadata(&splice_jpeg_exif(&small_jpeg(), &tiff(&[], &gps)), &Limits::default())
+            .unwrap();
     let fix = meta.gps.unwrap();
     assert!((fix.lat_deg + (10.0 + 30.0 / 60.0 + 36.0 / 3600.0)).abs() < 1e-12);
     assert!((fix.lon_deg + (120.0 + 15.0 / 60.0 + 9.0 / 3600.0)).abs() < 1e-12);
-    assert_eq!(
-        fix.altitude_m,
-        Some(-12.5),
-        "GPSAltitudeRef 1 = below sea level"
-    );
+    assert_eq!(fix.altitude_m, Some(-12.5), "GPSAltitudeRef 1 = below sea level");
 }
 
 #[test]
 fn gps_zero_denominator_is_none_with_note() {
-    let gps = gps_entries(
-        &[(46, 0), (50, 1), (0, 1)],
-        b"N",
-        &[(91, 1), (59, 1), (0, 1)],
-        b"W",
-    );
-    let meta = read_metadata(
-        &splice_jpeg_exif(&small_jpeg(), &tiff(&[], &gps)),
-        &Limits::default(),
-    )
-    .unwrap();
+    let gps = gps_entries(&[(46, 0), (50, 1), (0, 1)], b"N", &[(91, 1), (59, 1), (0, 1)], b"W");
+    let meta =
+        read_metadata(&splice_jpeg_exif(&small_jpeg(), &tiff(&[], &gps)), &Limits::default())
+            .unwrap();
     assert_eq!(meta.gps, None);
-    assert!(
-        meta.notes.iter().any(|n| n.contains("zero denominator")),
-        "{:?}",
-        meta.notes
-    );
+    assert!(meta.notes.iter().any(|n| n.contains("zero denominator")), "{:?}", meta.notes);
 }
 
 #[test]
 fn gps_out_of_range_is_none_with_note() {
-    let gps = gps_entries(
-        &[(95, 1), (0, 1), (0, 1)],
-        b"N",
-        &[(91, 1), (59, 1), (0, 1)],
-        b"W",
-    );
-    let meta = read_metadata(
-        &splice_jpeg_exif(&small_jpeg(), &tiff(&[], &gps)),
-        &Limits::default(),
-    )
-    .unwrap();
+    let gps = gps_entries(&[(95, 1), (0, 1), (0, 1)], b"N", &[(91, 1), (59, 1), (0, 1)], b"W");
+    let meta =
+        read_metadata(&splice_jpeg_exif(&small_jpeg(), &tiff(&[], &gps)), &Limits::default())
+            .unwrap();
     assert_eq!(meta.gps, None);
-    assert!(
-        meta.notes.iter().any(|n| n.contains("more than 90")),
-        "{:?}",
-        meta.notes
-    );
-    let gps = gps_entries(
-        &[(46, 1), (0, 1), (0, 1)],
-        b"N",
-        &[(181, 1), (0, 1), (0, 1)],
-        b"E",
-    );
-    let meta = read_metadata(
-        &splice_jpeg_exif(&small_jpeg(), &tiff(&[], &gps)),
-        &Limits::default(),
-    )
-    .unwrap();
+    assert!(meta.notes.iter().any(|n| n.contains("more than 90")), "{:?}", meta.notes);
+    let gps = gps_entries(&[(46, 1), (0, 1), (0, 1)], b"N", &[(181, 1), (0, 1), (0, 1)], b"E");
+    let meta =
+        read_metadata(&splice_jpeg_exif(&small_jpeg(), &tiff(&[], &gps)), &Limits::default())
+            .unwrap();
     assert_eq!(meta.gps, None);
 }
 
@@ -633,26 +488,15 @@ fn gps_out_of_range_is_none_with_note() {
 fn invalid_orientation_is_treated_as_upright() {
     let block = tiff(&[(0x0112, 3, 1, 9u16.to_be_bytes().to_vec())], &[]);
     let photo = decode_photo(&splice_jpeg_exif(&small_jpeg(), &block), &Limits::default()).unwrap();
-    assert_eq!(
-        (photo.metadata.orientation, photo.image.dimensions()),
-        (1, (64, 48))
-    );
-    assert!(photo
-        .metadata
-        .notes
-        .iter()
-        .any(|n| n.contains("Orientation 9")));
+    assert_eq!((photo.metadata.orientation, photo.image.dimensions()), (1, (64, 48)));
+    assert!(photo.metadata.notes.iter().any(|n| n.contains("Orientation 9")));
 }
 
 #[test]
 fn random_bytes_after_valid_signatures_never_panic() {
     let mut rng = SplitMix64::new(2024);
     for round in 0..400 {
-        let prefix: &[u8] = if round % 2 == 0 {
-            b"\xff\xd8\xff"
-        } else {
-            b"\x89PNG\r\n\x1a\n"
-        };
+        let prefix: &[u8] = if round % 2 == 0 { b"\xff\xd8\xff" } else { b"\x89PNG\r\n\x1a\n" };
         let len = rng.below(300);
         let tail: Vec<u8> = (0..len).map(|_| rng.next_u64() as u8).collect();
         let bytes = [prefix, &tail].concat();

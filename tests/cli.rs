@@ -12,7 +12,6 @@ use skyloc::camera::Camera;
 use skyloc::geo::{LatLon, LocalFrame};
 use skyloc::pnp::Pose;
 
-
 fn skyloc(args: &[&str], stdin: Option<&str>) -> Output {
     use std::io::Write;
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_skyloc"));
@@ -26,7 +25,8 @@ fn skyloc(args: &[&str], stdin: Option<&str>) -> Output {
 }
 
 fn json(out: &Output) -> serde_json::Value {
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("not JSON ({e}): {}", String::from_utf8_lossy(&out.stdout)))
+    serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("not JSON ({e}): {}", String::from_utf8_lossy(&out.stdout)))
 }
 
 #[test]
@@ -49,7 +49,10 @@ fn region_places_photo_gnss_on_the_orthophoto() {
     let d = data_dir().join("brighton-beach");
     let ref_dir = d.join("reference");
     let photo = d.join("images/DJI_0019.JPG");
-    let out = skyloc(&["region", ref_dir.to_str().unwrap(), "--photos", photo.to_str().unwrap(), "--json"], None);
+    let out = skyloc(
+        &["region", ref_dir.to_str().unwrap(), "--photos", photo.to_str().unwrap(), "--json"],
+        None,
+    );
     assert!(out.status.success());
     let v = json(&out);
     assert_eq!(v["tiles"].as_array().unwrap().len(), 1);
@@ -88,12 +91,14 @@ fn pnp_tool_recovers_a_known_camera() {
         let ll = frame.local_to_latlon([e, n]).unwrap();
         points.push(serde_json::json!({"px": px, "lat": ll.lat_deg, "lon": ll.lon_deg}));
     }
-    let req = serde_json::json!({"image_size": [1200, 900], "hfov_deg": 70.0, "points": points}).to_string();
+    let req = serde_json::json!({"image_size": [1200, 900], "hfov_deg": 70.0, "points": points})
+        .to_string();
     let out = skyloc(&["pnp", "-", "--json"], Some(&req));
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stdout));
     let v = json(&out);
     assert_eq!(v["status"], "localized", "{v}");
-    let got = LatLon { lat_deg: v["lat_deg"].as_f64().unwrap(), lon_deg: v["lon_deg"].as_f64().unwrap() };
+    let got =
+        LatLon { lat_deg: v["lat_deg"].as_f64().unwrap(), lon_deg: v["lon_deg"].as_f64().unwrap() };
     let en = frame.latlon_to_local(got).unwrap();
     assert!((en[0] - 12.0).abs() < 1e-3 && (en[1] + 7.0).abs() < 1e-3, "{en:?}");
     assert!((v["height_m"].as_f64().unwrap() - 80.0).abs() < 1e-3);
@@ -114,7 +119,18 @@ fn model() -> String {
 fn brighton_bundle(dir: &std::path::Path) -> String {
     let out = dir.join("brighton.skyb");
     let refs = data_dir().join("brighton-beach/reference");
-    let o = skyloc(&["bundle", refs.to_str().unwrap(), "--model", &model(), "--out", out.to_str().unwrap(), "--json"], None);
+    let o = skyloc(
+        &[
+            "bundle",
+            refs.to_str().unwrap(),
+            "--model",
+            &model(),
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ],
+        None,
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
     let v = json(&o);
     assert_eq!(v["tiles"], 4);
@@ -127,10 +143,25 @@ fn bundle_then_locate_prints_the_documented_json_and_a_damaged_bundle_is_refused
     let dir = temp_dir("locate");
     let bundle = brighton_bundle(&dir);
     let photo = data_dir().join("brighton-beach/images/DJI_0033.JPG");
-    let o = skyloc(&["locate", photo.to_str().unwrap(), "--bundle", &bundle, "--model", &model(), "--json"], None);
+    let o = skyloc(
+        &["locate", photo.to_str().unwrap(), "--bundle", &bundle, "--model", &model(), "--json"],
+        None,
+    );
     assert!(o.status.success());
     let v = json(&o);
-    for key in ["status", "lat", "lon", "height_m", "heading_deg", "inliers", "covariance_m2", "top5", "global_top50", "timings_ms", "photo_gps"] {
+    for key in [
+        "status",
+        "lat",
+        "lon",
+        "height_m",
+        "heading_deg",
+        "inliers",
+        "covariance_m2",
+        "top5",
+        "global_top50",
+        "timings_ms",
+        "photo_gps",
+    ] {
         assert!(v.get(key).is_some(), "missing {key}: {v}");
     }
     assert!(["localized", "not_localized"].contains(&v["status"].as_str().unwrap()));
@@ -140,7 +171,18 @@ fn bundle_then_locate_prints_the_documented_json_and_a_damaged_bundle_is_refused
     let bytes = std::fs::read(&bundle).unwrap();
     let cut = dir.join("cut.skyb");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
-    let o = skyloc(&["locate", photo.to_str().unwrap(), "--bundle", cut.to_str().unwrap(), "--model", &model(), "--json"], None);
+    let o = skyloc(
+        &[
+            "locate",
+            photo.to_str().unwrap(),
+            "--bundle",
+            cut.to_str().unwrap(),
+            "--model",
+            &model(),
+            "--json",
+        ],
+        None,
+    );
     assert_eq!(o.status.code(), Some(1));
     let v = json(&o);
     assert_eq!(v["status"], "error");
@@ -158,13 +200,28 @@ fn match_recovers_a_known_translation() {
     a.save(&pa).unwrap();
     b.save(&pb).unwrap();
     let png = dir.join("m.png");
-    let o = skyloc(&["match", pa.to_str().unwrap(), pb.to_str().unwrap(), "--onnx", &model(), "--model", "similarity", "--png", png.to_str().unwrap(), "--json"], None);
+    let o = skyloc(
+        &[
+            "match",
+            pa.to_str().unwrap(),
+            pb.to_str().unwrap(),
+            "--onnx",
+            &model(),
+            "--model",
+            "similarity",
+            "--png",
+            png.to_str().unwrap(),
+            "--json",
+        ],
+        None,
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
     let v = json(&o);
     let n = v["inlier_count"].as_u64().unwrap();
     assert_eq!(n as usize, v["inliers"].as_array().unwrap().len());
     assert!(n >= 10, "{n} inliers on a pure translation");
-    let t: Vec<f64> = v["transform"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    let t: Vec<f64> =
+        v["transform"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
     // B = A − (40, 24): the centre of A lands 40 px left, 24 px up in B.
     let (x, y) = (223.5, 223.5);
     let w = t[6] * x + t[7] * y + t[8];
@@ -181,7 +238,21 @@ fn eval_reports_rows_recall_and_errors_for_every_query() {
     let bundle = brighton_bundle(&dir);
     let csv = data_dir().join("brighton-beach/ground_truth.csv");
     let rows = dir.join("rows.csv");
-    let o = skyloc(&["eval", "--queries", csv.to_str().unwrap(), "--bundle", &bundle, "--model", &model(), "--csv", rows.to_str().unwrap(), "--json"], None);
+    let o = skyloc(
+        &[
+            "eval",
+            "--queries",
+            csv.to_str().unwrap(),
+            "--bundle",
+            &bundle,
+            "--model",
+            &model(),
+            "--csv",
+            rows.to_str().unwrap(),
+            "--json",
+        ],
+        None,
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
     let v = json(&o);
     assert_eq!(v["queries"].as_array().unwrap().len(), 12);
@@ -201,8 +272,15 @@ fn eval_reads_easting_northing_csvs_with_a_zone_like_latitude_longitude_ones() {
     let gt = std::fs::read_to_string(data_dir().join("brighton-beach/ground_truth.csv")).unwrap();
     let header: Vec<&str> = gt.lines().next().unwrap().split(',').collect();
     let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
-    let (name, lat, lon, e, n) = (col("filename"), col("latitude"), col("longitude"), col("utm15n_easting"), col("utm15n_northing"));
-    let (mut ll, mut en) = (String::from("name,latitude,longitude\n"), String::from("name,easting,northing\n"));
+    let (name, lat, lon, e, n) = (
+        col("filename"),
+        col("latitude"),
+        col("longitude"),
+        col("utm15n_easting"),
+        col("utm15n_northing"),
+    );
+    let (mut ll, mut en) =
+        (String::from("name,latitude,longitude\n"), String::from("name,easting,northing\n"));
     for line in gt.lines().skip(1).take(3) {
         let f: Vec<&str> = line.split(',').collect();
         ll += &format!("{},{},{}\n", f[name], f[lat], f[lon]);
@@ -214,7 +292,18 @@ fn eval_reads_easting_northing_csvs_with_a_zone_like_latitude_longitude_ones() {
     let images = data_dir().join("brighton-beach/images");
     let m = model();
     let run = |csv: &std::path::Path, zone: Option<&str>| {
-        let mut args = vec!["eval", "--queries", csv.to_str().unwrap(), "--images", images.to_str().unwrap(), "--bundle", &bundle, "--model", &m, "--json"];
+        let mut args = vec![
+            "eval",
+            "--queries",
+            csv.to_str().unwrap(),
+            "--images",
+            images.to_str().unwrap(),
+            "--bundle",
+            &bundle,
+            "--model",
+            &m,
+            "--json",
+        ];
         args.extend(zone.map(|z| ["--zone", z]).into_iter().flatten());
         let o = skyloc(&args, None);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
@@ -223,7 +312,21 @@ fn eval_reads_easting_northing_csvs_with_a_zone_like_latitude_longitude_ones() {
     let (a, b) = (run(&pll, None), run(&pen, Some("15N")));
     assert_eq!(a["recall"], b["recall"]);
     assert_eq!(a["queries"].as_array().unwrap().len(), 3);
-    let o = skyloc(&["eval", "--queries", pen.to_str().unwrap(), "--images", images.to_str().unwrap(), "--bundle", &bundle, "--model", &m, "--json"], None);
+    let o = skyloc(
+        &[
+            "eval",
+            "--queries",
+            pen.to_str().unwrap(),
+            "--images",
+            images.to_str().unwrap(),
+            "--bundle",
+            &bundle,
+            "--model",
+            &m,
+            "--json",
+        ],
+        None,
+    );
     assert_eq!(o.status.code(), Some(1), "easting/northing without --zone is refused");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -11,7 +11,6 @@ use skyloc::georef::{self, Crs, RegionOptions, TileGeoref};
 use skyloc::ErrorKind;
 use std::path::Path;
 
-
 fn read(p: &Path) -> Vec<u8> {
     std::fs::read(p).unwrap_or_else(|e| panic!("cannot read {}: {e}", p.display()))
 }

@@ -44,24 +44,51 @@ fn every_committed_model_matches_its_pytorch_golden_outputs() {
         }
         let tol = h["tolerance_max_abs"].as_f64().unwrap() as f32;
         let src = &h["source_image"];
-        let crop: Vec<u32> = src["crop_xywh"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as u32).collect();
-        let img = image::load_from_memory(&data::read(src["file"].as_str().unwrap())).unwrap().to_rgb8();
-        let input_img = image::imageops::crop_imm(&img, crop[0], crop[1], crop[2], crop[3]).to_image();
+        let crop: Vec<u32> = src["crop_xywh"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_u64().unwrap() as u32)
+            .collect();
+        let img =
+            image::load_from_memory(&data::read(src["file"].as_str().unwrap())).unwrap().to_rgb8();
+        let input_img =
+            image::imageops::crop_imm(&img, crop[0], crop[1], crop[2], crop[3]).to_image();
         let n = &h["normalization"];
         let arr = |v: &Value| -> [f32; 3] {
             let a = v.as_array().unwrap();
-            [a[0].as_f64().unwrap() as f32, a[1].as_f64().unwrap() as f32, a[2].as_f64().unwrap() as f32]
+            [
+                a[0].as_f64().unwrap() as f32,
+                a[1].as_f64().unwrap() as f32,
+                a[2].as_f64().unwrap() as f32,
+            ]
         };
         let norm = Normalization { mean: arr(&n["mean"]), std: arr(&n["std"]) };
-        assert_eq!(norm, Normalization::default(), "the runtime's normalization must be the training's");
-        let net = Network::from_onnx_bytes(&std::fs::read(&model_path).unwrap(), (crop[2], crop[3])).unwrap();
+        assert_eq!(
+            norm,
+            Normalization::default(),
+            "the runtime's normalization must be the training's"
+        );
+        let net =
+            Network::from_onnx_bytes(&std::fs::read(&model_path).unwrap(), (crop[2], crop[3]))
+                .unwrap();
         let input = preprocess(&input_img, (crop[2], crop[3]), &norm).unwrap();
         let out = net.run(&input).unwrap();
 
         let dense = find_output(&out, "dense").unwrap();
-        let full: Vec<usize> = h["dense"]["full_shape"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as usize).collect();
+        let full: Vec<usize> = h["dense"]["full_shape"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_u64().unwrap() as usize)
+            .collect();
         assert_eq!(dense.shape, full);
-        let ch: Vec<usize> = h["dense"]["channels"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as usize).collect();
+        let ch: Vec<usize> = h["dense"]["channels"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_u64().unwrap() as usize)
+            .collect();
         let cells = full[2] * full[3];
         let want = f32s(&g.with_file_name(h["dense"]["file"].as_str().unwrap()));
         let got = &dense.data[ch[0] * cells..ch[1] * cells];
@@ -71,16 +98,24 @@ fn every_committed_model_matches_its_pytorch_golden_outputs() {
         let st = &h["full_stats"];
         let sum: f64 = dense.data.iter().map(|&v| f64::from(v)).sum();
         let sumsq: f64 = dense.data.iter().map(|&v| f64::from(v) * f64::from(v)).sum();
-        let (mx, mn) = dense.data.iter().fold((f32::MIN, f32::MAX), |(a, b), &v| (a.max(v), b.min(v)));
+        let (mx, mn) =
+            dense.data.iter().fold((f32::MIN, f32::MAX), |(a, b), &v| (a.max(v), b.min(v)));
         let cells_total = dense.data.len() as f64;
-        assert!((sum - st["sum"].as_f64().unwrap()).abs() <= f64::from(tol) * cells_total, "sum {sum}");
-        assert!((sumsq - st["sumsq"].as_f64().unwrap()).abs() / st["sumsq"].as_f64().unwrap() < 1e-4, "sumsq {sumsq}");
+        assert!(
+            (sum - st["sum"].as_f64().unwrap()).abs() <= f64::from(tol) * cells_total,
+            "sum {sum}"
+        );
+        assert!(
+            (sumsq - st["sumsq"].as_f64().unwrap()).abs() / st["sumsq"].as_f64().unwrap() < 1e-4,
+            "sumsq {sumsq}"
+        );
         assert!((f64::from(mx) - st["max"].as_f64().unwrap()).abs() <= f64::from(tol));
         assert!((f64::from(mn) - st["min"].as_f64().unwrap()).abs() <= f64::from(tol));
 
         let global = find_output(&out, "global").unwrap();
         let want_g = f32s(&g.with_file_name(h["global"]["file"].as_str().unwrap()));
-        let max_global = want_g.iter().zip(&global.data).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        let max_global =
+            want_g.iter().zip(&global.data).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
         println!("{}: tract vs PyTorch max |Δ| dense {max_dense:.2e}, global {max_global:.2e} (tolerance {tol:.0e})", model_path.display());
         assert!(max_dense <= tol, "dense differs by {max_dense}");
         assert!(max_global <= tol, "global differs by {max_global}");

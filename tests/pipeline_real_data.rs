@@ -17,7 +17,7 @@ use std::sync::OnceLock;
 use skyloc::bundle::{write_bundle, Bundle, BundleLimits, TilingInfo};
 use skyloc::features::Extractor;
 use skyloc::georef::{load_region_folder_with, RegionOptions};
-use skyloc::localize::{LocateOptions, LocateStatus, Localizer, Silent};
+use skyloc::localize::{Localizer, LocateOptions, LocateStatus, Silent};
 use skyloc::photo::Limits;
 use skyloc::reference::describe_reference_image;
 use skyloc::tiling::{DEFAULT_TILE_OVERLAP, DEFAULT_TILE_SIDE_M};
@@ -28,7 +28,10 @@ const MAX_TRUSTED_ERROR_M: f64 = 25.0;
 
 fn model_bytes() -> &'static [u8] {
     static M: OnceLock<Vec<u8>> = OnceLock::new();
-    M.get_or_init(|| std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/models/skyloc.onnx")).expect("models/skyloc.onnx"))
+    M.get_or_init(|| {
+        std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/models/skyloc.onnx"))
+            .expect("models/skyloc.onnx")
+    })
 }
 
 fn extractor() -> Extractor {
@@ -39,7 +42,11 @@ fn bundle_bytes(rel_dir: &str, region: &str) -> Vec<u8> {
     let ex = extractor();
     let dir = data::data_dir().join(rel_dir);
     let folder = load_region_folder_with(&dir, &RegionOptions::default()).unwrap();
-    let tiling = TilingInfo { tile_side_m: DEFAULT_TILE_SIDE_M, overlap: DEFAULT_TILE_OVERLAP, max_keypoints: 512 };
+    let tiling = TilingInfo {
+        tile_side_m: DEFAULT_TILE_SIDE_M,
+        overlap: DEFAULT_TILE_OVERLAP,
+        max_keypoints: 512,
+    };
     let mut records = Vec::new();
     for (path, georef) in &folder.tiles {
         let img = image::open(path).unwrap().to_rgb8();
@@ -51,7 +58,11 @@ fn bundle_bytes(rel_dir: &str, region: &str) -> Vec<u8> {
 fn brighton() -> &'static Localizer {
     static L: OnceLock<Localizer> = OnceLock::new();
     L.get_or_init(|| {
-        let b = Bundle::from_bytes(&bundle_bytes("brighton-beach/reference", "brighton-beach"), &BundleLimits::default()).unwrap();
+        let b = Bundle::from_bytes(
+            &bundle_bytes("brighton-beach/reference", "brighton-beach"),
+            &BundleLimits::default(),
+        )
+        .unwrap();
         Localizer::new(extractor(), b).unwrap()
     })
 }
@@ -69,10 +80,15 @@ fn every_brighton_photo_runs_and_no_fix_is_confidently_wrong() {
     let mut localized = 0;
     for name in &names {
         let bytes = data::read(&format!("brighton-beach/images/{name}"));
-        let r = loc.locate(&bytes, &Limits::default(), &LocateOptions::default(), &mut Silent).unwrap();
+        let r =
+            loc.locate(&bytes, &Limits::default(), &LocateOptions::default(), &mut Silent).unwrap();
         assert!(r.photo_gps.is_some(), "{name}: EXIF GNSS is read");
         assert_eq!(r.views.len(), 2, "{name}: the DJI yaw prior gives two views");
-        assert!(r.photo_gsd_m.is_some_and(|g| (0.012..0.025).contains(&g)), "{name}: scale prior {:?}", r.photo_gsd_m);
+        assert!(
+            r.photo_gsd_m.is_some_and(|g| (0.012..0.025).contains(&g)),
+            "{name}: scale prior {:?}",
+            r.photo_gsd_m
+        );
         match r.status {
             LocateStatus::Localized => {
                 localized += 1;
@@ -93,7 +109,9 @@ fn every_brighton_photo_runs_and_no_fix_is_confidently_wrong() {
 #[test]
 fn a_photo_of_another_region_is_not_localized() {
     let bytes = data::read("aero-vloc-sample/queries/0.jpg");
-    let r = brighton().locate(&bytes, &Limits::default(), &LocateOptions::default(), &mut Silent).unwrap();
+    let r = brighton()
+        .locate(&bytes, &Limits::default(), &LocateOptions::default(), &mut Silent)
+        .unwrap();
     assert_eq!(r.status, LocateStatus::NotLocalized, "{r:?}");
     assert!(r.lat.is_none() && r.reason.is_some());
     assert_eq!(r.views.len(), 4, "no yaw prior: four rotations");
@@ -102,8 +120,12 @@ fn a_photo_of_another_region_is_not_localized() {
 #[test]
 fn the_same_photo_gives_the_same_report() {
     let bytes = data::read("brighton-beach/images/DJI_0030.JPG");
-    let a = brighton().locate(&bytes, &Limits::default(), &LocateOptions::default(), &mut Silent).unwrap();
-    let b = brighton().locate(&bytes, &Limits::default(), &LocateOptions::default(), &mut Silent).unwrap();
+    let a = brighton()
+        .locate(&bytes, &Limits::default(), &LocateOptions::default(), &mut Silent)
+        .unwrap();
+    let b = brighton()
+        .locate(&bytes, &Limits::default(), &LocateOptions::default(), &mut Silent)
+        .unwrap();
     assert_eq!(a, b);
 }
 
@@ -112,11 +134,16 @@ fn bad_photos_are_errors_and_the_localizer_stays_usable() {
     let loc = brighton();
     let good = data::read("brighton-beach/images/DJI_0033.JPG");
     for bad in [b"not an image at all".to_vec(), good[..good.len() / 3].to_vec(), Vec::new()] {
-        let e = loc.locate(&bad, &Limits::default(), &LocateOptions::default(), &mut Silent).unwrap_err();
+        let e = loc
+            .locate(&bad, &Limits::default(), &LocateOptions::default(), &mut Silent)
+            .unwrap_err();
         assert_eq!(e.kind(), skyloc::ErrorKind::BadInput, "{e}");
     }
     let tiny = Limits { max_pixels: 1_000_000, ..Limits::default() };
-    assert_eq!(loc.locate(&good, &tiny, &LocateOptions::default(), &mut Silent).unwrap_err().kind(), skyloc::ErrorKind::Limits);
+    assert_eq!(
+        loc.locate(&good, &tiny, &LocateOptions::default(), &mut Silent).unwrap_err().kind(),
+        skyloc::ErrorKind::Limits
+    );
     assert!(loc.locate(&good, &Limits::default(), &LocateOptions::default(), &mut Silent).is_ok());
 }
 

@@ -10,14 +10,12 @@
 mod data;
 #[path = "common/png.rs"]
 mod png;
-use png::png_chunk;
 use data::read;
+use png::png_chunk;
 
 use std::time::Instant;
 
 use skyloc::photo::{decode_photo, read_metadata, ImageFormat, Limits};
-
-
 
 struct GroundTruth {
     filename: String,
@@ -40,10 +38,7 @@ fn ground_truth() -> Vec<GroundTruth> {
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     let col = |name: &str| {
-        header
-            .iter()
-            .position(|h| *h == name)
-            .unwrap_or_else(|| panic!("no column {name}"))
+        header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no column {name}"))
     };
     let c = [
         "filename",
@@ -91,20 +86,13 @@ fn ground_truth() -> Vec<GroundTruth> {
 
 fn assert_close(what: &str, got: Option<f64>, want: f64, tol: f64) {
     let got = got.unwrap_or_else(|| panic!("{what}: missing, expected {want}"));
-    assert!(
-        (got - want).abs() <= tol,
-        "{what}: got {got}, expected {want} (tolerance {tol})"
-    );
+    assert!((got - want).abs() <= tol, "{what}: got {got}, expected {want} (tolerance {tol})");
 }
 
 #[test]
 fn brighton_metadata_matches_ground_truth() {
     let rows = ground_truth();
-    assert_eq!(
-        rows.len(),
-        12,
-        "ground_truth.csv should list the 12 published photos"
-    );
+    assert_eq!(rows.len(), 12, "ground_truth.csv should list the 12 published photos");
     for gt in &rows {
         let bytes = read(&format!("brighton-beach/images/{}", gt.filename));
         let m = read_metadata(&bytes, &Limits::default())
@@ -116,80 +104,26 @@ fn brighton_metadata_matches_ground_truth() {
         assert_eq!(m.orientation, 1, "{name}");
         let gps = m.gps.unwrap_or_else(|| panic!("{name}: no GPS"));
         assert_close(&format!("{name} latitude"), Some(gps.lat_deg), gt.lat, 1e-7);
-        assert_close(
-            &format!("{name} longitude"),
-            Some(gps.lon_deg),
-            gt.lon,
-            1e-7,
-        );
+        assert_close(&format!("{name} longitude"), Some(gps.lon_deg), gt.lon, 1e-7);
         assert!(gps.altitude_m.is_some(), "{name}: EXIF GPSAltitude");
         let dji = m.dji.unwrap_or_else(|| panic!("{name}: no DJI XMP"));
         let tol = 1e-9;
-        assert_close(
-            &format!("{name} abs alt"),
-            dji.absolute_altitude_m,
-            gt.abs_alt,
-            tol,
-        );
-        assert_close(
-            &format!("{name} rel alt"),
-            dji.relative_altitude_m,
-            gt.rel_alt,
-            tol,
-        );
-        assert_close(
-            &format!("{name} gimbal roll"),
-            dji.gimbal_roll_deg,
-            gt.gimbal[0],
-            tol,
-        );
-        assert_close(
-            &format!("{name} gimbal yaw"),
-            dji.gimbal_yaw_deg,
-            gt.gimbal[1],
-            tol,
-        );
-        assert_close(
-            &format!("{name} gimbal pitch"),
-            dji.gimbal_pitch_deg,
-            gt.gimbal[2],
-            tol,
-        );
-        assert_close(
-            &format!("{name} flight roll"),
-            dji.flight_roll_deg,
-            gt.flight[0],
-            tol,
-        );
-        assert_close(
-            &format!("{name} flight yaw"),
-            dji.flight_yaw_deg,
-            gt.flight[1],
-            tol,
-        );
-        assert_close(
-            &format!("{name} flight pitch"),
-            dji.flight_pitch_deg,
-            gt.flight[2],
-            tol,
-        );
+        assert_close(&format!("{name} abs alt"), dji.absolute_altitude_m, gt.abs_alt, tol);
+        assert_close(&format!("{name} rel alt"), dji.relative_altitude_m, gt.rel_alt, tol);
+        assert_close(&format!("{name} gimbal roll"), dji.gimbal_roll_deg, gt.gimbal[0], tol);
+        assert_close(&format!("{name} gimbal yaw"), dji.gimbal_yaw_deg, gt.gimbal[1], tol);
+        assert_close(&format!("{name} gimbal pitch"), dji.gimbal_pitch_deg, gt.gimbal[2], tol);
+        assert_close(&format!("{name} flight roll"), dji.flight_roll_deg, gt.flight[0], tol);
+        assert_close(&format!("{name} flight yaw"), dji.flight_yaw_deg, gt.flight[1], tol);
+        assert_close(&format!("{name} flight pitch"), dji.flight_pitch_deg, gt.flight[2], tol);
         assert_close(&format!("{name} focal"), m.focal_length_mm, gt.focal, 1e-9);
         assert_close(&format!("{name} focal"), m.focal_length_mm, 3.61, 1e-9);
-        assert_close(
-            &format!("{name} focal 35"),
-            m.focal_35mm_mm,
-            gt.focal35,
-            1e-9,
-        );
+        assert_close(&format!("{name} focal 35"), m.focal_35mm_mm, gt.focal35, 1e-9);
         assert_close(&format!("{name} focal 35"), m.focal_35mm_mm, 20.0, 1e-9);
         assert_eq!(m.model.as_deref(), Some(gt.model.as_str()), "{name}");
         assert_eq!(m.model.as_deref(), Some("FC300S"), "{name}");
         assert_eq!(m.make.as_deref(), Some("DJI"), "{name}");
-        assert_eq!(
-            m.datetime_original.as_deref(),
-            Some(gt.datetime.as_str()),
-            "{name}"
-        );
+        assert_eq!(m.datetime_original.as_deref(), Some(gt.datetime.as_str()), "{name}");
         assert!(m.notes.is_empty(), "{name}: unexpected notes {:?}", m.notes);
     }
 }
@@ -204,21 +138,14 @@ fn brighton_photo_decodes_to_rgb() {
         "decode_photo DJI_0024.JPG ({} bytes): {:.1} ms (profile: {})",
         bytes.len(),
         elapsed.as_secs_f64() * 1e3,
-        if cfg!(debug_assertions) {
-            "debug/dev"
-        } else {
-            "release"
-        }
+        if cfg!(debug_assertions) { "debug/dev" } else { "release" }
     );
     assert_eq!(photo.image.dimensions(), (4000, 2250));
     assert_eq!(photo.image.as_raw().len(), 4000 * 2250 * 3);
     assert_eq!((photo.metadata.width, photo.metadata.height), (4000, 2250));
     let raw = photo.image.as_raw();
     let mean = raw.iter().map(|&b| u64::from(b)).sum::<u64>() as f64 / raw.len() as f64;
-    assert!(
-        (20.0..235.0).contains(&mean),
-        "implausible mean intensity {mean}"
-    );
+    assert!((20.0..235.0).contains(&mean), "implausible mean intensity {mean}");
 }
 
 #[test]
@@ -232,17 +159,11 @@ fn brighton_photo_with_mpf_preview_decodes_main_image() {
 fn aero_vloc_query_decodes_without_metadata() {
     let bytes = read("aero-vloc-sample/queries/0.jpg");
     let photo = decode_photo(&bytes, &Limits::default()).unwrap();
-    println!(
-        "aero-vloc queries/0.jpg: {}",
-        serde_json::to_string(&photo.metadata).unwrap()
-    );
+    println!("aero-vloc queries/0.jpg: {}", serde_json::to_string(&photo.metadata).unwrap());
     assert_eq!(photo.image.dimensions(), (4004, 2662));
     let m = &photo.metadata;
     assert_eq!((m.format, m.orientation), (ImageFormat::Jpeg, 1));
-    assert_eq!(
-        (m.gps, m.dji, m.focal_length_mm, m.focal_35mm_mm),
-        (None, None, None, None)
-    );
+    assert_eq!((m.gps, m.dji, m.focal_length_mm, m.focal_35mm_mm), (None, None, None, None));
     assert_eq!((m.make.as_deref(), m.model.as_deref()), (None, None));
 }
 
@@ -250,10 +171,7 @@ fn aero_vloc_query_decodes_without_metadata() {
 fn ortholoc_query_decodes_without_metadata() {
     let bytes = read("ortholoc-demo/query/urban_residential.jpg");
     let photo = decode_photo(&bytes, &Limits::default()).unwrap();
-    println!(
-        "ortholoc urban_residential.jpg: {}",
-        serde_json::to_string(&photo.metadata).unwrap()
-    );
+    println!("ortholoc urban_residential.jpg: {}", serde_json::to_string(&photo.metadata).unwrap());
     assert_eq!(photo.image.dimensions(), (1024, 768));
     let m = &photo.metadata;
     assert_eq!((m.gps, m.dji, m.focal_length_mm), (None, None, None));
@@ -262,11 +180,8 @@ fn ortholoc_query_decodes_without_metadata() {
 
 #[test]
 fn real_pngs_decode_with_alpha_dropped() {
-    let ortho = decode_photo(
-        &read("brighton-beach/reference/orthophoto.png"),
-        &Limits::default(),
-    )
-    .unwrap();
+    let ortho =
+        decode_photo(&read("brighton-beach/reference/orthophoto.png"), &Limits::default()).unwrap();
     assert_eq!(ortho.metadata.format, ImageFormat::Png);
     assert_eq!(ortho.image.dimensions(), (212, 212));
     let tile = decode_photo(&read("aero-vloc-sample/map/0.png"), &Limits::default()).unwrap();
@@ -298,7 +213,6 @@ fn splice_jpeg_exif(jpeg: &[u8], tiff: &[u8]) -> Vec<u8> {
     out.extend_from_slice(&jpeg[2..]);
     out
 }
-
 
 fn splice_png_exif(png: &[u8], tiff: &[u8]) -> Vec<u8> {
     let ihdr_end = 8 + 8 + 13 + 4;
@@ -335,22 +249,15 @@ fn displayed_size(o: u16, w: u32, h: u32) -> (u32, u32) {
 #[test]
 fn png_orientation_all_eight_cases_pixel_exact() {
     let (w, h) = (5u32, 3u32);
-    let stored = image::RgbImage::from_fn(w, h, |x, y| {
-        image::Rgb([x as u8 * 40, y as u8 * 60 + 10, 7])
-    });
+    let stored =
+        image::RgbImage::from_fn(w, h, |x, y| image::Rgb([x as u8 * 40, y as u8 * 60 + 10, 7]));
     let mut png = Vec::new();
-    stored
-        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-        .unwrap();
+    stored.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).unwrap();
     for o in 1..=8u16 {
         let bytes = splice_png_exif(&png, &orientation_tiff(o));
         let meta = read_metadata(&bytes, &Limits::default()).unwrap();
         assert_eq!(meta.orientation, o);
-        assert_eq!(
-            (meta.width, meta.height),
-            displayed_size(o, w, h),
-            "orientation {o}"
-        );
+        assert_eq!((meta.width, meta.height), displayed_size(o, w, h), "orientation {o}");
         let photo = decode_photo(&bytes, &Limits::default()).unwrap();
         let (dw, dh) = displayed_size(o, w, h);
         assert_eq!(photo.image.dimensions(), (dw, dh), "orientation {o}");
@@ -384,17 +291,11 @@ fn jpeg_orientation_all_eight_cases() {
         let photo = decode_photo(&bytes, &Limits::default()).unwrap();
         assert_eq!(photo.metadata.orientation, o);
         let (dbw, dbh) = displayed_size(o, bw, bh);
-        assert_eq!(
-            photo.image.dimensions(),
-            (dbw * BLOCK, dbh * BLOCK),
-            "orientation {o}"
-        );
+        assert_eq!(photo.image.dimensions(), (dbw * BLOCK, dbh * BLOCK), "orientation {o}");
         for by in 0..dbh {
             for bx in 0..dbw {
                 let (sbx, sby) = stored_for_displayed(o, bx, by, bw, bh);
-                let got = photo
-                    .image
-                    .get_pixel(bx * BLOCK + BLOCK / 2, by * BLOCK + BLOCK / 2);
+                let got = photo.image.get_pixel(bx * BLOCK + BLOCK / 2, by * BLOCK + BLOCK / 2);
                 let want = colour(sbx, sby);
                 for c in 0..3 {
                     let d = (i32::from(got[c]) - i32::from(want[c])).abs();

@@ -3,10 +3,10 @@
 //! the answer the native build recorded.
 #![cfg(target_arch = "wasm32")]
 
-#[path = "common/golden_problem.rs"]
-mod golden_problem;
 #[path = "common/golden_pipeline.rs"]
 mod golden_pipeline;
+#[path = "common/golden_problem.rs"]
+mod golden_problem;
 
 use golden_problem::{compare, solve, GoldenAnswer};
 use wasm_bindgen_test::*;
@@ -26,7 +26,8 @@ fn rng_stream_matches_native_reference() {
 
 #[wasm_bindgen_test]
 fn golden_geometry_matches_native() {
-    let want: GoldenAnswer = serde_json::from_str(include_str!("golden/geometry_fix.json")).unwrap();
+    let want: GoldenAnswer =
+        serde_json::from_str(include_str!("golden/geometry_fix.json")).unwrap();
     let got = solve();
     let worst = compare(&got, &want).unwrap();
     console_log!("golden geometry: max relative difference wasm vs native = {worst:e}");
@@ -38,7 +39,8 @@ fn golden_geometry_matches_native() {
 /// outputs within `NETWORK_TOLERANCE`, the same status, top-5 and fix.
 #[wasm_bindgen_test]
 fn golden_pipeline_matches_native() {
-    let want: golden_pipeline::PipelineAnswer = serde_json::from_str(include_str!("golden/pipeline_fix.json")).unwrap();
+    let want: golden_pipeline::PipelineAnswer =
+        serde_json::from_str(include_str!("golden/pipeline_fix.json")).unwrap();
     let got = golden_pipeline::solve();
     match golden_pipeline::compare(&got, &want) {
         Ok(worst) => console_log!("golden pipeline: wasm vs native network outputs max |Δ| = {worst:e}; status {} top-5 {}", got.report["status"], got.report["top5"].as_array().map_or(0, |a| a.len())),

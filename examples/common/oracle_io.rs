@@ -8,7 +8,9 @@ use serde::de::DeserializeOwned;
 use serde_json::{json, Value};
 
 /// Reads the request, answers it with `run`, prints the answer.
-pub fn serve<R: DeserializeOwned>(run: impl Fn(&R) -> skyloc::Result<Value>) -> Result<(), Box<dyn std::error::Error>> {
+pub fn serve<R: DeserializeOwned>(
+    run: impl Fn(&R) -> skyloc::Result<Value>,
+) -> Result<(), Box<dyn std::error::Error>> {
     let mut input = String::new();
     std::io::stdin().read_to_string(&mut input)?;
     let req: R = serde_json::from_str(&input)?;

@@ -11,9 +11,9 @@ pub fn data_dir() -> PathBuf {
         std::env::var_os("SKYLOC_DATA").map(PathBuf::from),
         Some(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data")),
     ];
-    candidates.into_iter().flatten().find(|p| p.join("brighton-beach").is_dir()).unwrap_or_else(|| {
-        panic!("real data folder not found: set SKYLOC_DATA or provide <repo>/../shared/data")
-    })
+    candidates.into_iter().flatten().find(|p| p.join("brighton-beach").is_dir()).unwrap_or_else(
+        || panic!("real data folder not found: set SKYLOC_DATA or provide <repo>/../shared/data"),
+    )
 }
 
 /// The bytes of `rel` below [`data_dir`].

@@ -10,14 +10,23 @@
 use skyloc::bundle::{write_bundle, Bundle, BundleLimits, TilingInfo};
 use skyloc::features::Extractor;
 use skyloc::georef::{parse_sidecar_json, TileGeoref};
-use skyloc::localize::{LocateOptions, Localizer, Silent};
+use skyloc::localize::{Localizer, LocateOptions, Silent};
 use skyloc::photo::Limits;
 use skyloc::reference::describe_reference_image;
 
 const MODEL: &[u8] = include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/models/skyloc.onnx"));
-const ORTHO: &[u8] = include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/brighton-beach/reference/orthophoto.png"));
-const ORTHO_GEOREF: &str = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/brighton-beach/reference/orthophoto_georef.json"));
-const PHOTO: &[u8] = include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/brighton-beach/images/DJI_0033.JPG"));
+const ORTHO: &[u8] = include_bytes!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../shared/data/brighton-beach/reference/orthophoto.png"
+));
+const ORTHO_GEOREF: &str = include_str!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../shared/data/brighton-beach/reference/orthophoto_georef.json"
+));
+const PHOTO: &[u8] = include_bytes!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../shared/data/brighton-beach/images/DJI_0033.JPG"
+));
 
 /// Network outputs are compared within this (absolute, per value): tract's
 /// kernels differ between x86-64 and wasm32 in summation order.
@@ -40,11 +49,14 @@ pub fn solve() -> PipelineAnswer {
     let t = parse_sidecar_json(ORTHO_GEOREF).unwrap();
     let georef = TileGeoref::new("orthophoto", img.width(), img.height(), t).unwrap();
     let tiling = TilingInfo { tile_side_m: 100.0, overlap: 0.5, max_keypoints: 512 };
-    let records = describe_reference_image(&ex, &img, &georef, "brighton-beach", "orthophoto", &tiling).unwrap();
+    let records =
+        describe_reference_image(&ex, &img, &georef, "brighton-beach", "orthophoto", &tiling)
+            .unwrap();
     let tile0_global = records[0].global.clone();
     let tile0_keypoints = records[0].keypoints.iter().take(32).copied().collect();
     let bytes = write_bundle(ex.model(), &tiling, &records).unwrap();
-    let loc = Localizer::new(ex, Bundle::from_bytes(&bytes, &BundleLimits::default()).unwrap()).unwrap();
+    let loc =
+        Localizer::new(ex, Bundle::from_bytes(&bytes, &BundleLimits::default()).unwrap()).unwrap();
     let r = loc.locate(PHOTO, &Limits::default(), &LocateOptions::default(), &mut Silent).unwrap();
     PipelineAnswer { tile0_global, tile0_keypoints, report: serde_json::to_value(&r).unwrap() }
 }
@@ -70,7 +82,9 @@ pub fn compare(got: &PipelineAnswer, want: &PipelineAnswer) -> Result<f64, Strin
             return Err(format!("{key}: {} vs {}", g[key], w[key]));
         }
     }
-    let ids = |v: &serde_json::Value| v["top5"].as_array().map(|a| a.iter().map(|c| c["tile_id"].clone()).collect::<Vec<_>>());
+    let ids = |v: &serde_json::Value| {
+        v["top5"].as_array().map(|a| a.iter().map(|c| c["tile_id"].clone()).collect::<Vec<_>>())
+    };
     if ids(g) != ids(w) {
         return Err(format!("top-5 differ: {:?} vs {:?}", ids(g), ids(w)));
     }

@@ -97,7 +97,8 @@ pub fn solve() -> GoldenAnswer {
         }
         let noisy = [q[0] + r.next_f64() - 0.5, q[1] + r.next_f64() - 0.5];
         q_kp[next_free] = noisy;
-        let d: Vec<f32> = q_desc[next_free].iter().map(|v| v + 0.03 * (r.next_f64() as f32 - 0.5)).collect();
+        let d: Vec<f32> =
+            q_desc[next_free].iter().map(|v| v + 0.03 * (r.next_f64() as f32 - 0.5)).collect();
         let n = d.iter().map(|x| x * x).sum::<f32>().sqrt();
         tile_data[t].0.push(px);
         tile_data[t].1.extend(d.iter().map(|x| x / n));
@@ -119,7 +120,14 @@ pub fn solve() -> GoldenAnswer {
         .iter()
         .enumerate()
         .map(|(i, (kp, d))| {
-            (i, Features { keypoints: kp, descriptors: DescriptorSet::new(d, DIM).expect("tile set"), image_size: (400, 400) })
+            (
+                i,
+                Features {
+                    keypoints: kp,
+                    descriptors: DescriptorSet::new(d, DIM).expect("tile set"),
+                    image_size: (400, 400),
+                },
+            )
         })
         .collect();
     let ranked = rerank(&query, &candidates, &RerankParams::default()).expect("rerank");
@@ -127,7 +135,11 @@ pub fn solve() -> GoldenAnswer {
     GoldenAnswer {
         order: ranked.iter().map(|c| c.tile).collect(),
         scores: ranked.iter().map(|c| c.score.is_finite().then_some(c.score)).collect(),
-        top5_inliers: ranked.iter().take(5).map(|c| c.inliers.iter().map(|p| p.query_kp).collect()).collect(),
+        top5_inliers: ranked
+            .iter()
+            .take(5)
+            .map(|c| c.inliers.iter().map(|p| p.query_kp).collect())
+            .collect(),
         status: format!("{:?}", fix.status),
         lat_deg: fix.lat_deg.unwrap_or(f64::NAN),
         lon_deg: fix.lon_deg.unwrap_or(f64::NAN),
@@ -149,9 +161,18 @@ pub fn compare(a: &GoldenAnswer, b: &GoldenAnswer) -> Result<f64, String> {
         return Err("top-5 inlier sets differ".into());
     }
     if a.status != b.status || a.pnp_inliers != b.pnp_inliers {
-        return Err(format!("fix {} / {} inliers vs {} / {}", a.status, a.pnp_inliers, b.status, b.pnp_inliers));
+        return Err(format!(
+            "fix {} / {} inliers vs {} / {}",
+            a.status, a.pnp_inliers, b.status, b.pnp_inliers
+        ));
     }
-    let rel = |x: f64, y: f64| if x == y { 0.0 } else { (x - y).abs() / x.abs().max(y.abs()).max(1e-300) };
+    let rel = |x: f64, y: f64| {
+        if x == y {
+            0.0
+        } else {
+            (x - y).abs() / x.abs().max(y.abs()).max(1e-300)
+        }
+    };
     let mut worst = 0.0f64;
     for (x, y) in a.scores.iter().zip(&b.scores) {
         match (x, y) {

@@ -14,7 +14,11 @@ use skyloc::photo::{read_metadata, Limits, PhotoMetadata};
 use skyloc::{Error, ErrorKind, Result, ResultExt};
 
 #[derive(Parser)]
-#[command(name = "skyloc", version, about = "CurriculumLoc UAV geolocalization: where was the drone?")]
+#[command(
+    name = "skyloc",
+    version,
+    about = "CurriculumLoc UAV geolocalization: where was the drone?"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -145,25 +149,53 @@ pub fn main() -> ExitCode {
     };
     let result = match cli.command {
         Command::Photo { photos, json } => cmd_photo(&photos, json),
-        Command::Region { dir, photos, crs, json } => cmd_region(&dir, &photos, crs.as_deref(), json),
+        Command::Region { dir, photos, crs, json } => {
+            cmd_region(&dir, &photos, crs.as_deref(), json)
+        }
         Command::Pnp { file, json } => cmd_pnp(&file, json),
         Command::Bundle { dirs, model, out, tile_side_m, overlap, max_keypoints, crs, json } => {
             let model = model_or_default(model);
-            crate::pipeline_cmds::cmd_bundle(&dirs, &model, &out, tile_side_m, overlap, max_keypoints, crs.as_deref(), json)
+            crate::pipeline_cmds::cmd_bundle(
+                &dirs,
+                &model,
+                &out,
+                tile_side_m,
+                overlap,
+                max_keypoints,
+                crs.as_deref(),
+                json,
+            )
         }
-        Command::Locate { photos, pipeline, json } => crate::pipeline_cmds::cmd_locate(&photos, &pipeline, json),
-        Command::Match { a, b, onnx, model, png, json } => {
-            crate::pipeline_cmds::cmd_match(&a, &b, &model_or_default(onnx), &model, png.as_deref(), json)
+        Command::Locate { photos, pipeline, json } => {
+            crate::pipeline_cmds::cmd_locate(&photos, &pipeline, json)
         }
+        Command::Match { a, b, onnx, model, png, json } => crate::pipeline_cmds::cmd_match(
+            &a,
+            &b,
+            &model_or_default(onnx),
+            &model,
+            png.as_deref(),
+            json,
+        ),
         Command::Eval { queries, images, zone, pipeline, csv, json } => {
-            crate::pipeline_cmds::cmd_eval(&queries, images.as_deref(), zone.as_deref(), &pipeline, csv.as_deref(), json)
+            crate::pipeline_cmds::cmd_eval(
+                &queries,
+                images.as_deref(),
+                zone.as_deref(),
+                &pipeline,
+                csv.as_deref(),
+                json,
+            )
         }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             if json {
-                println!("{}", json!({"status": "error", "kind": e.kind(), "error": e.to_string()}));
+                println!(
+                    "{}",
+                    json!({"status": "error", "kind": e.kind(), "error": e.to_string()})
+                );
             } else {
                 eprintln!("skyloc: {e}");
             }
@@ -184,7 +216,8 @@ fn model_or_default(model: Option<PathBuf>) -> PathBuf {
 pub fn read_file(path: &Path) -> Result<Vec<u8>> {
     if path.as_os_str() == "-" {
         let mut buf = Vec::new();
-        std::io::Read::read_to_end(&mut std::io::stdin(), &mut buf).map_err(|e| Error::io("stdin", &e))?;
+        std::io::Read::read_to_end(&mut std::io::stdin(), &mut buf)
+            .map_err(|e| Error::io("stdin", &e))?;
         return Ok(buf);
     }
     std::fs::read(path).map_err(|e| Error::io(path.display().to_string(), &e))
@@ -277,7 +310,8 @@ fn cmd_region(dir: &Path, photos: &[PathBuf], crs: Option<&str>, json: bool) -> 
     let mut placed = Vec::new();
     for p in photos {
         let r = photo_report(p)?;
-        let gps = r.metadata.gps.as_ref().map(|g| LatLon { lat_deg: g.lat_deg, lon_deg: g.lon_deg });
+        let gps =
+            r.metadata.gps.as_ref().map(|g| LatLon { lat_deg: g.lat_deg, lon_deg: g.lon_deg });
         let on: Vec<_> = match gps {
             Some(ll) => region
                 .tiles
@@ -290,14 +324,19 @@ fn cmd_region(dir: &Path, photos: &[PathBuf], crs: Option<&str>, json: bool) -> 
         placed.push(json!({"photo": r.path, "gnss": gps.map(centre_json), "on_tiles": on}));
     }
     if json {
-        let skipped: Vec<_> = region.skipped.iter().map(|(p, why)| json!({"path": p.display().to_string(), "reason": why})).collect();
+        let skipped: Vec<_> = region
+            .skipped
+            .iter()
+            .map(|(p, why)| json!({"path": p.display().to_string(), "reason": why}))
+            .collect();
         println!("{}", json!({"tiles": tiles, "skipped": skipped, "photos": placed}));
         return Ok(());
     }
     println!("{}: {} georeferenced tile(s)", dir.display(), region.tiles.len());
     for t in &tiles {
         let c = &t["centre"];
-        let (a, b) = if c.get("lat").is_some() { (&c["lat"], &c["lon"]) } else { (&c["x"], &c["y"]) };
+        let (a, b) =
+            if c.get("lat").is_some() { (&c["lat"], &c["lon"]) } else { (&c["x"], &c["y"]) };
         println!(
             "  {:<24} {}×{} px  centre {:.6}, {:.6}  {:.0} m × {:.0} m  {:.3} m/px",
             t["name"].as_str().unwrap_or(""),
@@ -315,7 +354,11 @@ fn cmd_region(dir: &Path, photos: &[PathBuf], crs: Option<&str>, json: bool) -> 
     }
     for p in &placed {
         let on = p["on_tiles"].as_array().map_or(0, Vec::len);
-        println!("  photo {}: GNSS on {on} tile(s) {}", p["photo"].as_str().unwrap_or(""), p["on_tiles"]);
+        println!(
+            "  photo {}: GNSS on {on} tile(s) {}",
+            p["photo"].as_str().unwrap_or(""),
+            p["on_tiles"]
+        );
     }
     Ok(())
 }
@@ -356,16 +399,27 @@ fn cmd_pnp(file: &Path, json: bool) -> Result<()> {
     let camera = match (req.camera, req.image_size, req.hfov_deg) {
         (Some(c), _, _) => c,
         (None, Some((w, h)), Some(fov)) => Camera::from_hfov(w, h, fov)?,
-        _ => return Err(Error::bad_input("pnp request", "give `camera` or both `image_size` and `hfov_deg`")),
+        _ => {
+            return Err(Error::bad_input(
+                "pnp request",
+                "give `camera` or both `image_size` and `hfov_deg`",
+            ))
+        }
     };
     let points: Vec<GroundCorrespondence> = req
         .points
         .iter()
-        .map(|p| GroundCorrespondence { image_px: p.px, ground: LatLon { lat_deg: p.lat, lon_deg: p.lon } })
+        .map(|p| GroundCorrespondence {
+            image_px: p.px,
+            ground: LatLon { lat_deg: p.lat, lon_deg: p.lon },
+        })
         .collect();
     let fix = fix_from_correspondences(&points, &camera, &req.params)?;
     if json {
-        println!("{}", serde_json::to_string(&fix).map_err(|e| Error::internal("json", e.to_string()))?);
+        println!(
+            "{}",
+            serde_json::to_string(&fix).map_err(|e| Error::internal("json", e.to_string()))?
+        );
     } else {
         println!("{fix}");
     }

@@ -18,7 +18,6 @@
 //! Every subcommand takes `--json` for one machine-readable object on stdout.
 //! Exit status: 0 on success, 1 on bad input, 2 on usage errors, 3 internal.
 
-
 #[cfg(not(target_arch = "wasm32"))]
 mod cli;
 #[cfg(not(target_arch = "wasm32"))]

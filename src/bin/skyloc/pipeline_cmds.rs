@@ -10,12 +10,15 @@ use skyloc::bundle::{write_bundle, Bundle, BundleLimits, TilingInfo};
 use skyloc::features::Extractor;
 use skyloc::geo::{from_utm, to_utm, LatLon, Utm, UtmZone};
 use skyloc::georef::{load_region_folder_with, Crs, RegionOptions};
-use skyloc::localize::{horizontal_distance_m, LocateOptions, LocateReport, Localizer, Observer, Progress, RotationSearch};
+use skyloc::localize::{
+    horizontal_distance_m, Localizer, LocateOptions, LocateReport, Observer, Progress,
+    RotationSearch,
+};
 use skyloc::matching::DescriptorSet;
 use skyloc::metrics::{error_stats, recall_at_n, RECALL_N_VALUES, RECALL_RADII_M};
 use skyloc::photo::{decode_photo, Limits};
-use skyloc::rerank::{score_candidate, Features, RerankParams, RerankScore};
 use skyloc::reference::describe_reference_image;
+use skyloc::rerank::{score_candidate, Features, RerankParams, RerankScore};
 use skyloc::transform2d::TransformModel;
 use skyloc::{Error, Result, ResultExt};
 
@@ -64,13 +67,20 @@ impl PipelineArgs {
         let rotations = match self.rotations.as_str() {
             "auto" => RotationSearch::Auto,
             n => RotationSearch::Steps(
-                n.parse::<u32>().ok().filter(|n| (1..=36).contains(n)).ok_or_else(|| Error::bad_input("--rotations", format!("{n:?} is not auto or 1..=36")))?,
+                n.parse::<u32>().ok().filter(|n| (1..=36).contains(n)).ok_or_else(|| {
+                    Error::bad_input("--rotations", format!("{n:?} is not auto or 1..=36"))
+                })?,
             ),
         };
         let rerank_all_views = match self.rerank_views.as_str() {
             "all" => true,
             "global" => false,
-            v => return Err(Error::bad_input("--rerank-views", format!("{v:?} is not all or global"))),
+            v => {
+                return Err(Error::bad_input(
+                    "--rerank-views",
+                    format!("{v:?} is not all or global"),
+                ))
+            }
         };
         let mut fix = LocateOptions::default().fix;
         fix.pnp.min_inliers = self.min_pose_inliers.max(skyloc::pnp::MIN_INLIERS);
@@ -79,7 +89,10 @@ impl PipelineArgs {
             rerank: RerankParams {
                 adf: self.adf.parse::<AdfMode>()?,
                 score: self.score.parse::<RerankScore>()?,
-                ransac: skyloc::ransac::RansacParams { model: self.ransac_model.parse::<TransformModel>()?, ..Default::default() },
+                ransac: skyloc::ransac::RansacParams {
+                    model: self.ransac_model.parse::<TransformModel>()?,
+                    ..Default::default()
+                },
             },
             rotations,
             rerank_all_views,
@@ -92,21 +105,27 @@ impl PipelineArgs {
     }
 
     pub fn model_path(&self) -> PathBuf {
-        self.model.clone().or_else(|| std::env::var_os("SKYLOC_MODEL").map(PathBuf::from)).unwrap_or_else(|| PathBuf::from("models/skyloc.onnx"))
+        self.model
+            .clone()
+            .or_else(|| std::env::var_os("SKYLOC_MODEL").map(PathBuf::from))
+            .unwrap_or_else(|| PathBuf::from("models/skyloc.onnx"))
     }
 
     pub fn bundle_path(&self) -> Result<PathBuf> {
         self.bundle
             .clone()
             .or_else(|| std::env::var_os("SKYLOC_BUNDLE").map(PathBuf::from))
-            .ok_or_else(|| Error::bad_input("--bundle", "give a region bundle (or set SKYLOC_BUNDLE)"))
+            .ok_or_else(|| {
+                Error::bad_input("--bundle", "give a region bundle (or set SKYLOC_BUNDLE)")
+            })
     }
 
     pub fn localizer(&self) -> Result<Localizer> {
         let extractor = load_extractor(&self.model_path())?;
         let path = self.bundle_path()?;
         let bytes = read_file(&path)?;
-        let bundle = Bundle::from_bytes(&bytes, &BundleLimits::default()).with_context(|| path.display())?;
+        let bundle =
+            Bundle::from_bytes(&bytes, &BundleLimits::default()).with_context(|| path.display())?;
         Localizer::new(extractor, bundle).with_context(|| path.display())
     }
 }
@@ -167,10 +186,15 @@ pub fn cmd_bundle(
         for (path, georef) in &folder.tiles {
             let bytes = read_file(path)?;
             let img = image::load_from_memory(&bytes)
-                .map_err(|e| Error::bad_input(path.display().to_string(), format!("cannot decode: {e}")))?
+                .map_err(|e| {
+                    Error::bad_input(path.display().to_string(), format!("cannot decode: {e}"))
+                })?
                 .to_rgb8();
             let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("tile");
-            records.extend(describe_reference_image(&extractor, &img, georef, &region, stem, &tiling).with_context(|| path.display())?);
+            records.extend(
+                describe_reference_image(&extractor, &img, georef, &region, stem, &tiling)
+                    .with_context(|| path.display())?,
+            );
         }
     }
     let bytes = write_bundle(extractor.model(), &tiling, &records)?;
@@ -180,9 +204,19 @@ pub fn cmd_bundle(
     std::fs::write(out, &bytes).map_err(|e| Error::io(out.display().to_string(), &e))?;
     let secs = t0.elapsed().as_secs_f64();
     if json {
-        println!("{}", json!({"bundle": out.display().to_string(), "tiles": records.len(), "bytes": bytes.len(), "model": extractor.model(), "seconds": secs}));
+        println!(
+            "{}",
+            json!({"bundle": out.display().to_string(), "tiles": records.len(), "bytes": bytes.len(), "model": extractor.model(), "seconds": secs})
+        );
     } else {
-        println!("{}: {} tiles, {:.1} MB, model {} ({:.1} s)", out.display(), records.len(), bytes.len() as f64 / 1e6, extractor.model().name, secs);
+        println!(
+            "{}: {} tiles, {:.1} MB, model {} ({:.1} s)",
+            out.display(),
+            records.len(),
+            bytes.len() as f64 / 1e6,
+            extractor.model().name,
+            secs
+        );
     }
     Ok(())
 }
@@ -192,9 +226,12 @@ pub fn cmd_locate(photos: &[PathBuf], args: &PipelineArgs, json: bool) -> Result
     let opts = args.options()?;
     for p in photos {
         let bytes = read_file(p)?;
-        let report = loc.locate(&bytes, &Limits::default(), &opts, &mut WallClock::new()).with_context(|| p.display())?;
+        let report = loc
+            .locate(&bytes, &Limits::default(), &opts, &mut WallClock::new())
+            .with_context(|| p.display())?;
         if json {
-            let mut v = serde_json::to_value(&report).map_err(|e| Error::internal("report", e.to_string()))?;
+            let mut v = serde_json::to_value(&report)
+                .map_err(|e| Error::internal("report", e.to_string()))?;
             v["photo"] = json!(p.display().to_string());
             v["top5_names"] = json!(report.top5.iter().map(|c| c.name.clone()).collect::<Vec<_>>());
             println!("{v}");
@@ -208,15 +245,27 @@ pub fn cmd_locate(photos: &[PathBuf], args: &PipelineArgs, json: bool) -> Result
 fn print_report(p: &Path, r: &LocateReport) {
     println!("{}", p.display());
     match (r.lat, r.lon) {
-        (Some(a), Some(b)) => println!("  localized   {a:.7}, {b:.7}  height {:.1} m  heading {:.1}°", r.height_m.unwrap_or(f64::NAN), r.heading_deg.unwrap_or(f64::NAN)),
+        (Some(a), Some(b)) => println!(
+            "  localized   {a:.7}, {b:.7}  height {:.1} m  heading {:.1}°",
+            r.height_m.unwrap_or(f64::NAN),
+            r.heading_deg.unwrap_or(f64::NAN)
+        ),
         _ => println!("  not localized: {}", r.reason.as_deref().unwrap_or("")),
     }
     if let Some(e) = r.gps_error_m {
         println!("  error vs photo GNSS {e:.2} m");
     }
-    println!("  inliers {} of {}; top-5 {:?}", r.inliers, r.correspondences, r.top5.iter().map(|c| (c.name.as_str(), c.inliers)).collect::<Vec<_>>());
+    println!(
+        "  inliers {} of {}; top-5 {:?}",
+        r.inliers,
+        r.correspondences,
+        r.top5.iter().map(|c| (c.name.as_str(), c.inliers)).collect::<Vec<_>>()
+    );
     let t = &r.timings_ms;
-    println!("  ms: decode {:.0} features {:.0} global {:.1} rerank {:.0} pnp {:.1} total {:.0}", t.decode, t.features, t.global, t.rerank, t.pnp, t.total);
+    println!(
+        "  ms: decode {:.0} features {:.0} global {:.1} rerank {:.0} pnp {:.1} total {:.0}",
+        t.decode, t.features, t.global, t.rerank, t.pnp, t.total
+    );
 }
 
 #[derive(Serialize)]
@@ -231,14 +280,34 @@ struct MatchOut {
     inliers: Vec<[[f64; 2]; 2]>,
 }
 
-pub fn cmd_match(a: &Path, b: &Path, model: &Path, ransac_model: &str, png: Option<&Path>, json: bool) -> Result<()> {
+pub fn cmd_match(
+    a: &Path,
+    b: &Path,
+    model: &Path,
+    ransac_model: &str,
+    png: Option<&Path>,
+    json: bool,
+) -> Result<()> {
     let ex = load_extractor(model)?;
-    let load = |p: &Path| -> Result<image::RgbImage> { Ok(decode_photo(&read_file(p)?, &Limits::default()).with_context(|| p.display())?.image) };
+    let load = |p: &Path| -> Result<image::RgbImage> {
+        Ok(decode_photo(&read_file(p)?, &Limits::default()).with_context(|| p.display())?.image)
+    };
     let (ia, ib) = (load(a)?, load(b)?);
     let (fa, fb) = (ex.describe_tile(&ia, 0)?, ex.describe_tile(&ib, 0)?);
-    let params = RerankParams { ransac: skyloc::ransac::RansacParams { model: ransac_model.parse()?, ..Default::default() }, ..Default::default() };
-    let qa = Features { keypoints: &fa.keypoints.positions, descriptors: DescriptorSet::new(&fa.keypoints.descriptors, fa.keypoints.dim)?, image_size: ia.dimensions() };
-    let qb = Features { keypoints: &fb.keypoints.positions, descriptors: DescriptorSet::new(&fb.keypoints.descriptors, fb.keypoints.dim)?, image_size: ib.dimensions() };
+    let params = RerankParams {
+        ransac: skyloc::ransac::RansacParams { model: ransac_model.parse()?, ..Default::default() },
+        ..Default::default()
+    };
+    let qa = Features {
+        keypoints: &fa.keypoints.positions,
+        descriptors: DescriptorSet::new(&fa.keypoints.descriptors, fa.keypoints.dim)?,
+        image_size: ia.dimensions(),
+    };
+    let qb = Features {
+        keypoints: &fb.keypoints.positions,
+        descriptors: DescriptorSet::new(&fb.keypoints.descriptors, fb.keypoints.dim)?,
+        image_size: ib.dimensions(),
+    };
     let c = score_candidate(&qa, &qb, 0, 0, &params)?;
     let out = MatchOut {
         a: a.display().to_string(),
@@ -254,28 +323,56 @@ pub fn cmd_match(a: &Path, b: &Path, model: &Path, ransac_model: &str, png: Opti
         draw_matches(&ia, &ib, &out.inliers, png)?;
     }
     if json {
-        println!("{}", serde_json::to_string(&out).map_err(|e| Error::internal("match", e.to_string()))?);
+        println!(
+            "{}",
+            serde_json::to_string(&out).map_err(|e| Error::internal("match", e.to_string()))?
+        );
     } else {
-        println!("{} keypoints / {} keypoints, {} matches, {} inliers ({})", out.keypoints[0], out.keypoints[1], out.matches, out.inlier_count, out.model);
+        println!(
+            "{} keypoints / {} keypoints, {} matches, {} inliers ({})",
+            out.keypoints[0], out.keypoints[1], out.matches, out.inlier_count, out.model
+        );
         if let Some(t) = out.transform {
-            println!("transform A→B [{:.4} {:.4} {:.2}; {:.4} {:.4} {:.2}; {:.6} {:.6} {:.4}]", t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8]);
+            println!(
+                "transform A→B [{:.4} {:.4} {:.2}; {:.4} {:.4} {:.2}; {:.6} {:.6} {:.4}]",
+                t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8]
+            );
         }
     }
     Ok(())
 }
 
 /// Both images side by side at a common height of at most 800 px, inlier pairs joined by lines.
-fn draw_matches(a: &image::RgbImage, b: &image::RgbImage, pairs: &[[[f64; 2]; 2]], out: &Path) -> Result<()> {
+fn draw_matches(
+    a: &image::RgbImage,
+    b: &image::RgbImage,
+    pairs: &[[[f64; 2]; 2]],
+    out: &Path,
+) -> Result<()> {
     let h = 800u32.min(a.height().max(b.height()));
     let sa = f64::from(h) / f64::from(a.height());
     let sb = f64::from(h) / f64::from(b.height());
-    let ra = image::imageops::resize(a, ((f64::from(a.width()) * sa).round() as u32).max(1), h, image::imageops::FilterType::Triangle);
-    let rb = image::imageops::resize(b, ((f64::from(b.width()) * sb).round() as u32).max(1), h, image::imageops::FilterType::Triangle);
+    let ra = image::imageops::resize(
+        a,
+        ((f64::from(a.width()) * sa).round() as u32).max(1),
+        h,
+        image::imageops::FilterType::Triangle,
+    );
+    let rb = image::imageops::resize(
+        b,
+        ((f64::from(b.width()) * sb).round() as u32).max(1),
+        h,
+        image::imageops::FilterType::Triangle,
+    );
     let mut canvas = image::RgbImage::new(ra.width() + rb.width(), h);
     image::imageops::replace(&mut canvas, &ra, 0, 0);
     image::imageops::replace(&mut canvas, &rb, i64::from(ra.width()), 0);
     for (k, [pa, pb]) in pairs.iter().enumerate() {
-        let colour = image::Rgb([(50 + k * 67 % 200) as u8, (255 - k * 31 % 200) as u8, (k * 97 % 255) as u8]);
+        let colour = image::Rgb([
+            (50 + k * 67 % 200) as u8,
+            (255 - k * 31 % 200) as u8,
+            (k * 97 % 255) as u8,
+        ]);
         let (x0, y0) = (pa[0] * sa, pa[1] * sa);
         let (x1, y1) = (pb[0] * sb + f64::from(ra.width()), pb[1] * sb);
         let n = ((x1 - x0).abs().max((y1 - y0).abs()).ceil() as usize).max(1);
@@ -299,11 +396,14 @@ struct Query {
 /// Reads `name,latitude,longitude[,...]` (header names `filename`/`name`,
 /// `latitude`/`lat`, `longitude`/`lon`) or `name,easting,northing` with `zone`.
 fn read_queries(csv: &Path, zone: Option<&str>) -> Result<Vec<Query>> {
-    let text = String::from_utf8(read_file(csv)?).map_err(|_| Error::bad_input(csv.display().to_string(), "not UTF-8"))?;
+    let text = String::from_utf8(read_file(csv)?)
+        .map_err(|_| Error::bad_input(csv.display().to_string(), "not UTF-8"))?;
     let mut lines = text.lines().filter(|l| !l.trim().is_empty());
-    let header: Vec<String> = lines.next().unwrap_or("").split(',').map(|h| h.trim().to_ascii_lowercase()).collect();
+    let header: Vec<String> =
+        lines.next().unwrap_or("").split(',').map(|h| h.trim().to_ascii_lowercase()).collect();
     let col = |names: &[&str]| header.iter().position(|h| names.contains(&h.as_str()));
-    let name_c = col(&["filename", "name", "image", "file"]).ok_or_else(|| Error::bad_input(csv.display().to_string(), "no filename/name column"))?;
+    let name_c = col(&["filename", "name", "image", "file"])
+        .ok_or_else(|| Error::bad_input(csv.display().to_string(), "no filename/name column"))?;
     let ll = (col(&["latitude", "lat"]), col(&["longitude", "lon"]));
     let en = (col(&["easting", "e"]), col(&["northing", "n"]));
     let zone = zone.map(parse_zone).transpose()?;
@@ -311,13 +411,31 @@ fn read_queries(csv: &Path, zone: Option<&str>) -> Result<Vec<Query>> {
     for (i, line) in lines.enumerate() {
         let f: Vec<&str> = line.split(',').map(str::trim).collect();
         let ctx = || format!("{} row {}", csv.display(), i + 2);
-        let num = |c: usize| -> Result<f64> { f.get(c).and_then(|v| v.parse::<f64>().ok()).ok_or_else(|| Error::bad_input(ctx(), format!("column {} is not a number", c + 1))) };
-        let name = f.get(name_c).ok_or_else(|| Error::bad_input(ctx(), "missing name"))?.to_string();
+        let num = |c: usize| -> Result<f64> {
+            f.get(c)
+                .and_then(|v| v.parse::<f64>().ok())
+                .ok_or_else(|| Error::bad_input(ctx(), format!("column {} is not a number", c + 1)))
+        };
+        let name =
+            f.get(name_c).ok_or_else(|| Error::bad_input(ctx(), "missing name"))?.to_string();
         let truth = match (ll, en, zone) {
             ((Some(a), Some(b)), _, _) => LatLon::new(num(a)?, num(b)?).with_context(ctx)?,
-            (_, (Some(e), Some(n)), Some(z)) => from_utm(&Utm { zone: z, easting_m: num(e)?, northing_m: num(n)? }).with_context(ctx)?,
-            (_, (Some(_), Some(_)), None) => return Err(Error::bad_input(csv.display().to_string(), "easting/northing need --zone (e.g. 37N)")),
-            _ => return Err(Error::bad_input(csv.display().to_string(), "no latitude/longitude or easting/northing columns")),
+            (_, (Some(e), Some(n)), Some(z)) => {
+                from_utm(&Utm { zone: z, easting_m: num(e)?, northing_m: num(n)? })
+                    .with_context(ctx)?
+            }
+            (_, (Some(_), Some(_)), None) => {
+                return Err(Error::bad_input(
+                    csv.display().to_string(),
+                    "easting/northing need --zone (e.g. 37N)",
+                ))
+            }
+            _ => {
+                return Err(Error::bad_input(
+                    csv.display().to_string(),
+                    "no latitude/longitude or easting/northing columns",
+                ))
+            }
         };
         out.push(Query { name, truth });
     }
@@ -326,7 +444,8 @@ fn read_queries(csv: &Path, zone: Option<&str>) -> Result<Vec<Query>> {
 
 fn parse_zone(z: &str) -> Result<UtmZone> {
     let (num, hemi) = z.split_at(z.len().saturating_sub(1));
-    let n: u8 = num.parse().map_err(|_| Error::bad_input("--zone", format!("{z:?} is not like 37N")))?;
+    let n: u8 =
+        num.parse().map_err(|_| Error::bad_input("--zone", format!("{z:?} is not like 37N")))?;
     match hemi {
         "N" | "n" => UtmZone::new(n, true),
         "S" | "s" => UtmZone::new(n, false),
@@ -349,26 +468,54 @@ struct EvalRow {
     total_ms: f64,
 }
 
-pub fn cmd_eval(queries_csv: &Path, images: Option<&Path>, zone: Option<&str>, args: &PipelineArgs, csv_out: Option<&Path>, json: bool) -> Result<()> {
+pub fn cmd_eval(
+    queries_csv: &Path,
+    images: Option<&Path>,
+    zone: Option<&str>,
+    args: &PipelineArgs,
+    csv_out: Option<&Path>,
+    json: bool,
+) -> Result<()> {
     let loc = args.localizer()?;
     let opts = args.options()?;
     let queries = read_queries(queries_csv, zone)?;
     let base = csv_dir(queries_csv);
-    let images = images.map(Path::to_path_buf).unwrap_or_else(|| if base.join("images").is_dir() { base.join("images") } else { base.clone() });
-    let centres: Vec<LatLon> = loc.bundle().georefs().iter().map(|g| g.centre_latlon()).collect::<Result<_>>()?;
-    let zone0 = to_utm(queries.first().map(|q| q.truth).ok_or_else(|| Error::bad_input("queries", "none"))?)?.zone;
-    let planar = |p: LatLon| -> Result<[f64; 2]> { let u = skyloc::geo::to_utm_in(p, zone0)?; Ok([u.easting_m, u.northing_m]) };
+    let images = images.map(Path::to_path_buf).unwrap_or_else(|| {
+        if base.join("images").is_dir() {
+            base.join("images")
+        } else {
+            base.clone()
+        }
+    });
+    let centres: Vec<LatLon> =
+        loc.bundle().georefs().iter().map(|g| g.centre_latlon()).collect::<Result<_>>()?;
+    let zone0 = to_utm(
+        queries.first().map(|q| q.truth).ok_or_else(|| Error::bad_input("queries", "none"))?,
+    )?
+    .zone;
+    let planar = |p: LatLon| -> Result<[f64; 2]> {
+        let u = skyloc::geo::to_utm_in(p, zone0)?;
+        Ok([u.easting_m, u.northing_m])
+    };
     // Tiles of other regions cannot be expressed in the queries' UTM zone; they are placed
     // far away (never positives), which is what they are.
-    let db: Vec<[f64; 2]> = centres.iter().map(|&c| planar(c).unwrap_or([FAR_AWAY_M, FAR_AWAY_M])).collect();
+    let db: Vec<[f64; 2]> =
+        centres.iter().map(|&c| planar(c).unwrap_or([FAR_AWAY_M, FAR_AWAY_M])).collect();
     let mut rows = Vec::new();
     let (mut ranked_global, mut ranked_rerank, mut qpos) = (Vec::new(), Vec::new(), Vec::new());
     for q in &queries {
         let path = images.join(&q.name);
         let bytes = read_file(&path)?;
-        let r = loc.locate(&bytes, &Limits::default(), &opts, &mut WallClock::new()).with_context(|| path.display())?;
+        let r = loc
+            .locate(&bytes, &Limits::default(), &opts, &mut WallClock::new())
+            .with_context(|| path.display())?;
         let mut rr: Vec<usize> = r.top5.iter().map(|c| c.tile_id).collect();
-        rr.extend(r.global_top50.iter().map(|h| h.tile_id).filter(|t| !r.top5.iter().any(|c| c.tile_id == *t)));
+        rr.extend(
+            r.global_top50
+                .iter()
+                .map(|h| h.tile_id)
+                .filter(|t| !r.top5.iter().any(|c| c.tile_id == *t)),
+        );
         ranked_global.push(r.global_top50.iter().map(|h| h.tile_id).collect::<Vec<_>>());
         ranked_rerank.push(rr);
         qpos.push(planar(q.truth)?);
@@ -386,12 +533,21 @@ pub fn cmd_eval(queries_csv: &Path, images: Option<&Path>, zone: Option<&str>, a
             inliers: r.inliers,
             top1_tile: top1.map(|c| c.name.clone()),
             top1_inliers: top1.map_or(0, |c| c.inliers),
-            global_top1_distance_m: r.global_top50.first().and_then(|h| centres.get(h.tile_id)).and_then(|&c| horizontal_distance_m(c, q.truth)),
+            global_top1_distance_m: r
+                .global_top50
+                .first()
+                .and_then(|h| centres.get(h.tile_id))
+                .and_then(|&c| horizontal_distance_m(c, q.truth)),
             reason: r.reason.clone(),
             total_ms: r.timings_ms.total,
         });
         if !json {
-            eprintln!("{}: {} error {}", q.name, rows.last().map_or("", |r| r.status.as_str()), error_m.map_or("-".into(), |e| format!("{e:.2} m")));
+            eprintln!(
+                "{}: {} error {}",
+                q.name,
+                rows.last().map_or("", |r| r.status.as_str()),
+                error_m.map_or("-".into(), |e| format!("{e:.2} m"))
+            );
         }
     }
     let mut recall = serde_json::Map::new();
@@ -402,29 +558,64 @@ pub fn cmd_eval(queries_csv: &Path, images: Option<&Path>, zone: Option<&str>, a
         recall.insert(format!("reranked@{radius}m"), json!(r));
     }
     let stats = error_stats(&rows.iter().map(|r| r.error_m).collect::<Vec<_>>());
-    let options = serde_json::to_value(&opts).map_err(|e| Error::internal("options", e.to_string()))?;
+    let options =
+        serde_json::to_value(&opts).map_err(|e| Error::internal("options", e.to_string()))?;
     if let Some(out) = csv_out {
         let mut s = String::from("name,status,lat,lon,error_m,inliers,top1_tile,top1_inliers,global_top1_distance_m,total_ms\n");
         for r in &rows {
             let o = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.8}"));
-            s += &format!("{},{},{},{},{},{},{},{},{},{:.1}\n", r.name, r.status, o(r.lat), o(r.lon), o(r.error_m), r.inliers, r.top1_tile.clone().unwrap_or_default(), r.top1_inliers, o(r.global_top1_distance_m), r.total_ms);
+            s += &format!(
+                "{},{},{},{},{},{},{},{},{},{:.1}\n",
+                r.name,
+                r.status,
+                o(r.lat),
+                o(r.lon),
+                o(r.error_m),
+                r.inliers,
+                r.top1_tile.clone().unwrap_or_default(),
+                r.top1_inliers,
+                o(r.global_top1_distance_m),
+                r.total_ms
+            );
         }
         std::fs::write(out, s).map_err(|e| Error::io(out.display().to_string(), &e))?;
     }
     if json {
-        println!("{}", json!({"queries": rows, "recall_n": RECALL_N_VALUES, "recall": recall, "error": stats, "options": options}));
+        println!(
+            "{}",
+            json!({"queries": rows, "recall_n": RECALL_N_VALUES, "recall": recall, "error": stats, "options": options})
+        );
         return Ok(());
     }
-    println!("{:<16} {:<14} {:>9} {:>8} {:<34}", "query", "status", "error_m", "inliers", "top-1 tile");
+    println!(
+        "{:<16} {:<14} {:>9} {:>8} {:<34}",
+        "query", "status", "error_m", "inliers", "top-1 tile"
+    );
     for r in &rows {
-        println!("{:<16} {:<14} {:>9} {:>8} {:<34}", r.name, r.status, r.error_m.map_or("-".into(), |e| format!("{e:.2}")), r.inliers, r.top1_tile.clone().unwrap_or_default());
+        println!(
+            "{:<16} {:<14} {:>9} {:>8} {:<34}",
+            r.name,
+            r.status,
+            r.error_m.map_or("-".into(), |e| format!("{e:.2}")),
+            r.inliers,
+            r.top1_tile.clone().unwrap_or_default()
+        );
     }
     println!("recall@{:?}", RECALL_N_VALUES);
     for (k, v) in &recall {
         println!("  {k:<16} {v}");
     }
     let f = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.2}"));
-    println!("localized {}/{} ({:.0} %); error m: mean {} median {} RMSE {} max {}", stats.localized, stats.queries, stats.percent_localized, f(stats.mean_m), f(stats.median_m), f(stats.rmse_m), f(stats.max_m));
+    println!(
+        "localized {}/{} ({:.0} %); error m: mean {} median {} RMSE {} max {}",
+        stats.localized,
+        stats.queries,
+        stats.percent_localized,
+        f(stats.mean_m),
+        f(stats.median_m),
+        f(stats.rmse_m),
+        f(stats.max_m)
+    );
     Ok(())
 }
 
@@ -432,5 +623,8 @@ pub fn cmd_eval(queries_csv: &Path, images: Option<&Path>, zone: Option<&str>, a
 const FAR_AWAY_M: f64 = 1e10;
 
 fn csv_dir(p: &Path) -> PathBuf {
-    p.parent().filter(|d| !d.as_os_str().is_empty()).map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."))
+    p.parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("."))
 }
