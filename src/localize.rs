@@ -687,4 +687,39 @@ mod tests {
             Some(crate::photo::DjiXmp { gimbal_yaw_deg: Some(45.0), ..Default::default() });
         assert_eq!(rotations(&q, RotationSearch::Auto), vec![315.0, 135.0]);
     }
+
+    #[test]
+    fn scale_prior_needs_altitude_and_a_near_nadir_gimbal() {
+        let mut png = Vec::new();
+        image::DynamicImage::ImageRgb8(image::RgbImage::new(4, 4))
+            .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+            .unwrap();
+        let mut p = decode_photo(&png, &Limits::default()).unwrap();
+        let cam = Camera::new(4000, 2250, 2340.0, 2340.0, 1999.5, 1124.5).unwrap();
+        assert_eq!(scale_prior_m(&p, &cam), None, "no XMP, no prior");
+        let dji = |alt, pitch| {
+            Some(crate::photo::DjiXmp {
+                relative_altitude_m: alt,
+                gimbal_pitch_deg: pitch,
+                ..Default::default()
+            })
+        };
+        p.metadata.dji = dji(Some(40.0), Some(-89.9));
+        assert!((scale_prior_m(&p, &cam).unwrap() - 40.0 / 2340.0).abs() < 1e-15);
+        p.metadata.dji = dji(Some(40.0), None);
+        assert!(scale_prior_m(&p, &cam).is_some(), "no pitch recorded: assumed nadir");
+        p.metadata.dji = dji(Some(40.0), Some(-45.0));
+        assert_eq!(scale_prior_m(&p, &cam), None, "oblique gimbal");
+        p.metadata.dji = dji(Some(0.5), Some(-90.0));
+        assert_eq!(scale_prior_m(&p, &cam), None, "on the ground");
+    }
+
+    #[test]
+    fn horizontal_distance_is_planar_utm_metres() {
+        let a = LatLon { lat_deg: 46.8426, lon_deg: -91.9945 };
+        let b = LatLon { lat_deg: 46.8426 + 100.0 / 111_180.0, lon_deg: -91.9945 };
+        let d = horizontal_distance_m(a, b).unwrap();
+        assert!((d - 100.0).abs() < 0.5, "{d}");
+        assert_eq!(horizontal_distance_m(a, a), Some(0.0));
+    }
 }
