@@ -239,8 +239,19 @@ pub fn preprocess(
 /// Box-averages `image` into the plan's intermediate image, HWC `f32` on the
 /// 0–255 scale.
 fn box_average(image: &RgbImage, plan: &ResizePlan) -> Vec<f32> {
-    let (kx, ky) = (plan.box_factor.0 as usize, plan.box_factor.1 as usize);
-    let (w1, h1) = (plan.intermediate_size().0 as usize, plan.intermediate_size().1 as usize);
+    let (w1, h1) = plan.intermediate_size();
+    box_average_by(image, plan.box_factor, (w1, h1))
+}
+
+/// `image` averaged over `kx × ky` blocks into `w1 × h1` pixels (the top-left
+/// `kx·w1 × ky·h1` part is used; callers keep those within the image), HWC
+/// `f32` on the 0–255 scale.
+pub(crate) fn box_average_by(
+    image: &RgbImage,
+    (kx, ky): (u32, u32),
+    (w1, h1): (u32, u32),
+) -> Vec<f32> {
+    let (kx, ky, w1, h1) = (kx.max(1) as usize, ky.max(1) as usize, w1 as usize, h1 as usize);
     let row_len = image.width() as usize * 3;
     let count = (kx * ky) as f32;
     let mut out = Vec::with_capacity(w1 * h1 * 3);
@@ -312,7 +323,7 @@ fn resize_columns(hwc: &[f32], width: usize, taps: &[Tap]) -> Vec<f32> {
 }
 
 /// HWC (0–255) → normalized CHW.
-fn normalize_to_chw(hwc: &[f32], pixels: usize, norm: &Normalization) -> Vec<f32> {
+pub(crate) fn normalize_to_chw(hwc: &[f32], pixels: usize, norm: &Normalization) -> Vec<f32> {
     let mut out = Vec::with_capacity(3 * pixels);
     for c in 0..3 {
         let (mean, std) = (norm.mean[c], norm.std[c]);

@@ -429,6 +429,15 @@ impl Localizer {
         )?;
         let t_global = clock.lap();
 
+        let queries = views
+            .iter()
+            .map(|(view, f)| {
+                let descriptors = DescriptorSet::new(&f.keypoints.descriptors, f.keypoints.dim)?;
+                let q =
+                    Features { keypoints: &f.keypoints.positions, descriptors, image_size: (w, h) };
+                Ok((view.rotation_deg, q))
+            })
+            .collect::<Result<Vec<_>>>()?;
         let mut ranked: Vec<(RankedCandidate, f64)> = Vec::with_capacity(hits.len());
         for (rank, hit) in hits.iter().enumerate() {
             clock.report(Stage::Rerank, rank, hits.len())?;
@@ -446,22 +455,17 @@ impl Localizer {
                 image_size: (tile.entry.georef.width, tile.entry.georef.height),
             };
             let mut best: Option<(RankedCandidate, f64)> = None;
-            for (vi, (view, f)) in views.iter().enumerate() {
+            for (vi, (rotation_deg, q)) in queries.iter().enumerate() {
                 if !opts.rerank_all_views && vi != hit.view {
                     continue;
                 }
-                let q = Features {
-                    keypoints: &f.keypoints.positions,
-                    descriptors: DescriptorSet::new(&f.keypoints.descriptors, f.keypoints.dim)?,
-                    image_size: (w, h),
-                };
-                let mut c = score_candidate(&q, &tile_features, hit.tile, rank, &opts.rerank)
+                let mut c = score_candidate(q, &tile_features, hit.tile, rank, &opts.rerank)
                     .with_context(|| format!("tile {}", tile.entry.georef.name))?;
                 if c.inliers.len() < opts.min_candidate_inliers {
                     c = unsupported(c, opts.rerank.score);
                 }
                 if best.as_ref().is_none_or(|(b, _)| better(&c, b, opts.rerank.score)) {
-                    best = Some((c, view.rotation_deg));
+                    best = Some((c, *rotation_deg));
                 }
             }
             if let Some(b) = best {
@@ -469,10 +473,7 @@ impl Localizer {
             }
         }
         clock.report(Stage::Rerank, hits.len(), hits.len())?;
-        match opts.rerank.score {
-            RerankScore::FDist => ranked.sort_by(|a, b| a.0.score.total_cmp(&b.0.score)),
-            RerankScore::FNum => ranked.sort_by(|a, b| b.0.score.total_cmp(&a.0.score)),
-        }
+        ranked.sort_by(|a, b| opts.rerank.score.best_first(a.0.score, b.0.score));
         let t_rerank = clock.lap();
 
         clock.report(Stage::Pnp, 0, 1)?;
@@ -605,10 +606,7 @@ impl Localizer {
 fn unsupported(mut c: RankedCandidate, score: RerankScore) -> RankedCandidate {
     c.inliers.clear();
     c.transform = None;
-    c.score = match score {
-        RerankScore::FDist => f64::INFINITY,
-        RerankScore::FNum => 0.0,
-    };
+    c.score = score.no_support();
     c
 }
 

@@ -61,6 +61,22 @@ impl RerankScore {
             RerankScore::FNum => "f_num",
         }
     }
+
+    /// The score of a candidate without RANSAC support: F_dist `+∞`, F_num 0.
+    pub fn no_support(self) -> f64 {
+        match self {
+            RerankScore::FDist => f64::INFINITY,
+            RerankScore::FNum => 0.0,
+        }
+    }
+
+    /// Orders two scores best first: F_dist ascending, F_num descending.
+    pub fn best_first(self, a: f64, b: f64) -> std::cmp::Ordering {
+        match self {
+            RerankScore::FDist => a.total_cmp(&b),
+            RerankScore::FNum => b.total_cmp(&a),
+        }
+    }
 }
 
 impl fmt::Display for RerankScore {
@@ -207,11 +223,14 @@ fn empty_candidate(
     matches: usize,
     score: RerankScore,
 ) -> RankedCandidate {
-    let score = match score {
-        RerankScore::FDist => f64::INFINITY,
-        RerankScore::FNum => 0.0,
-    };
-    RankedCandidate { tile, global_rank, matches, score, inliers: Vec::new(), transform: None }
+    RankedCandidate {
+        tile,
+        global_rank,
+        matches,
+        score: score.no_support(),
+        inliers: Vec::new(),
+        transform: None,
+    }
 }
 
 /// Matches, filters, fits and scores one candidate tile against the query
@@ -305,10 +324,7 @@ pub fn rerank(
     for (rank, (id, tile)) in candidates.iter().enumerate() {
         out.push(score_candidate(query, tile, *id, rank, params)?);
     }
-    match params.score {
-        RerankScore::FDist => out.sort_by(|a, b| a.score.total_cmp(&b.score)),
-        RerankScore::FNum => out.sort_by(|a, b| b.score.total_cmp(&a.score)),
-    }
+    out.sort_by(|a, b| params.score.best_first(a.score, b.score));
     Ok(out)
 }
 

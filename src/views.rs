@@ -18,7 +18,7 @@
 //! photo is larger than the input, the view is its centre crop.
 
 use crate::error::{Error, Result};
-use crate::inference::{Normalization, PIXEL_SCALE};
+use crate::inference::{box_average_by, normalize_to_chw, Normalization};
 use image::RgbImage;
 
 /// Photo pixels within this many network pixels of the photo's border (or
@@ -121,7 +121,7 @@ impl ShrunkPhoto {
             k,
             width: bw as usize,
             height: bh as usize,
-            hwc: box_average(photo, k, bw, bh),
+            hwc: box_average_by(photo, (k, k), (bw, bh)),
         }
     }
 }
@@ -147,38 +147,7 @@ pub fn render_view(photo: &ShrunkPhoto, view: &View, norm: &Normalization) -> Re
             }
         }
     }
-    let mut out = Vec::with_capacity(3 * w * h);
-    for c in 0..3 {
-        let (mean, std) = (norm.mean[c], norm.std[c]);
-        out.extend(hwc.iter().skip(c).step_by(3).map(|&x| (x / PIXEL_SCALE - mean) / std));
-    }
-    Ok(out)
-}
-
-fn box_average(photo: &RgbImage, k: u32, bw: u32, bh: u32) -> Vec<f32> {
-    if k == 1 {
-        return photo.as_raw().iter().map(|&v| f32::from(v)).collect();
-    }
-    let mut out = vec![0.0f32; bw as usize * bh as usize * 3];
-    let inv = 1.0 / (k * k) as f32;
-    for by in 0..bh {
-        for bx in 0..bw {
-            let mut s = [0u32; 3];
-            for y in by * k..(by + 1) * k {
-                for x in bx * k..(bx + 1) * k {
-                    let p = photo.get_pixel(x, y).0;
-                    s[0] += u32::from(p[0]);
-                    s[1] += u32::from(p[1]);
-                    s[2] += u32::from(p[2]);
-                }
-            }
-            let o = (by as usize * bw as usize + bx as usize) * 3;
-            out[o] = s[0] as f32 * inv;
-            out[o + 1] = s[1] as f32 * inv;
-            out[o + 2] = s[2] as f32 * inv;
-        }
-    }
-    out
+    Ok(normalize_to_chw(&hwc, w * h, norm))
 }
 
 /// Bilinear sample of an HWC image at `(x, y)`; `None` outside

@@ -291,7 +291,7 @@ fn eval_reads_easting_northing_csvs_with_a_zone_like_latitude_longitude_ones() {
     std::fs::write(&pen, en).unwrap();
     let images = data_dir().join("brighton-beach/images");
     let m = model();
-    let run = |csv: &std::path::Path, zone: Option<&str>| {
+    let eval = |csv: &std::path::Path, zone: Option<&str>| {
         let mut args = vec![
             "eval",
             "--queries",
@@ -305,28 +305,17 @@ fn eval_reads_easting_northing_csvs_with_a_zone_like_latitude_longitude_ones() {
             "--json",
         ];
         args.extend(zone.map(|z| ["--zone", z]).into_iter().flatten());
-        let o = skyloc(&args, None);
+        skyloc(&args, None)
+    };
+    let run = |csv: &std::path::Path, zone: Option<&str>| {
+        let o = eval(csv, zone);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
         json(&o)
     };
     let (a, b) = (run(&pll, None), run(&pen, Some("15N")));
     assert_eq!(a["recall"], b["recall"]);
     assert_eq!(a["queries"].as_array().unwrap().len(), 3);
-    let o = skyloc(
-        &[
-            "eval",
-            "--queries",
-            pen.to_str().unwrap(),
-            "--images",
-            images.to_str().unwrap(),
-            "--bundle",
-            &bundle,
-            "--model",
-            &m,
-            "--json",
-        ],
-        None,
-    );
+    let o = eval(&pen, None);
     assert_eq!(o.status.code(), Some(1), "easting/northing without --zone is refused");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -207,7 +207,8 @@ pub fn main() -> ExitCode {
     }
 }
 
-fn model_or_default(model: Option<PathBuf>) -> PathBuf {
+/// `model`, else `$SKYLOC_MODEL`, else `models/skyloc.onnx`.
+pub fn model_or_default(model: Option<PathBuf>) -> PathBuf {
     model
         .or_else(|| std::env::var_os("SKYLOC_MODEL").map(PathBuf::from))
         .unwrap_or_else(|| PathBuf::from("models/skyloc.onnx"))

@@ -105,10 +105,7 @@ impl PipelineArgs {
     }
 
     pub fn model_path(&self) -> PathBuf {
-        self.model
-            .clone()
-            .or_else(|| std::env::var_os("SKYLOC_MODEL").map(PathBuf::from))
-            .unwrap_or_else(|| PathBuf::from("models/skyloc.onnx"))
+        crate::cli::model_or_default(self.model.clone())
     }
 
     pub fn bundle_path(&self) -> Result<PathBuf> {
