@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Builds the default region bundle from the reference imagery in the shared data, with the
-# committed model: brighton-beach (orthophoto), aero-vloc-sample (satellite tiles) and
-# wildnav-turku (satellite tiles). ortholoc-demo is left out: its GeoTIFFs hold local metres
-# (no latitude/longitude) and JPEG-in-TIFF pixels skyloc does not decode.
+# committed model: brighton-beach (orthophoto), aero-vloc-sample (satellite tiles),
+# wildnav-turku (satellite tiles) and ortholoc-demo (two DOP GeoTIFFs whose coordinates are
+# local metres, although tagged EPSG:4326: read with `--crs <folder>=LOCAL`; they have no
+# latitude/longitude, so the web map leaves them out, and fixes there are in local metres).
 # Output: $SKYLOC_BUNDLE, default $HOME/.cache/skyloc/bundle/default.skyb. Rebuilt only when
 # the model, the feature/bundle code, this script or the data listing changed.
 set -euo pipefail
@@ -11,7 +12,8 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/skyloc/target}"
 DATA="${SKYLOC_DATA:-$(cd .. && pwd)/shared/data}"
 OUT="${SKYLOC_BUNDLE:-$HOME/.cache/skyloc/bundle/default.skyb}"
 MODEL="${SKYLOC_MODEL:-models/skyloc.onnx}"
-REGIONS=("$DATA/brighton-beach/reference" "$DATA/aero-vloc-sample/map" "$DATA/wildnav-turku/map")
+REGIONS=("$DATA/brighton-beach/reference" "$DATA/aero-vloc-sample/map" "$DATA/wildnav-turku/map"
+         "$DATA/ortholoc-demo/reference")
 
 stamp=$( { sha256sum "$MODEL" src/bundle.rs src/features.rs src/tiling.rs src/inference.rs src/keypoints.rs \
             src/bin/skyloc/pipeline_cmds.rs "$0"; ls -l "${REGIONS[@]}"; } | sha256sum | cut -c1-16)
@@ -21,6 +23,7 @@ if [[ -f "$OUT" && -f "$OUT.stamp" && "$(cat "$OUT.stamp")" == "$stamp" ]]; then
 fi
 cargo build --quiet --bin skyloc
 mkdir -p "$(dirname "$OUT")"
-"$CARGO_TARGET_DIR/debug/skyloc" bundle "${REGIONS[@]}" --model "$MODEL" --out "$OUT.tmp" --max-keypoints 512
+"$CARGO_TARGET_DIR/debug/skyloc" bundle "${REGIONS[@]}" --crs "$DATA/ortholoc-demo/reference=LOCAL" \
+  --model "$MODEL" --out "$OUT.tmp" --max-keypoints 512
 mv "$OUT.tmp" "$OUT"
 echo "$stamp" > "$OUT.stamp"

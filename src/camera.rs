@@ -81,6 +81,8 @@ pub enum IntrinsicsSource {
     Equivalent35mm,
     /// No usable EXIF: [`DEFAULT_HFOV_DEG`].
     DefaultFov,
+    /// Given by the caller (a calibration), not read from the photo.
+    Given,
 }
 
 /// Sensor widths in millimetres of common DJI cameras, keyed by the EXIF

@@ -2,10 +2,13 @@
 //!
 //! The inlier pairs of the top reranked tiles (spec §6.1, §9 row 18) are
 //! pooled: each tile keypoint is lifted onto the ground plane `up = 0`
-//! through its tile's georeference, in one [`LocalFrame`] centred on the top-1
+//! through its tile's georeference, in one [`GroundFrame`] centred on the top-1
 //! tile (so the solver never sees UTM magnitudes, §9 row 17). One planar PnP
 //! ([`solve_planar_pnp`]) gives the camera centre, which is converted back to
-//! latitude/longitude.
+//! latitude/longitude, and to the top tile's own CRS coordinates. Tiles in a
+//! local metric CRS without geographic anchor ([`Crs::LocalMetric`], e.g.
+//! the anonymised OrthoLoC data) are solved in their own metres: the fix then
+//! has CRS coordinates and a world→camera rotation, but no latitude/longitude.
 //!
 //! A solve that the PnP trust checks reject is never reported as a fix: the
 //! result is [`FixStatus::Fallback`] at the top-1 tile's centre, with the
@@ -18,7 +21,7 @@ use std::fmt;
 use crate::camera::Camera;
 use crate::error::{Error, Result, ResultExt};
 use crate::geo::{LatLon, LocalFrame};
-use crate::georef::TileGeoref;
+use crate::georef::{Crs, TileGeoref};
 use crate::pnp::{solve_planar_pnp, Correspondence, PnpOutcome, PnpParams};
 use crate::rerank::{RankedCandidate, DEFAULT_TOP_N};
 
@@ -81,8 +84,100 @@ pub struct Fix {
     /// bottom-left) meet the ground plane, WGS84 `[lat, lon]` degrees
     /// (localized only; `None` when a corner ray misses the ground).
     pub footprint_latlon: Option<Vec<[f64; 2]>>,
+    /// The camera centre (or fallback tile centre) in the top tile's CRS:
+    /// UTM easting/northing, local metres, Web Mercator metres, or lon/lat
+    /// degrees for EPSG:4326 tiles. The only position of a
+    /// [`Crs::LocalMetric`] fix.
+    pub position_crs: Option<CrsPosition>,
+    /// World → camera rotation (rows = camera x right, y down, z forward, in
+    /// east/north/up axes of the ground frame; localized only). For UTM
+    /// tiles the axes are grid east/north.
+    pub rotation_w2c: Option<[[f64; 3]; 3]>,
     /// Caller tile ids of the candidates that were pooled, best first.
     pub top_tiles: Vec<usize>,
+}
+
+/// A horizontal position in a tile CRS.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct CrsPosition {
+    /// The CRS, e.g. `EPSG:32615` or `LOCAL`.
+    #[serde(serialize_with = "crs_text")]
+    pub crs: Crs,
+    /// First coordinate: easting / local x (metres), or longitude (degrees).
+    pub x: f64,
+    /// Second coordinate: northing / local y (metres), or latitude (degrees).
+    pub y: f64,
+}
+
+fn crs_text<S: serde::Serializer>(crs: &Crs, s: S) -> std::result::Result<S::Ok, S::Error> {
+    s.collect_str(crs)
+}
+
+/// The metric east/north/up frame a pose is solved in, centred near the
+/// photo so the solver sees small numbers.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum GroundFrame {
+    /// Grid metres of one UTM zone around a geographic origin; tiles of any
+    /// geographic CRS (UTM of any zone, EPSG:4326, Web Mercator) lift into it.
+    Geographic(LocalFrame),
+    /// The metres of a [`Crs::LocalMetric`] CRS minus `origin`; only tiles in
+    /// that CRS lift into it, and it has no latitude/longitude.
+    Unanchored {
+        /// Local CRS `[x, y]` of the frame's origin, metres.
+        origin: [f64; 2],
+    },
+}
+
+impl GroundFrame {
+    /// The frame centred on `tile`'s centre.
+    pub fn centred_on(tile: &TileGeoref) -> Result<GroundFrame> {
+        if tile.transform.crs == Crs::LocalMetric {
+            return Ok(GroundFrame::Unanchored {
+                origin: tile.transform.pixel_to_crs(tile.centre_pixel()),
+            });
+        }
+        let c = tile.centre_latlon().with_context(|| format!("tile {}", tile.name))?;
+        Ok(GroundFrame::Geographic(LocalFrame::from_latlon(c)?))
+    }
+
+    /// `[east, north]` metres of pixel `px` of `tile`. `Unsupported` when the
+    /// tile's CRS cannot be expressed in this frame (a local CRS in a
+    /// geographic frame or the reverse).
+    pub fn pixel_to_local(&self, tile: &TileGeoref, px: [f64; 2]) -> Result<[f64; 2]> {
+        match self {
+            GroundFrame::Geographic(f) => tile.transform.pixel_to_local(f, px),
+            GroundFrame::Unanchored { origin } if tile.transform.crs == Crs::LocalMetric => {
+                let xy = tile.transform.pixel_to_crs(px);
+                Ok([xy[0] - origin[0], xy[1] - origin[1]])
+            }
+            GroundFrame::Unanchored { .. } => Err(Error::unsupported(
+                format!("tile {}", tile.name),
+                "a geographic tile cannot be pooled with tiles of a local metric CRS",
+            )),
+        }
+    }
+
+    /// WGS84 position of local `[east, north]`; `None` for an unanchored frame.
+    pub fn local_to_latlon(&self, en: [f64; 2]) -> Result<Option<LatLon>> {
+        match self {
+            GroundFrame::Geographic(f) => f.local_to_latlon(en).map(Some),
+            GroundFrame::Unanchored { .. } => Ok(None),
+        }
+    }
+
+    /// Local `[east, north]` in `tile`'s CRS coordinates (inverse of
+    /// [`GroundFrame::pixel_to_local`] followed by the tile's pixel → CRS).
+    pub fn local_to_crs(&self, tile: &TileGeoref, en: [f64; 2]) -> Result<CrsPosition> {
+        let crs = tile.transform.crs;
+        let xy = match self {
+            GroundFrame::Geographic(f) => {
+                let px = tile.transform.local_to_pixel(f, en)?;
+                tile.transform.pixel_to_crs(px)
+            }
+            GroundFrame::Unanchored { origin } => [en[0] + origin[0], en[1] + origin[1]],
+        };
+        Ok(CrsPosition { crs, x: xy[0], y: xy[1] })
+    }
 }
 
 impl Fix {
@@ -100,6 +195,8 @@ impl Fix {
             covariance_en_m2: None,
             reason: Some(reason.into()),
             footprint_latlon: None,
+            position_crs: None,
+            rotation_w2c: None,
             top_tiles: Vec::new(),
         }
     }
@@ -115,6 +212,8 @@ impl fmt::Display for Fix {
         writeln!(f, "status      {status}")?;
         if let (Some(lat), Some(lon)) = (self.lat_deg, self.lon_deg) {
             writeln!(f, "position    {lat:.7}, {lon:.7}")?;
+        } else if let Some(p) = self.position_crs {
+            writeln!(f, "position    x {:.2}, y {:.2} ({})", p.x, p.y, p.crs)?;
         }
         if let Some(h) = self.height_m {
             writeln!(f, "height      {h:.1} m above ground")?;
@@ -151,8 +250,8 @@ pub struct GroundCorrespondence {
 }
 
 /// A tile pixel lifted to the ground plane of `frame`: `(east, north, 0)` metres.
-pub fn lift_to_ground(tile: &TileGeoref, frame: &LocalFrame, px: [f64; 2]) -> Result<[f64; 3]> {
-    let [e, n] = tile.transform.pixel_to_local(frame, px)?;
+pub fn lift_to_ground(tile: &TileGeoref, frame: &GroundFrame, px: [f64; 2]) -> Result<[f64; 3]> {
+    let [e, n] = frame.pixel_to_local(tile, px)?;
     Ok([e, n, 0.0])
 }
 
@@ -164,7 +263,7 @@ pub fn lift_to_ground(tile: &TileGeoref, frame: &LocalFrame, px: [f64; 2]) -> Re
 pub fn pooled_correspondences(
     ranked: &[RankedCandidate],
     tiles: &[TileGeoref],
-    frame: &LocalFrame,
+    frame: &GroundFrame,
     count: usize,
 ) -> Result<Vec<Correspondence>> {
     let mut out = Vec::new();
@@ -206,10 +305,9 @@ pub fn position_fix(
     let top_tile = tiles.get(top.tile).ok_or_else(|| {
         Error::bad_input("reranked candidates", format!("tile id {} has no georeference", top.tile))
     })?;
-    let top_centre = top_tile.centre_latlon().with_context(|| format!("tile {}", top_tile.name))?;
-    let frame = LocalFrame::from_latlon(top_centre)?;
+    let frame = GroundFrame::centred_on(top_tile)?;
     let correspondences = pooled_correspondences(ranked, tiles, &frame, params.candidates)?;
-    let mut fix = solve_in_frame(&correspondences, &frame, camera, params, top_centre)?;
+    let mut fix = solve_in_frame(&correspondences, &frame, camera, params, Some(top_tile))?;
     fix.top_tiles = ranked.iter().take(params.candidates).map(|c| c.tile).collect();
     Ok(fix)
 }
@@ -241,29 +339,22 @@ pub fn fix_from_correspondences(
             Ok(Correspondence { image_px: p.image_px, world_m: [e, n, 0.0] })
         })
         .collect::<Result<Vec<_>>>()?;
-    let mut fix = solve_in_frame(
-        &correspondences,
-        &frame,
-        camera,
-        params,
-        LatLon { lat_deg: 0.0, lon_deg: 0.0 },
-    )?;
+    let mut fix =
+        solve_in_frame(&correspondences, &GroundFrame::Geographic(frame), camera, params, None)?;
     if fix.status == FixStatus::Fallback {
         fix.status = FixStatus::NotLocalized;
-        fix.lat_deg = None;
-        fix.lon_deg = None;
     }
     Ok(fix)
 }
 
 /// The photo corners' rays from the camera centre `centre_m` intersected
 /// with the ground plane `z = 0` of `frame`, as `[lat, lon]`; `None` when a
-/// ray does not point downwards.
+/// ray does not point downwards or the frame has no latitude/longitude.
 fn ground_footprint(
     pose: &crate::pnp::Pose,
     centre_m: [f64; 3],
     camera: &Camera,
-    frame: &LocalFrame,
+    frame: &GroundFrame,
 ) -> Option<Vec<[f64; 2]>> {
     let (w, h) = (f64::from(camera.width) - 0.5, f64::from(camera.height) - 0.5);
     let mut out = Vec::with_capacity(4);
@@ -276,18 +367,20 @@ fn ground_footprint(
             return None;
         }
         let t = -centre_m[2] / d[2];
-        let ll = frame.local_to_latlon([centre_m[0] + t * d[0], centre_m[1] + t * d[1]]).ok()?;
+        let ll = frame.local_to_latlon([centre_m[0] + t * d[0], centre_m[1] + t * d[1]]).ok()??;
         out.push([ll.lat_deg, ll.lon_deg]);
     }
     Some(out)
 }
 
+/// The PnP fix in `frame`; an untrusted solve falls back to the centre of
+/// `fallback` (if given) or has no position.
 fn solve_in_frame(
     correspondences: &[Correspondence],
-    frame: &LocalFrame,
+    frame: &GroundFrame,
     camera: &Camera,
     params: &FixParams,
-    fallback: LatLon,
+    fallback: Option<&TileGeoref>,
 ) -> Result<Fix> {
     let pnp_params = params.pnp.scaled_for_image(camera.width, camera.height);
     let outcome = solve_planar_pnp(correspondences, camera, &pnp_params)?;
@@ -295,10 +388,14 @@ fn solve_in_frame(
     fix.correspondences = correspondences.len();
     match outcome {
         PnpOutcome::Solved(s) => {
-            let ll = frame.local_to_latlon([s.centre_m[0], s.centre_m[1]])?;
+            let en = [s.centre_m[0], s.centre_m[1]];
+            let ll = frame.local_to_latlon(en)?;
             fix.status = FixStatus::Localized;
-            fix.lat_deg = Some(ll.lat_deg);
-            fix.lon_deg = Some(ll.lon_deg);
+            fix.lat_deg = ll.map(|p| p.lat_deg);
+            fix.lon_deg = ll.map(|p| p.lon_deg);
+            fix.position_crs = fallback.map(|t| frame.local_to_crs(t, en)).transpose()?;
+            let r = &s.pose.rotation;
+            fix.rotation_w2c = Some(std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)])));
             fix.height_m = Some(s.centre_m[2]);
             fix.heading_deg = Some(s.heading_deg);
             fix.tilt_deg = Some(s.tilt_deg);
@@ -310,8 +407,19 @@ fn solve_in_frame(
         }
         PnpOutcome::Untrusted { rejection, best } => {
             fix.status = FixStatus::Fallback;
-            fix.lat_deg = Some(fallback.lat_deg);
-            fix.lon_deg = Some(fallback.lon_deg);
+            if let Some(t) = fallback {
+                let c = t.centre_pixel();
+                fix.position_crs = Some(CrsPosition {
+                    crs: t.transform.crs,
+                    x: t.transform.pixel_to_crs(c)[0],
+                    y: t.transform.pixel_to_crs(c)[1],
+                });
+                if t.transform.crs != Crs::LocalMetric {
+                    let ll = t.centre_latlon().with_context(|| format!("tile {}", t.name))?;
+                    fix.lat_deg = Some(ll.lat_deg);
+                    fix.lon_deg = Some(ll.lon_deg);
+                }
+            }
             fix.inliers = best.as_ref().map_or(0, |b| b.inliers.len());
             fix.rmse_px = best.as_ref().map(|b| b.rmse_px);
             fix.reason = Some(format!("the camera pose is not trustworthy: {rejection}"));
@@ -361,7 +469,8 @@ mod tests {
             tile("b", u.zone, u.easting_m + 100.0, u.northing_m + 100.0),
         ];
         let camera = Camera::from_hfov(1000, 750, 70.0).unwrap();
-        let frame = LocalFrame::from_latlon(tiles[0].centre_latlon().unwrap()).unwrap();
+        let frame = GroundFrame::centred_on(&tiles[0]).unwrap();
+        let GroundFrame::Geographic(local) = frame else { panic!("UTM tiles: geographic frame") };
         let truth_local = [35.0, -12.0, 60.0];
         let pose = nadir_pose(truth_local);
         let mut ranked = Vec::new();
@@ -392,14 +501,90 @@ mod tests {
         }
         let fix = position_fix(&ranked, &tiles, &camera, &FixParams::default()).unwrap();
         assert_eq!(fix.status, FixStatus::Localized, "{fix}");
-        let want = frame.local_to_latlon([truth_local[0], truth_local[1]]).unwrap();
+        let want = local.local_to_latlon([truth_local[0], truth_local[1]]).unwrap();
         let got = LatLon { lat_deg: fix.lat_deg.unwrap(), lon_deg: fix.lon_deg.unwrap() };
-        let err = frame.latlon_to_local(got).unwrap();
-        let want_local = frame.latlon_to_local(want).unwrap();
+        let err = local.latlon_to_local(got).unwrap();
+        let want_local = local.latlon_to_local(want).unwrap();
         let d = ((err[0] - want_local[0]).powi(2) + (err[1] - want_local[1]).powi(2)).sqrt();
         assert!(d < 1e-3, "position error {d} m");
         assert!((fix.height_m.unwrap() - 60.0).abs() < 1e-3);
         assert_eq!(fix.top_tiles, vec![0, 1]);
+        let p = fix.position_crs.unwrap();
+        let c = tiles[0].transform.pixel_to_crs(tiles[0].centre_pixel());
+        assert_eq!(p.crs, Crs::Utm(u.zone));
+        assert!((p.x - (c[0] + 35.0)).abs() < 1e-3 && (p.y - (c[1] - 12.0)).abs() < 1e-3, "{p:?}");
+    }
+
+    /// A 0.2 m/px, 500 px tile of a local metric CRS whose top-left corner is at `(x0, y0)`.
+    fn local_tile(name: &str, x0: f64, y0: f64) -> TileGeoref {
+        TileGeoref {
+            name: name.into(),
+            width: 500,
+            height: 500,
+            transform: GeoTransform {
+                crs: Crs::LocalMetric,
+                origin_x: x0,
+                origin_y: y0,
+                pixel_width: 0.2,
+                pixel_height: 0.2,
+            },
+        }
+    }
+
+    #[test]
+    fn local_metric_tiles_give_crs_metres_and_rotation_but_no_latlon() {
+        let tiles = vec![local_tile("a", -90.0, 90.0), local_tile("b", 10.0, 90.0)];
+        let frame = GroundFrame::centred_on(&tiles[0]).unwrap();
+        assert_eq!(frame, GroundFrame::Unanchored { origin: [-40.0, 40.0] });
+        assert_eq!(frame.local_to_latlon([1.0, 2.0]).unwrap(), None);
+        let camera = Camera::from_hfov(1000, 750, 70.0).unwrap();
+        // Camera 45 m above local (-30, 25): frame coordinates (10, -15).
+        let pose = nadir_pose([10.0, -15.0, 45.0]);
+        let mut ranked = Vec::new();
+        for (id, t) in tiles.iter().enumerate() {
+            let inliers: Vec<InlierPair> = (0..80)
+                .filter_map(|k| {
+                    let px = [6.0 * k as f64 + 3.0, (k * 53 % 490) as f64];
+                    let q = pose.project(&camera, lift_to_ground(t, &frame, px).unwrap())?;
+                    (q[0] >= 0.0 && q[1] >= 0.0 && q[0] < 1000.0 && q[1] < 750.0)
+                        .then_some(InlierPair { query_kp: k, tile_kp: k, query_px: q, tile_px: px })
+                })
+                .collect();
+            ranked.push(RankedCandidate {
+                tile: id,
+                global_rank: id,
+                matches: inliers.len(),
+                score: id as f64,
+                inliers,
+                transform: None,
+            });
+        }
+        let fix = position_fix(&ranked, &tiles, &camera, &FixParams::default()).unwrap();
+        assert_eq!(fix.status, FixStatus::Localized, "{fix}");
+        assert_eq!((fix.lat_deg, fix.lon_deg, &fix.footprint_latlon), (None, None, &None));
+        let p = fix.position_crs.unwrap();
+        assert_eq!(p.crs, Crs::LocalMetric);
+        assert!((p.x + 30.0).abs() < 1e-3 && (p.y - 25.0).abs() < 1e-3, "{p:?}");
+        assert!((fix.height_m.unwrap() - 45.0).abs() < 1e-3);
+        let r = fix.rotation_w2c.unwrap();
+        for (i, row) in r.iter().enumerate() {
+            for (j, v) in row.iter().enumerate() {
+                assert!((v - pose.rotation[(i, j)]).abs() < 1e-6, "R[{i}][{j}] = {v}");
+            }
+        }
+    }
+
+    #[test]
+    fn local_and_geographic_tiles_do_not_mix_in_one_frame() {
+        let u = to_utm(LatLon { lat_deg: 46.8426, lon_deg: -91.9945 }).unwrap();
+        let utm = tile("u", u.zone, u.easting_m, u.northing_m);
+        let local = local_tile("l", 0.0, 0.0);
+        let geo = GroundFrame::centred_on(&utm).unwrap();
+        let unanchored = GroundFrame::centred_on(&local).unwrap();
+        for (f, t) in [(geo, &local), (unanchored, &utm)] {
+            let e = f.pixel_to_local(t, [0.0, 0.0]).unwrap_err();
+            assert_eq!(e.kind(), crate::ErrorKind::Unsupported, "{e}");
+        }
     }
 
     #[test]

@@ -1132,7 +1132,7 @@ pub fn load_region_folder(dir: &std::path::Path) -> Result<Vec<(std::path::PathB
 ///   `<name>.json`, or else a world file `<stem>.{pgw,pngw,jgw,jpgw,wld}`
 ///   (CRS from `<stem>.prj` or [`RegionOptions::crs_override`]), is a tile.
 ///   A GeoTIFF and a PNG/JPEG with the same stem and the same georeference
-///   count once, as the PNG/JPEG (the `image` crate cannot decode TIFF);
+///   count once, as the PNG/JPEG (the WASM build cannot decode TIFF pixels);
 ///   if they disagree, `BadInput`. Images without a georeference are skipped.
 ///
 /// Errors name the file; a folder with no georeferenced image is `BadInput`.

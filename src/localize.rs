@@ -10,9 +10,9 @@ use crate::bundle::Bundle;
 use crate::camera::{Camera, IntrinsicsSource};
 use crate::error::{Error, Result, ResultExt};
 use crate::features::{Extractor, ImageFeatures};
-use crate::fix::{position_fix, FixParams, FixStatus};
+use crate::fix::{position_fix, CrsPosition, FixParams, FixStatus};
 use crate::geo::{to_utm, LatLon};
-use crate::georef::TileGeoref;
+use crate::georef::{Crs, TileGeoref};
 use crate::matching::DescriptorSet;
 use crate::photo::{decode_photo, Limits, Photo};
 use crate::rerank::{score_candidate, Features, RankedCandidate, RerankParams, RerankScore};
@@ -84,6 +84,10 @@ pub struct LocateOptions {
     pub min_candidate_inliers: usize,
     /// Pose settings (pooled candidates: paper 5).
     pub fix: FixParams,
+    /// Calibrated intrinsics `[fx, fy, cx, cy]` of the photo in its decoded,
+    /// orientation-applied pixels (crate pixel convention, as OpenCV's K),
+    /// replacing the EXIF estimate.
+    pub intrinsics: Option<[f64; 4]>,
     /// RANSAC seed.
     pub seed: u64,
 }
@@ -102,6 +106,7 @@ impl Default for LocateOptions {
                 pnp: crate::pnp::PnpParams { min_inliers: MIN_POSE_INLIERS, ..Default::default() },
                 ..FixParams::default()
             },
+            intrinsics: None,
             seed: 0x5EED_0001,
         }
     }
@@ -249,6 +254,12 @@ pub struct LocateReport {
     pub lat: Option<f64>,
     /// Camera centre longitude, WGS84 degrees.
     pub lon: Option<f64>,
+    /// Camera centre in the top tile's CRS (UTM easting/northing, or the
+    /// metres of a local frame, where `lat`/`lon` are absent).
+    pub position_crs: Option<CrsPosition>,
+    /// World → camera rotation in the ground frame's east/north/up axes
+    /// (rows: camera x right, y down, z forward).
+    pub rotation_w2c: Option<[[f64; 3]; 3]>,
     /// Camera height above the ground plane, metres.
     pub height_m: Option<f64>,
     /// Azimuth of the image's up direction, degrees clockwise from north.
@@ -400,8 +411,15 @@ impl Localizer {
     ) -> Result<LocateReport> {
         let md = &photo.metadata;
         let (w, h) = photo.image.dimensions();
-        let (camera, intrinsics) =
-            Camera::from_exif(w, h, md.focal_length_mm, md.focal_35mm_mm, md.model.as_deref())?;
+        let (camera, intrinsics) = match opts.intrinsics {
+            Some([fx, fy, cx, cy]) => (
+                Camera::new(w, h, fx, fy, cx, cy).context("given intrinsics")?,
+                IntrinsicsSource::Given,
+            ),
+            None => {
+                Camera::from_exif(w, h, md.focal_length_mm, md.focal_35mm_mm, md.model.as_deref())?
+            }
+        };
         let photo_gsd_m = if opts.scale_prior { scale_prior_m(photo, &camera) } else { None };
         let input = self.extractor.input_size();
         let scale = match photo_gsd_m {
@@ -529,6 +547,8 @@ impl Localizer {
             reason: if localized { None } else { fix.reason.clone() },
             lat,
             lon,
+            position_crs: fix.position_crs.filter(|_| localized),
+            rotation_w2c: fix.rotation_w2c.filter(|_| localized),
             height_m: fix.height_m.filter(|_| localized),
             heading_deg: fix.heading_deg.filter(|_| localized),
             tilt_deg: fix.tilt_deg.filter(|_| localized),
@@ -579,26 +599,44 @@ impl Localizer {
         mut ranked: Vec<RankedCandidate>,
         count: usize,
     ) -> Result<Vec<RankedCandidate>> {
-        let centre = |id: usize| -> Result<LatLon> {
-            self.georefs
-                .get(id)
-                .ok_or_else(|| Error::internal("pool", "tile id out of range"))?
-                .centre_latlon()
-        };
         let Some(top) = ranked.iter().take(count).find(|c| !c.inliers.is_empty()).map(|c| c.tile)
         else {
             return Ok(ranked);
         };
-        let top_centre = centre(top)?;
         for c in ranked.iter_mut().take(count) {
-            let near = horizontal_distance_m(top_centre, centre(c.tile)?)
-                .is_some_and(|d| d <= POOL_RADIUS_M);
+            let near = self.tile_distance_m(top, c.tile)?.is_some_and(|d| d <= POOL_RADIUS_M);
             if !near {
                 c.inliers.clear();
                 c.transform = None;
             }
         }
         Ok(ranked)
+    }
+
+    /// Distance in metres between the centres of tiles `a` and `b`: planar
+    /// UTM metres for geographic tiles, CRS metres for two tiles of the same
+    /// local-metric region; `None` when no distance exists (a local frame
+    /// against anything outside its own region).
+    fn tile_distance_m(&self, a: usize, b: usize) -> Result<Option<f64>> {
+        let tile = |id: usize| {
+            self.bundle
+                .tiles()
+                .get(id)
+                .ok_or_else(|| Error::internal("pool", "tile id out of range"))
+        };
+        let (ta, tb) = (tile(a)?, tile(b)?);
+        let (ga, gb) = (&ta.entry.georef, &tb.entry.georef);
+        match (ga.transform.crs, gb.transform.crs) {
+            (Crs::LocalMetric, Crs::LocalMetric) if ta.entry.region == tb.entry.region => {
+                let (pa, pb) = (
+                    ga.transform.pixel_to_crs(ga.centre_pixel()),
+                    gb.transform.pixel_to_crs(gb.centre_pixel()),
+                );
+                Ok(Some(libm::hypot(pa[0] - pb[0], pa[1] - pb[1])))
+            }
+            (Crs::LocalMetric, _) | (_, Crs::LocalMetric) => Ok(None),
+            _ => Ok(horizontal_distance_m(ga.centre_latlon()?, gb.centre_latlon()?)),
+        }
     }
 }
 

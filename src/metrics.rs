@@ -168,6 +168,49 @@ pub fn error_stats(errors_m: &[Option<f64>]) -> ErrorStats {
     ErrorStats { queries, localized, percent_localized, mean_m, median_m, rmse_m, max_m }
 }
 
+/// How far an estimated camera pose is from a ground-truth one, both in the
+/// same metric world frame (x east, y north, z up, metres).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct PoseError {
+    /// 3-D distance between the camera centres, metres.
+    pub centre_m: f64,
+    /// Horizontal (x, y) distance between the centres, metres.
+    pub horizontal_m: f64,
+    /// Estimated minus true centre height, metres.
+    pub height_m: f64,
+    /// Angle of the relative rotation `R_est · R_trueᵀ`, degrees in `[0, 180]`.
+    pub rotation_deg: f64,
+}
+
+/// The camera centre `−Rᵀt` of a world → camera pose `x_cam = R·X + t`.
+pub fn camera_centre(rotation_w2c: &[[f64; 3]; 3], translation: &[f64; 3]) -> [f64; 3] {
+    let r = rotation_w2c;
+    std::array::from_fn(|j| -(0..3).map(|i| r[i][j] * translation[i]).sum::<f64>())
+}
+
+/// [`PoseError`] of an estimate (camera centre and world → camera rotation)
+/// against the truth (centre and rotation), all in one world frame.
+pub fn pose_error(
+    centre: [f64; 3],
+    rotation_w2c: &[[f64; 3]; 3],
+    true_centre: [f64; 3],
+    true_rotation_w2c: &[[f64; 3]; 3],
+) -> PoseError {
+    let d: [f64; 3] = std::array::from_fn(|i| centre[i] - true_centre[i]);
+    // trace(R_est · R_trueᵀ) = Σ_ij R_est[i][j] · R_true[i][j].
+    let trace: f64 = (0..3)
+        .flat_map(|i| (0..3).map(move |j| (i, j)))
+        .map(|(i, j)| rotation_w2c[i][j] * true_rotation_w2c[i][j])
+        .sum();
+    let cos = ((trace - 1.0) / 2.0).clamp(-1.0, 1.0);
+    PoseError {
+        centre_m: libm::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]),
+        horizontal_m: libm::hypot(d[0], d[1]),
+        height_m: d[2],
+        rotation_deg: libm::acos(cos).to_degrees(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -271,5 +314,28 @@ mod tests {
             (0, 0.0, None, None)
         );
         assert_eq!(error_stats(&[]).percent_localized, 0.0);
+    }
+
+    #[test]
+    fn pose_error_of_a_known_offset_and_rotation() {
+        // R_true = identity; R_est = rotation of 30° about z.
+        let (c, sn) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
+        let est = [[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]];
+        let id = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        let e = pose_error([3.0, 4.0, 12.0], &est, [0.0, 0.0, 0.0], &id);
+        assert!((e.centre_m - 13.0).abs() < 1e-12 && (e.horizontal_m - 5.0).abs() < 1e-12);
+        assert!((e.height_m - 12.0).abs() < 1e-12);
+        assert!((e.rotation_deg - 30.0).abs() < 1e-9, "{e:?}");
+        assert!(pose_error([0.0; 3], &id, [0.0; 3], &id).rotation_deg.abs() < 1e-6);
+    }
+
+    #[test]
+    fn camera_centre_inverts_the_translation() {
+        // Nadir camera (x east, y south, z down) 60 m above (10, 20).
+        let r = [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]];
+        let centre = [10.0, 20.0, 60.0];
+        let t: [f64; 3] =
+            std::array::from_fn(|i| -(0..3).map(|j| r[i][j] * centre[j]).sum::<f64>());
+        assert_eq!(camera_centre(&r, &t), centre);
     }
 }

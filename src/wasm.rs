@@ -13,6 +13,7 @@ use wasm_bindgen::prelude::*;
 use crate::bundle::{Bundle, BundleLimits};
 use crate::error::{Error, ErrorKind};
 use crate::features::Extractor;
+use crate::georef::Crs;
 use crate::inference::Network;
 use crate::localize::{LocateOptions, Observer, Progress};
 use crate::photo::Limits;
@@ -106,12 +107,16 @@ impl Localizer {
         Ok(Localizer { inner })
     }
 
-    /// The tiles: id, name, region, corners `[lat, lon]` (TL, TR, BR, BL of
-    /// the image), centre, image MIME type.
+    /// The tiles that have a place on the map: id, name, region, corners
+    /// `[lat, lon]` (TL, TR, BR, BL of the image), centre, image MIME type.
+    /// Tiles of a local metric frame (no latitude/longitude) are left out.
     pub fn tiles(&self) -> Result<JsValue, JsError> {
         let mut out = Vec::new();
         for (id, t) in self.inner.bundle().tiles().iter().enumerate() {
             let g = &t.entry.georef;
+            if g.transform.crs == Crs::LocalMetric {
+                continue;
+            }
             let corners = g.corners_latlon().map_err(|e| js_error(&e))?;
             let c = g.centre_latlon().map_err(|e| js_error(&e))?;
             out.push(TileInfo {
@@ -135,10 +140,14 @@ impl Localizer {
             .ok_or_else(|| js_error(&Error::bad_input("tile_image", format!("no tile {id}"))))
     }
 
-    /// The regions: name, bounds `[[south, west], [north, east]]`, tile count.
+    /// The regions on the map: name, bounds `[[south, west], [north, east]]`,
+    /// tile count (local-metric tiles left out, as in [`Localizer::tiles`]).
     pub fn regions(&self) -> Result<JsValue, JsError> {
         let mut out: Vec<RegionInfo> = Vec::new();
         for t in self.inner.bundle().tiles() {
+            if t.entry.georef.transform.crs == Crs::LocalMetric {
+                continue;
+            }
             let corners = t.entry.georef.corners_latlon().map_err(|e| js_error(&e))?;
             let r = match out.iter_mut().position(|r| r.name == t.entry.region) {
                 Some(i) => &mut out[i],

@@ -319,3 +319,71 @@ fn eval_reads_easting_northing_csvs_with_a_zone_like_latitude_longitude_ones() {
     assert_eq!(o.status.code(), Some(1), "easting/northing without --zone is refused");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// OrthoLoC's DOP GeoTIFFs (JPEG-compressed, local metres tagged EPSG:4326)
+/// become a bundle with `--crs LOCAL`; its oblique query is located with the
+/// calibrated intrinsics and compared with the 6-DoF ground truth. The true
+/// centre printed must be `−Rᵀt` of the extrinsics file (the dataset README
+/// derives (−61.81, −16.03, 83.17) m independently); a fix, if one is made, is
+/// in local metres (no latitude/longitude) and must be near the true centre.
+#[test]
+fn ortholoc_pose_is_compared_with_its_ground_truth_in_local_metres() {
+    let dir = temp_dir("ortholoc");
+    let root = data_dir().join("ortholoc-demo");
+    let out = dir.join("ortholoc.skyb");
+    let o = skyloc(
+        &[
+            "bundle",
+            root.join("reference").to_str().unwrap(),
+            "--crs",
+            "LOCAL",
+            "--model",
+            &model(),
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ],
+        None,
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    // Two 1024² DOPs of 185.9 m, 100 m tiles at 50 m steps: 3 × 3 each.
+    assert_eq!(json(&o)["tiles"], 18);
+
+    let gt = root.join("gt");
+    let o = skyloc(
+        &[
+            "locate",
+            root.join("query/urban_residential.jpg").to_str().unwrap(),
+            "--bundle",
+            out.to_str().unwrap(),
+            "--model",
+            &model(),
+            "--intrinsics",
+            gt.join("urban_residential_intrinsics.json").to_str().unwrap(),
+            "--pose-gt",
+            gt.join("urban_residential_extrinsics.json").to_str().unwrap(),
+            "--json",
+        ],
+        None,
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    let v = json(&o);
+    assert_eq!(v["intrinsics"], "given");
+    assert!((v["camera"]["fx"].as_f64().unwrap() - 772.4036).abs() < 1e-3, "{v}");
+    let c: Vec<f64> =
+        v["true_centre"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    for (got, want) in c.iter().zip([-61.81, -16.03, 83.17]) {
+        assert!((got - want).abs() < 0.01, "true centre {c:?}");
+    }
+    assert!(v["lat"].is_null() && v["lon"].is_null(), "a local frame has no lat/lon: {v}");
+    match v["status"].as_str().unwrap() {
+        "localized" => {
+            assert_eq!(v["position_crs"]["crs"], "LOCAL");
+            let e = &v["pose_error"];
+            assert!(e["horizontal_m"].as_f64().unwrap() <= 25.0, "a wrong fix: {e}");
+        }
+        "not_localized" => assert!(v["pose_error"].is_null(), "{v}"),
+        s => panic!("status {s}"),
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -69,9 +69,10 @@ enum Command {
         /// Keypoints kept per tile.
         #[arg(long, default_value_t = 1024)]
         max_keypoints: usize,
-        /// CRS override for files without (or with wrong) CRS tags: `EPSG:n` or `LOCAL`.
+        /// CRS override for files without (or with wrong) CRS tags: `EPSG:n` or `LOCAL` for every
+        /// folder, or `FOLDER=CRS` for one (repeatable; e.g. `--crs ortholoc-demo/reference=LOCAL`).
         #[arg(long)]
-        crs: Option<String>,
+        crs: Vec<String>,
         /// One JSON object on stdout.
         #[arg(long)]
         json: bool,
@@ -83,6 +84,10 @@ enum Command {
         photos: Vec<PathBuf>,
         #[command(flatten)]
         pipeline: crate::pipeline_cmds::PipelineArgs,
+        /// True world → camera pose of the (single) photo, `{"pose_w2c": 3×4}` in the tiles'
+        /// CRS metres (OrthoLoC's extrinsics): prints the centre and rotation error.
+        #[arg(long)]
+        pose_gt: Option<PathBuf>,
         /// One JSON object per photo on stdout.
         #[arg(long)]
         json: bool,
@@ -162,12 +167,12 @@ pub fn main() -> ExitCode {
                 tile_side_m,
                 overlap,
                 max_keypoints,
-                crs.as_deref(),
+                &crs,
                 json,
             )
         }
-        Command::Locate { photos, pipeline, json } => {
-            crate::pipeline_cmds::cmd_locate(&photos, &pipeline, json)
+        Command::Locate { photos, pipeline, pose_gt, json } => {
+            crate::pipeline_cmds::cmd_locate(&photos, &pipeline, pose_gt.as_deref(), json)
         }
         Command::Match { a, b, onnx, model, png, json } => crate::pipeline_cmds::cmd_match(
             &a,

@@ -15,7 +15,9 @@ use skyloc::localize::{
     RotationSearch,
 };
 use skyloc::matching::DescriptorSet;
-use skyloc::metrics::{error_stats, recall_at_n, RECALL_N_VALUES, RECALL_RADII_M};
+use skyloc::metrics::{
+    camera_centre, error_stats, pose_error, recall_at_n, PoseError, RECALL_N_VALUES, RECALL_RADII_M,
+};
 use skyloc::photo::{decode_photo, Limits};
 use skyloc::reference::describe_reference_image;
 use skyloc::rerank::{score_candidate, Features, RerankParams, RerankScore};
@@ -60,6 +62,10 @@ pub struct PipelineArgs {
     /// Tiles kept by global retrieval.
     #[arg(long, default_value_t = 50)]
     pub top_k: usize,
+    /// Calibrated intrinsics instead of the EXIF estimate: `fx,fy,cx,cy` (photo pixels) or a
+    /// JSON file with a 3×3 `"intrinsics"` (OpenCV K, as OrthoLoC's) or `fx`, `fy`, `cx`, `cy`.
+    #[arg(long)]
+    pub intrinsics: Option<String>,
 }
 
 impl PipelineArgs {
@@ -99,6 +105,7 @@ impl PipelineArgs {
             scale_prior: !self.no_scale_prior,
             global_top_k: self.top_k,
             min_candidate_inliers: self.min_tile_inliers,
+            intrinsics: self.intrinsics.as_deref().map(parse_intrinsics).transpose()?,
             ..LocateOptions::default()
         };
         Ok(o)
@@ -124,6 +131,67 @@ impl PipelineArgs {
         let bundle =
             Bundle::from_bytes(&bytes, &BundleLimits::default()).with_context(|| path.display())?;
         Localizer::new(extractor, bundle).with_context(|| path.display())
+    }
+}
+
+/// `fx,fy,cx,cy`, or a JSON file holding a 3×3 `"intrinsics"` (OpenCV K) or
+/// `fx`, `fy`, `cx`, `cy` numbers.
+fn parse_intrinsics(arg: &str) -> Result<[f64; 4]> {
+    let what = "--intrinsics";
+    let numbers: Vec<Option<f64>> = arg.split(',').map(|t| t.trim().parse::<f64>().ok()).collect();
+    if numbers.len() == 4 && numbers.iter().all(Option::is_some) {
+        return Ok(std::array::from_fn(|i| numbers[i].unwrap_or(f64::NAN)));
+    }
+    let path = Path::new(arg);
+    let text = String::from_utf8(read_file(path)?)
+        .map_err(|_| Error::bad_input(path.display().to_string(), "not UTF-8 text"))?;
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| Error::bad_input(path.display().to_string(), e.to_string()))?;
+    let num = |v: &serde_json::Value| v.as_f64();
+    let k = &v["intrinsics"];
+    let found = if k.is_array() {
+        let at = |r: usize, c: usize| num(&k[r][c]);
+        match (at(0, 0), at(1, 1), at(0, 2), at(1, 2), at(0, 1), at(1, 0), at(2, 2)) {
+            (Some(fx), Some(fy), Some(cx), Some(cy), Some(s), Some(z), Some(one))
+                if s == 0.0 && z == 0.0 && one == 1.0 =>
+            {
+                Some([fx, fy, cx, cy])
+            }
+            _ => None,
+        }
+    } else {
+        match (num(&v["fx"]), num(&v["fy"]), num(&v["cx"]), num(&v["cy"])) {
+            (Some(fx), Some(fy), Some(cx), Some(cy)) => Some([fx, fy, cx, cy]),
+            _ => None,
+        }
+    };
+    found.ok_or_else(|| {
+        Error::bad_input(
+            format!("{what} {}", path.display()),
+            "need a 3×3 \"intrinsics\" K without skew, or numbers fx, fy, cx, cy",
+        )
+    })
+}
+
+/// A world → camera pose `{"pose_w2c": [[R | t] rows]}` (OrthoLoC's
+/// extrinsics file), metres in the bundle tiles' CRS, z up.
+pub fn read_pose_w2c(path: &Path) -> Result<([[f64; 3]; 3], [f64; 3])> {
+    let shown = path.display().to_string();
+    let text = String::from_utf8(read_file(path)?)
+        .map_err(|_| Error::bad_input(shown.clone(), "not UTF-8 text"))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| Error::bad_input(shown.clone(), e.to_string()))?;
+    let m: Option<Vec<Vec<f64>>> = v["pose_w2c"].as_array().and_then(|rows| {
+        rows.iter()
+            .map(|r| r.as_array().and_then(|r| r.iter().map(|x| x.as_f64()).collect()))
+            .collect()
+    });
+    match m {
+        Some(m) if m.len() >= 3 && m.iter().take(3).all(|r| r.len() == 4) => Ok((
+            std::array::from_fn(|i| std::array::from_fn(|j| m[i][j])),
+            std::array::from_fn(|i| m[i][3]),
+        )),
+        _ => Err(Error::bad_input(shown, "need \"pose_w2c\": a 3×4 [R | t] of numbers")),
     }
 }
 
@@ -169,15 +237,15 @@ pub fn cmd_bundle(
     tile_side_m: f64,
     overlap: f64,
     max_keypoints: usize,
-    crs: Option<&str>,
+    crs: &[String],
     json: bool,
 ) -> Result<()> {
     let t0 = Instant::now();
     let extractor = load_extractor(model)?;
-    let crs_override = crs.map(Crs::parse).transpose()?;
+    let overrides = crs_overrides(crs, dirs)?;
     let mut records = Vec::new();
     let tiling = TilingInfo { tile_side_m, overlap, max_keypoints };
-    for dir in dirs {
+    for (dir, crs_override) in dirs.iter().zip(overrides) {
         let region = region_name(dir);
         let folder = load_region_folder_with(dir, &RegionOptions { crs_override })?;
         for (path, georef) in &folder.tiles {
@@ -218,32 +286,101 @@ pub fn cmd_bundle(
     Ok(())
 }
 
-pub fn cmd_locate(photos: &[PathBuf], args: &PipelineArgs, json: bool) -> Result<()> {
-    let loc = args.localizer()?;
+/// The CRS override of each of `dirs` from `--crs` values: `CRS` for every
+/// folder, `FOLDER=CRS` for the folder given as `FOLDER` (same path text, or
+/// the same folder on disk). A `FOLDER=` that names none of `dirs` is an error.
+fn crs_overrides(args: &[String], dirs: &[PathBuf]) -> Result<Vec<Option<Crs>>> {
+    let mut all: Option<Crs> = None;
+    let mut one: Vec<(PathBuf, Crs)> = Vec::new();
+    for a in args {
+        match a.split_once('=') {
+            Some((dir, c)) => one.push((PathBuf::from(dir), Crs::parse(c).context("--crs")?)),
+            None => all = Some(Crs::parse(a).context("--crs")?),
+        }
+    }
+    let same = |a: &Path, b: &Path| {
+        a == b || matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y)
+    };
+    if let Some((d, _)) = one.iter().find(|(d, _)| !dirs.iter().any(|x| same(x, d))) {
+        return Err(Error::bad_input(
+            "--crs",
+            format!("{} is not one of the folders", d.display()),
+        ));
+    }
+    Ok(dirs.iter().map(|d| one.iter().find(|(x, _)| same(x, d)).map(|(_, c)| *c).or(all)).collect())
+}
+
+pub fn cmd_locate(
+    photos: &[PathBuf],
+    args: &PipelineArgs,
+    pose_gt: Option<&Path>,
+    json: bool,
+) -> Result<()> {
     let opts = args.options()?;
+    let truth = match pose_gt {
+        Some(_) if photos.len() != 1 => {
+            return Err(Error::bad_input("--pose-gt", "give exactly one photo with a pose"))
+        }
+        Some(p) => Some(read_pose_w2c(p)?),
+        None => None,
+    };
+    let loc = args.localizer()?;
     for p in photos {
         let bytes = read_file(p)?;
         let report = loc
             .locate(&bytes, &Limits::default(), &opts, &mut WallClock::new())
             .with_context(|| p.display())?;
+        let pose_error = truth.as_ref().and_then(|(r, t)| pose_error_of(&report, r, t));
         if json {
             let mut v = serde_json::to_value(&report)
                 .map_err(|e| Error::internal("report", e.to_string()))?;
             v["photo"] = json!(p.display().to_string());
             v["top5_names"] = json!(report.top5.iter().map(|c| c.name.clone()).collect::<Vec<_>>());
+            if let Some((r, t)) = &truth {
+                v["true_centre"] = json!(camera_centre(r, t));
+                v["pose_error"] = json!(pose_error);
+            }
             println!("{v}");
         } else {
             print_report(p, &report);
+            if let Some((r, t)) = &truth {
+                let c = camera_centre(r, t);
+                match pose_error {
+                    Some(e) => println!(
+                        "  vs true pose: centre {:.2} m (horizontal {:.2} m, height {:+.2} m), rotation {:.2}°",
+                        e.centre_m, e.horizontal_m, e.height_m, e.rotation_deg
+                    ),
+                    None => println!(
+                        "  vs true pose: no pose to compare (true centre {:.2}, {:.2}, {:.2})",
+                        c[0], c[1], c[2]
+                    ),
+                }
+            }
         }
     }
     Ok(())
 }
 
+/// The error of a localized report's pose against a true world → camera pose
+/// in the top tile's CRS metres (`None` when not localized).
+fn pose_error_of(r: &LocateReport, rot: &[[f64; 3]; 3], t: &[f64; 3]) -> Option<PoseError> {
+    let (p, h, est) = (r.position_crs?, r.height_m?, r.rotation_w2c?);
+    Some(pose_error([p.x, p.y, h], &est, camera_centre(rot, t), rot))
+}
+
 fn print_report(p: &Path, r: &LocateReport) {
     println!("{}", p.display());
-    match (r.lat, r.lon) {
-        (Some(a), Some(b)) => println!(
+    match (r.lat, r.lon, r.position_crs) {
+        (Some(a), Some(b), _) => println!(
             "  localized   {a:.7}, {b:.7}  height {:.1} m  heading {:.1}°",
+            r.height_m.unwrap_or(f64::NAN),
+            r.heading_deg.unwrap_or(f64::NAN)
+        ),
+        (_, _, Some(p)) if r.status == skyloc::localize::LocateStatus::Localized => println!(
+            "  localized   x {:.2}, y {:.2} ({})  height {:.1} m  heading {:.1}°",
+            p.x,
+            p.y,
+            p.crs,
             r.height_m.unwrap_or(f64::NAN),
             r.heading_deg.unwrap_or(f64::NAN)
         ),
@@ -484,8 +621,13 @@ pub fn cmd_eval(
             base.clone()
         }
     });
-    let centres: Vec<LatLon> =
-        loc.bundle().georefs().iter().map(|g| g.centre_latlon()).collect::<Result<_>>()?;
+    // Tiles of a local metric frame have no latitude/longitude (None): never positives.
+    let centres: Vec<Option<LatLon>> = loc
+        .bundle()
+        .georefs()
+        .iter()
+        .map(|g| (g.transform.crs != Crs::LocalMetric).then(|| g.centre_latlon()).transpose())
+        .collect::<Result<_>>()?;
     let zone0 = to_utm(
         queries.first().map(|q| q.truth).ok_or_else(|| Error::bad_input("queries", "none"))?,
     )?
@@ -496,8 +638,10 @@ pub fn cmd_eval(
     };
     // Tiles of other regions cannot be expressed in the queries' UTM zone; they are placed
     // far away (never positives), which is what they are.
-    let db: Vec<[f64; 2]> =
-        centres.iter().map(|&c| planar(c).unwrap_or([FAR_AWAY_M, FAR_AWAY_M])).collect();
+    let db: Vec<[f64; 2]> = centres
+        .iter()
+        .map(|c| c.and_then(|c| planar(c).ok()).unwrap_or([FAR_AWAY_M, FAR_AWAY_M]))
+        .collect();
     let mut rows = Vec::new();
     let (mut ranked_global, mut ranked_rerank, mut qpos) = (Vec::new(), Vec::new(), Vec::new());
     for q in &queries {
@@ -534,7 +678,7 @@ pub fn cmd_eval(
                 .global_top50
                 .first()
                 .and_then(|h| centres.get(h.tile_id))
-                .and_then(|&c| horizontal_distance_m(c, q.truth)),
+                .and_then(|&c| horizontal_distance_m(c?, q.truth)),
             reason: r.reason.clone(),
             total_ms: r.timings_ms.total,
         });
