@@ -33,5 +33,9 @@ done
 BB="$HOME/.cache/skyloc/bundle/brighton-only.skyb"
 "$S" bundle "$DATA/brighton-beach/reference" --model models/skyloc.onnx --out "$BB" --max-keypoints 512 > /dev/null
 "$S" eval --queries "$DATA/aero-vloc-sample/queries/queries.csv" --images "$DATA/aero-vloc-sample/queries" --bundle "$BB" --json > "$OUT/elsewhere.json"
+# OrthoLoC: the oblique frame with its calibrated intrinsics, pose compared with its 6-DoF truth.
+OL="$DATA/ortholoc-demo"
+"$S" locate "$OL/query/urban_residential.jpg" --bundle "$B" --intrinsics "$OL/gt/urban_residential_intrinsics.json" \
+  --pose-gt "$OL/gt/urban_residential_extrinsics.json" --json > "$OUT/ortholoc.json"
 python3 scripts/eval_report.py "$OUT" > docs/results.md
 echo "wrote docs/results.md"
