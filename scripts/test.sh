@@ -23,7 +23,10 @@ bash scripts/setup-tests.sh
 step "native tests (cargo test)"
 cargo test --all-features
 
-step "wasm32 library build"
+# The WebAssembly checks compile as the shipped module is (scripts/web-build.sh): with simd128,
+# so the browser test runs the SIMD matching kernel. One flag set for both steps shares one cache.
+export CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUSTFLAGS="-C target-feature=+simd128"
+step "wasm32 library build (+simd128)"
 cargo build --lib --target wasm32-unknown-unknown
 
 step "wasm-bindgen-test in headless Chromium"

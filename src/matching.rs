@@ -179,9 +179,23 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
 }
 
 /// Four dot products of `q` with `r0..r3`, each bit-identical to [`dot`],
-/// sharing the loads of `q`.
+/// sharing the loads of `q`: the SIMD kernel where one is compiled in
+/// ([`simd::dot4`]), else [`dot4_portable`].
 #[inline(always)]
 fn dot4(q: &[f32], r0: &[f32], r1: &[f32], r2: &[f32], r3: &[f32]) -> [f32; 4] {
+    #[cfg(any(
+        all(target_arch = "x86_64", target_feature = "sse2"),
+        all(target_arch = "wasm32", target_feature = "simd128")
+    ))]
+    if let Some(d) = simd::dot4(q, r0, r1, r2, r3) {
+        return d;
+    }
+    dot4_portable(q, r0, r1, r2, r3)
+}
+
+/// [`dot4`] in portable code: the reference the SIMD kernels must equal bit for bit.
+#[inline(always)]
+fn dot4_portable(q: &[f32], r0: &[f32], r1: &[f32], r2: &[f32], r3: &[f32]) -> [f32; 4] {
     let n = q.len() / LANES;
     let mut a = [[0.0f32; LANES]; 4];
     for c in 0..n {
@@ -208,6 +222,106 @@ fn dot4(q: &[f32], r0: &[f32], r1: &[f32], r2: &[f32], r3: &[f32]) -> [f32; 4] {
         reduce(&a[2]) + tail(r2),
         reduce(&a[3]) + tail(r3),
     ]
+}
+
+/// Explicit 128-bit SIMD for [`dot4`] (x86_64 SSE2, part of its baseline;
+/// wasm32 with `+simd128`, as the web build is compiled).
+///
+/// Why not leave it to the autovectorizer: the portable form's speed depends
+/// on how LLVM allocates registers around the branchy top-2 bookkeeping of
+/// [`nearest_neighbours`]; measured on this project's 2-core x86_64 machine,
+/// the same portable loop took 4.7 or 19.9 ms per 1024 × 512 × 128 pair
+/// depending on the surrounding code, and this kernel 4.7–5.0 ms in every
+/// context. It performs the portable form's operations in its order — lanes
+/// 0–3 and 4–7 in two registers, multiply then add (no FMA), the pairwise
+/// reduction, `+ 0.0` for the empty tail — so results are bit-identical
+/// (tested against [`dot4_portable`]).
+#[cfg(any(
+    all(target_arch = "x86_64", target_feature = "sse2"),
+    all(target_arch = "wasm32", target_feature = "simd128")
+))]
+mod simd {
+    use super::LANES;
+
+    #[cfg(target_arch = "wasm32")]
+    use core::arch::wasm32 as arch;
+    #[cfg(target_arch = "x86_64")]
+    use core::arch::x86_64 as arch;
+
+    #[cfg(target_arch = "x86_64")]
+    type F32x4 = arch::__m128;
+    #[cfg(target_arch = "wasm32")]
+    type F32x4 = arch::v128;
+
+    /// 4 floats from `p`. Safety: `p..p + 4` must be readable `f32`s.
+    #[inline(always)]
+    unsafe fn load(p: *const f32) -> F32x4 {
+        #[cfg(target_arch = "x86_64")]
+        return arch::_mm_loadu_ps(p);
+        #[cfg(target_arch = "wasm32")]
+        return arch::v128_load(p.cast::<arch::v128>());
+    }
+
+    /// `acc + x·y`, lane-wise, multiply then add.
+    #[inline(always)]
+    unsafe fn mul_add(acc: F32x4, x: F32x4, y: F32x4) -> F32x4 {
+        #[cfg(target_arch = "x86_64")]
+        return arch::_mm_add_ps(acc, arch::_mm_mul_ps(x, y));
+        #[cfg(target_arch = "wasm32")]
+        return arch::f32x4_add(acc, arch::f32x4_mul(x, y));
+    }
+
+    /// `((a0 + a4) + (a1 + a5)) + ((a2 + a6) + (a3 + a7))` for `lo = a0..a3`, `hi = a4..a7`.
+    #[inline(always)]
+    unsafe fn reduce(lo: F32x4, hi: F32x4) -> f32 {
+        let mut v = [0.0f32; 4];
+        #[cfg(target_arch = "x86_64")]
+        arch::_mm_storeu_ps(v.as_mut_ptr(), arch::_mm_add_ps(lo, hi));
+        #[cfg(target_arch = "wasm32")]
+        arch::v128_store(v.as_mut_ptr().cast::<arch::v128>(), arch::f32x4_add(lo, hi));
+        (v[0] + v[1]) + (v[2] + v[3])
+    }
+
+    #[inline(always)]
+    unsafe fn zero() -> F32x4 {
+        #[cfg(target_arch = "x86_64")]
+        return arch::_mm_setzero_ps();
+        #[cfg(target_arch = "wasm32")]
+        return arch::f32x4_splat(0.0);
+    }
+
+    /// [`super::dot4`] when every row has `q.len()` values, a multiple of
+    /// [`LANES`]; `None` otherwise (the caller falls back to portable code).
+    #[inline(always)]
+    pub(super) fn dot4(
+        q: &[f32],
+        r0: &[f32],
+        r1: &[f32],
+        r2: &[f32],
+        r3: &[f32],
+    ) -> Option<[f32; 4]> {
+        let len = q.len();
+        if !len.is_multiple_of(LANES) || [r0, r1, r2, r3].iter().any(|r| r.len() != len) {
+            return None;
+        }
+        let rows = [r0.as_ptr(), r1.as_ptr(), r2.as_ptr(), r3.as_ptr()];
+        // SAFETY: the target feature is enabled at compile time (cfg above),
+        // and every load reads 4 f32 at offset o or o + 4 with o + 8 <= len,
+        // inside `q` and each `r`, whose lengths were checked to equal `len`.
+        unsafe {
+            let mut lo = [zero(); 4];
+            let mut hi = [zero(); 4];
+            let pq = q.as_ptr();
+            for o in (0..len).step_by(LANES) {
+                let (xl, xh) = (load(pq.add(o)), load(pq.add(o + 4)));
+                for k in 0..4 {
+                    lo[k] = mul_add(lo[k], xl, load(rows[k].add(o)));
+                    hi[k] = mul_add(hi[k], xh, load(rows[k].add(o + 4)));
+                }
+            }
+            Some(std::array::from_fn(|k| reduce(lo[k], hi[k]) + 0.0))
+        }
+    }
 }
 
 /// For every query row, its nearest and second-nearest reference rows, and
@@ -423,5 +537,23 @@ mod tests {
         assert_eq!(nearest_neighbours(&e, &a).unwrap(), vec![]);
         let b = DescriptorSet::new(&[1.0, 0.0], 2).unwrap();
         assert!(matches!(nearest_neighbours(&a, &b), Err(Error::BadInput { .. })));
+    }
+
+    #[test]
+    fn the_simd_kernel_equals_the_portable_one_bit_for_bit() {
+        for dim in [8usize, 64, 128, 136] {
+            let rows = random_unit_rows(21, 5, dim);
+            let row = |i: usize| &rows[i * dim..(i + 1) * dim];
+            let got = dot4(row(0), row(1), row(2), row(3), row(4));
+            let want = dot4_portable(row(0), row(1), row(2), row(3), row(4));
+            assert_eq!(got.map(f32::to_bits), want.map(f32::to_bits), "dim {dim}");
+            for (k, g) in got.iter().enumerate() {
+                assert_eq!(g.to_bits(), dot(row(0), row(k + 1)).to_bits(), "dim {dim} row {k}");
+            }
+        }
+        // Rows of unequal length (never produced by DescriptorSet) take the portable path.
+        let a = random_unit_rows(22, 1, 16);
+        let short = &a[..8];
+        assert_eq!(dot4(&a, short, &a, &a, &a), dot4_portable(&a, short, &a, &a, &a));
     }
 }
