@@ -680,7 +680,10 @@ pub fn rotations(photo: &Photo, search: RotationSearch) -> Vec<f64> {
         RotationSearch::Auto => {
             let yaw = photo.metadata.dji.and_then(|d| d.gimbal_yaw_deg.or(d.flight_yaw_deg));
             match yaw {
-                Some(y) if y.is_finite() => vec![wrap(-y), wrap(180.0 - y)],
+                // Image-up points to azimuth y (clockwise from north), so north lies y
+                // counter-clockwise of it on screen: turning the photo clockwise by y
+                // (a positive View rotation) puts north up.
+                Some(y) if y.is_finite() => vec![wrap(y), wrap(y + 180.0)],
                 _ => steps(DEFAULT_ROTATION_STEPS),
             }
         }
@@ -721,7 +724,7 @@ mod tests {
         let mut q = p.clone();
         q.metadata.dji =
             Some(crate::photo::DjiXmp { gimbal_yaw_deg: Some(45.0), ..Default::default() });
-        assert_eq!(rotations(&q, RotationSearch::Auto), vec![315.0, 135.0]);
+        assert_eq!(rotations(&q, RotationSearch::Auto), vec![45.0, 225.0]);
     }
 
     #[test]
