@@ -22,6 +22,7 @@ use crate::camera::Camera;
 use crate::error::{Error, Result, ResultExt};
 use crate::geo::{LatLon, LocalFrame};
 use crate::georef::{Crs, TileGeoref};
+use crate::nadir_pnp::solve_nadir_pnp;
 use crate::pnp::{solve_planar_pnp, Correspondence, PnpOutcome, PnpParams};
 use crate::rerank::{RankedCandidate, DEFAULT_TOP_N};
 
@@ -34,11 +35,28 @@ pub struct FixParams {
     pub pnp: PnpParams,
     /// How many reranked candidates pool their inliers (paper: 5).
     pub candidates: usize,
+    /// Photo pixels per pixel of the image the keypoints were detected in
+    /// (the network view), when known. The paper's thresholds are pixels of
+    /// the image its network saw; when the network saw the photo smaller than
+    /// the paper's 500 px query, keypoints are that much coarser in photo
+    /// pixels and the thresholds grow with them
+    /// ([`PnpParams::scaled_for_features`]).
+    pub photo_px_per_feature_px: Option<f64>,
+    /// The camera is known to look straight down (a gimbal-stabilized nadir
+    /// photo): the pose is solved with the vertical known
+    /// ([`crate::nadir_pnp::solve_nadir_pnp`], 4 DoF) instead of the general
+    /// 6-DoF planar PnP.
+    pub nadir: bool,
 }
 
 impl Default for FixParams {
     fn default() -> Self {
-        FixParams { pnp: PnpParams::default(), candidates: DEFAULT_TOP_N }
+        FixParams {
+            pnp: PnpParams::default(),
+            candidates: DEFAULT_TOP_N,
+            photo_px_per_feature_px: None,
+            nadir: false,
+        }
     }
 }
 
@@ -382,8 +400,15 @@ fn solve_in_frame(
     params: &FixParams,
     fallback: Option<&TileGeoref>,
 ) -> Result<Fix> {
-    let pnp_params = params.pnp.scaled_for_image(camera.width, camera.height);
-    let outcome = solve_planar_pnp(correspondences, camera, &pnp_params)?;
+    let pnp_params = match params.photo_px_per_feature_px {
+        Some(f) => params.pnp.scaled_for_features(camera.width, camera.height, f),
+        None => params.pnp.scaled_for_image(camera.width, camera.height),
+    };
+    let outcome = if params.nadir {
+        solve_nadir_pnp(correspondences, camera, &pnp_params)?
+    } else {
+        solve_planar_pnp(correspondences, camera, &pnp_params)?
+    };
     let mut fix = Fix::not_localized("");
     fix.correspondences = correspondences.len();
     match outcome {

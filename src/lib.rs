@@ -30,6 +30,7 @@
 //! | [`ransac`] | seeded RANSAC over the 2-D transform models |
 //! | [`rerank`] | F_dist / F_num reranking of the global candidates |
 //! | [`pnp`] | planar RANSAC PnP + Levenberg–Marquardt, covariance, trust checks |
+//! | [`nadir_pnp`] | the same for a camera known to look straight down (4 DoF: a 2-D similarity) |
 //! | [`fix`] | pooled top-5 inliers lifted to the ground → PnP → latitude/longitude, or an honest fallback |
 //! | [`retrieval`] | exact global top-K over the bundle's tile descriptors |
 //! | [`tiling`] | cutting large orthophotos into overlapping reference tiles |
@@ -65,6 +66,7 @@ pub mod keypoints;
 pub mod localize;
 pub mod matching;
 pub mod metrics;
+pub mod nadir_pnp;
 pub mod photo;
 pub mod pnp;
 pub mod ransac;

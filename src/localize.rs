@@ -51,6 +51,12 @@ pub const DEFAULT_ROTATION_STEPS: u32 = 4;
 /// altitude ÷ focal length stand for the photo's ground sample distance.
 pub const NADIR_PITCH_TOLERANCE_DEG: f64 = 20.0;
 
+/// A DJI gimbal pitch within this of −90° (degrees) lets the pose be solved
+/// as a nadir camera ([`crate::nadir_pnp`]): the tilt it ignores moves the
+/// centre by at most height · tan(3°) ≈ 2 m at 40 m. Gimbals hold their
+/// commanded pitch to well under a degree.
+pub const NADIR_SOLVER_TOLERANCE_DEG: f64 = 3.0;
+
 /// Which in-plane rotations of the photo are tried.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -84,6 +90,9 @@ pub struct LocateOptions {
     pub min_candidate_inliers: usize,
     /// Pose settings (pooled candidates: paper 5).
     pub fix: FixParams,
+    /// Solve nadir photos (DJI gimbal pitch within
+    /// [`NADIR_SOLVER_TOLERANCE_DEG`] of −90°) with the vertical known.
+    pub nadir_prior: bool,
     /// Calibrated intrinsics `[fx, fy, cx, cy]` of the photo in its decoded,
     /// orientation-applied pixels (crate pixel convention, as OpenCV's K),
     /// replacing the EXIF estimate.
@@ -106,6 +115,7 @@ impl Default for LocateOptions {
                 pnp: crate::pnp::PnpParams { min_inliers: MIN_POSE_INLIERS, ..Default::default() },
                 ..FixParams::default()
             },
+            nadir_prior: true,
             intrinsics: None,
             seed: 0x5EED_0001,
         }
@@ -266,6 +276,8 @@ pub struct LocateReport {
     pub heading_deg: Option<f64>,
     /// Optical axis from nadir, degrees.
     pub tilt_deg: Option<f64>,
+    /// The pose model: `nadir` (vertical known, 4 DoF) or `general` (6 DoF).
+    pub pose_model: &'static str,
     /// PnP inliers.
     pub inliers: usize,
     /// Pooled correspondences.
@@ -497,7 +509,12 @@ impl Localizer {
         clock.report(Stage::Pnp, 0, 1)?;
         let candidates =
             self.poolable(ranked.iter().map(|(c, _)| c.clone()).collect(), opts.fix.candidates)?;
-        let mut fix = position_fix(&candidates, &self.georefs, &camera, &opts.fix)?;
+        let fix_params = FixParams {
+            photo_px_per_feature_px: Some(1.0 / scale),
+            nadir: opts.nadir_prior && is_nadir(photo),
+            ..opts.fix.clone()
+        };
+        let mut fix = position_fix(&candidates, &self.georefs, &camera, &fix_params)?;
         let recorded =
             md.dji.and_then(|d| d.relative_altitude_m).filter(|a| a.is_finite() && *a > 0.0);
         if let (FixStatus::Localized, Some(h), Some(alt)) = (fix.status, fix.height_m, recorded) {
@@ -552,6 +569,7 @@ impl Localizer {
             height_m: fix.height_m.filter(|_| localized),
             heading_deg: fix.heading_deg.filter(|_| localized),
             tilt_deg: fix.tilt_deg.filter(|_| localized),
+            pose_model: if fix_params.nadir { "nadir" } else { "general" },
             inliers: fix.inliers,
             correspondences: fix.correspondences,
             rmse_px: fix.rmse_px,
@@ -669,6 +687,16 @@ pub fn scale_prior_m(photo: &Photo, camera: &Camera) -> Option<f64> {
         }
     }
     Some(alt / camera.fx)
+}
+
+/// True when the photo's DJI gimbal pitch is within
+/// [`NADIR_SOLVER_TOLERANCE_DEG`] of straight down.
+pub fn is_nadir(photo: &Photo) -> bool {
+    photo
+        .metadata
+        .dji
+        .and_then(|d| d.gimbal_pitch_deg)
+        .is_some_and(|p| (p + 90.0).abs() <= NADIR_SOLVER_TOLERANCE_DEG)
 }
 
 /// Rotations (degrees) of the rotation search for `photo`.

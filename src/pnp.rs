@@ -210,6 +210,32 @@ impl PnpParams {
         }
     }
 
+    /// [`PnpParams::scaled_for_image`] for keypoints detected in a view that
+    /// shows the photo at `1 / photo_px_per_feature_px` of its size: the
+    /// factor is the larger of `min(width, height) / 500` and
+    /// `photo_px_per_feature_px` (the thresholds stay in pixels of the image
+    /// the network saw, as in the paper, and never drop below the photo-size
+    /// scaling). A Brighton photo (4000 × 2250) seen at 0.038: 26.1 instead of
+    /// 4.5. Non-finite or non-positive factors are ignored.
+    pub fn scaled_for_features(
+        &self,
+        width: u32,
+        height: u32,
+        photo_px_per_feature_px: f64,
+    ) -> PnpParams {
+        let by_size = width.min(height).max(1) as f64 / REFERENCE_IMAGE_SIZE_PX;
+        let f = if photo_px_per_feature_px.is_finite() && photo_px_per_feature_px > 0.0 {
+            photo_px_per_feature_px.max(by_size)
+        } else {
+            by_size
+        };
+        PnpParams {
+            threshold_px: self.threshold_px * f,
+            max_rmse_px: self.max_rmse_px * f,
+            ..*self
+        }
+    }
+
     fn validate(&self) -> Result<()> {
         let positive = |what: &str, v: f64| {
             if v > 0.0 && !v.is_nan() {
@@ -1702,5 +1728,20 @@ mod tests {
         assert!(dist(sol.centre_m, c) < 0.5, "{:?} vs {c:?}", sol.centre_m);
         assert!(rotation_angle(&sol.pose.rotation, &truth.rotation) < 0.01);
         assert!(angle_diff(sol.heading_deg, truth.heading_deg()) < 0.5);
+    }
+
+    #[test]
+    fn thresholds_follow_the_coarser_of_photo_size_and_feature_resolution() {
+        let p = PnpParams::default();
+        let by_size = p.scaled_for_image(4000, 2250);
+        assert!((by_size.threshold_px - p.threshold_px * 4.5).abs() < 1e-9);
+        // Seen at 1/26 of its size (coarser than 500 px): 26× the thresholds.
+        let coarse = p.scaled_for_features(4000, 2250, 26.0);
+        assert!((coarse.threshold_px - p.threshold_px * 26.0).abs() < 1e-9);
+        assert!((coarse.max_rmse_px - p.max_rmse_px * 26.0).abs() < 1e-9);
+        // Seen finer than the paper's 500 px query: never below the size scaling.
+        assert_eq!(p.scaled_for_features(4000, 2250, 2.0), by_size);
+        assert_eq!(p.scaled_for_features(4000, 2250, f64::NAN), by_size);
+        assert_eq!(p.scaled_for_features(4000, 2250, 0.0), by_size);
     }
 }

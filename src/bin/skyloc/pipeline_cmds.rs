@@ -53,6 +53,9 @@ pub struct PipelineArgs {
     /// Ignore the relative-altitude scale prior.
     #[arg(long)]
     pub no_scale_prior: bool,
+    /// Solve nadir photos with the general 6-DoF PnP instead of the vertical-known one.
+    #[arg(long)]
+    pub no_nadir_prior: bool,
     /// PnP inliers a fix needs to count as localized.
     #[arg(long, default_value_t = skyloc::localize::MIN_POSE_INLIERS)]
     pub min_pose_inliers: usize,
@@ -103,6 +106,7 @@ impl PipelineArgs {
             rotations,
             rerank_all_views,
             scale_prior: !self.no_scale_prior,
+            nadir_prior: !self.no_nadir_prior,
             global_top_k: self.top_k,
             min_candidate_inliers: self.min_tile_inliers,
             intrinsics: self.intrinsics.as_deref().map(parse_intrinsics).transpose()?,

@@ -1,0 +1,506 @@
+//! Planar PnP for a camera known to look straight down: 4 DoF instead of 6.
+//!
+//! Gimbal-stabilized UAV cameras record their attitude (DJI XMP
+//! `GimbalPitchDegree` −90 = nadir). For such a photo of nearly flat ground
+//! the general 6-DoF planar PnP ([`crate::pnp::solve_planar_pnp`]) is poorly
+//! conditioned: a small tilt and a horizontal shift of the camera move the
+//! image almost alike, so with the coarse keypoints of a 0.5 m/px reference
+//! the tilt absorbs noise and the centre moves by `height · tan(tilt)`
+//! (measured on the Brighton photos: tilts of 5–46° for a nadir gimbal,
+//! errors growing as 40 m · tan(tilt), 5–41 m). Knowing the vertical removes
+//! that ambiguity — the "known vertical direction" absolute-pose problem
+//! (Kukelova, Bujnak & Pajdla, ACCV 2010), here in its planar, zero-tilt form.
+//!
+//! # Model
+//!
+//! Frames as in [`crate::pnp`]. A nadir camera with heading ψ (azimuth of
+//! image-up, clockwise from north) has rows x = (cos ψ, −sin ψ, 0),
+//! y = (−sin ψ, −cos ψ, 0), z = (0, 0, −1) in world axes. A ground point
+//! `g = (E, N)` at height `z₀` seen from `C = (Cₑ, Cₙ, z₀ + H)` has normalized
+//! image coordinates `(xₙ, yₙ)` with
+//!
+//! `u = xₙ − i·yₙ = α·g + β`, `α = e^{iψ} / H`, `β = −α·C`
+//!
+//! in complex numbers: a 2-D similarity, linear in `α, β`. Its residuals are
+//! exactly the normalized reprojection errors, so least squares on `α, β` is
+//! the maximum-likelihood pose under pixel noise (for `fx = fy`).
+//!
+//! # Method
+//!
+//! RANSAC over 2-point samples ([`SplitMix64`], the caller's seed; an inlier
+//! has reprojection error ≤ `threshold_px`), least squares on the inliers,
+//! inliers recomputed and refitted while they change (at most
+//! [`crate::pnp::MAX_INLIER_REFINEMENTS`] times). Covariance of `(Cₑ, Cₙ)`
+//! by first-order propagation of `σ²(AᵀA)⁻¹` through `C = −β/α`, with
+//! `σ² = SSR / (2n − 4)`. The trust checks are those of the general solver
+//! that apply: inlier count, collinear or tiny inlier sets, RMSE, position
+//! uncertainty.
+
+use nalgebra::{Matrix3, Matrix4, Vector4};
+
+use crate::camera::Camera;
+use crate::pnp::{
+    Correspondence, PnpOutcome, PnpParams, PnpRejection, PnpSolution, Pose, MAX_CORRESPONDENCES,
+    MAX_INLIER_REFINEMENTS, MIN_IMAGE_SPREAD, MIN_WORLD_ASPECT,
+};
+use crate::rng::SplitMix64;
+use crate::{Error, Result};
+
+/// Correspondences in a minimal sample of the nadir solver.
+pub const NADIR_SAMPLE_SIZE: usize = 2;
+
+/// Smallest distance in metres between the two ground points of a sample.
+const MIN_SAMPLE_SEPARATION_M: f64 = 1e-3;
+
+/// A complex number `re + i·im`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct C64 {
+    re: f64,
+    im: f64,
+}
+
+impl C64 {
+    fn mul(self, o: C64) -> C64 {
+        C64 { re: self.re * o.re - self.im * o.im, im: self.re * o.im + self.im * o.re }
+    }
+    fn sub(self, o: C64) -> C64 {
+        C64 { re: self.re - o.re, im: self.im - o.im }
+    }
+    fn add(self, o: C64) -> C64 {
+        C64 { re: self.re + o.re, im: self.im + o.im }
+    }
+    fn norm2(self) -> f64 {
+        self.re * self.re + self.im * self.im
+    }
+    /// `self / o`, `None` when `o` is 0.
+    fn div(self, o: C64) -> Option<C64> {
+        let d = o.norm2();
+        (d > 0.0).then(|| C64 {
+            re: (self.re * o.re + self.im * o.im) / d,
+            im: (self.im * o.re - self.re * o.im) / d,
+        })
+    }
+}
+
+/// The similarity `u = α·g + β` (ground metres, relative to the points' mean,
+/// → normalized image coordinates).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Similarity {
+    alpha: C64,
+    beta: C64,
+}
+
+struct Problem<'a> {
+    camera: &'a Camera,
+    /// Ground points minus their mean, metres.
+    ground: Vec<C64>,
+    /// `xₙ − i·yₙ` of each image point.
+    image: Vec<C64>,
+    /// Pixels, for the spread check.
+    px: Vec<[f64; 2]>,
+    origin: [f64; 3],
+}
+
+impl Problem<'_> {
+    /// Squared pixel error of correspondence `i` under `s`.
+    fn error2(&self, s: &Similarity, i: usize) -> f64 {
+        let (Some(g), Some(u)) = (self.ground.get(i), self.image.get(i)) else {
+            return f64::INFINITY;
+        };
+        let r = u.sub(s.alpha.mul(*g).add(s.beta));
+        let (ex, ey) = (r.re * self.camera.fx, r.im * self.camera.fy);
+        ex * ex + ey * ey
+    }
+
+    fn inliers(&self, s: &Similarity, thr2: f64) -> Vec<usize> {
+        (0..self.ground.len()).filter(|&i| self.error2(s, i) <= thr2).collect()
+    }
+}
+
+/// Least-squares similarity on `idx` (≥ 2 distinct ground points).
+fn fit(problem: &Problem, idx: &[usize]) -> Option<Similarity> {
+    let n = idx.len() as f64;
+    if idx.len() < NADIR_SAMPLE_SIZE {
+        return None;
+    }
+    let mean = |v: &[C64]| {
+        let (re, im) = idx.iter().fold((0.0, 0.0), |(a, b), &i| (a + v[i].re, b + v[i].im));
+        C64 { re: re / n, im: im / n }
+    };
+    let (gm, um) = (mean(&problem.ground), mean(&problem.image));
+    // α = Σ conj(g − ḡ)(u − ū) / Σ |g − ḡ|².
+    let (mut num, mut den) = (C64 { re: 0.0, im: 0.0 }, 0.0);
+    for &i in idx {
+        let g = problem.ground[i].sub(gm);
+        let u = problem.image[i].sub(um);
+        num = num.add(C64 { re: g.re, im: -g.im }.mul(u));
+        den += g.norm2();
+    }
+    if !(den > MIN_SAMPLE_SEPARATION_M * MIN_SAMPLE_SEPARATION_M) {
+        return None;
+    }
+    let alpha = C64 { re: num.re / den, im: num.im / den };
+    if !(alpha.norm2() > 0.0) {
+        return None;
+    }
+    Some(Similarity { alpha, beta: um.sub(alpha.mul(gm)) })
+}
+
+/// Solves the pose of a nadir camera from 2-D ↔ ground correspondences.
+///
+/// Same contract as [`crate::pnp::solve_planar_pnp`] (frames, pixel
+/// convention, thresholds in pixels of `camera`, `Err` only for invalid
+/// input, weak evidence as [`PnpOutcome::Untrusted`]); the solution's tilt is
+/// 0 by assumption, `lm_max_iterations` is not used, and the world points
+/// must lie on a horizontal plane (their mean height is the plane's).
+pub fn solve_nadir_pnp(
+    correspondences: &[Correspondence],
+    camera: &Camera,
+    params: &PnpParams,
+) -> Result<PnpOutcome> {
+    camera.validate()?;
+    let untrusted = |rejection| Ok(PnpOutcome::Untrusted { rejection, best: None });
+    if correspondences.len() > MAX_CORRESPONDENCES {
+        return Err(Error::limit(
+            "PnP correspondences",
+            MAX_CORRESPONDENCES as u64,
+            correspondences.len() as u64,
+        ));
+    }
+    if !(params.threshold_px > 0.0 && params.threshold_px.is_finite() && params.max_rmse_px > 0.0) {
+        return Err(Error::bad_input("PnP parameters", "thresholds must be positive and finite"));
+    }
+    let needed = params.min_inliers.max(NADIR_SAMPLE_SIZE + 1);
+    let n = correspondences.len();
+    if n < needed {
+        return untrusted(PnpRejection::TooFewCorrespondences { needed, got: n });
+    }
+    let problem = prepare(correspondences, camera)?;
+
+    let thr2 = params.threshold_px * params.threshold_px;
+    let mut rng = SplitMix64::new(params.seed);
+    let mut best: Option<(Vec<usize>, f64)> = None;
+    let max_iter = params.max_iterations.max(1);
+    let mut iterations = 0u32;
+    let mut needed_iter = u64::from(max_iter);
+    while u64::from(iterations) < needed_iter {
+        iterations += 1;
+        let mut sample = [0usize; NADIR_SAMPLE_SIZE];
+        if !rng.distinct_indices(n, &mut sample) {
+            continue;
+        }
+        let Some(s) = fit(&problem, &sample) else { continue };
+        let inl = problem.inliers(&s, thr2);
+        let cost: f64 = inl.iter().map(|&i| problem.error2(&s, i)).sum();
+        let better = match &best {
+            None => true,
+            Some((bi, bc)) => inl.len() > bi.len() || (inl.len() == bi.len() && cost < *bc),
+        };
+        if better {
+            let ratio = inl.len() as f64 / n as f64;
+            needed_iter = iterations_needed(params.confidence, ratio, u64::from(max_iter));
+            best = Some((inl, cost));
+        }
+    }
+    let Some((mut inliers, _)) = best else {
+        return untrusted(PnpRejection::Degenerate {
+            reason: "no sample had two distinct ground points".into(),
+        });
+    };
+    let mut s = match fit(&problem, &inliers) {
+        Some(s) => s,
+        None => {
+            return untrusted(PnpRejection::TooFewInliers { needed, got: inliers.len() });
+        }
+    };
+    for _ in 0..MAX_INLIER_REFINEMENTS {
+        let next = problem.inliers(&s, thr2);
+        if next == inliers {
+            break;
+        }
+        match fit(&problem, &next) {
+            Some(t) => {
+                s = t;
+                inliers = next;
+            }
+            None => break,
+        }
+    }
+    let inliers = problem.inliers(&s, thr2);
+    let Some(solution) = solution(&problem, &s, &inliers, iterations) else {
+        return untrusted(PnpRejection::Degenerate {
+            reason: "the normal matrix of the fit is singular".into(),
+        });
+    };
+    let rejection = trust_check(&problem, &solution, params, needed);
+    Ok(match rejection {
+        None => PnpOutcome::Solved(solution),
+        Some(rejection) => PnpOutcome::Untrusted { rejection, best: Some(solution) },
+    })
+}
+
+fn prepare<'a>(correspondences: &[Correspondence], camera: &'a Camera) -> Result<Problem<'a>> {
+    let n = correspondences.len() as f64;
+    let mut origin = [0.0f64; 3];
+    for (i, c) in correspondences.iter().enumerate() {
+        if !c.image_px.iter().chain(c.world_m.iter()).all(|v| v.is_finite()) {
+            return Err(Error::bad_input(
+                format!("PnP correspondence {i}"),
+                "has a non-finite coordinate",
+            ));
+        }
+        for (o, w) in origin.iter_mut().zip(c.world_m) {
+            *o += w / n;
+        }
+    }
+    let mut p = Problem {
+        camera,
+        ground: Vec::with_capacity(correspondences.len()),
+        image: Vec::with_capacity(correspondences.len()),
+        px: Vec::with_capacity(correspondences.len()),
+        origin,
+    };
+    for c in correspondences {
+        p.ground.push(C64 { re: c.world_m[0] - origin[0], im: c.world_m[1] - origin[1] });
+        let [xn, yn] = camera.normalize(c.image_px);
+        p.image.push(C64 { re: xn, im: -yn });
+        p.px.push(c.image_px);
+    }
+    Ok(p)
+}
+
+/// The pose, centre and covariance of similarity `s` fitted on `inliers`.
+fn solution(
+    problem: &Problem,
+    s: &Similarity,
+    inliers: &[usize],
+    iterations: u32,
+) -> Option<PnpSolution> {
+    let h = 1.0 / s.alpha.norm2().sqrt();
+    let psi = libm::atan2(s.alpha.im, s.alpha.re);
+    let c = C64 { re: -s.beta.re, im: -s.beta.im }.div(s.alpha)?;
+    let centre = [c.re + problem.origin[0], c.im + problem.origin[1], h + problem.origin[2]];
+    let (cp, sp) = (libm::cos(psi), libm::sin(psi));
+    let rotation = Matrix3::new(cp, -sp, 0.0, -sp, -cp, 0.0, 0.0, 0.0, -1.0);
+    let pose = Pose::from_centre(rotation, centre);
+
+    // Normal matrix of the linear model u = α g + β in (α_re, α_im, β_re, β_im).
+    let mut ata = Matrix4::<f64>::zeros();
+    let mut ssr_norm = 0.0;
+    let mut ssr_px = 0.0;
+    for &i in inliers {
+        let g = problem.ground[i];
+        let rows = [Vector4::new(g.re, -g.im, 1.0, 0.0), Vector4::new(g.im, g.re, 0.0, 1.0)];
+        for r in rows {
+            ata += r * r.transpose();
+        }
+        let r = problem.image[i].sub(s.alpha.mul(g).add(s.beta));
+        ssr_norm += r.norm2();
+        ssr_px += problem.error2(s, i);
+    }
+    let n = inliers.len();
+    let dof = (2 * n).saturating_sub(4).max(1) as f64;
+    let cov = ata.try_inverse()? * (ssr_norm / dof);
+    // C = −β/α: dC/dβ = −1/α, dC/dα = β/α² (complex derivatives as 2×2 real blocks).
+    let inv_a = C64 { re: 1.0, im: 0.0 }.div(s.alpha)?;
+    let d_beta = C64 { re: -inv_a.re, im: -inv_a.im };
+    let d_alpha = s.beta.mul(inv_a).mul(inv_a);
+    let block = |z: C64| [[z.re, -z.im], [z.im, z.re]];
+    let (ja, jb) = (block(d_alpha), block(d_beta));
+    let j = nalgebra::Matrix2x4::new(
+        ja[0][0], ja[0][1], jb[0][0], jb[0][1], ja[1][0], ja[1][1], jb[1][0], jb[1][1],
+    );
+    let cen = j * cov * j.transpose();
+    Some(PnpSolution {
+        heading_deg: pose.heading_deg(),
+        tilt_deg: 0.0,
+        pose,
+        centre_m: centre,
+        inliers: inliers.to_vec(),
+        rmse_px: (ssr_px / n.max(1) as f64).sqrt(),
+        covariance_en_m2: [[cen[(0, 0)], cen[(0, 1)]], [cen[(1, 0)], cen[(1, 1)]]],
+        iterations,
+    })
+}
+
+fn trust_check(
+    problem: &Problem,
+    solution: &PnpSolution,
+    params: &PnpParams,
+    needed: usize,
+) -> Option<PnpRejection> {
+    let got = solution.inliers.len();
+    if got < needed {
+        return Some(PnpRejection::TooFewInliers { needed, got });
+    }
+    let en: Vec<[f64; 2]> =
+        solution.inliers.iter().map(|&i| [problem.ground[i].re, problem.ground[i].im]).collect();
+    let (major, minor) = principal_stds(&en);
+    if !(minor >= MIN_WORLD_ASPECT * major) {
+        return Some(PnpRejection::Degenerate {
+            reason: format!("inlier world points are nearly collinear (principal spreads {major:.3} m and {minor:.3} m)"),
+        });
+    }
+    let px: Vec<[f64; 2]> = solution.inliers.iter().map(|&i| problem.px[i]).collect();
+    let (image_major, _) = principal_stds(&px);
+    let short_side = problem.camera.width.min(problem.camera.height) as f64;
+    if !(image_major >= MIN_IMAGE_SPREAD * short_side) {
+        return Some(PnpRejection::Degenerate {
+            reason: format!(
+                "inliers cover a tiny image patch (spread {image_major:.1} px, image side {short_side} px)"
+            ),
+        });
+    }
+    if !(solution.rmse_px <= params.max_rmse_px) {
+        return Some(PnpRejection::HighRmse {
+            rmse_px: solution.rmse_px,
+            max_px: params.max_rmse_px,
+        });
+    }
+    let std_m = solution.position_std_m();
+    if !(std_m <= params.max_position_std_m) {
+        return Some(PnpRejection::Uncertain { std_m, max_m: params.max_position_std_m });
+    }
+    None
+}
+
+/// OpenCV's adaptive RANSAC iteration count for a 2-point sample.
+fn iterations_needed(confidence: f64, inlier_ratio: f64, max: u64) -> u64 {
+    let w = inlier_ratio * inlier_ratio;
+    if !(w > 0.0) || !(confidence > 0.0 && confidence < 1.0) {
+        return max;
+    }
+    if w >= 1.0 {
+        return 1;
+    }
+    let k = libm::log(1.0 - confidence) / libm::log(1.0 - w);
+    if k.is_finite() && k >= 0.0 {
+        (libm::ceil(k) as u64).clamp(1, max)
+    } else {
+        max
+    }
+}
+
+/// Principal standard deviations (major, minor) of a 2-D point set.
+fn principal_stds(p: &[[f64; 2]]) -> (f64, f64) {
+    let n = p.len().max(1) as f64;
+    let (mx, my) = p.iter().fold((0.0, 0.0), |(a, b), q| (a + q[0] / n, b + q[1] / n));
+    let (mut a, mut b, mut d) = (0.0, 0.0, 0.0);
+    for q in p {
+        let (dx, dy) = (q[0] - mx, q[1] - my);
+        a += dx * dx / n;
+        b += dx * dy / n;
+        d += dy * dy / n;
+    }
+    let tr = a + d;
+    let disc = ((a - d) * (a - d) / 4.0 + b * b).sqrt();
+    ((tr / 2.0 + disc).max(0.0).sqrt(), (tr / 2.0 - disc).max(0.0).sqrt())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A nadir camera `h` metres above `(e, n)` with heading `psi_deg`, and
+    /// the correspondences of a grid of ground points it sees.
+    fn scene(e: f64, n: f64, h: f64, psi_deg: f64) -> (Camera, Pose, Vec<Correspondence>) {
+        let camera = Camera::from_hfov(1000, 750, 70.0).unwrap();
+        let psi = psi_deg.to_radians();
+        let (c, s) = (psi.cos(), psi.sin());
+        let r = Matrix3::new(c, -s, 0.0, -s, -c, 0.0, 0.0, 0.0, -1.0);
+        let pose = Pose::from_centre(r, [e, n, h]);
+        let mut out = Vec::new();
+        for i in 0..12 {
+            for j in 0..9 {
+                let w = [e - 30.0 + 5.0 * i as f64, n - 22.0 + 5.0 * j as f64, 0.0];
+                if let Some(px) = pose.project(&camera, w) {
+                    if px[0] >= 0.0 && px[1] >= 0.0 && px[0] < 1000.0 && px[1] < 750.0 {
+                        out.push(Correspondence { image_px: px, world_m: w });
+                    }
+                }
+            }
+        }
+        (camera, pose, out)
+    }
+
+    #[test]
+    fn recovers_an_exact_nadir_pose_with_outliers() {
+        for psi in [0.0, 37.0, 135.0, 300.0] {
+            let (camera, truth, mut pts) = scene(12.0, -7.0, 45.0, psi);
+            let n = pts.len();
+            for k in (0..n).step_by(4) {
+                pts[k].world_m[0] += 17.0 + k as f64;
+            }
+            let out = solve_nadir_pnp(&pts, &camera, &PnpParams::default()).unwrap();
+            let PnpOutcome::Solved(s) = out else { panic!("psi {psi}: {out:?}") };
+            let want = truth.centre();
+            for k in 0..3 {
+                assert!(
+                    (s.centre_m[k] - want[k]).abs() < 1e-6,
+                    "psi {psi}: {:?} vs {want:?}",
+                    s.centre_m
+                );
+            }
+            let dh = (s.heading_deg - psi + 540.0) % 360.0 - 180.0;
+            assert!(dh.abs() < 1e-6, "heading {} vs {psi}", s.heading_deg);
+            assert!((s.rotation_matches(&truth)) < 1e-9);
+            assert_eq!(s.inliers.len(), n - n.div_ceil(4));
+            assert!(s.rmse_px < 1e-6 && s.position_std_m() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn pixel_noise_gives_a_covariance_that_matches_the_scatter() {
+        let (camera, truth, pts) = scene(0.0, 0.0, 40.0, 20.0);
+        let mut rng = SplitMix64::new(5);
+        let mut errs = Vec::new();
+        let mut stds = Vec::new();
+        for _ in 0..200 {
+            let noisy: Vec<Correspondence> = pts
+                .iter()
+                .map(|c| {
+                    let (u, v) = (rng.next_f64() - 0.5, rng.next_f64() - 0.5);
+                    // Uniform noise of ±1.73 px has a 1 px standard deviation.
+                    Correspondence {
+                        image_px: [c.image_px[0] + 3.46 * u, c.image_px[1] + 3.46 * v],
+                        ..*c
+                    }
+                })
+                .collect();
+            let out = solve_nadir_pnp(&noisy, &camera, &PnpParams::default()).unwrap();
+            let PnpOutcome::Solved(s) = out else { panic!("{out:?}") };
+            errs.push(s.centre_m[0] - truth.centre()[0]);
+            stds.push(s.covariance_en_m2[0][0].sqrt());
+        }
+        let rms = (errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64).sqrt();
+        let mean_std = stds.iter().sum::<f64>() / stds.len() as f64;
+        assert!((rms / mean_std - 1.0).abs() < 0.3, "scatter {rms} m vs predicted σ {mean_std} m");
+    }
+
+    #[test]
+    fn too_few_points_and_bad_input() {
+        let (camera, _, pts) = scene(0.0, 0.0, 40.0, 0.0);
+        let out = solve_nadir_pnp(&pts[..3], &camera, &PnpParams::default()).unwrap();
+        assert!(matches!(
+            out,
+            PnpOutcome::Untrusted { rejection: PnpRejection::TooFewCorrespondences { .. }, .. }
+        ));
+        let mut bad = pts.clone();
+        bad[0].world_m[1] = f64::NAN;
+        assert_eq!(
+            solve_nadir_pnp(&bad, &camera, &PnpParams::default()).unwrap_err().kind(),
+            crate::ErrorKind::BadInput
+        );
+        // All ground points in one spot: no sample has two distinct points.
+        let same: Vec<Correspondence> =
+            pts.iter().map(|c| Correspondence { world_m: [1.0, 2.0, 0.0], ..*c }).collect();
+        let out = solve_nadir_pnp(&same, &camera, &PnpParams::default()).unwrap();
+        assert!(out.solved().is_none(), "{out:?}");
+    }
+
+    impl PnpSolution {
+        fn rotation_matches(&self, truth: &Pose) -> f64 {
+            (self.pose.rotation - truth.rotation).abs().max()
+        }
+    }
+}
