@@ -5,8 +5,10 @@
 //! end; a photo of another region is **not localized**; whatever is reported
 //! as localized is within [`MAX_TRUSTED_ERROR_M`] of the photo's own EXIF
 //! GNSS (a confident wrong fix is the failure that matters); runs are
-//! deterministic; bundles round-trip and reject corruption. The accuracy the
-//! current model reaches is measured by `skyloc eval` (docs/results.md).
+//! deterministic; bundles round-trip and reject corruption. On top of that, a
+//! floor under what the shipped model reaches on Brighton
+//! ([`MIN_BRIGHTON_LOCALIZED`], [`MAX_BRIGHTON_MEDIAN_ERROR_M`]; full figures
+//! from `skyloc eval` in docs/results.md): raise it when a model improves.
 #![cfg(not(target_arch = "wasm32"))]
 
 #[path = "common/data.rs"]
@@ -25,6 +27,14 @@ use skyloc::tiling::{DEFAULT_TILE_OVERLAP, DEFAULT_TILE_SIDE_M};
 /// A fix reported as localized must be at least this close to the photo's
 /// GNSS (metres): beyond it the trust checks have let a wrong pose through.
 const MAX_TRUSTED_ERROR_M: f64 = 25.0;
+
+/// Brighton photos (of 12) the shipped model must localize against the
+/// Brighton-only bundle (measured: 6, errors 0.9–7.2 m).
+const MIN_BRIGHTON_LOCALIZED: usize = 6;
+
+/// Largest median error (metres) of the localized Brighton photos (measured 1.7 m;
+/// the goal is ≤ 5 m).
+const MAX_BRIGHTON_MEDIAN_ERROR_M: f64 = 5.0;
 
 fn model_bytes() -> &'static [u8] {
     static M: OnceLock<Vec<u8>> = OnceLock::new();
@@ -77,7 +87,7 @@ fn every_brighton_photo_runs_and_no_fix_is_confidently_wrong() {
     let loc = brighton();
     let names = photos();
     assert_eq!(names.len(), 12);
-    let mut localized = 0;
+    let mut errors = Vec::new();
     for name in &names {
         let bytes = data::read(&format!("brighton-beach/images/{name}"));
         let r =
@@ -89,10 +99,11 @@ fn every_brighton_photo_runs_and_no_fix_is_confidently_wrong() {
             "{name}: scale prior {:?}",
             r.photo_gsd_m
         );
+        assert_eq!(r.pose_model, "nadir", "{name}: a gimbal-nadir photo uses the nadir solver");
         match r.status {
             LocateStatus::Localized => {
-                localized += 1;
                 let e = r.gps_error_m.unwrap();
+                errors.push(e);
                 println!("{name}: localized, {e:.2} m from its GNSS, {} inliers", r.inliers);
                 assert!(e <= MAX_TRUSTED_ERROR_M, "{name}: localized {e:.1} m from its GNSS");
                 assert!(r.lat.is_some() && r.covariance_m2.is_some() && r.footprint.is_some());
@@ -103,7 +114,11 @@ fn every_brighton_photo_runs_and_no_fix_is_confidently_wrong() {
             }
         }
     }
-    println!("localized {localized} of {}", names.len());
+    println!("localized {} of {}", errors.len(), names.len());
+    assert!(errors.len() >= MIN_BRIGHTON_LOCALIZED, "localized {} of 12: {errors:?}", errors.len());
+    errors.sort_by(f64::total_cmp);
+    let median = errors[errors.len() / 2];
+    assert!(median <= MAX_BRIGHTON_MEDIAN_ERROR_M, "median error {median:.2} m: {errors:?}");
 }
 
 #[test]
