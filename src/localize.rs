@@ -10,7 +10,7 @@ use crate::bundle::Bundle;
 use crate::camera::{Camera, IntrinsicsSource};
 use crate::error::{Error, Result, ResultExt};
 use crate::features::{Extractor, ImageFeatures};
-use crate::fix::{position_fix, CrsPosition, FixParams, FixStatus};
+use crate::fix::{position_fix, CrsPosition, Fix, FixParams, FixStatus};
 use crate::geo::{to_utm, LatLon};
 use crate::georef::{Crs, TileGeoref};
 use crate::matching::DescriptorSet;
@@ -507,26 +507,40 @@ impl Localizer {
         let t_rerank = clock.lap();
 
         clock.report(Stage::Pnp, 0, 1)?;
-        let candidates =
-            self.poolable(ranked.iter().map(|(c, _)| c.clone()).collect(), opts.fix.candidates)?;
         let fix_params = FixParams {
             photo_px_per_feature_px: Some(1.0 / scale),
             nadir: opts.nadir_prior && is_nadir(photo),
             ..opts.fix.clone()
         };
-        let mut fix = position_fix(&candidates, &self.georefs, &camera, &fix_params)?;
         let recorded =
             md.dji.and_then(|d| d.relative_altitude_m).filter(|a| a.is_finite() && *a > 0.0);
-        if let (FixStatus::Localized, Some(h), Some(alt)) = (fix.status, fix.height_m, recorded) {
-            if (h - alt).abs() > (MAX_HEIGHT_DISAGREEMENT * alt).max(MIN_HEIGHT_TOLERANCE_M) {
-                fix.status = FixStatus::Fallback;
-                fix.lat_deg = None;
-                fix.lon_deg = None;
-                fix.reason = Some(format!(
-                    "the camera pose is not trustworthy: its height {h:.0} m disagrees with the photo's recorded {alt:.0} m above take-off"
-                ));
+        let top: Vec<RankedCandidate> =
+            ranked.iter().take(opts.fix.candidates).map(|(c, _)| c.clone()).collect();
+        // One pooled PnP per place among the top-N (tiles within POOL_RADIUS_M of the
+        // place's best-ranked supported tile): a multi-region bundle can put a tile of
+        // another region first on a handful of chance inliers. The place whose pose is
+        // trusted with the most inliers wins; with none trusted, the top-1 place's answer.
+        let mut fix: Option<Fix> = None;
+        for anchor in self.place_anchors(&top)? {
+            let candidates = self.pooled_around(top.clone(), anchor)?;
+            let mut f = position_fix(&candidates, &self.georefs, &camera, &fix_params)?;
+            check_height(&mut f, recorded);
+            let wins = match &fix {
+                None => true,
+                Some(b) => {
+                    f.status == FixStatus::Localized
+                        && (b.status != FixStatus::Localized || f.inliers > b.inliers)
+                }
+            };
+            if wins {
+                fix = Some(f);
             }
         }
+        let mut fix = match fix {
+            Some(f) => f,
+            None => position_fix(&top, &self.georefs, &camera, &fix_params)?,
+        };
+        fix.top_tiles = top.iter().map(|c| c.tile).collect();
         let t_pnp = clock.lap();
 
         let photo_gps =
@@ -608,27 +622,43 @@ impl Localizer {
 }
 
 impl Localizer {
-    /// `ranked` with the inliers of the first `count` candidates dropped when
-    /// their tile lies more than [`POOL_RADIUS_M`] from the best supported
-    /// tile: one photo shows one place, and tiles of another region cannot
-    /// even be expressed in the pose's local frame.
-    fn poolable(
+    /// The best-ranked supported tile of each place among `top`, in rank
+    /// order: a supported tile more than [`POOL_RADIUS_M`] from every
+    /// earlier anchor (or not comparable with it) starts a new place.
+    fn place_anchors(&self, top: &[RankedCandidate]) -> Result<Vec<usize>> {
+        let mut anchors: Vec<usize> = Vec::new();
+        for c in top.iter().filter(|c| !c.inliers.is_empty()) {
+            let mut near = false;
+            for &a in &anchors {
+                if self.tile_distance_m(a, c.tile)?.is_some_and(|d| d <= POOL_RADIUS_M) {
+                    near = true;
+                    break;
+                }
+            }
+            if !near {
+                anchors.push(c.tile);
+            }
+        }
+        Ok(anchors)
+    }
+
+    /// `top` with the inliers of every candidate whose tile lies more than
+    /// [`POOL_RADIUS_M`] from tile `anchor` dropped: one photo shows one
+    /// place, and tiles of another region cannot even be expressed in the
+    /// pose's local frame.
+    fn pooled_around(
         &self,
-        mut ranked: Vec<RankedCandidate>,
-        count: usize,
+        mut top: Vec<RankedCandidate>,
+        anchor: usize,
     ) -> Result<Vec<RankedCandidate>> {
-        let Some(top) = ranked.iter().take(count).find(|c| !c.inliers.is_empty()).map(|c| c.tile)
-        else {
-            return Ok(ranked);
-        };
-        for c in ranked.iter_mut().take(count) {
-            let near = self.tile_distance_m(top, c.tile)?.is_some_and(|d| d <= POOL_RADIUS_M);
+        for c in top.iter_mut() {
+            let near = self.tile_distance_m(anchor, c.tile)?.is_some_and(|d| d <= POOL_RADIUS_M);
             if !near {
                 c.inliers.clear();
                 c.transform = None;
             }
         }
-        Ok(ranked)
+        Ok(top)
     }
 
     /// Distance in metres between the centres of tiles `a` and `b`: planar
@@ -654,6 +684,22 @@ impl Localizer {
             }
             (Crs::LocalMetric, _) | (_, Crs::LocalMetric) => Ok(None),
             _ => Ok(horizontal_distance_m(ga.centre_latlon()?, gb.centre_latlon()?)),
+        }
+    }
+}
+
+/// Demotes a localized `fix` whose height disagrees with the photo's
+/// recorded height above take-off (`recorded`, metres) by more than
+/// [`MAX_HEIGHT_DISAGREEMENT`] (or [`MIN_HEIGHT_TOLERANCE_M`]).
+fn check_height(fix: &mut Fix, recorded: Option<f64>) {
+    if let (FixStatus::Localized, Some(h), Some(alt)) = (fix.status, fix.height_m, recorded) {
+        if (h - alt).abs() > (MAX_HEIGHT_DISAGREEMENT * alt).max(MIN_HEIGHT_TOLERANCE_M) {
+            fix.status = FixStatus::Fallback;
+            fix.lat_deg = None;
+            fix.lon_deg = None;
+            fix.reason = Some(format!(
+                "the camera pose is not trustworthy: its height {h:.0} m disagrees with the photo's recorded {alt:.0} m above take-off"
+            ));
         }
     }
 }
