@@ -36,7 +36,6 @@ step "Python oracle tests (OpenCV, pyproj)"
 "$VENV/bin/python" -m pytest -q tests/oracle
 
 step "browser demo end to end (Playwright, headless Chromium)"
-# The shipped model cannot localize the Brighton photos yet (docs/results.md): the e2e checks
-# everything else and prints the status it got; set SKYLOC_E2E_REQUIRE_FIX=1 to demand the fix
-# within 10 m of the photo's GNSS (it fails today).
-SKYLOC_E2E_REQUIRE_FIX="${SKYLOC_E2E_REQUIRE_FIX:-0}" bash scripts/web-test.sh
+# Real Brighton photos must be localized within 10 m of their EXIF GNSS in the page
+# (SKYLOC_E2E_REQUIRE_FIX=0 relaxes that to "a status is shown", e.g. while trying a weaker model).
+bash scripts/web-test.sh
