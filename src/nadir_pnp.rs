@@ -36,12 +36,16 @@
 //! that apply: inlier count, collinear or tiny inlier sets, RMSE, position
 //! uncertainty.
 
+// Negated comparisons (`!(x > 0.0)`) are deliberate, as in `pnp`: they also reject NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use nalgebra::{Matrix3, Matrix4, Vector4};
 
 use crate::camera::Camera;
 use crate::pnp::{
-    Correspondence, PnpOutcome, PnpParams, PnpRejection, PnpSolution, Pose, MAX_CORRESPONDENCES,
-    MAX_INLIER_REFINEMENTS, MIN_IMAGE_SPREAD, MIN_WORLD_ASPECT,
+    principal_stds, ransac_iterations_needed, Correspondence, PnpOutcome, PnpParams, PnpRejection,
+    PnpSolution, Pose, MAX_CORRESPONDENCES, MAX_INLIER_REFINEMENTS, MIN_IMAGE_SPREAD,
+    MIN_WORLD_ASPECT,
 };
 use crate::rng::SplitMix64;
 use crate::{Error, Result};
@@ -198,7 +202,12 @@ pub fn solve_nadir_pnp(
         };
         if better {
             let ratio = inl.len() as f64 / n as f64;
-            needed_iter = iterations_needed(params.confidence, ratio, u64::from(max_iter));
+            needed_iter = needed_iter.min(ransac_iterations_needed(
+                params.confidence,
+                ratio,
+                NADIR_SAMPLE_SIZE,
+                u64::from(max_iter),
+            ));
             best = Some((inl, cost));
         }
     }
@@ -362,39 +371,6 @@ fn trust_check(
         return Some(PnpRejection::Uncertain { std_m, max_m: params.max_position_std_m });
     }
     None
-}
-
-/// OpenCV's adaptive RANSAC iteration count for a 2-point sample.
-fn iterations_needed(confidence: f64, inlier_ratio: f64, max: u64) -> u64 {
-    let w = inlier_ratio * inlier_ratio;
-    if !(w > 0.0) || !(confidence > 0.0 && confidence < 1.0) {
-        return max;
-    }
-    if w >= 1.0 {
-        return 1;
-    }
-    let k = libm::log(1.0 - confidence) / libm::log(1.0 - w);
-    if k.is_finite() && k >= 0.0 {
-        (libm::ceil(k) as u64).clamp(1, max)
-    } else {
-        max
-    }
-}
-
-/// Principal standard deviations (major, minor) of a 2-D point set.
-fn principal_stds(p: &[[f64; 2]]) -> (f64, f64) {
-    let n = p.len().max(1) as f64;
-    let (mx, my) = p.iter().fold((0.0, 0.0), |(a, b), q| (a + q[0] / n, b + q[1] / n));
-    let (mut a, mut b, mut d) = (0.0, 0.0, 0.0);
-    for q in p {
-        let (dx, dy) = (q[0] - mx, q[1] - my);
-        a += dx * dx / n;
-        b += dx * dy / n;
-        d += dy * dy / n;
-    }
-    let tr = a + d;
-    let disc = ((a - d) * (a - d) / 4.0 + b * b).sqrt();
-    ((tr / 2.0 + disc).max(0.0).sqrt(), (tr / 2.0 - disc).max(0.0).sqrt())
 }
 
 #[cfg(test)]

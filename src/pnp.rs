@@ -720,6 +720,7 @@ fn run_ransac(problem: &Problem, params: &PnpParams, thr2: f64) -> RansacResult 
                 let needed = ransac_iterations_needed(
                     params.confidence,
                     count as f64 / n as f64,
+                    MIN_SAMPLE_SIZE,
                     params.max_iterations as u64,
                 );
                 limit = limit.min(needed);
@@ -733,10 +734,16 @@ fn run_ransac(problem: &Problem, params: &PnpParams, thr2: f64) -> RansacResult 
 /// OpenCV's `RANSACUpdateNumIters` for a 4-point model: the number of
 /// samples after which, with inlier ratio `inlier_ratio`, an all-inlier sample
 /// has been drawn with probability `confidence`; at most `max`.
-fn ransac_iterations_needed(confidence: f64, inlier_ratio: f64, max: u64) -> u64 {
+pub(crate) fn ransac_iterations_needed(
+    confidence: f64,
+    inlier_ratio: f64,
+    sample_size: usize,
+    max: u64,
+) -> u64 {
     let w = inlier_ratio.clamp(0.0, 1.0);
     let num = (1.0 - confidence.clamp(0.0, 1.0)).max(f64::MIN_POSITIVE);
-    let denom = 1.0 - w * w * w * w;
+    let all_inliers = (0..sample_size).fold(1.0, |p, _| p * w);
+    let denom = 1.0 - all_inliers;
     if denom < f64::MIN_POSITIVE {
         return 0;
     }
@@ -1198,7 +1205,7 @@ fn trust_check(
 }
 
 /// Principal standard deviations (major, minor) of a 2-D point set.
-fn principal_stds(p: &[[f64; 2]]) -> (f64, f64) {
+pub(crate) fn principal_stds(p: &[[f64; 2]]) -> (f64, f64) {
     if p.is_empty() {
         return (0.0, 0.0);
     }
@@ -1671,11 +1678,12 @@ mod tests {
 
     #[test]
     fn ransac_iteration_count_follows_opencv() {
-        assert_eq!(ransac_iterations_needed(0.99, 1.0, 5000), 0);
+        assert_eq!(ransac_iterations_needed(0.99, 1.0, 4, 5000), 0);
         // log(0.01) / log(1 − 0.5⁴) = 71.4.
-        assert_eq!(ransac_iterations_needed(0.99, 0.5, 5000), 71);
-        assert_eq!(ransac_iterations_needed(0.99, 0.0, 5000), 5000);
-        assert_eq!(ransac_iterations_needed(0.99, 0.05, 5000), 5000);
+        assert_eq!(ransac_iterations_needed(0.99, 0.5, 4, 5000), 71);
+        assert_eq!(ransac_iterations_needed(0.99, 0.5, 2, 5000), 16);
+        assert_eq!(ransac_iterations_needed(0.99, 0.0, 4, 5000), 5000);
+        assert_eq!(ransac_iterations_needed(0.99, 0.05, 4, 5000), 5000);
     }
 
     #[test]
