@@ -90,6 +90,11 @@ pub struct LocateOptions {
     pub min_candidate_inliers: usize,
     /// Pose settings (pooled candidates: paper 5).
     pub fix: FixParams,
+    /// With a DJI yaw ([`RotationSearch::Auto`]): localize with the recorded
+    /// yaw's view alone first and add the 180° view only when that gives no
+    /// trusted fix (half the work when the tag is right; some DJI yaw tags
+    /// are off by 180°).
+    pub yaw_first: bool,
     /// Solve nadir photos (DJI gimbal pitch within
     /// [`NADIR_SOLVER_TOLERANCE_DEG`] of −90°) with the vertical known.
     pub nadir_prior: bool,
@@ -115,6 +120,7 @@ impl Default for LocateOptions {
                 pnp: crate::pnp::PnpParams { min_inliers: MIN_POSE_INLIERS, ..Default::default() },
                 ..FixParams::default()
             },
+            yaw_first: true,
             nadir_prior: true,
             intrinsics: None,
             seed: 0x5EED_0001,
@@ -415,11 +421,42 @@ impl Localizer {
         Ok(report)
     }
 
+    /// With a yaw prior and [`LocateOptions::yaw_first`]: the recorded yaw
+    /// alone first, both views only when that gives no trusted fix.
     fn locate_photo_with(
         &self,
         photo: &Photo,
         opts: &LocateOptions,
         clock: &mut Clock,
+    ) -> Result<LocateReport> {
+        let all = rotations(photo, opts.rotations);
+        let mut views = Vec::new();
+        let prior = opts.rotations == RotationSearch::Auto && yaw_deg(photo).is_some();
+        if !(opts.yaw_first && prior && all.len() > 1) {
+            return self.locate_views(photo, opts, clock, &all, &mut views);
+        }
+        let first = self.locate_views(photo, opts, clock, &all[..1], &mut views)?;
+        if first.status == LocateStatus::Localized {
+            return Ok(first);
+        }
+        let mut both = self.locate_views(photo, opts, clock, &all, &mut views)?;
+        let (a, b) = (&first.timings_ms, &mut both.timings_ms);
+        b.features += a.features;
+        b.global += a.global;
+        b.rerank += a.rerank;
+        b.pnp += a.pnp;
+        Ok(both)
+    }
+
+    /// The pipeline over the views of `rotations`; `views` caches the views
+    /// already computed for a prefix of `rotations`.
+    fn locate_views(
+        &self,
+        photo: &Photo,
+        opts: &LocateOptions,
+        clock: &mut Clock,
+        rotations: &[f64],
+        views: &mut Vec<(View, ImageFeatures)>,
     ) -> Result<LocateReport> {
         let md = &photo.metadata;
         let (w, h) = photo.image.dimensions();
@@ -438,15 +475,17 @@ impl Localizer {
             Some(g) => g / self.tile_gsd_m,
             None => f64::from(input.0.min(input.1)) / f64::from(w.min(h)),
         };
-        let rotations = rotations(photo, opts.rotations);
-        let shrunk = ShrunkPhoto::new(&photo.image, scale);
-        let mut views: Vec<(View, ImageFeatures)> = Vec::with_capacity(rotations.len());
-        for (i, &rot) in rotations.iter().enumerate() {
-            clock.report(Stage::Features, i, rotations.len())?;
-            let view = View::new((w, h), input, scale, rot)?;
-            let f = self.extractor.describe_view(&shrunk, &view, opts.query_keypoints)?;
-            views.push((view, f));
+        views.truncate(rotations.len());
+        if views.len() < rotations.len() {
+            let shrunk = ShrunkPhoto::new(&photo.image, scale);
+            for (i, &rot) in rotations.iter().enumerate().skip(views.len()) {
+                clock.report(Stage::Features, i, rotations.len())?;
+                let view = View::new((w, h), input, scale, rot)?;
+                let f = self.extractor.describe_view(&shrunk, &view, opts.query_keypoints)?;
+                views.push((view, f));
+            }
         }
+        let views = &views[..];
         let t_features = clock.lap();
 
         clock.report(Stage::Global, 0, 1)?;
@@ -745,6 +784,11 @@ pub fn is_nadir(photo: &Photo) -> bool {
         .is_some_and(|p| (p + 90.0).abs() <= NADIR_SOLVER_TOLERANCE_DEG)
 }
 
+/// The photo's DJI gimbal yaw (else flight yaw), degrees, when finite.
+fn yaw_deg(photo: &Photo) -> Option<f64> {
+    photo.metadata.dji.and_then(|d| d.gimbal_yaw_deg.or(d.flight_yaw_deg)).filter(|y| y.is_finite())
+}
+
 /// Rotations (degrees) of the rotation search for `photo`.
 pub fn rotations(photo: &Photo, search: RotationSearch) -> Vec<f64> {
     let steps =
@@ -752,8 +796,7 @@ pub fn rotations(photo: &Photo, search: RotationSearch) -> Vec<f64> {
     match search {
         RotationSearch::Steps(n) => steps(n),
         RotationSearch::Auto => {
-            let yaw = photo.metadata.dji.and_then(|d| d.gimbal_yaw_deg.or(d.flight_yaw_deg));
-            match yaw {
+            match yaw_deg(photo) {
                 // Image-up points to azimuth y (clockwise from north), so north lies y
                 // counter-clockwise of it on screen: turning the photo clockwise by y
                 // (a positive View rotation) puts north up.

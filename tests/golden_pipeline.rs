@@ -21,5 +21,7 @@ fn golden_pipeline_matches_the_recorded_answer() {
     let want: PipelineAnswer = serde_json::from_str(&text).unwrap();
     let worst = compare(&a, &want).unwrap();
     assert_eq!(worst, 0.0, "native network outputs drifted from the recording by {worst:e}");
-    assert_eq!(a.report["views"].as_array().unwrap().len(), 2);
+    // The yaw prior: the recorded yaw's view alone when it localizes, else both (yaw, yaw + 180°).
+    let views = a.report["views"].as_array().unwrap().len();
+    assert!(views == 2 || (views == 1 && a.report["status"] == "localized"), "{views} views");
 }

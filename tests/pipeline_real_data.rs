@@ -93,7 +93,12 @@ fn every_brighton_photo_runs_and_no_fix_is_confidently_wrong() {
         let r =
             loc.locate(&bytes, &Limits::default(), &LocateOptions::default(), &mut Silent).unwrap();
         assert!(r.photo_gps.is_some(), "{name}: EXIF GNSS is read");
-        assert_eq!(r.views.len(), 2, "{name}: the DJI yaw prior gives two views");
+        // The DJI yaw prior: the recorded yaw alone, and yaw + 180° only when that fails.
+        let views = r.views.len();
+        assert!(
+            views == 2 || (views == 1 && r.status == LocateStatus::Localized),
+            "{name}: {views} views"
+        );
         assert!(
             r.photo_gsd_m.is_some_and(|g| (0.012..0.025).contains(&g)),
             "{name}: scale prior {:?}",

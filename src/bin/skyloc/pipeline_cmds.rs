@@ -53,6 +53,9 @@ pub struct PipelineArgs {
     /// Ignore the relative-altitude scale prior.
     #[arg(long)]
     pub no_scale_prior: bool,
+    /// With a DJI yaw, always use both views (yaw and yaw + 180°) instead of the yaw alone first.
+    #[arg(long)]
+    pub no_yaw_first: bool,
     /// Solve nadir photos with the general 6-DoF PnP instead of the vertical-known one.
     #[arg(long)]
     pub no_nadir_prior: bool,
@@ -107,6 +110,7 @@ impl PipelineArgs {
             rerank_all_views,
             scale_prior: !self.no_scale_prior,
             nadir_prior: !self.no_nadir_prior,
+            yaw_first: !self.no_yaw_first,
             global_top_k: self.top_k,
             min_candidate_inliers: self.min_tile_inliers,
             intrinsics: self.intrinsics.as_deref().map(parse_intrinsics).transpose()?,
