@@ -433,12 +433,8 @@ fn solve_in_frame(
         PnpOutcome::Untrusted { rejection, best } => {
             fix.status = FixStatus::Fallback;
             if let Some(t) = fallback {
-                let c = t.centre_pixel();
-                fix.position_crs = Some(CrsPosition {
-                    crs: t.transform.crs,
-                    x: t.transform.pixel_to_crs(c)[0],
-                    y: t.transform.pixel_to_crs(c)[1],
-                });
+                let [x, y] = t.transform.pixel_to_crs(t.centre_pixel());
+                fix.position_crs = Some(CrsPosition { crs: t.transform.crs, x, y });
                 if t.transform.crs != Crs::LocalMetric {
                     let ll = t.centre_latlon().with_context(|| format!("tile {}", t.name))?;
                     fix.lat_deg = Some(ll.lat_deg);
@@ -485,6 +481,41 @@ mod tests {
         crate::pnp::Pose { rotation: r, translation: t }
     }
 
+    /// One candidate per tile whose inliers are the tile pixels `tile_px(k)`,
+    /// `k < n`, that `pose` sees inside a 1000 × 750 image, exactly projected.
+    fn seen_by(
+        tiles: &[TileGeoref],
+        frame: &GroundFrame,
+        pose: &crate::pnp::Pose,
+        camera: &Camera,
+        n: usize,
+        tile_px: impl Fn(usize) -> [f64; 2],
+    ) -> Vec<RankedCandidate> {
+        tiles
+            .iter()
+            .enumerate()
+            .map(|(id, t)| {
+                let inliers: Vec<InlierPair> = (0..n)
+                    .filter_map(|k| {
+                        let px = tile_px(k);
+                        let q = pose.project(camera, lift_to_ground(t, frame, px).unwrap())?;
+                        (q[0] >= 0.0 && q[1] >= 0.0 && q[0] < 1000.0 && q[1] < 750.0).then_some(
+                            InlierPair { query_kp: k, tile_kp: k, query_px: q, tile_px: px },
+                        )
+                    })
+                    .collect();
+                RankedCandidate {
+                    tile: id,
+                    global_rank: id,
+                    matches: inliers.len(),
+                    score: id as f64,
+                    inliers,
+                    transform: None,
+                }
+            })
+            .collect()
+    }
+
     #[test]
     fn pooled_pnp_recovers_the_camera_over_two_tiles() {
         let ll = LatLon { lat_deg: 46.8426, lon_deg: -91.9945 };
@@ -498,32 +529,9 @@ mod tests {
         let GroundFrame::Geographic(local) = frame else { panic!("UTM tiles: geographic frame") };
         let truth_local = [35.0, -12.0, 60.0];
         let pose = nadir_pose(truth_local);
-        let mut ranked = Vec::new();
-        for (id, t) in tiles.iter().enumerate() {
-            let mut inliers = Vec::new();
-            for k in 0..60 {
-                let px = [13.0 + 6.5 * k as f64, 17.0 + (k * 37 % 380) as f64];
-                let w = lift_to_ground(t, &frame, px).unwrap();
-                if let Some(q) = pose.project(&camera, w) {
-                    if q[0] >= 0.0 && q[1] >= 0.0 && q[0] < 1000.0 && q[1] < 750.0 {
-                        inliers.push(InlierPair {
-                            query_kp: k,
-                            tile_kp: k,
-                            query_px: q,
-                            tile_px: px,
-                        });
-                    }
-                }
-            }
-            ranked.push(RankedCandidate {
-                tile: id,
-                global_rank: id,
-                matches: inliers.len(),
-                score: id as f64,
-                inliers,
-                transform: None,
-            });
-        }
+        let ranked = seen_by(&tiles, &frame, &pose, &camera, 60, |k| {
+            [13.0 + 6.5 * k as f64, 17.0 + (k * 37 % 380) as f64]
+        });
         let fix = position_fix(&ranked, &tiles, &camera, &FixParams::default()).unwrap();
         assert_eq!(fix.status, FixStatus::Localized, "{fix}");
         let want = local.local_to_latlon([truth_local[0], truth_local[1]]).unwrap();
@@ -565,25 +573,9 @@ mod tests {
         let camera = Camera::from_hfov(1000, 750, 70.0).unwrap();
         // Camera 45 m above local (-30, 25): frame coordinates (10, -15).
         let pose = nadir_pose([10.0, -15.0, 45.0]);
-        let mut ranked = Vec::new();
-        for (id, t) in tiles.iter().enumerate() {
-            let inliers: Vec<InlierPair> = (0..80)
-                .filter_map(|k| {
-                    let px = [6.0 * k as f64 + 3.0, (k * 53 % 490) as f64];
-                    let q = pose.project(&camera, lift_to_ground(t, &frame, px).unwrap())?;
-                    (q[0] >= 0.0 && q[1] >= 0.0 && q[0] < 1000.0 && q[1] < 750.0)
-                        .then_some(InlierPair { query_kp: k, tile_kp: k, query_px: q, tile_px: px })
-                })
-                .collect();
-            ranked.push(RankedCandidate {
-                tile: id,
-                global_rank: id,
-                matches: inliers.len(),
-                score: id as f64,
-                inliers,
-                transform: None,
-            });
-        }
+        let ranked = seen_by(&tiles, &frame, &pose, &camera, 80, |k| {
+            [6.0 * k as f64 + 3.0, (k * 53 % 490) as f64]
+        });
         let fix = position_fix(&ranked, &tiles, &camera, &FixParams::default()).unwrap();
         assert_eq!(fix.status, FixStatus::Localized, "{fix}");
         assert_eq!((fix.lat_deg, fix.lon_deg, &fix.footprint_latlon), (None, None, &None));

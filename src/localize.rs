@@ -575,11 +575,10 @@ impl Localizer {
                 fix = Some(f);
             }
         }
-        let mut fix = match fix {
+        let fix = match fix {
             Some(f) => f,
             None => position_fix(&top, &self.georefs, &camera, &fix_params)?,
         };
-        fix.top_tiles = top.iter().map(|c| c.tile).collect();
         let t_pnp = clock.lap();
 
         let photo_gps =

@@ -43,9 +43,8 @@ use nalgebra::{Matrix3, Matrix4, Vector4};
 
 use crate::camera::Camera;
 use crate::pnp::{
-    principal_stds, ransac_iterations_needed, Correspondence, PnpOutcome, PnpParams, PnpRejection,
-    PnpSolution, Pose, MAX_CORRESPONDENCES, MAX_INLIER_REFINEMENTS, MIN_IMAGE_SPREAD,
-    MIN_WORLD_ASPECT,
+    inlier_quality_check, ransac_iterations_needed, Correspondence, PnpOutcome, PnpParams,
+    PnpRejection, PnpSolution, Pose, MAX_CORRESPONDENCES, MAX_INLIER_REFINEMENTS,
 };
 use crate::rng::SplitMix64;
 use crate::{Error, Result};
@@ -344,33 +343,8 @@ fn trust_check(
     }
     let en: Vec<[f64; 2]> =
         solution.inliers.iter().map(|&i| [problem.ground[i].re, problem.ground[i].im]).collect();
-    let (major, minor) = principal_stds(&en);
-    if !(minor >= MIN_WORLD_ASPECT * major) {
-        return Some(PnpRejection::Degenerate {
-            reason: format!("inlier world points are nearly collinear (principal spreads {major:.3} m and {minor:.3} m)"),
-        });
-    }
     let px: Vec<[f64; 2]> = solution.inliers.iter().map(|&i| problem.px[i]).collect();
-    let (image_major, _) = principal_stds(&px);
-    let short_side = problem.camera.width.min(problem.camera.height) as f64;
-    if !(image_major >= MIN_IMAGE_SPREAD * short_side) {
-        return Some(PnpRejection::Degenerate {
-            reason: format!(
-                "inliers cover a tiny image patch (spread {image_major:.1} px, image side {short_side} px)"
-            ),
-        });
-    }
-    if !(solution.rmse_px <= params.max_rmse_px) {
-        return Some(PnpRejection::HighRmse {
-            rmse_px: solution.rmse_px,
-            max_px: params.max_rmse_px,
-        });
-    }
-    let std_m = solution.position_std_m();
-    if !(std_m <= params.max_position_std_m) {
-        return Some(PnpRejection::Uncertain { std_m, max_m: params.max_position_std_m });
-    }
-    None
+    inlier_quality_check(&en, &px, problem.camera, solution, params, true)
 }
 
 #[cfg(test)]

@@ -202,10 +202,14 @@ impl PnpParams {
     /// (spec §6.2, §7.3), so the factor is `min(width, height) / 500`:
     /// 4.5 for a 4000 × 2250 photo (10 px → 45 px).
     pub fn scaled_for_image(&self, width: u32, height: u32) -> PnpParams {
-        let s = width.min(height).max(1) as f64 / REFERENCE_IMAGE_SIZE_PX;
+        self.scaled_by(width.min(height).max(1) as f64 / REFERENCE_IMAGE_SIZE_PX)
+    }
+
+    /// These parameters with both pixel thresholds multiplied by `f`.
+    fn scaled_by(&self, f: f64) -> PnpParams {
         PnpParams {
-            threshold_px: self.threshold_px * s,
-            max_rmse_px: self.max_rmse_px * s,
+            threshold_px: self.threshold_px * f,
+            max_rmse_px: self.max_rmse_px * f,
             ..*self
         }
     }
@@ -1175,15 +1179,30 @@ fn trust_check(
     }
     let en: Vec<[f64; 2]> =
         fit.inliers.iter().map(|&i| [problem.world[i].x, problem.world[i].y]).collect();
-    let (major, minor) = principal_stds(&en);
+    let px: Vec<[f64; 2]> = fit.inliers.iter().map(|&i| problem.px[i]).collect();
+    let covariance_ok = fit.jtj.cholesky().is_some();
+    inlier_quality_check(&en, &px, problem.camera, solution, params, covariance_ok)
+}
+
+/// The trust checks every planar solver shares, on its inliers' world
+/// `(east, north)` and pixels: not collinear, not a tiny image patch, RMSE,
+/// position uncertainty (`covariance_ok = false` counts as too uncertain).
+pub(crate) fn inlier_quality_check(
+    en: &[[f64; 2]],
+    px: &[[f64; 2]],
+    camera: &Camera,
+    solution: &PnpSolution,
+    params: &PnpParams,
+    covariance_ok: bool,
+) -> Option<PnpRejection> {
+    let (major, minor) = principal_stds(en);
     if !(minor >= MIN_WORLD_ASPECT * major) {
         return Some(PnpRejection::Degenerate {
             reason: format!("inlier world points are nearly collinear (principal spreads {major:.3} m and {minor:.3} m)"),
         });
     }
-    let px: Vec<[f64; 2]> = fit.inliers.iter().map(|&i| problem.px[i]).collect();
-    let (image_major, _) = principal_stds(&px);
-    let short_side = problem.camera.width.min(problem.camera.height) as f64;
+    let (image_major, _) = principal_stds(px);
+    let short_side = camera.width.min(camera.height) as f64;
     if !(image_major >= MIN_IMAGE_SPREAD * short_side) {
         return Some(PnpRejection::Degenerate {
             reason: format!(
@@ -1198,14 +1217,14 @@ fn trust_check(
         });
     }
     let std_m = solution.position_std_m();
-    if fit.jtj.cholesky().is_none() || !(std_m <= params.max_position_std_m) {
+    if !covariance_ok || !(std_m <= params.max_position_std_m) {
         return Some(PnpRejection::Uncertain { std_m, max_m: params.max_position_std_m });
     }
     None
 }
 
 /// Principal standard deviations (major, minor) of a 2-D point set.
-pub(crate) fn principal_stds(p: &[[f64; 2]]) -> (f64, f64) {
+fn principal_stds(p: &[[f64; 2]]) -> (f64, f64) {
     if p.is_empty() {
         return (0.0, 0.0);
     }

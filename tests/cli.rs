@@ -115,24 +115,21 @@ fn model() -> String {
     concat!(env!("CARGO_MANIFEST_DIR"), "/models/skyloc.onnx").to_owned()
 }
 
+/// `skyloc bundle REFS [extra...] --model M --out OUT --json`, which must succeed; its JSON.
+fn bundle(refs: &std::path::Path, extra: &[&str], out: &std::path::Path) -> serde_json::Value {
+    let mut args = vec!["bundle", refs.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    let m = model();
+    args.extend(["--model", m.as_str(), "--out", out.to_str().unwrap(), "--json"]);
+    let o = skyloc(&args, None);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    json(&o)
+}
+
 /// A Brighton bundle built by the CLI into `dir`.
 fn brighton_bundle(dir: &std::path::Path) -> String {
     let out = dir.join("brighton.skyb");
-    let refs = data_dir().join("brighton-beach/reference");
-    let o = skyloc(
-        &[
-            "bundle",
-            refs.to_str().unwrap(),
-            "--model",
-            &model(),
-            "--out",
-            out.to_str().unwrap(),
-            "--json",
-        ],
-        None,
-    );
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
-    let v = json(&o);
+    let v = bundle(&data_dir().join("brighton-beach/reference"), &[], &out);
     assert_eq!(v["tiles"], 4);
     assert_eq!(v["model"]["descriptor_dim"], 128);
     out.to_str().unwrap().to_owned()
@@ -331,23 +328,9 @@ fn ortholoc_pose_is_compared_with_its_ground_truth_in_local_metres() {
     let dir = temp_dir("ortholoc");
     let root = data_dir().join("ortholoc-demo");
     let out = dir.join("ortholoc.skyb");
-    let o = skyloc(
-        &[
-            "bundle",
-            root.join("reference").to_str().unwrap(),
-            "--crs",
-            "LOCAL",
-            "--model",
-            &model(),
-            "--out",
-            out.to_str().unwrap(),
-            "--json",
-        ],
-        None,
-    );
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    let v = bundle(&root.join("reference"), &["--crs", "LOCAL"], &out);
     // Two 1024² DOPs of 185.9 m, 100 m tiles at 50 m steps: 3 × 3 each.
-    assert_eq!(json(&o)["tiles"], 18);
+    assert_eq!(v["tiles"], 18);
 
     let gt = root.join("gt");
     let o = skyloc(

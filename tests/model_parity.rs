@@ -20,6 +20,11 @@ fn f32s(path: &Path) -> Vec<f32> {
     b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
 }
 
+/// A JSON array of non-negative integers.
+fn uints(v: &Value) -> Vec<usize> {
+    v.as_array().unwrap().iter().map(|x| x.as_u64().unwrap() as usize).collect()
+}
+
 fn goldens() -> Vec<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/golden");
     let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
@@ -44,12 +49,7 @@ fn every_committed_model_matches_its_pytorch_golden_outputs() {
         }
         let tol = h["tolerance_max_abs"].as_f64().unwrap() as f32;
         let src = &h["source_image"];
-        let crop: Vec<u32> = src["crop_xywh"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_u64().unwrap() as u32)
-            .collect();
+        let crop: Vec<u32> = uints(&src["crop_xywh"]).iter().map(|&v| v as u32).collect();
         let img =
             image::load_from_memory(&data::read(src["file"].as_str().unwrap())).unwrap().to_rgb8();
         let input_img =
@@ -76,19 +76,9 @@ fn every_committed_model_matches_its_pytorch_golden_outputs() {
         let out = net.run(&input).unwrap();
 
         let dense = find_output(&out, "dense").unwrap();
-        let full: Vec<usize> = h["dense"]["full_shape"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_u64().unwrap() as usize)
-            .collect();
+        let full = uints(&h["dense"]["full_shape"]);
         assert_eq!(dense.shape, full);
-        let ch: Vec<usize> = h["dense"]["channels"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_u64().unwrap() as usize)
-            .collect();
+        let ch = uints(&h["dense"]["channels"]);
         let cells = full[2] * full[3];
         let want = f32s(&g.with_file_name(h["dense"]["file"].as_str().unwrap()));
         let got = &dense.data[ch[0] * cells..ch[1] * cells];
