@@ -22,7 +22,7 @@ use crate::camera::Camera;
 use crate::error::{Error, Result, ResultExt};
 use crate::geo::{LatLon, LocalFrame};
 use crate::georef::{Crs, TileGeoref};
-use crate::nadir_pnp::solve_nadir_pnp;
+use crate::nadir_pnp::{solve_nadir_pnp, NadirPrior};
 use crate::pnp::{solve_planar_pnp, Correspondence, PnpOutcome, PnpParams};
 use crate::rerank::{RankedCandidate, DEFAULT_TOP_N};
 
@@ -47,6 +47,16 @@ pub struct FixParams {
     /// ([`crate::nadir_pnp::solve_nadir_pnp`], 4 DoF) instead of the general
     /// 6-DoF planar PnP.
     pub nadir: bool,
+    /// Ground distance, metres, within which two pooled correspondences of
+    /// the same photo keypoint are one observation ([`merge_duplicates`]);
+    /// `None` keeps every pair. Overlapping tiles see the same ground, so a
+    /// photo keypoint matched in four overlapping tiles would otherwise count
+    /// as four inliers, and the trust checks ([`PnpParams::min_inliers`],
+    /// the σ bound) would count evidence that is not independent.
+    pub merge_radius_m: Option<f64>,
+    /// Recorded height and heading the nadir solver's RANSAC hypotheses
+    /// must agree with (empty: no prior). Not used by the general solver.
+    pub prior: NadirPrior,
 }
 
 impl Default for FixParams {
@@ -56,6 +66,8 @@ impl Default for FixParams {
             candidates: DEFAULT_TOP_N,
             photo_px_per_feature_px: None,
             nadir: false,
+            merge_radius_m: None,
+            prior: NadirPrior::default(),
         }
     }
 }
@@ -301,6 +313,51 @@ pub fn pooled_correspondences(
     Ok(out)
 }
 
+/// `correspondences` with each group of pairs that share a photo keypoint
+/// (bit-identical `image_px`) and whose ground points lie within
+/// `radius_m` of the group's first point replaced by one pair at their mean
+/// ground point. Pairs of one keypoint further apart stay separate
+/// hypotheses for RANSAC. Order: by first occurrence.
+pub fn merge_duplicates(correspondences: &[Correspondence], radius_m: f64) -> Vec<Correspondence> {
+    let key = |c: &Correspondence| (c.image_px[0].to_bits(), c.image_px[1].to_bits());
+    let mut order: Vec<usize> = (0..correspondences.len()).collect();
+    order.sort_by_key(|&i| (key(&correspondences[i]), i));
+    // (first index, sum of world points, count) per merged observation.
+    let mut groups: Vec<(usize, [f64; 3], f64)> = Vec::with_capacity(correspondences.len());
+    let mut start = 0;
+    while start < order.len() {
+        let k = key(&correspondences[order[start]]);
+        let end = order[start..]
+            .iter()
+            .position(|&i| key(&correspondences[i]) != k)
+            .map_or(order.len(), |n| start + n);
+        let first_group = groups.len();
+        for &i in &order[start..end] {
+            let w = correspondences[i].world_m;
+            let near = groups[first_group..].iter_mut().find(|(g, _, _)| {
+                let a = correspondences[*g].world_m;
+                libm::hypot(a[0] - w[0], a[1] - w[1]) <= radius_m && (a[2] - w[2]).abs() <= radius_m
+            });
+            match near {
+                Some((_, sum, n)) => {
+                    (0..3).for_each(|d| sum[d] += w[d]);
+                    *n += 1.0;
+                }
+                None => groups.push((i, w, 1.0)),
+            }
+        }
+        start = end;
+    }
+    groups.sort_by_key(|g| g.0);
+    groups
+        .into_iter()
+        .map(|(i, sum, n)| Correspondence {
+            image_px: correspondences[i].image_px,
+            world_m: sum.map(|v| v / n),
+        })
+        .collect()
+}
+
 /// The position fix of a photo from its reranked candidates (best first, as
 /// [`crate::rerank::rerank`] returns them).
 ///
@@ -324,7 +381,10 @@ pub fn position_fix(
         Error::bad_input("reranked candidates", format!("tile id {} has no georeference", top.tile))
     })?;
     let frame = GroundFrame::centred_on(top_tile)?;
-    let correspondences = pooled_correspondences(ranked, tiles, &frame, params.candidates)?;
+    let mut correspondences = pooled_correspondences(ranked, tiles, &frame, params.candidates)?;
+    if let Some(r) = params.merge_radius_m.filter(|r| *r > 0.0 && r.is_finite()) {
+        correspondences = merge_duplicates(&correspondences, r);
+    }
     let mut fix = solve_in_frame(&correspondences, &frame, camera, params, Some(top_tile))?;
     fix.top_tiles = ranked.iter().take(params.candidates).map(|c| c.tile).collect();
     Ok(fix)
@@ -405,7 +465,7 @@ fn solve_in_frame(
         None => params.pnp.scaled_for_image(camera.width, camera.height),
     };
     let outcome = if params.nadir {
-        solve_nadir_pnp(correspondences, camera, &pnp_params)?
+        solve_nadir_pnp(correspondences, camera, &pnp_params, &params.prior)?
     } else {
         solve_planar_pnp(correspondences, camera, &pnp_params)?
     };
@@ -514,6 +574,50 @@ mod tests {
                 }
             })
             .collect()
+    }
+
+    #[test]
+    fn duplicates_of_one_keypoint_merge_within_the_radius_only() {
+        let c = |x: f64, e: f64| Correspondence { image_px: [x, 5.0], world_m: [e, 0.0, 0.0] };
+        let pts =
+            [c(1.0, 10.0), c(2.0, 50.0), c(1.0, 11.0), c(1.0, 30.0), c(2.0, 50.4), c(3.0, 10.0)];
+        let m = merge_duplicates(&pts, 1.5);
+        let got: Vec<([f64; 2], f64)> = m.iter().map(|c| (c.image_px, c.world_m[0])).collect();
+        assert_eq!(
+            got,
+            vec![([1.0, 5.0], 10.5), ([2.0, 5.0], 50.2), ([1.0, 5.0], 30.0), ([3.0, 5.0], 10.0)]
+        );
+        assert_eq!(merge_duplicates(&pts, 0.0).len(), pts.len());
+        assert!(merge_duplicates(&[], 1.0).is_empty());
+    }
+
+    #[test]
+    fn a_keypoint_seen_in_overlapping_tiles_counts_once() {
+        let ll = LatLon { lat_deg: 46.8426, lon_deg: -91.9945 };
+        let u = to_utm(ll).unwrap();
+        // The same ground twice: every photo keypoint is matched in both tiles.
+        let tiles = vec![
+            tile("a", u.zone, u.easting_m - 100.0, u.northing_m + 100.0),
+            tile("a2", u.zone, u.easting_m - 100.0, u.northing_m + 100.0),
+        ];
+        let camera = Camera::from_hfov(1000, 750, 70.0).unwrap();
+        let frame = GroundFrame::centred_on(&tiles[0]).unwrap();
+        let pose = nadir_pose([0.0, 0.0, 60.0]);
+        let ranked = seen_by(&tiles, &frame, &pose, &camera, 8, |k| {
+            [150.0 + 13.0 * k as f64, 160.0 + (k * 37 % 80) as f64]
+        });
+        assert_eq!(ranked[0].inliers.len(), 8);
+        let plain = FixParams {
+            nadir: true,
+            pnp: PnpParams { min_inliers: 12, ..PnpParams::default() },
+            ..FixParams::default()
+        };
+        let fix = position_fix(&ranked, &tiles, &camera, &plain).unwrap();
+        assert_eq!((fix.status, fix.correspondences, fix.inliers), (FixStatus::Localized, 16, 16));
+        let merged = FixParams { merge_radius_m: Some(0.5), ..plain };
+        let fix = position_fix(&ranked, &tiles, &camera, &merged).unwrap();
+        assert_eq!(fix.correspondences, 8);
+        assert_eq!(fix.status, FixStatus::Fallback, "8 observations are fewer than 12: {fix}");
     }
 
     #[test]

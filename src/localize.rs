@@ -13,7 +13,9 @@ use crate::features::{Extractor, ImageFeatures};
 use crate::fix::{position_fix, CrsPosition, Fix, FixParams, FixStatus};
 use crate::geo::{to_utm, LatLon};
 use crate::georef::{Crs, TileGeoref};
+use crate::keypoints::TEST_STRIDE;
 use crate::matching::DescriptorSet;
+use crate::nadir_pnp::{axis_difference_deg, NadirPrior};
 use crate::photo::{decode_photo, Limits, Photo};
 use crate::rerank::{score_candidate, Features, RankedCandidate, RerankParams, RerankScore};
 use crate::retrieval::{top_k, DEFAULT_GLOBAL_TOP_K};
@@ -43,6 +45,21 @@ pub const MIN_HEIGHT_TOLERANCE_M: f64 = 8.0;
 /// Candidates pool their inliers into one pose only when their tiles lie
 /// within this distance (metres) of the best supported tile.
 pub const POOL_RADIUS_M: f64 = 1000.0;
+
+/// Pooled pairs of one photo keypoint whose ground points lie within this
+/// many tile feature cells (stride [`TEST_STRIDE`] network pixels at the
+/// bundle's median network GSD; 1.8 m for Brighton) are one observation:
+/// overlapping tiles detect the same ground feature to within about a cell
+/// ([`crate::fix::merge_duplicates`]).
+pub const DUPLICATE_RADIUS_CELLS: f64 = 1.0;
+
+/// Largest angle (degrees) between a fix's heading and the axis of the
+/// photo's recorded yaw: the network matches views within about ±10° of
+/// the truth (ship_v8 trained its rotations there) and DJI compass/gimbal
+/// yaw is good to a few degrees, apart from the known 180° flips the axis
+/// allows. A consensus that needs a larger turn than the view it came from
+/// was rotated by is not one the network can have produced.
+pub const HEADING_PRIOR_TOLERANCE_DEG: f64 = 15.0;
 
 /// Rotations tried without a yaw prior (0°, 90°, 180°, 270°).
 pub const DEFAULT_ROTATION_STEPS: u32 = 4;
@@ -98,6 +115,12 @@ pub struct LocateOptions {
     /// Solve nadir photos (DJI gimbal pitch within
     /// [`NADIR_SOLVER_TOLERANCE_DEG`] of −90°) with the vertical known.
     pub nadir_prior: bool,
+    /// Let the photo's recorded height above take-off (DJI relative
+    /// altitude, [`plausible_heights_m`]) and, with the automatic rotation
+    /// search, its recorded yaw (within [`HEADING_PRIOR_TOLERANCE_DEG`] of
+    /// the yaw axis) restrict the nadir solver's RANSAC hypotheses and veto
+    /// a fix that contradicts them. The recorded height vetoes a fix either way.
+    pub pose_prior: bool,
     /// Calibrated intrinsics `[fx, fy, cx, cy]` of the photo in its decoded,
     /// orientation-applied pixels (crate pixel convention, as OpenCV's K),
     /// replacing the EXIF estimate.
@@ -122,6 +145,7 @@ impl Default for LocateOptions {
             },
             yaw_first: true,
             nadir_prior: true,
+            pose_prior: true,
             intrinsics: None,
             seed: 0x5EED_0001,
         }
@@ -546,13 +570,24 @@ impl Localizer {
         let t_rerank = clock.lap();
 
         clock.report(Stage::Pnp, 0, 1)?;
-        let fix_params = FixParams {
-            photo_px_per_feature_px: Some(1.0 / scale),
-            nadir: opts.nadir_prior && is_nadir(photo),
-            ..opts.fix.clone()
-        };
         let recorded =
             md.dji.and_then(|d| d.relative_altitude_m).filter(|a| a.is_finite() && *a > 0.0);
+        let heading_axis = yaw_deg(photo)
+            .filter(|_| opts.pose_prior && opts.rotations == RotationSearch::Auto)
+            .map(|y| (y, HEADING_PRIOR_TOLERANCE_DEG));
+        let fix_params = FixParams {
+            prior: NadirPrior {
+                height_range_m: recorded.filter(|_| opts.pose_prior).map(plausible_heights_m),
+                heading_axis_deg: heading_axis,
+            },
+            photo_px_per_feature_px: Some(1.0 / scale),
+            nadir: opts.nadir_prior && is_nadir(photo),
+            merge_radius_m: opts
+                .fix
+                .merge_radius_m
+                .or(Some(DUPLICATE_RADIUS_CELLS * TEST_STRIDE * self.tile_gsd_m)),
+            ..opts.fix.clone()
+        };
         let top: Vec<RankedCandidate> =
             ranked.iter().take(opts.fix.candidates).map(|(c, _)| c.clone()).collect();
         // One pooled PnP per place among the top-N (tiles within POOL_RADIUS_M of the
@@ -564,6 +599,7 @@ impl Localizer {
             let candidates = self.pooled_around(top.clone(), anchor)?;
             let mut f = position_fix(&candidates, &self.georefs, &camera, &fix_params)?;
             check_height(&mut f, recorded);
+            check_heading(&mut f, heading_axis);
             let wins = match &fix {
                 None => true,
                 Some(b) => {
@@ -726,17 +762,42 @@ impl Localizer {
     }
 }
 
-/// Demotes a localized `fix` whose height disagrees with the photo's
-/// recorded height above take-off (`recorded`, metres) by more than
-/// [`MAX_HEIGHT_DISAGREEMENT`] (or [`MIN_HEIGHT_TOLERANCE_M`]).
+/// Camera heights, `[lowest, highest]` metres above the ground, that agree
+/// with a recorded height above take-off `alt_m`: within
+/// [`MAX_HEIGHT_DISAGREEMENT`] of it (at least [`MIN_HEIGHT_TOLERANCE_M`]).
+pub fn plausible_heights_m(alt_m: f64) -> [f64; 2] {
+    let tol = (MAX_HEIGHT_DISAGREEMENT * alt_m).max(MIN_HEIGHT_TOLERANCE_M);
+    [(alt_m - tol).max(0.0), alt_m + tol]
+}
+
+/// Demotes a localized `fix` whose height is outside the
+/// [`plausible_heights_m`] of the photo's recorded height above take-off
+/// (`recorded`, metres).
 fn check_height(fix: &mut Fix, recorded: Option<f64>) {
     if let (FixStatus::Localized, Some(h), Some(alt)) = (fix.status, fix.height_m, recorded) {
-        if (h - alt).abs() > (MAX_HEIGHT_DISAGREEMENT * alt).max(MIN_HEIGHT_TOLERANCE_M) {
+        let [lo, hi] = plausible_heights_m(alt);
+        if !(lo..=hi).contains(&h) {
             fix.status = FixStatus::Fallback;
             fix.lat_deg = None;
             fix.lon_deg = None;
             fix.reason = Some(format!(
                 "the camera pose is not trustworthy: its height {h:.0} m disagrees with the photo's recorded {alt:.0} m above take-off"
+            ));
+        }
+    }
+}
+
+/// Demotes a localized `fix` whose heading is further than the tolerance of
+/// `axis = (axis_deg, tolerance_deg)` from the recorded yaw axis.
+fn check_heading(fix: &mut Fix, axis: Option<(f64, f64)>) {
+    if let (FixStatus::Localized, Some(h), Some((a, tol))) = (fix.status, fix.heading_deg, axis) {
+        let d = axis_difference_deg(h, a);
+        if d > tol {
+            fix.status = FixStatus::Fallback;
+            fix.lat_deg = None;
+            fix.lon_deg = None;
+            fix.reason = Some(format!(
+                "the camera pose is not trustworthy: its heading {h:.0}° is {d:.0}° from the photo's recorded yaw axis {a:.0}°"
             ));
         }
     }

@@ -49,6 +49,60 @@ use crate::pnp::{
 use crate::rng::SplitMix64;
 use crate::{Error, Result};
 
+/// What the photo's metadata says about the pose, used to restrict the
+/// nadir solver's RANSAC hypotheses. Recorded attitude and altitude then
+/// steer the search instead of only vetoing its winner: a consensus that
+/// contradicts them (often a handful of chance inliers) cannot hide a
+/// consistent one with fewer inliers, and is never the answer.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct NadirPrior {
+    /// `[lowest, highest]` camera height above the points' plane, metres.
+    pub height_range_m: Option<[f64; 2]>,
+    /// Heading axis `(axis_deg, tolerance_deg)`: the heading
+    /// ([`crate::pnp::Pose::heading_deg`]) must lie within `tolerance_deg`
+    /// of `axis_deg` or of `axis_deg + 180°` (DJI yaw tags are sometimes
+    /// 180° off).
+    pub heading_axis_deg: Option<(f64, f64)>,
+}
+
+impl NadirPrior {
+    fn check(&self) -> Result<()> {
+        if let Some([lo, hi]) = self.height_range_m {
+            if !(lo >= 0.0 && lo <= hi && hi.is_finite()) {
+                return Err(Error::bad_input(
+                    "PnP height range",
+                    format!("[{lo}, {hi}] m must be finite with 0 ≤ lowest ≤ highest"),
+                ));
+            }
+        }
+        if let Some((axis, tol)) = self.heading_axis_deg {
+            if !(axis.is_finite() && (0.0..=90.0).contains(&tol)) {
+                return Err(Error::bad_input(
+                    "PnP heading prior",
+                    format!("axis {axis}° must be finite and tolerance {tol}° within [0, 90]"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether a camera `height_m` above the plane with `heading_deg` agrees.
+    pub fn admits(&self, height_m: f64, heading_deg: f64) -> bool {
+        let height_ok = self.height_range_m.is_none_or(|[lo, hi]| (lo..=hi).contains(&height_m));
+        let heading_ok = self
+            .heading_axis_deg
+            .is_none_or(|(axis, tol)| axis_difference_deg(heading_deg, axis) <= tol);
+        height_ok && heading_ok
+    }
+}
+
+/// Smallest angle in degrees between direction `a` and the axis through
+/// `b` (both `b` and `b + 180°`), in `[0, 90]`.
+pub fn axis_difference_deg(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(180.0);
+    d.min(180.0 - d)
+}
+
 /// Correspondences in a minimal sample of the nadir solver.
 pub const NADIR_SAMPLE_SIZE: usize = 2;
 
@@ -91,6 +145,18 @@ impl C64 {
 struct Similarity {
     alpha: C64,
     beta: C64,
+}
+
+impl Similarity {
+    /// Camera height above the points' plane, metres: `1 / |α|`.
+    fn height_m(&self) -> f64 {
+        1.0 / self.alpha.norm2().sqrt()
+    }
+
+    /// Heading ψ = arg α in degrees, as [`Pose::heading_deg`] of the pose.
+    fn heading_deg(&self) -> f64 {
+        libm::atan2(self.alpha.im, self.alpha.re).to_degrees()
+    }
 }
 
 struct Problem<'a> {
@@ -156,10 +222,14 @@ fn fit(problem: &Problem, idx: &[usize]) -> Option<Similarity> {
 /// input, weak evidence as [`PnpOutcome::Untrusted`]); the solution's tilt is
 /// 0 by assumption, `lm_max_iterations` is not used, and the world points
 /// must lie on a horizontal plane (their mean height is the plane's).
+///
+/// RANSAC samples whose similarity contradicts `prior` are not scored
+/// ([`NadirPrior`]); the final least-squares pose is not clamped to it.
 pub fn solve_nadir_pnp(
     correspondences: &[Correspondence],
     camera: &Camera,
     params: &PnpParams,
+    prior: &NadirPrior,
 ) -> Result<PnpOutcome> {
     camera.validate()?;
     let untrusted = |rejection| Ok(PnpOutcome::Untrusted { rejection, best: None });
@@ -173,6 +243,7 @@ pub fn solve_nadir_pnp(
     if !(params.threshold_px > 0.0 && params.threshold_px.is_finite() && params.max_rmse_px > 0.0) {
         return Err(Error::bad_input("PnP parameters", "thresholds must be positive and finite"));
     }
+    prior.check()?;
     let needed = params.min_inliers.max(NADIR_SAMPLE_SIZE + 1);
     let n = correspondences.len();
     if n < needed {
@@ -185,14 +256,22 @@ pub fn solve_nadir_pnp(
     let mut best: Option<(Vec<usize>, f64)> = None;
     let max_iter = params.max_iterations.max(1);
     let mut iterations = 0u32;
+    let mut out_of_range = 0u32; // samples the prior rejected
     let mut needed_iter = u64::from(max_iter);
-    while u64::from(iterations) < needed_iter {
+    // Samples outside the height range do not count towards the adaptive
+    // stopping rule (it assumes every sample is scored); `max_iterations`
+    // still bounds all samples drawn.
+    while u64::from(iterations - out_of_range) < needed_iter && iterations < max_iter {
         iterations += 1;
         let mut sample = [0usize; NADIR_SAMPLE_SIZE];
         if !rng.distinct_indices(n, &mut sample) {
             continue;
         }
         let Some(s) = fit(&problem, &sample) else { continue };
+        if !prior.admits(s.height_m(), s.heading_deg()) {
+            out_of_range += 1;
+            continue;
+        }
         let inl = problem.inliers(&s, thr2);
         let cost: f64 = inl.iter().map(|&i| problem.error2(&s, i)).sum();
         let better = match &best {
@@ -211,6 +290,9 @@ pub fn solve_nadir_pnp(
         }
     }
     let Some((mut inliers, _)) = best else {
+        if out_of_range > 0 {
+            return untrusted(PnpRejection::NoHypothesisFitsPrior);
+        }
         return untrusted(PnpRejection::Degenerate {
             reason: "no sample had two distinct ground points".into(),
         });
@@ -284,8 +366,8 @@ fn solution(
     inliers: &[usize],
     iterations: u32,
 ) -> Option<PnpSolution> {
-    let h = 1.0 / s.alpha.norm2().sqrt();
-    let psi = libm::atan2(s.alpha.im, s.alpha.re);
+    let h = s.height_m();
+    let psi = s.heading_deg().to_radians();
     let c = C64 { re: -s.beta.re, im: -s.beta.im }.div(s.alpha)?;
     let centre = [c.re + problem.origin[0], c.im + problem.origin[1], h + problem.origin[2]];
     let (cp, sp) = (libm::cos(psi), libm::sin(psi));
@@ -381,7 +463,8 @@ mod tests {
             for k in (0..n).step_by(4) {
                 pts[k].world_m[0] += 17.0 + k as f64;
             }
-            let out = solve_nadir_pnp(&pts, &camera, &PnpParams::default()).unwrap();
+            let out = solve_nadir_pnp(&pts, &camera, &PnpParams::default(), &NadirPrior::default())
+                .unwrap();
             let PnpOutcome::Solved(s) = out else { panic!("psi {psi}: {out:?}") };
             let want = truth.centre();
             for k in 0..3 {
@@ -417,7 +500,9 @@ mod tests {
                     }
                 })
                 .collect();
-            let out = solve_nadir_pnp(&noisy, &camera, &PnpParams::default()).unwrap();
+            let out =
+                solve_nadir_pnp(&noisy, &camera, &PnpParams::default(), &NadirPrior::default())
+                    .unwrap();
             let PnpOutcome::Solved(s) = out else { panic!("{out:?}") };
             errs.push(s.centre_m[0] - truth.centre()[0]);
             stds.push(s.covariance_en_m2[0][0].sqrt());
@@ -430,7 +515,9 @@ mod tests {
     #[test]
     fn too_few_points_and_bad_input() {
         let (camera, _, pts) = scene(0.0, 0.0, 40.0, 0.0);
-        let out = solve_nadir_pnp(&pts[..3], &camera, &PnpParams::default()).unwrap();
+        let out =
+            solve_nadir_pnp(&pts[..3], &camera, &PnpParams::default(), &NadirPrior::default())
+                .unwrap();
         assert!(matches!(
             out,
             PnpOutcome::Untrusted { rejection: PnpRejection::TooFewCorrespondences { .. }, .. }
@@ -438,14 +525,91 @@ mod tests {
         let mut bad = pts.clone();
         bad[0].world_m[1] = f64::NAN;
         assert_eq!(
-            solve_nadir_pnp(&bad, &camera, &PnpParams::default()).unwrap_err().kind(),
+            solve_nadir_pnp(&bad, &camera, &PnpParams::default(), &NadirPrior::default())
+                .unwrap_err()
+                .kind(),
             crate::ErrorKind::BadInput
         );
         // All ground points in one spot: no sample has two distinct points.
         let same: Vec<Correspondence> =
             pts.iter().map(|c| Correspondence { world_m: [1.0, 2.0, 0.0], ..*c }).collect();
-        let out = solve_nadir_pnp(&same, &camera, &PnpParams::default()).unwrap();
+        let out =
+            solve_nadir_pnp(&same, &camera, &PnpParams::default(), &NadirPrior::default()).unwrap();
         assert!(out.solved().is_none(), "{out:?}");
+    }
+
+    /// 15 correspondences of the true pose (40 m, heading 30°) mixed with
+    /// the 30+ of another consistent pose `(h, psi)` over other ground.
+    fn two_consensus(h: f64, psi: f64) -> (Camera, Pose, Vec<Correspondence>) {
+        let (camera, truth, a) = scene(0.0, 0.0, 40.0, 30.0);
+        let (_, _, b) = scene(300.0, 0.0, h, psi);
+        assert!(b.len() >= 30);
+        let mut pts: Vec<Correspondence> =
+            a.iter().step_by(a.len() / 15).take(15).copied().collect();
+        pts.extend(b);
+        (camera, truth, pts)
+    }
+
+    #[test]
+    fn the_prior_picks_the_consensus_that_agrees_with_it() {
+        let params = PnpParams::default();
+        for (h, psi, prior) in [
+            (80.0, 30.0, NadirPrior { height_range_m: Some([26.0, 54.0]), heading_axis_deg: None }),
+            (
+                40.0,
+                100.0,
+                NadirPrior { height_range_m: None, heading_axis_deg: Some((210.0, 15.0)) },
+            ),
+        ] {
+            let (camera, truth, pts) = two_consensus(h, psi);
+            let without = solve_nadir_pnp(&pts, &camera, &params, &NadirPrior::default()).unwrap();
+            let s = without.solved().expect("the larger consensus is a valid pose");
+            assert!((s.centre_m[0] - 300.0).abs() < 1e-6 && (s.centre_m[2] - h).abs() < 1e-6);
+            let with = solve_nadir_pnp(&pts, &camera, &params, &prior).unwrap();
+            let s = with.solved().unwrap_or_else(|| panic!("{with:?}"));
+            for k in 0..3 {
+                assert!((s.centre_m[k] - truth.centre()[k]).abs() < 1e-6, "{:?}", s.centre_m);
+            }
+            assert_eq!(s.inliers.len(), 15);
+        }
+    }
+
+    #[test]
+    fn no_hypothesis_in_the_prior_and_bad_priors() {
+        let (camera, _, pts) = scene(0.0, 0.0, 40.0, 30.0);
+        let params = PnpParams::default();
+        let far = NadirPrior { height_range_m: Some([100.0, 120.0]), heading_axis_deg: None };
+        let out = solve_nadir_pnp(&pts, &camera, &params, &far).unwrap();
+        assert!(
+            matches!(
+                out,
+                PnpOutcome::Untrusted { rejection: PnpRejection::NoHypothesisFitsPrior, .. }
+            ),
+            "{out:?}"
+        );
+        for bad in [
+            NadirPrior { height_range_m: Some([50.0, 40.0]), heading_axis_deg: None },
+            NadirPrior { height_range_m: Some([-1.0, f64::INFINITY]), heading_axis_deg: None },
+            NadirPrior { height_range_m: None, heading_axis_deg: Some((f64::NAN, 10.0)) },
+            NadirPrior { height_range_m: None, heading_axis_deg: Some((0.0, 91.0)) },
+        ] {
+            let err = solve_nadir_pnp(&pts, &camera, &params, &bad).unwrap_err();
+            assert_eq!(err.kind(), crate::ErrorKind::BadInput, "{bad:?}");
+        }
+    }
+
+    #[test]
+    fn axis_difference_folds_the_180_degree_flip() {
+        assert_eq!(axis_difference_deg(40.0, 40.0), 0.0);
+        assert!((axis_difference_deg(42.3, -140.0) - 2.3).abs() < 1e-9);
+        assert!((axis_difference_deg(10.0, 350.0) - 20.0).abs() < 1e-9);
+        assert!((axis_difference_deg(100.0, 10.0) - 90.0).abs() < 1e-9);
+        assert!((axis_difference_deg(-170.0, 20.0) - 10.0).abs() < 1e-9);
+        let p =
+            NadirPrior { height_range_m: Some([30.0, 50.0]), heading_axis_deg: Some((45.0, 15.0)) };
+        assert!(
+            p.admits(40.0, 225.0 + 14.0) && !p.admits(40.0, 45.0 + 16.0) && !p.admits(51.0, 45.0)
+        );
     }
 
     impl PnpSolution {

@@ -419,6 +419,9 @@ pub enum PnpRejection {
     /// No hypothesis had its sample in front of the camera with the camera
     /// above the plane (for example mirrored world coordinates).
     BehindCamera,
+    /// Every RANSAC hypothesis contradicted the recorded height or heading
+    /// ([`crate::nadir_pnp::NadirPrior`]).
+    NoHypothesisFitsPrior,
     /// The best pose has fewer inliers than `min_inliers`.
     TooFewInliers { needed: usize, got: usize },
     /// The refined camera centre is not above the points' plane.
@@ -442,6 +445,9 @@ impl std::fmt::Display for PnpRejection {
             PnpRejection::Degenerate { reason } => write!(f, "degenerate geometry: {reason}"),
             PnpRejection::BehindCamera => {
                 f.write_str("no pose puts the points in front of a camera above the ground")
+            }
+            PnpRejection::NoHypothesisFitsPrior => {
+                f.write_str("no pose hypothesis agrees with the recorded height and heading")
             }
             PnpRejection::TooFewInliers { needed, got } => {
                 write!(f, "too few inliers: needed {needed}, got {got}")

@@ -59,6 +59,12 @@ pub struct PipelineArgs {
     /// Solve nadir photos with the general 6-DoF PnP instead of the vertical-known one.
     #[arg(long)]
     pub no_nadir_prior: bool,
+    /// Do not let the recorded relative altitude and yaw restrict the pose hypotheses or veto a fix by heading (the altitude still vetoes a fix).
+    #[arg(long)]
+    pub no_pose_prior: bool,
+    /// Pooled pairs of one photo keypoint within this many metres on the ground count once (0 keeps every pair; default: one tile feature cell).
+    #[arg(long)]
+    pub merge_radius_m: Option<f64>,
     /// PnP inliers a fix needs to count as localized.
     #[arg(long, default_value_t = skyloc::localize::MIN_POSE_INLIERS)]
     pub min_pose_inliers: usize,
@@ -96,6 +102,15 @@ impl PipelineArgs {
         };
         let mut fix = LocateOptions::default().fix;
         fix.pnp.min_inliers = self.min_pose_inliers.max(skyloc::pnp::MIN_INLIERS);
+        if let Some(r) = self.merge_radius_m {
+            if !(r >= 0.0 && r.is_finite()) {
+                return Err(Error::bad_input(
+                    "--merge-radius-m",
+                    format!("{r} is not a finite distance ≥ 0"),
+                ));
+            }
+            fix.merge_radius_m = Some(r);
+        }
         let o = LocateOptions {
             fix,
             rerank: RerankParams {
@@ -110,6 +125,7 @@ impl PipelineArgs {
             rerank_all_views,
             scale_prior: !self.no_scale_prior,
             nadir_prior: !self.no_nadir_prior,
+            pose_prior: !self.no_pose_prior,
             yaw_first: !self.no_yaw_first,
             global_top_k: self.top_k,
             min_candidate_inliers: self.min_tile_inliers,
