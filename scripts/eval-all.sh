@@ -28,6 +28,9 @@ for r in 1 4 8; do
 done
 "$S" eval --queries "$BR" --bundle "$B" --rotations 4 --rerank-views global --json > "$OUT/rotations_4_global_view.json"
 "$S" eval --queries "$BR" --bundle "$B" --no-scale-prior --json > "$OUT/no_scale_prior.json"
+"$S" eval --queries "$BR" --bundle "$B" --no-pose-prior --json > "$OUT/no_pose_prior.json"
+"$S" eval --queries "$BR" --bundle "$B" --merge-radius-m 0 --json > "$OUT/no_merge.json"
+"$S" eval --queries "$BR" --bundle "$B" --no-pose-prior --merge-radius-m 0 --json > "$OUT/no_pose_prior_no_merge.json"
 "$S" eval --queries "$DATA/aero-vloc-sample/queries/queries.csv" --images "$DATA/aero-vloc-sample/queries" --bundle "$B" --json > "$OUT/aero_vloc.json"
 # A photo from elsewhere: the aero-vloc query against a Brighton-only bundle.
 BB="$HOME/.cache/skyloc/bundle/brighton-only.skyb"

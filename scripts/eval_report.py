@@ -66,6 +66,12 @@ if br:
     r = load("no_scale_prior.json")
     if r:
         rows.append(summary_row("no scale prior", r))
+    for name, label in [("no_pose_prior", "no pose prior (recorded height/yaw do not restrict the PnP hypotheses)"),
+                        ("no_merge", "no merge of a keypoint's pairs from overlapping tiles"),
+                        ("no_pose_prior_no_merge", "neither (the previous pipeline)")]:
+        r = load(f"{name}.json")
+        if r:
+            rows.append(summary_row(label, r))
     if rows:
         out += ["## Ablations on Brighton (the paper's switches, our data)", "", HEAD] + rows + [""]
 for name, title in [("aero_vloc.json", "aero-vloc-sample query against the default bundle"),

@@ -94,6 +94,19 @@ impl Observer for JsObserver<'_> {
     }
 }
 
+impl Localizer {
+    /// The bundle's tiles (with their ids) that have latitude/longitude:
+    /// tiles of a local metric frame have no place on the map.
+    fn mappable_tiles(&self) -> impl Iterator<Item = (usize, &crate::bundle::Tile)> {
+        self.inner
+            .bundle()
+            .tiles()
+            .iter()
+            .enumerate()
+            .filter(|(_, t)| t.entry.georef.transform.crs != Crs::LocalMetric)
+    }
+}
+
 #[wasm_bindgen]
 impl Localizer {
     /// Loads the ONNX model and the region bundle (checked: format,
@@ -112,11 +125,8 @@ impl Localizer {
     /// Tiles of a local metric frame (no latitude/longitude) are left out.
     pub fn tiles(&self) -> Result<JsValue, JsError> {
         let mut out = Vec::new();
-        for (id, t) in self.inner.bundle().tiles().iter().enumerate() {
+        for (id, t) in self.mappable_tiles() {
             let g = &t.entry.georef;
-            if g.transform.crs == Crs::LocalMetric {
-                continue;
-            }
             let corners = g.corners_latlon().map_err(|e| js_error(&e))?;
             let c = g.centre_latlon().map_err(|e| js_error(&e))?;
             out.push(TileInfo {
@@ -144,10 +154,7 @@ impl Localizer {
     /// tile count (local-metric tiles left out, as in [`Localizer::tiles`]).
     pub fn regions(&self) -> Result<JsValue, JsError> {
         let mut out: Vec<RegionInfo> = Vec::new();
-        for t in self.inner.bundle().tiles() {
-            if t.entry.georef.transform.crs == Crs::LocalMetric {
-                continue;
-            }
+        for (_, t) in self.mappable_tiles() {
             let corners = t.entry.georef.corners_latlon().map_err(|e| js_error(&e))?;
             let r = match out.iter_mut().position(|r| r.name == t.entry.region) {
                 Some(i) => &mut out[i],

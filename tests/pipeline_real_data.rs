@@ -29,10 +29,12 @@ use skyloc::tiling::{DEFAULT_TILE_OVERLAP, DEFAULT_TILE_SIDE_M};
 const MAX_TRUSTED_ERROR_M: f64 = 25.0;
 
 /// Brighton photos (of 12) the shipped model must localize against the
-/// Brighton-only bundle (measured: 6, errors 0.9–7.2 m).
-const MIN_BRIGHTON_LOCALIZED: usize = 6;
+/// Brighton-only bundle (measured: 8, errors 1.0–8.7 m, with the pooled
+/// pairs merged and the recorded height/yaw restricting the pose search; 6
+/// before).
+const MIN_BRIGHTON_LOCALIZED: usize = 7;
 
-/// Largest median error (metres) of the localized Brighton photos (measured 1.7 m;
+/// Largest median error (metres) of the localized Brighton photos (measured 1.6 m;
 /// the goal is ≤ 5 m).
 const MAX_BRIGHTON_MEDIAN_ERROR_M: f64 = 5.0;
 
