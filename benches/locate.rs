@@ -1,8 +1,9 @@
 //! Per-stage time of one real photo against the default region bundle, for
-//! four rotation-search settings measured in the same run (medians of
-//! `SKYLOC_BENCH_RUNS`, default 5): the default (DJI yaw prior → 2 views),
-//! a 4-rotation search, no search (1 view), and a 4-rotation search that reranks
-//! only the view the global retrieval chose per tile. Not a test: it prints medians.
+//! five settings measured in the same run (medians of `SKYLOC_BENCH_RUNS`,
+//! default 5): the default (DJI yaw prior: the recorded yaw's view first), a
+//! 4-rotation search, no search (1 view), a 4-rotation search that reranks
+//! only the view the global retrieval chose per tile, and the default without
+//! the pose prior and the duplicate merge. Not a test: it prints medians.
 //!
 //! Run: `bash scripts/build-bundle.sh && cargo bench --bench locate`
 //! (env: `SKYLOC_BUNDLE`, default `$HOME/.cache/skyloc/bundle/default.skyb`;
@@ -69,19 +70,25 @@ fn main() {
         "{:<22} {:>8} {:>9} {:>8} {:>8} {:>7} {:>8}  views  status",
         "setting", "decode", "features", "global", "rerank", "pnp", "total"
     );
+    let d = LocateOptions::default;
+    let previous = {
+        let mut o = d();
+        o.pose_prior = false;
+        o.fix.merge_radius_m = Some(0.0);
+        o
+    };
     let settings = [
-        ("default (yaw prior)", RotationSearch::Auto, true),
-        ("4 rotations", RotationSearch::Steps(4), true),
-        ("1 view (no search)", RotationSearch::Steps(1), true),
-        ("4 rot., view by global", RotationSearch::Steps(4), false),
+        ("default (yaw prior)", d()),
+        ("4 rotations", LocateOptions { rotations: RotationSearch::Steps(4), ..d() }),
+        ("1 view (no search)", LocateOptions { rotations: RotationSearch::Steps(1), ..d() }),
+        (
+            "4 rot., view by global",
+            LocateOptions { rotations: RotationSearch::Steps(4), rerank_all_views: false, ..d() },
+        ),
+        ("no pose prior, no merge", previous),
     ];
     let mut totals = Vec::new();
-    for (name, rot, all_views) in settings {
-        let opts = LocateOptions {
-            rotations: rot,
-            rerank_all_views: all_views,
-            ..LocateOptions::default()
-        };
+    for (name, opts) in settings {
         let mut t: Vec<StageTimings> = Vec::new();
         let mut last = None;
         for _ in 0..runs {
@@ -108,9 +115,10 @@ fn main() {
         );
     }
     println!(
-        "ratios of total time to the default: 4 rotations {:.2}×, 1 view {:.2}×, 4 rotations reranking the global's view {:.2}×",
+        "ratios of total time to the default: 4 rotations {:.2}×, 1 view {:.2}×, 4 rotations reranking the global's view {:.2}×, no pose prior and no merge {:.2}×",
         totals[1] / totals[0],
         totals[2] / totals[0],
-        totals[3] / totals[0]
+        totals[3] / totals[0],
+        totals[4] / totals[0]
     );
 }

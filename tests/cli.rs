@@ -165,6 +165,33 @@ fn bundle_then_locate_prints_the_documented_json_and_a_damaged_bundle_is_refused
     assert_eq!(v["global_top50"].as_array().unwrap().len(), 4, "a 4-tile bundle retrieves all 4");
     assert!(v["timings_ms"]["total"].as_f64().unwrap() > 0.0);
 
+    // The four Brighton tiles overlap: without the merge, a photo keypoint matched in several
+    // of them is several correspondences; with it (the default) one.
+    let model_path = model();
+    let locate = |extra: &[&str]| {
+        let mut args = vec![
+            "locate",
+            photo.to_str().unwrap(),
+            "--bundle",
+            &bundle,
+            "--model",
+            &model_path,
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        skyloc(&args, None)
+    };
+    let o = locate(&["--merge-radius-m", "0", "--no-pose-prior"]);
+    assert!(o.status.success());
+    let unmerged = json(&o)["correspondences"].as_u64().unwrap();
+    let merged = v["correspondences"].as_u64().unwrap();
+    assert!(merged < unmerged, "merged {merged} vs unmerged {unmerged}");
+    for bad in ["--merge-radius-m=-1", "--merge-radius-m=NaN"] {
+        let o = locate(&[bad]);
+        assert_eq!(o.status.code(), Some(1), "{bad}");
+        assert_eq!(json(&o)["kind"], "bad_input");
+    }
+
     let bytes = std::fs::read(&bundle).unwrap();
     let cut = dir.join("cut.skyb");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
