@@ -23,7 +23,7 @@ done
 for m in similarity projective; do
   "$S" eval --queries "$BR" --bundle "$B" --ransac-model $m --json > "$OUT/ransac_$m.json"
 done
-for r in 1 4 8; do
+for r in 1 4 8 16; do
   "$S" eval --queries "$BR" --bundle "$B" --rotations $r --json > "$OUT/rotations_$r.json"
 done
 "$S" eval --queries "$BR" --bundle "$B" --rotations 4 --rerank-views global --json > "$OUT/rotations_4_global_view.json"

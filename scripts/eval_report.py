@@ -56,7 +56,7 @@ if br:
         r = load(f"ransac_{m}.json")
         if r:
             rows.append(summary_row(f"RANSAC {m} (default affine)", r))
-    for n in ["1", "4", "8"]:
+    for n in ["1", "4", "8", "16"]:
         r = load(f"rotations_{n}.json")
         if r:
             rows.append(summary_row(f"{n} rotation(s), no yaw prior", r))

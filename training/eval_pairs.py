@@ -11,6 +11,12 @@ Per pair and method: matches = brute-force mutual nearest neighbours (cross-chec
   RANSAC homography (cv2.findHomography, 5 px); success = mean corner error of A's four
   corners under H_est vs H_gt < 5 px (also reported: max-corner variant).
 Baselines: ORB and SIFT with 2000 features, BF cross-check (Hamming / L2).
+Method `ours_rot` is ours with a test-time rotation search, as the pipeline searches rotations
+(the network is trained for near-aligned views; srif pairs are rotated by up to 90 degrees):
+image A is turned by k * 360 / N degrees (k < N = --rot-steps, 16: steps of 22.5 degrees) on a
+canvas of A's own side, each turn is matched against B, and the turn with the most RANSAC
+homography inliers (5 px) is kept; its keypoints are mapped back to A's pixels and scored as
+above. The GT is not used to choose.
 """
 from __future__ import annotations
 
@@ -85,6 +91,39 @@ def classical(name, A, B):
     return pa, pb
 
 
+def rotated_canvas(A, deg):
+    """A turned by `deg` degrees (counter-clockwise, OpenCV) about its centre on a square canvas
+    of side max(h, w), corners cropped and the uncovered parts black; returns the image and the
+    2x3 map canvas -> A. The canvas keeps A's side so that the network sees every turn at the
+    scale it sees A at (a sqrt(2) canvas shrinks the content by 0.71 after the resize to S x S,
+    and the network is scale-sensitive: 6 srif pairs, 16 turns: 0.7 vs 13.0 correct/pair)."""
+    h, w = A.shape[:2]
+    side = max(h, w)
+    M = cv2.getRotationMatrix2D(((w - 1) / 2, (h - 1) / 2), deg, 1.0)
+    M[:, 2] += [(side - 1) / 2 - (w - 1) / 2, (side - 1) / 2 - (h - 1) / 2]
+    img = cv2.warpAffine(A, M, (side, side), flags=cv2.INTER_LINEAR, borderValue=(0, 0, 0))
+    return img, cv2.invertAffineTransform(M)
+
+
+def ours_rotation_search(net, A, B, max_kp, desc, steps):
+    kb, db, _ = extract(net, B, max_kp, desc)
+    best = (-1, np.zeros((0, 2)), np.zeros((0, 2)))
+    for k in range(steps):
+        img, back = rotated_canvas(A, 360.0 * k / steps)
+        ka, da, _ = extract(net, img, max_kp, desc)
+        if not len(ka) or not len(kb):
+            continue
+        i, j = mutual_nn(da, db)
+        if len(i) < 4:
+            continue
+        _, inl = cv2.findHomography(ka[i].astype(np.float32), kb[j].astype(np.float32), cv2.RANSAC, 5.0)
+        n = int(inl.sum()) if inl is not None else 0
+        if n > best[0]:
+            pa = ka[i] @ back[:, :2].T + back[:, 2]
+            best = (n, pa, kb[j])
+    return best[1], best[2]
+
+
 def summarize(rows):
     out = {}
     for meth in sorted({r["method"] for r in rows}):
@@ -113,7 +152,8 @@ def main():
     ap.add_argument("--akagi-size", type=int, default=224)
     ap.add_argument("--max-kp", type=int, default=2000)
     ap.add_argument("--desc", default="raw", choices=["raw", "relu"])
-    ap.add_argument("--methods", default="ours,orb,sift")
+    ap.add_argument("--methods", default="ours,ours_rot,orb,sift")
+    ap.add_argument("--rot-steps", type=int, default=16, help="turns of image A tried by ours_rot")
     ap.add_argument("--limit", type=int, default=0)
     ap.add_argument("--data", default=None)
     ap.add_argument("--out", default=None)
@@ -122,11 +162,11 @@ def main():
     split = D.make_split(sources)
     methods = a.methods.split(",")
     nets = {}
-    if a.ckpt and "ours" in methods:
+    if a.ckpt and any(m.startswith("ours") for m in methods):
         for S in {a.akagi_size, a.srif_size}:
             nets[S] = load_net(a.ckpt, S)
     else:
-        methods = [m for m in methods if m != "ours"]
+        methods = [m for m in methods if not m.startswith("ours")]
     cache = D.ImageCache()
     rows = []
     t0 = time.time()
@@ -142,7 +182,9 @@ def main():
         for p in lst:
             A, B = cache.rgb(p.a), cache.rgb(p.b)
             for meth in methods:
-                if meth == "ours":
+                if meth == "ours_rot":
+                    pa, pb = ours_rotation_search(nets[S], A, B, a.max_kp, a.desc, a.rot_steps)
+                elif meth == "ours":
                     ka, da, _ = extract(nets[S], A, a.max_kp, a.desc)
                     kb, db, _ = extract(nets[S], B, a.max_kp, a.desc)
                     if len(ka) and len(kb):
