@@ -150,6 +150,8 @@ def main():
     ap.add_argument("--region-refs", default="", help="comma list of data folders whose reference/*.png join training as source region-reference")
     ap.add_argument("--region-weight", type=float, default=0.3, help="sampling weight of region-reference")
     ap.add_argument("--init", default="", help="start from this checkpoint's weights (fresh optimizer, step 0)")
+    ap.add_argument("--rot-uniform-prob", type=float, default=None,
+                    help="probability of a uniform 0-360 deg relative rotation at every difficulty (default: 0.5 x difficulty)")
     ap.add_argument("--clip", type=float, default=1.0, help="grad-norm clip (0 = off)")
     a = ap.parse_args()
     if a.halve_every <= 0:
@@ -200,6 +202,7 @@ def main():
     if a.only_sources:
         tr_src = {k: v for k, v in tr_src.items() if k in a.only_sources.split(",")}
     train = D.PairSampler(tr_src, weights={**D.SOURCE_WEIGHTS, "region-reference": a.region_weight}, shift_px=a.shift_px)
+    train.rot_uniform_prob = a.rot_uniform_prob
     D.PHOTO_SCALE[0] = 1.0
     val = build_val(a, sources, split)
     print(f"params {count_params(model)}  cfg {cfg.to_dict()}", flush=True)

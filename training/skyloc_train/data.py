@@ -319,6 +319,8 @@ class PairSampler:
         self.p = ww / ww.sum()
         self.crop, self.stride, self.min_corr = crop, stride, min_corr
         self.rot360_prob = rot360_prob
+        # When set: probability of a uniform relative rotation, whatever the difficulty.
+        self.rot_uniform_prob = None
         # Relative shift range of crop 2 (px). Small shifts let the network match by position in
         # the crop (padding reveals it): ship_v1 (16 px) learned that shortcut.
         self.shift_px = shift_px
@@ -366,7 +368,8 @@ class PairSampler:
         # relative augmentation G (crop2 -> crop1)
         d = float(self.difficulty)
         u360, uth = rng.random(), rng.normal(0, 1)
-        if u360 < self.rot360_prob * d:
+        p360 = self.rot360_prob * d if self.rot_uniform_prob is None else self.rot_uniform_prob
+        if u360 < p360:
             th = rng.uniform(0, 2 * math.pi)
         else:
             th = math.radians(uth * (10 + 10 * d))
