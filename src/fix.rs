@@ -324,15 +324,9 @@ pub fn merge_duplicates(correspondences: &[Correspondence], radius_m: f64) -> Ve
     order.sort_by_key(|&i| (key(&correspondences[i]), i));
     // (first index, sum of world points, count) per merged observation.
     let mut groups: Vec<(usize, [f64; 3], f64)> = Vec::with_capacity(correspondences.len());
-    let mut start = 0;
-    while start < order.len() {
-        let k = key(&correspondences[order[start]]);
-        let end = order[start..]
-            .iter()
-            .position(|&i| key(&correspondences[i]) != k)
-            .map_or(order.len(), |n| start + n);
+    for run in order.chunk_by(|&a, &b| key(&correspondences[a]) == key(&correspondences[b])) {
         let first_group = groups.len();
-        for &i in &order[start..end] {
+        for &i in run {
             let w = correspondences[i].world_m;
             let near = groups[first_group..].iter_mut().find(|(g, _, _)| {
                 let a = correspondences[*g].world_m;
@@ -346,7 +340,6 @@ pub fn merge_duplicates(correspondences: &[Correspondence], radius_m: f64) -> Ve
                 None => groups.push((i, w, 1.0)),
             }
         }
-        start = end;
     }
     groups.sort_by_key(|g| g.0);
     groups

@@ -777,12 +777,10 @@ fn check_height(fix: &mut Fix, recorded: Option<f64>) {
     if let (FixStatus::Localized, Some(h), Some(alt)) = (fix.status, fix.height_m, recorded) {
         let [lo, hi] = plausible_heights_m(alt);
         if !(lo..=hi).contains(&h) {
-            fix.status = FixStatus::Fallback;
-            fix.lat_deg = None;
-            fix.lon_deg = None;
-            fix.reason = Some(format!(
-                "the camera pose is not trustworthy: its height {h:.0} m disagrees with the photo's recorded {alt:.0} m above take-off"
-            ));
+            demote(
+                fix,
+                format!("its height {h:.0} m disagrees with the photo's recorded {alt:.0} m above take-off"),
+            );
         }
     }
 }
@@ -793,14 +791,23 @@ fn check_heading(fix: &mut Fix, axis: Option<(f64, f64)>) {
     if let (FixStatus::Localized, Some(h), Some((a, tol))) = (fix.status, fix.heading_deg, axis) {
         let d = axis_difference_deg(h, a);
         if d > tol {
-            fix.status = FixStatus::Fallback;
-            fix.lat_deg = None;
-            fix.lon_deg = None;
-            fix.reason = Some(format!(
-                "the camera pose is not trustworthy: its heading {h:.0}° is {d:.0}° from the photo's recorded yaw axis {a:.0}°"
-            ));
+            demote(
+                fix,
+                format!(
+                    "its heading {h:.0}° is {d:.0}° from the photo's recorded yaw axis {a:.0}°"
+                ),
+            );
         }
     }
+}
+
+/// `fix` made a fallback without a position, because its pose contradicts
+/// the photo's metadata (`why`).
+fn demote(fix: &mut Fix, why: String) {
+    fix.status = FixStatus::Fallback;
+    fix.lat_deg = None;
+    fix.lon_deg = None;
+    fix.reason = Some(format!("the camera pose is not trustworthy: {why}"));
 }
 
 /// `c` with its RANSAC result discarded (too little support).

@@ -201,8 +201,8 @@ def main():
     tr_src = D.apply_split(sources, split, "train")
     if a.only_sources:
         tr_src = {k: v for k, v in tr_src.items() if k in a.only_sources.split(",")}
-    train = D.PairSampler(tr_src, weights={**D.SOURCE_WEIGHTS, "region-reference": a.region_weight}, shift_px=a.shift_px)
-    train.rot_uniform_prob = a.rot_uniform_prob
+    train = D.PairSampler(tr_src, weights={**D.SOURCE_WEIGHTS, "region-reference": a.region_weight}, shift_px=a.shift_px,
+                          rot_uniform_prob=a.rot_uniform_prob)
     D.PHOTO_SCALE[0] = 1.0
     val = build_val(a, sources, split)
     print(f"params {count_params(model)}  cfg {cfg.to_dict()}", flush=True)

@@ -311,7 +311,7 @@ class Sample:
 class PairSampler:
     def __init__(self, sources: Dict[str, List[PairSpec]], weights: Optional[Dict[str, float]] = None,
                  crop: int = CROP, stride: int = STRIDE, min_corr: int = 128, rot360_prob: float = 0.5,
-                 keep_raw: bool = False, shift_px: float = 16.0):
+                 keep_raw: bool = False, shift_px: float = 16.0, rot_uniform_prob: Optional[float] = None):
         self.sources = {k: v for k, v in sources.items() if v}
         w = weights or SOURCE_WEIGHTS
         self.names = sorted(self.sources)
@@ -320,7 +320,7 @@ class PairSampler:
         self.crop, self.stride, self.min_corr = crop, stride, min_corr
         self.rot360_prob = rot360_prob
         # When set: probability of a uniform relative rotation, whatever the difficulty.
-        self.rot_uniform_prob = None
+        self.rot_uniform_prob = rot_uniform_prob
         # Relative shift range of crop 2 (px). Small shifts let the network match by position in
         # the crop (padding reveals it): ship_v1 (16 px) learned that shortcut.
         self.shift_px = shift_px
