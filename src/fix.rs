@@ -125,6 +125,50 @@ pub struct Fix {
     pub rotation_w2c: Option<[[f64; 3]; 3]>,
     /// Caller tile ids of the candidates that were pooled, best first.
     pub top_tiles: Vec<usize>,
+    /// The refined pose behind a localized fix, for checking other evidence
+    /// against it ([`Fix::agreeing_inliers`]).
+    #[serde(skip)]
+    pub solved: Option<SolvedPose>,
+}
+
+/// A refined pose with the frame it was solved in and the reprojection
+/// threshold (photo pixels) its inliers met.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SolvedPose {
+    /// The ground frame of `pose`.
+    pub frame: GroundFrame,
+    /// World (frame metres) → camera.
+    pub pose: crate::pnp::Pose,
+    /// PnP inlier threshold, photo pixels.
+    pub threshold_px: f64,
+}
+
+impl Fix {
+    /// How many of candidate `c`'s RANSAC inlier pairs the fix's pose
+    /// reprojects within its PnP threshold (`tiles[c.tile]` is the
+    /// candidate's georeference, `camera` the photo's): `Some(0)` for a fix
+    /// without a pose, `None` when the candidate's tile cannot be expressed
+    /// in the pose's frame (another region: it cannot agree).
+    pub fn agreeing_inliers(
+        &self,
+        c: &RankedCandidate,
+        tiles: &[TileGeoref],
+        camera: &Camera,
+    ) -> Result<Option<usize>> {
+        let Some(s) = &self.solved else { return Ok(Some(0)) };
+        let tile = tiles.get(c.tile).ok_or_else(|| {
+            Error::bad_input("reranked candidates", format!("tile id {} has no georeference", c.tile))
+        })?;
+        let mut agree = 0;
+        for pair in &c.inliers {
+            let Ok(world) = lift_to_ground(tile, &s.frame, pair.tile_px) else { return Ok(None) };
+            let close = s.pose.project(camera, world).is_some_and(|q| {
+                libm::hypot(q[0] - pair.query_px[0], q[1] - pair.query_px[1]) <= s.threshold_px
+            });
+            agree += usize::from(close);
+        }
+        Ok(Some(agree))
+    }
 }
 
 /// A horizontal position in a tile CRS.
@@ -228,6 +272,7 @@ impl Fix {
             position_crs: None,
             rotation_w2c: None,
             top_tiles: Vec::new(),
+            solved: None,
         }
     }
 }
@@ -482,6 +527,11 @@ fn solve_in_frame(
             fix.covariance_en_m2 = Some(s.covariance_en_m2);
             fix.footprint_latlon = ground_footprint(&s.pose, s.centre_m, camera, frame);
             fix.reason = None;
+            fix.solved = Some(SolvedPose {
+                frame: *frame,
+                pose: s.pose,
+                threshold_px: pnp_params.threshold_px,
+            });
         }
         PnpOutcome::Untrusted { rejection, best } => {
             fix.status = FixStatus::Fallback;
@@ -643,6 +693,40 @@ mod tests {
         let c = tiles[0].transform.pixel_to_crs(tiles[0].centre_pixel());
         assert_eq!(p.crs, Crs::Utm(u.zone));
         assert!((p.x - (c[0] + 35.0)).abs() < 1e-3 && (p.y - (c[1] - 12.0)).abs() < 1e-3, "{p:?}");
+    }
+
+    #[test]
+    fn tiles_agree_with_the_pose_they_were_seen_by_and_not_with_another() {
+        let u = to_utm(LatLon { lat_deg: 46.8426, lon_deg: -91.9945 }).unwrap();
+        let tiles = vec![
+            tile("a", u.zone, u.easting_m - 100.0, u.northing_m + 100.0),
+            tile("b", u.zone, u.easting_m + 100.0, u.northing_m + 100.0),
+            local_tile("l", 0.0, 0.0),
+        ];
+        let camera = Camera::from_hfov(1000, 750, 70.0).unwrap();
+        let frame = GroundFrame::centred_on(&tiles[0]).unwrap();
+        let px = |k: usize| [13.0 + 6.5 * k as f64, 17.0 + (k * 37 % 380) as f64];
+        let geo = &tiles[..2];
+        let ranked = seen_by(geo, &frame, &nadir_pose([35.0, -12.0, 60.0]), &camera, 60, px);
+        let fix = position_fix(&ranked, geo, &camera, &FixParams::default()).unwrap();
+        assert_eq!(fix.status, FixStatus::Localized, "{fix}");
+        for c in &ranked {
+            assert_eq!(fix.agreeing_inliers(c, &tiles, &camera).unwrap(), Some(c.inliers.len()));
+        }
+        // Tile a seen from 40 m further east: the same pixels, other ground.
+        let elsewhere = seen_by(geo, &frame, &nadir_pose([75.0, -12.0, 60.0]), &camera, 60, px);
+        assert!(!elsewhere[0].inliers.is_empty());
+        assert_eq!(fix.agreeing_inliers(&elsewhere[0], &tiles, &camera).unwrap(), Some(0));
+        // A tile that cannot be expressed in the fix's frame cannot agree.
+        let mut local = elsewhere[0].clone();
+        local.tile = 2;
+        assert_eq!(fix.agreeing_inliers(&local, &tiles, &camera).unwrap(), None);
+        // No pose, no agreement; an unknown tile id is the caller's error.
+        let none = Fix::not_localized("test");
+        assert_eq!(none.agreeing_inliers(&ranked[0], &tiles, &camera).unwrap(), Some(0));
+        local.tile = 9;
+        let e = fix.agreeing_inliers(&local, &tiles, &camera).unwrap_err();
+        assert_eq!(e.kind(), crate::ErrorKind::BadInput, "{e}");
     }
 
     /// A 0.2 m/px, 500 px tile of a local metric CRS whose top-left corner is at `(x0, y0)`.

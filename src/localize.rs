@@ -61,8 +61,24 @@ pub const DUPLICATE_RADIUS_CELLS: f64 = 1.0;
 /// was rotated by is not one the network can have produced.
 pub const HEADING_PRIOR_TOLERANCE_DEG: f64 = 15.0;
 
-/// Rotations tried without a yaw prior (0°, 90°, 180°, 270°).
-pub const DEFAULT_ROTATION_STEPS: u32 = 4;
+/// A fix needs at least this many reranked tiles that each confirm its pose
+/// on their own: at least half of a tile's RANSAC inliers reprojected by the
+/// pose within the PnP threshold. Bundles are cut with half overlap
+/// ([`crate::tiling::DEFAULT_TILE_OVERLAP`]), so the ground a photo shows
+/// is in two or more tiles, each with its own keypoints and its own RANSAC;
+/// a consensus that only one tile produces is what chance matches or
+/// repeated structure give. Measured: every wrong fix our photos produced
+/// under any rerank setting (the aero-vloc query 178–263 m off in its own
+/// suburb, the same query "found" in a Brighton-only bundle, a Brighton photo
+/// placed in the aero-vloc map) had exactly one; right fixes had 2–9.
+/// Set it to 1 for a bundle of non-overlapping tiles.
+pub const MIN_CONFIRMING_TILES: usize = 2;
+
+/// Rotations tried without a yaw prior, every 45°: the network matches views
+/// within about ±10–20° of the truth, so 90° steps leave most headings
+/// between views (measured on Brighton with the yaw ignored: 4 steps 2–5 of
+/// 12 photos, 8 steps 8 of 12; 16 steps add no photo at twice the cost).
+pub const DEFAULT_ROTATION_STEPS: u32 = 8;
 
 /// Gimbal pitch (degrees, −90 = nadir) within this of nadir lets relative
 /// altitude ÷ focal length stand for the photo's ground sample distance.
@@ -105,6 +121,8 @@ pub struct LocateOptions {
     pub rerank: RerankParams,
     /// Minimum RANSAC inliers for a candidate to count.
     pub min_candidate_inliers: usize,
+    /// Reranked tiles that must confirm a fix ([`MIN_CONFIRMING_TILES`]).
+    pub min_confirming_tiles: usize,
     /// Pose settings (pooled candidates: paper 5).
     pub fix: FixParams,
     /// With a DJI yaw ([`RotationSearch::Auto`]): localize with the recorded
@@ -139,6 +157,7 @@ impl Default for LocateOptions {
             scale_prior: true,
             rerank: RerankParams::default(),
             min_candidate_inliers: MIN_CANDIDATE_INLIERS,
+            min_confirming_tiles: MIN_CONFIRMING_TILES,
             fix: FixParams {
                 pnp: crate::pnp::PnpParams { min_inliers: MIN_POSE_INLIERS, ..Default::default() },
                 ..FixParams::default()
@@ -250,6 +269,34 @@ pub struct TopCandidate {
     pub rotation_deg: f64,
 }
 
+/// The pooled pose of one place among the reranked top-N (tiles within
+/// [`POOL_RADIUS_M`] of the place's best-ranked supported tile).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct PlaceReport {
+    /// Name of the place's best-ranked supported tile.
+    pub anchor: String,
+    /// Whether this place's pose passed every trust check.
+    pub localized: bool,
+    /// PnP inliers of the place's pose.
+    pub inliers: usize,
+    /// Camera centre, WGS84 `[lat, lon]` degrees, when a pose was refined
+    /// (also for an untrusted one: this is diagnostics, not a fix).
+    pub centre: Option<[f64; 2]>,
+    /// Why the pose was not trusted.
+    pub reason: Option<String>,
+}
+
+/// A reranked tile whose RANSAC inliers mostly contradict the fix's pose.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct RivalReport {
+    /// Tile name.
+    pub name: String,
+    /// Its RANSAC inliers.
+    pub inliers: usize,
+    /// How many of them the pose reprojects within its PnP threshold.
+    pub agreeing: usize,
+}
+
 /// A query view as used.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct ViewReport {
@@ -323,6 +370,14 @@ pub struct LocateReport {
     pub approximate: Option<[f64; 2]>,
     /// Reranked top-N.
     pub top5: Vec<TopCandidate>,
+    /// The pooled pose of each place among the top-N, in rank order.
+    pub places: Vec<PlaceReport>,
+    /// The reranked tile with the most RANSAC inliers that mostly disagree
+    /// with the fix's pose (localized fixes only).
+    pub rival: Option<RivalReport>,
+    /// Reranked tiles with support of which at least half the RANSAC
+    /// inliers agree with the fix's pose (localized fixes only, else 0).
+    pub confirming_tiles: usize,
     /// Global top-K.
     pub global_top50: Vec<GlobalHit>,
     /// EXIF GNSS of the photo.
@@ -594,26 +649,40 @@ impl Localizer {
         // place's best-ranked supported tile): a multi-region bundle can put a tile of
         // another region first on a handful of chance inliers. The place whose pose is
         // trusted with the most inliers wins; with none trusted, the top-1 place's answer.
-        let mut fix: Option<Fix> = None;
+        let mut fix: Option<(Fix, Option<RivalReport>, usize)> = None;
+        let mut places = Vec::new();
         for anchor in self.place_anchors(&top)? {
             let candidates = self.pooled_around(top.clone(), anchor)?;
             let mut f = position_fix(&candidates, &self.georefs, &camera, &fix_params)?;
             check_height(&mut f, recorded);
             check_heading(&mut f, heading_axis);
+            let (rival, confirming) = self.support_for(&f, &ranked, &camera)?;
+            check_confirmation(&mut f, confirming, opts.min_confirming_tiles);
+            places.push(PlaceReport {
+                anchor: self.georefs.get(anchor).map(|g| g.name.clone()).unwrap_or_default(),
+                localized: f.status == FixStatus::Localized,
+                inliers: f.inliers,
+                centre: match (f.status, f.lat_deg, f.lon_deg) {
+                    (FixStatus::Fallback, ..) => None,
+                    (_, Some(a), Some(b)) => Some([a, b]),
+                    _ => None,
+                },
+                reason: f.reason.clone(),
+            });
             let wins = match &fix {
                 None => true,
-                Some(b) => {
+                Some((b, ..)) => {
                     f.status == FixStatus::Localized
                         && (b.status != FixStatus::Localized || f.inliers > b.inliers)
                 }
             };
             if wins {
-                fix = Some(f);
+                fix = Some((f, rival, confirming));
             }
         }
-        let fix = match fix {
+        let (fix, rival, confirming_tiles) = match fix {
             Some(f) => f,
-            None => position_fix(&top, &self.georefs, &camera, &fix_params)?,
+            None => (position_fix(&top, &self.georefs, &camera, &fix_params)?, None, 0),
         };
         let t_pnp = clock.lap();
 
@@ -665,6 +734,9 @@ impl Localizer {
             footprint: fix.footprint_latlon.clone().filter(|_| localized),
             approximate,
             top5,
+            places,
+            rival,
+            confirming_tiles,
             global_top50: hits
                 .iter()
                 .enumerate()
@@ -714,6 +786,38 @@ impl Localizer {
             }
         }
         Ok(anchors)
+    }
+
+    /// Checks `fix`'s pose against every reranked candidate with support:
+    /// the number of tiles that confirm it (at least half of their RANSAC
+    /// inliers agree with the pose, [`Fix::agreeing_inliers`]) and the
+    /// strongest rival, the tile with the most RANSAC inliers of which fewer
+    /// than half agree (evidence for another place or orientation). A fix
+    /// without a pose has neither.
+    fn support_for(
+        &self,
+        fix: &Fix,
+        ranked: &[(RankedCandidate, f64)],
+        camera: &Camera,
+    ) -> Result<(Option<RivalReport>, usize)> {
+        if fix.solved.is_none() {
+            return Ok((None, 0));
+        }
+        let mut rival: Option<RivalReport> = None;
+        let mut confirming = 0;
+        for (c, _) in ranked.iter().filter(|(c, _)| !c.inliers.is_empty()) {
+            let agreeing = fix.agreeing_inliers(c, &self.georefs, camera)?.unwrap_or(0);
+            confirming += usize::from(2 * agreeing >= c.inliers.len());
+            let stronger = rival.as_ref().is_none_or(|r| c.inliers.len() > r.inliers);
+            if 2 * agreeing < c.inliers.len() && stronger {
+                rival = Some(RivalReport {
+                    name: self.georefs.get(c.tile).map(|g| g.name.clone()).unwrap_or_default(),
+                    inliers: c.inliers.len(),
+                    agreeing,
+                });
+            }
+        }
+        Ok((rival, confirming))
     }
 
     /// `top` with the inliers of every candidate whose tile lies more than
@@ -803,8 +907,23 @@ fn check_heading(fix: &mut Fix, axis: Option<(f64, f64)>) {
 
 /// `fix` made a fallback without a position, because its pose contradicts
 /// the photo's metadata (`why`).
+/// Demotes a localized `fix` that fewer than `needed` reranked tiles confirm
+/// (`confirming`, see [`MIN_CONFIRMING_TILES`]).
+fn check_confirmation(fix: &mut Fix, confirming: usize, needed: usize) {
+    if fix.status == FixStatus::Localized && confirming < needed {
+        demote(
+            fix,
+            format!(
+                "too few reference tiles confirm it: needed {needed}, got {confirming} \
+                 (one tile alone can agree by chance or by repeated structure)"
+            ),
+        );
+    }
+}
+
 fn demote(fix: &mut Fix, why: String) {
     fix.status = FixStatus::Fallback;
+    fix.solved = None;
     fix.lat_deg = None;
     fix.lon_deg = None;
     fix.reason = Some(format!("the camera pose is not trustworthy: {why}"));
@@ -883,16 +1002,83 @@ fn wrap(deg: f64) -> f64 {
     }
 }
 
-/// Planar distance in metres between two positions (UTM zone of `a`).
+/// Distance in metres between two positions: planar in the UTM zone of `a`
+/// (what a local error is measured in), or the great-circle distance on a
+/// sphere of the WGS84 mean radius where `b` is beyond that zone's reach (a
+/// fix in another region is still an error of so many kilometres). `None`
+/// only for positions that are not valid latitude/longitude.
 pub fn horizontal_distance_m(a: LatLon, b: LatLon) -> Option<f64> {
     let ua = to_utm(a).ok()?;
-    let ub = crate::geo::to_utm_in(b, ua.zone).ok()?;
-    Some(((ua.easting_m - ub.easting_m).powi(2) + (ua.northing_m - ub.northing_m).powi(2)).sqrt())
+    match crate::geo::to_utm_in(b, ua.zone) {
+        Ok(ub) => Some(libm::hypot(ua.easting_m - ub.easting_m, ua.northing_m - ub.northing_m)),
+        Err(_) => {
+            b.validate().ok()?;
+            Some(great_circle_m(a, b))
+        }
+    }
+}
+
+/// Haversine distance, metres, on a sphere of the WGS84 mean radius.
+fn great_circle_m(a: LatLon, b: LatLon) -> f64 {
+    const MEAN_EARTH_RADIUS_M: f64 = 6_371_008.8;
+    let (p1, p2) = (a.lat_deg.to_radians(), b.lat_deg.to_radians());
+    let dp = p2 - p1;
+    let dl = (b.lon_deg - a.lon_deg).to_radians();
+    let h = (dp / 2.0).sin().powi(2) + p1.cos() * p2.cos() * (dl / 2.0).sin().powi(2);
+    2.0 * MEAN_EARTH_RADIUS_M * h.sqrt().min(1.0).asin()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn distances_beyond_a_utm_zone_are_great_circle_metres() {
+        let brighton = LatLon { lat_deg: 46.8426, lon_deg: -91.9945 };
+        let near = LatLon { lat_deg: 46.8426, lon_deg: -91.9932 };
+        let d = horizontal_distance_m(brighton, near).unwrap();
+        assert!((d - 99.0).abs() < 1.0, "{d}");
+        // A quarter of the equator: π/2 · mean radius.
+        let (a, b) = (LatLon { lat_deg: 0.0, lon_deg: 0.0 }, LatLon { lat_deg: 0.0, lon_deg: 90.0 });
+        let q = horizontal_distance_m(a, b).unwrap();
+        assert!((q - std::f64::consts::FRAC_PI_2 * 6_371_008.8).abs() < 1e-3, "{q}");
+        // Brighton Beach (Duluth) to the aero-vloc map (Moscow region): about
+        // 8 000 km, whichever end the zone is taken from.
+        let moscow = LatLon { lat_deg: 55.5423, lon_deg: 38.2462 };
+        let (x, y) = (
+            horizontal_distance_m(brighton, moscow).unwrap(),
+            horizontal_distance_m(moscow, brighton).unwrap(),
+        );
+        assert!((7.5e6..8.5e6).contains(&x) && (x - y).abs() < 1e-6, "{x} {y}");
+        assert_eq!(horizontal_distance_m(brighton, LatLon { lat_deg: 95.0, lon_deg: 0.0 }), None);
+    }
+
+    #[test]
+    fn a_fix_needs_the_confirming_tiles() {
+        let mut f = Fix {
+            status: FixStatus::Localized,
+            lat_deg: Some(46.8),
+            lon_deg: Some(-92.0),
+            height_m: Some(40.0),
+            heading_deg: Some(45.0),
+            tilt_deg: Some(0.0),
+            inliers: 30,
+            correspondences: 40,
+            rmse_px: Some(2.0),
+            covariance_en_m2: Some([[1.0, 0.0], [0.0, 1.0]]),
+            reason: None,
+            footprint_latlon: None,
+            position_crs: None,
+            rotation_w2c: None,
+            top_tiles: vec![0, 1],
+            solved: None,
+        };
+        check_confirmation(&mut f, 2, MIN_CONFIRMING_TILES);
+        assert_eq!(f.status, FixStatus::Localized);
+        check_confirmation(&mut f, 1, MIN_CONFIRMING_TILES);
+        assert_eq!((f.status, f.lat_deg, f.solved), (FixStatus::Fallback, None, None));
+        assert!(f.reason.as_deref().is_some_and(|r| r.contains("needed 2, got 1")), "{f:?}");
+    }
 
     #[test]
     fn wrap_and_rotation_steps() {

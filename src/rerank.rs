@@ -4,10 +4,22 @@
 //! ([`crate::matching`]), the adaptive distance filter ([`crate::adf`]), then
 //! RANSAC ([`crate::ransac`]) on the surviving keypoint pairs, and a score:
 //!
-//! * **F_dist** (default): the mean displacement `‖q_k − r_k‖` of the inlier
+//! * **F_dist** (the paper's): the mean displacement `‖q_k − r_k‖` of the inlier
 //!   pairs as if the two images were overlaid, in pixels of the S×S frame
 //!   ([`FDIST_FRAME_PX`]); no transform is applied. Lower is better.
-//! * **F_num**: the inlier count. Higher is better.
+//! * **F_num** (default): the inlier count. Higher is better.
+//!
+//! **Why F_num is the default.** F_dist rewards a tile whose inliers sit at
+//! the same pixels as the photo's — a prior for "same centre, same
+//! orientation" (spec §9 item 9) that holds in the paper's benchmark, where a
+//! tile is cut around each photo, but not for a region cut into overlapping
+//! tiles (the photo lies anywhere in a tile) nor for an oblique frame, whose
+//! nadir is far from its image centre. It then ranks a tile with 8 chance
+//! inliers at a small displacement above the right tile with 24: measured on
+//! the OrthoLoC frame, F_dist puts three tiles of other regions in the
+//! top-5 and the frame is not localized; F_num puts five of its own tiles
+//! there and the pose is 2–6 m from the truth. The inlier count is also
+//! the usual verification score of visual localization pipelines.
 //!
 //! **The S-frame.** The reference code resizes both images to S×S
 //! (S = 500) before matching, so its 20 px RANSAC threshold and F_dist are in
@@ -47,9 +59,10 @@ pub const DEFAULT_TOP_N: usize = 5;
 #[serde(rename_all = "snake_case")]
 pub enum RerankScore {
     /// Mean inlier displacement in S-frame pixels, ascending (spec §5.4).
-    #[default]
     FDist,
-    /// Inlier count, descending (the paper's ablation).
+    /// Inlier count, descending (the paper's ablation; the default, see the
+    /// module docs).
+    #[default]
     FNum,
 }
 
@@ -156,12 +169,12 @@ pub fn to_frame(image_size: (u32, u32), p: [f64; 2]) -> [f64; 2] {
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
 pub struct RerankParams {
-    /// Adaptive distance filter mode (default: paper).
+    /// Adaptive distance filter mode (default: legacy).
     pub adf: AdfMode,
     /// RANSAC settings, threshold in S-frame pixels; `seed` is mixed with
     /// each candidate's global rank ([`candidate_seed`]).
     pub ransac: RansacParams,
-    /// Score used to order candidates (default: F_dist).
+    /// Score used to order candidates (default: F_num).
     pub score: RerankScore,
 }
 
@@ -394,8 +407,8 @@ mod tests {
     fn f_dist_is_the_mean_overlay_displacement_in_the_frame() {
         let q = query();
         let t = shifted_tile(&q, 12.0);
-        let c =
-            score_candidate(&q.features(), &t.features(), 7, 3, &RerankParams::default()).unwrap();
+        let p = RerankParams { score: RerankScore::FDist, ..Default::default() };
+        let c = score_candidate(&q.features(), &t.features(), 7, 3, &p).unwrap();
         assert_eq!((c.tile, c.global_rank), (7, 3));
         assert!(c.matches >= 20, "{}", c.matches);
         assert_eq!(c.inliers.len(), c.matches);
@@ -420,8 +433,8 @@ mod tests {
             Tile { kps: q.kps[..2].to_vec(), desc: q.desc[..32].to_vec(), size: (1000, 1000) };
         let empty = Tile { kps: vec![], desc: vec![], size: (100, 100) };
         for t in [&junk, &tiny, &empty] {
-            let c = score_candidate(&q.features(), &t.features(), 0, 0, &RerankParams::default())
-                .unwrap();
+            let p = RerankParams { score: RerankScore::FDist, ..Default::default() };
+            let c = score_candidate(&q.features(), &t.features(), 0, 0, &p).unwrap();
             assert_eq!(c.score, f64::INFINITY);
             assert!(c.inliers.is_empty() && c.transform.is_none());
             let p = RerankParams { score: RerankScore::FNum, ..Default::default() };
@@ -447,7 +460,8 @@ mod tests {
             (12, near.features()),
             (13, far2.features()),
         ];
-        let r = rerank(&q.features(), &cands, &RerankParams::default()).unwrap();
+        let p = RerankParams { score: RerankScore::FDist, ..Default::default() };
+        let r = rerank(&q.features(), &cands, &p).unwrap();
         assert_eq!(r.iter().map(|c| c.tile).collect::<Vec<_>>(), vec![12, 11, 13, 10]);
         assert_eq!(r.iter().map(|c| c.global_rank).collect::<Vec<_>>(), vec![2, 1, 3, 0]);
         let p = RerankParams { score: RerankScore::FNum, ..Default::default() };

@@ -36,10 +36,10 @@ pub struct PipelineArgs {
     #[arg(long)]
     pub bundle: Option<PathBuf>,
     /// Adaptive distance filter: paper, legacy or off.
-    #[arg(long, default_value = "paper")]
+    #[arg(long, default_value = "legacy")]
     pub adf: String,
     /// Rerank score: f_dist or f_num.
-    #[arg(long, default_value = "f_dist")]
+    #[arg(long, default_value = "f_num")]
     pub score: String,
     /// RANSAC model: euclidean, similarity, affine or projective.
     #[arg(long = "ransac-model", default_value = "affine")]
@@ -68,9 +68,15 @@ pub struct PipelineArgs {
     /// PnP inliers a fix needs to count as localized.
     #[arg(long, default_value_t = skyloc::localize::MIN_POSE_INLIERS)]
     pub min_pose_inliers: usize,
+    /// Reranked tiles that must each confirm a fix (1 for a bundle of non-overlapping tiles).
+    #[arg(long, default_value_t = skyloc::localize::MIN_CONFIRMING_TILES)]
+    pub min_confirming_tiles: usize,
     /// RANSAC inliers a reranked tile needs to take part in the pose.
     #[arg(long, default_value_t = skyloc::localize::MIN_CANDIDATE_INLIERS)]
     pub min_tile_inliers: usize,
+    /// Reranked tiles whose inliers are pooled into the pose (paper: 5).
+    #[arg(long, default_value_t = skyloc::rerank::DEFAULT_TOP_N)]
+    pub pose_candidates: usize,
     /// Tiles kept by global retrieval.
     #[arg(long, default_value_t = 50)]
     pub top_k: usize,
@@ -102,6 +108,10 @@ impl PipelineArgs {
         };
         let mut fix = LocateOptions::default().fix;
         fix.pnp.min_inliers = self.min_pose_inliers.max(skyloc::pnp::MIN_INLIERS);
+        if self.pose_candidates == 0 {
+            return Err(Error::bad_input("--pose-candidates", "needs at least one tile"));
+        }
+        fix.candidates = self.pose_candidates;
         if let Some(r) = self.merge_radius_m {
             if !(r >= 0.0 && r.is_finite()) {
                 return Err(Error::bad_input(
@@ -129,6 +139,7 @@ impl PipelineArgs {
             yaw_first: !self.no_yaw_first,
             global_top_k: self.top_k,
             min_candidate_inliers: self.min_tile_inliers,
+            min_confirming_tiles: self.min_confirming_tiles,
             intrinsics: self.intrinsics.as_deref().map(parse_intrinsics).transpose()?,
             ..LocateOptions::default()
         };
