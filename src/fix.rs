@@ -157,7 +157,10 @@ impl Fix {
     ) -> Result<Option<usize>> {
         let Some(s) = &self.solved else { return Ok(Some(0)) };
         let tile = tiles.get(c.tile).ok_or_else(|| {
-            Error::bad_input("reranked candidates", format!("tile id {} has no georeference", c.tile))
+            Error::bad_input(
+                "reranked candidates",
+                format!("tile id {} has no georeference", c.tile),
+            )
         })?;
         let mut agree = 0;
         for pair in &c.inliers {

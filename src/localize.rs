@@ -1039,7 +1039,8 @@ mod tests {
         let d = horizontal_distance_m(brighton, near).unwrap();
         assert!((d - 99.0).abs() < 1.0, "{d}");
         // A quarter of the equator: π/2 · mean radius.
-        let (a, b) = (LatLon { lat_deg: 0.0, lon_deg: 0.0 }, LatLon { lat_deg: 0.0, lon_deg: 90.0 });
+        let (a, b) =
+            (LatLon { lat_deg: 0.0, lon_deg: 0.0 }, LatLon { lat_deg: 0.0, lon_deg: 90.0 });
         let q = horizontal_distance_m(a, b).unwrap();
         assert!((q - std::f64::consts::FRAC_PI_2 * 6_371_008.8).abs() < 1e-3, "{q}");
         // Brighton Beach (Duluth) to the aero-vloc map (Moscow region): about

@@ -18,8 +18,13 @@ use std::sync::OnceLock;
 
 use skyloc::bundle::{write_bundle, Bundle, BundleLimits, TilingInfo};
 use skyloc::features::Extractor;
+use skyloc::geo::LatLon;
+use skyloc::georef::Crs;
 use skyloc::georef::{load_region_folder_with, RegionOptions};
-use skyloc::localize::{Localizer, LocateOptions, LocateStatus, Silent};
+use skyloc::localize::{
+    horizontal_distance_m, Localizer, LocateOptions, LocateStatus, Silent, DEFAULT_ROTATION_STEPS,
+};
+use skyloc::metrics::{camera_centre, pose_error};
 use skyloc::photo::Limits;
 use skyloc::reference::describe_reference_image;
 use skyloc::tiling::{DEFAULT_TILE_OVERLAP, DEFAULT_TILE_SIDE_M};
@@ -29,14 +34,22 @@ use skyloc::tiling::{DEFAULT_TILE_OVERLAP, DEFAULT_TILE_SIDE_M};
 const MAX_TRUSTED_ERROR_M: f64 = 25.0;
 
 /// Brighton photos (of 12) the shipped model must localize against the
-/// Brighton-only bundle (measured: 8, errors 1.0–8.7 m, with the pooled
-/// pairs merged and the recorded height/yaw restricting the pose search; 6
-/// before).
+/// Brighton-only bundle (measured: 8, errors 1.3–2.5 m, each fix confirmed
+/// by 3–4 tiles, with the inlier-count rerank and the released ADF; 8 with
+/// errors up to 8.7 m under F_dist and the paper's ADF).
 const MIN_BRIGHTON_LOCALIZED: usize = 7;
 
-/// Largest median error (metres) of the localized Brighton photos (measured 1.6 m;
+/// Largest median error (metres) of the localized Brighton photos (measured 1.5 m;
 /// the goal is ≤ 5 m).
 const MAX_BRIGHTON_MEDIAN_ERROR_M: f64 = 5.0;
+
+/// Largest horizontal distance (metres) between the OrthoLoC frame's fix and
+/// its true camera centre (measured 1.7 m; the camera is 100 m up and tilted
+/// 25°, and its height is the poorly constrained coordinate, ~14 m off).
+const MAX_ORTHOLOC_HORIZONTAL_ERROR_M: f64 = 10.0;
+
+/// Largest rotation error (degrees) of the OrthoLoC frame's pose (measured 2.2°).
+const MAX_ORTHOLOC_ROTATION_ERROR_DEG: f64 = 5.0;
 
 fn model_bytes() -> &'static [u8] {
     static M: OnceLock<Vec<u8>> = OnceLock::new();
@@ -51,9 +64,13 @@ fn extractor() -> Extractor {
 }
 
 fn bundle_bytes(rel_dir: &str, region: &str) -> Vec<u8> {
+    bundle_bytes_with(rel_dir, region, &RegionOptions::default())
+}
+
+fn bundle_bytes_with(rel_dir: &str, region: &str, options: &RegionOptions) -> Vec<u8> {
     let ex = extractor();
     let dir = data::data_dir().join(rel_dir);
-    let folder = load_region_folder_with(&dir, &RegionOptions::default()).unwrap();
+    let folder = load_region_folder_with(&dir, options).unwrap();
     let tiling = TilingInfo {
         tile_side_m: DEFAULT_TILE_SIDE_M,
         overlap: DEFAULT_TILE_OVERLAP,
@@ -69,14 +86,12 @@ fn bundle_bytes(rel_dir: &str, region: &str) -> Vec<u8> {
 
 fn brighton() -> &'static Localizer {
     static L: OnceLock<Localizer> = OnceLock::new();
-    L.get_or_init(|| {
-        let b = Bundle::from_bytes(
-            &bundle_bytes("brighton-beach/reference", "brighton-beach"),
-            &BundleLimits::default(),
-        )
-        .unwrap();
-        Localizer::new(extractor(), b).unwrap()
-    })
+    L.get_or_init(|| localizer(&bundle_bytes("brighton-beach/reference", "brighton-beach")))
+}
+
+fn localizer(bundle: &[u8]) -> Localizer {
+    Localizer::new(extractor(), Bundle::from_bytes(bundle, &BundleLimits::default()).unwrap())
+        .unwrap()
 }
 
 fn photos() -> Vec<String> {
@@ -136,7 +151,78 @@ fn a_photo_of_another_region_is_not_localized() {
         .unwrap();
     assert_eq!(r.status, LocateStatus::NotLocalized, "{r:?}");
     assert!(r.lat.is_none() && r.reason.is_some());
-    assert_eq!(r.views.len(), 4, "no yaw prior: four rotations");
+    assert_eq!(r.views.len(), DEFAULT_ROTATION_STEPS as usize, "no yaw prior: the rotation search");
+}
+
+#[test]
+fn the_aero_vloc_query_is_not_placed_in_a_lookalike_street() {
+    // Its own map, leaf-off satellite against a summer UAV frame: no method
+    // we measured registers the two (docs/results_notes.md), and the suburb
+    // repeats, so a tile 200 m away offers 20–30 consistent matches. The
+    // honest answers are "not localized" or a fix near the true centre.
+    let loc = localizer(&bundle_bytes("aero-vloc-sample/map", "aero-vloc-sample"));
+    let r = loc
+        .locate(
+            &data::read("aero-vloc-sample/queries/0.jpg"),
+            &Limits::default(),
+            &LocateOptions::default(),
+            &mut Silent,
+        )
+        .unwrap();
+    println!(
+        "{:?} {} inliers, {} confirming tiles: {:?}",
+        r.status, r.inliers, r.confirming_tiles, r.reason
+    );
+    if r.status == LocateStatus::Localized {
+        let truth = LatLon { lat_deg: 55.542349, lon_deg: 38.246245 };
+        let got = LatLon { lat_deg: r.lat.unwrap(), lon_deg: r.lon.unwrap() };
+        let e = horizontal_distance_m(got, truth).unwrap();
+        assert!(e <= MAX_TRUSTED_ERROR_M, "localized {e:.0} m from the image centre: {r:?}");
+    }
+}
+
+#[test]
+fn the_ortholoc_oblique_frame_is_localized_near_its_true_pose() {
+    let options = RegionOptions { crs_override: Some(Crs::LocalMetric) };
+    let loc = localizer(&bundle_bytes_with("ortholoc-demo/reference", "ortholoc-demo", &options));
+    let k = json_matrix(
+        &data::read("ortholoc-demo/gt/urban_residential_intrinsics.json"),
+        "intrinsics",
+    );
+    let pose =
+        json_matrix(&data::read("ortholoc-demo/gt/urban_residential_extrinsics.json"), "pose_w2c");
+    let opts = LocateOptions {
+        intrinsics: Some([k[0][0], k[1][1], k[0][2], k[1][2]]),
+        ..LocateOptions::default()
+    };
+    let r = loc
+        .locate(
+            &data::read("ortholoc-demo/query/urban_residential.jpg"),
+            &Limits::default(),
+            &opts,
+            &mut Silent,
+        )
+        .unwrap();
+    assert_eq!(r.status, LocateStatus::Localized, "{r:?}");
+    assert_eq!(r.pose_model, "general", "no gimbal metadata: the 6-DoF solver");
+    let rot: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| pose[i][j]));
+    let t = [pose[0][3], pose[1][3], pose[2][3]];
+    let p = r.position_crs.unwrap();
+    let e = pose_error(
+        [p.x, p.y, r.height_m.unwrap()],
+        &r.rotation_w2c.unwrap(),
+        camera_centre(&rot, &t),
+        &rot,
+    );
+    println!("{} inliers, {} confirming tiles: {e:?}", r.inliers, r.confirming_tiles);
+    assert!(e.horizontal_m <= MAX_ORTHOLOC_HORIZONTAL_ERROR_M, "{e:?}");
+    assert!(e.rotation_deg <= MAX_ORTHOLOC_ROTATION_ERROR_DEG, "{e:?}");
+}
+
+/// The rows of the 2-D array `key` of a JSON object.
+fn json_matrix(bytes: &[u8], key: &str) -> Vec<Vec<f64>> {
+    let v: serde_json::Value = serde_json::from_slice(bytes).unwrap();
+    serde_json::from_value(v[key].clone()).unwrap()
 }
 
 #[test]
