@@ -1,9 +1,10 @@
 //! Per-stage time of one real photo against the default region bundle, for
-//! five settings measured in the same run (medians of `SKYLOC_BENCH_RUNS`,
-//! default 5): the default (DJI yaw prior: the recorded yaw's view first), a
-//! 4-rotation search, no search (1 view), a 4-rotation search that reranks
-//! only the view the global retrieval chose per tile, and the default without
-//! the pose prior and the duplicate merge. Not a test: it prints medians.
+//! six settings measured in the same run (medians of `SKYLOC_BENCH_RUNS`,
+//! default 5): the default (DJI yaw prior: the recorded yaw's view first),
+//! the 8-rotation search a photo without yaw gets, a 4-rotation search, no
+//! search (1 view), a 4-rotation search that reranks only the view the
+//! global retrieval chose per tile, and the previous rerank defaults (the
+//! paper's ADF and F_dist, no tile confirmation). Not a test: it prints medians.
 //!
 //! Run: `bash scripts/build-bundle.sh && cargo bench --bench locate`
 //! (env: `SKYLOC_BUNDLE`, default `$HOME/.cache/skyloc/bundle/default.skyb`;
@@ -73,19 +74,21 @@ fn main() {
     let d = LocateOptions::default;
     let previous = {
         let mut o = d();
-        o.pose_prior = false;
-        o.fix.merge_radius_m = Some(0.0);
+        o.rerank.adf = skyloc::adf::AdfMode::Paper;
+        o.rerank.score = skyloc::rerank::RerankScore::FDist;
+        o.min_confirming_tiles = 1;
         o
     };
     let settings = [
         ("default (yaw prior)", d()),
+        ("8 rotations (no yaw)", LocateOptions { rotations: RotationSearch::Steps(8), ..d() }),
         ("4 rotations", LocateOptions { rotations: RotationSearch::Steps(4), ..d() }),
         ("1 view (no search)", LocateOptions { rotations: RotationSearch::Steps(1), ..d() }),
         (
             "4 rot., view by global",
             LocateOptions { rotations: RotationSearch::Steps(4), rerank_all_views: false, ..d() },
         ),
-        ("no pose prior, no merge", previous),
+        ("ADF paper, F_dist, 1 tile", previous),
     ];
     let mut totals = Vec::new();
     for (name, opts) in settings {

@@ -31,14 +31,22 @@ done
 "$S" eval --queries "$BR" --bundle "$B" --no-pose-prior --json > "$OUT/no_pose_prior.json"
 "$S" eval --queries "$BR" --bundle "$B" --merge-radius-m 0 --json > "$OUT/no_merge.json"
 "$S" eval --queries "$BR" --bundle "$B" --no-pose-prior --merge-radius-m 0 --json > "$OUT/no_pose_prior_no_merge.json"
-"$S" eval --queries "$DATA/aero-vloc-sample/queries/queries.csv" --images "$DATA/aero-vloc-sample/queries" --bundle "$B" --json > "$OUT/aero_vloc.json"
+"$S" eval --queries "$BR" --bundle "$B" --min-confirming-tiles 1 --json > "$OUT/no_confirmation.json"
+# The previous rerank defaults (the paper's ADF and F_dist) without the tile confirmation.
+"$S" eval --queries "$BR" --bundle "$B" --adf paper --score f_dist --min-confirming-tiles 1 --json > "$OUT/previous_defaults.json"
+AQ=(--queries "$DATA/aero-vloc-sample/queries/queries.csv" --images "$DATA/aero-vloc-sample/queries")
+"$S" eval "${AQ[@]}" --bundle "$B" --json > "$OUT/aero_vloc.json"
+"$S" eval "${AQ[@]}" --bundle "$B" --min-confirming-tiles 1 --json > "$OUT/aero_vloc_no_confirmation.json"
 # A photo from elsewhere: the aero-vloc query against a Brighton-only bundle.
 BB="$HOME/.cache/skyloc/bundle/brighton-only.skyb"
 "$S" bundle "$DATA/brighton-beach/reference" --model models/skyloc.onnx --out "$BB" --max-keypoints 512 > /dev/null
-"$S" eval --queries "$DATA/aero-vloc-sample/queries/queries.csv" --images "$DATA/aero-vloc-sample/queries" --bundle "$BB" --json > "$OUT/elsewhere.json"
+"$S" eval "${AQ[@]}" --bundle "$BB" --json > "$OUT/elsewhere.json"
+"$S" eval "${AQ[@]}" --bundle "$BB" --min-confirming-tiles 1 --json > "$OUT/elsewhere_no_confirmation.json"
 # OrthoLoC: the oblique frame with its calibrated intrinsics, pose compared with its 6-DoF truth.
 OL="$DATA/ortholoc-demo"
 "$S" locate "$OL/query/urban_residential.jpg" --bundle "$B" --intrinsics "$OL/gt/urban_residential_intrinsics.json" \
   --pose-gt "$OL/gt/urban_residential_extrinsics.json" --json > "$OUT/ortholoc.json"
+"$S" locate "$OL/query/urban_residential.jpg" --bundle "$B" --intrinsics "$OL/gt/urban_residential_intrinsics.json" \
+  --pose-gt "$OL/gt/urban_residential_extrinsics.json" --adf paper --score f_dist --json > "$OUT/ortholoc_paper_f_dist.json"
 python3 scripts/eval_report.py "$OUT" > docs/results.md
 echo "wrote docs/results.md"

@@ -68,20 +68,28 @@ if br:
         rows.append(summary_row("no scale prior", r))
     for name, label in [("no_pose_prior", "no pose prior (recorded height/yaw do not restrict the PnP hypotheses)"),
                         ("no_merge", "no merge of a keypoint's pairs from overlapping tiles"),
-                        ("no_pose_prior_no_merge", "neither (the previous pipeline)")]:
+                        ("no_pose_prior_no_merge", "neither"),
+                        ("no_confirmation", "no tile confirmation (a fix needs 1 confirming tile, default 2)"),
+                        ("previous_defaults", "previous defaults: ADF paper, F_dist, no tile confirmation")]:
         r = load(f"{name}.json")
         if r:
             rows.append(summary_row(label, r))
     if rows:
         out += ["## Ablations on Brighton (the paper's switches, our data)", "", HEAD] + rows + [""]
-for name, title in [("aero_vloc.json", "aero-vloc-sample query against the default bundle"),
-                    ("elsewhere.json", "a photo from elsewhere: the aero-vloc query against a Brighton-only bundle")]:
-    r = load(name)
+def one_query(q):
+    return (f"status **{q['status']}**, error {f(q['error_m'])} m, PnP inliers {q['inliers']}, "
+            f"top-1 tile {q['top1_tile']} ({q['top1_inliers']} RANSAC inliers), global top-1 centre {f(q['global_top1_distance_m'], 1)} m "
+            f"from the ground truth; reason: {q['reason'] or '–'}")
+
+
+for name, title in [("aero_vloc", "aero-vloc-sample query against the default bundle"),
+                    ("elsewhere", "a photo from elsewhere: the aero-vloc query against a Brighton-only bundle")]:
+    r = load(name + ".json")
     if r:
-        q = r["queries"][0]
-        out += [f"## {title}", "", f"status **{q['status']}**, error {f(q['error_m'])} m, PnP inliers {q['inliers']}, "
-                f"top-1 tile {q['top1_tile']} ({q['top1_inliers']} RANSAC inliers), global top-1 centre {f(q['global_top1_distance_m'], 1)} m "
-                f"from the ground truth; reason: {q['reason'] or '–'}", ""]
+        out += [f"## {title}", "", one_query(r["queries"][0]), ""]
+        r = load(name + "_no_confirmation.json")
+        if r:
+            out += ["Without the tile confirmation (`--min-confirming-tiles 1`): " + one_query(r["queries"][0]), ""]
 r = load("ortholoc.json")
 if r:
     e = r.get("pose_error")
@@ -93,6 +101,12 @@ if r:
             f"(ortholoc-demo DOP/xDOP tiles in their local metres). Status **{r['status']}**, PnP inliers {r['inliers']} of "
             f"{r['correspondences']}; true centre ({tc}) m; {got}. Top-5: "
             + ", ".join(f"{c['name']} ({c['inliers']})" for c in r["top5"]) + f"; reason: {r.get('reason') or '–'}", ""]
+r = load("ortholoc_paper_f_dist.json")
+if r:
+    e = r.get("pose_error")
+    out += ["With the paper's ADF and F_dist (`--adf paper --score f_dist`): status **" + r["status"] + "**, PnP inliers "
+            f"{r['inliers']}; top-5: " + ", ".join(f"{c['name']} ({c['inliers']})" for c in r["top5"])
+            + (f"; horizontal error {f(e['horizontal_m'])} m" if e else "") + f"; reason: {r.get('reason') or '–'}", ""]
 notes = os.path.join(os.path.dirname(d.rstrip("/")), "results_notes.md")
 if os.path.exists(notes):
     out += [open(notes).read()]
