@@ -1,6 +1,8 @@
 //! The whole CurriculumLoc pipeline for one photo against a region bundle:
 //! decode → query views (scale and rotation priors) → network → global top-K
-//! → rerank (ADF + RANSAC + F_dist) → pooled PnP → fix.
+//! → rerank (ADF + RANSAC + F_num) → pooled PnP per place → trust checks
+//! (the photo's recorded height and yaw, and [`MIN_CONFIRMING_TILES`] tiles
+//! that each confirm the pose on their own) → fix.
 //!
 //! The library reads no clock: the caller's [`Observer`] supplies the time
 //! for the per-stage timings and receives progress (it can cancel by
@@ -62,16 +64,22 @@ pub const DUPLICATE_RADIUS_CELLS: f64 = 1.0;
 pub const HEADING_PRIOR_TOLERANCE_DEG: f64 = 15.0;
 
 /// A fix needs at least this many reranked tiles that each confirm its pose
-/// on their own: at least half of a tile's RANSAC inliers reprojected by the
-/// pose within the PnP threshold. Bundles are cut with half overlap
-/// ([`crate::tiling::DEFAULT_TILE_OVERLAP`]), so the ground a photo shows
-/// is in two or more tiles, each with its own keypoints and its own RANSAC;
-/// a consensus that only one tile produces is what chance matches or
-/// repeated structure give. Measured: every wrong fix our photos produced
-/// under any rerank setting (the aero-vloc query 178–263 m off in its own
-/// suburb, the same query "found" in a Brighton-only bundle, a Brighton photo
-/// placed in the aero-vloc map) had exactly one; right fixes had 2–9.
-/// Set it to 1 for a bundle of non-overlapping tiles.
+/// on their own: the pose reprojects, within its PnP threshold, at least as
+/// many of the tile's RANSAC inliers as a tile needs to take part at all
+/// ([`MIN_CANDIDATE_INLIERS`]), and at least half of them. Bundles are cut
+/// with half overlap ([`crate::tiling::DEFAULT_TILE_OVERLAP`]), so the
+/// ground a photo shows is in two or more tiles, each with its own keypoints
+/// and its own RANSAC; a consensus that only one tile produces is what
+/// chance matches or repeated structure give. Measured: every wrong fix our
+/// photos produced under any rerank setting (the aero-vloc query 178–263 m
+/// off in its own suburb, the same query "found" in a Brighton-only bundle,
+/// a Brighton photo placed in the aero-vloc map) had one confirming tile;
+/// right fixes had 3–9, the second best with 12–33 agreeing inliers. The
+/// agreeing-inlier floor matters: without the pose prior one Brighton photo
+/// was placed in the Turku map on 12 inliers, "confirmed" by the half-
+/// overlapping neighbour tile with 6 of its 9 inliers — the same chance
+/// matches on the shared ground. Set it to 1 for a bundle of non-overlapping
+/// tiles.
 pub const MIN_CONFIRMING_TILES: usize = 2;
 
 /// Rotations tried without a yaw prior, every 45°: the network matches views
@@ -656,7 +664,8 @@ impl Localizer {
             let mut f = position_fix(&candidates, &self.georefs, &camera, &fix_params)?;
             check_height(&mut f, recorded);
             check_heading(&mut f, heading_axis);
-            let (rival, confirming) = self.support_for(&f, &ranked, &camera)?;
+            let (rival, confirming) =
+                self.support_for(&f, &ranked, &camera, opts.min_candidate_inliers)?;
             check_confirmation(&mut f, confirming, opts.min_confirming_tiles);
             places.push(PlaceReport {
                 anchor: self.georefs.get(anchor).map(|g| g.name.clone()).unwrap_or_default(),
@@ -789,16 +798,17 @@ impl Localizer {
     }
 
     /// Checks `fix`'s pose against every reranked candidate with support:
-    /// the number of tiles that confirm it (at least half of their RANSAC
-    /// inliers agree with the pose, [`Fix::agreeing_inliers`]) and the
-    /// strongest rival, the tile with the most RANSAC inliers of which fewer
-    /// than half agree (evidence for another place or orientation). A fix
-    /// without a pose has neither.
+    /// the number of tiles that confirm it — the pose reprojects at least
+    /// `min_agreeing` of the tile's RANSAC inliers and at least half of them
+    /// ([`Fix::agreeing_inliers`]) — and the strongest rival, the tile with
+    /// the most RANSAC inliers of which fewer than half agree (evidence for
+    /// another place or orientation). A fix without a pose has neither.
     fn support_for(
         &self,
         fix: &Fix,
         ranked: &[(RankedCandidate, f64)],
         camera: &Camera,
+        min_agreeing: usize,
     ) -> Result<(Option<RivalReport>, usize)> {
         if fix.solved.is_none() {
             return Ok((None, 0));
@@ -807,9 +817,10 @@ impl Localizer {
         let mut confirming = 0;
         for (c, _) in ranked.iter().filter(|(c, _)| !c.inliers.is_empty()) {
             let agreeing = fix.agreeing_inliers(c, &self.georefs, camera)?.unwrap_or(0);
-            confirming += usize::from(2 * agreeing >= c.inliers.len());
+            let mostly = 2 * agreeing >= c.inliers.len();
+            confirming += usize::from(mostly && agreeing >= min_agreeing);
             let stronger = rival.as_ref().is_none_or(|r| c.inliers.len() > r.inliers);
-            if 2 * agreeing < c.inliers.len() && stronger {
+            if !mostly && stronger {
                 rival = Some(RivalReport {
                     name: self.georefs.get(c.tile).map(|g| g.name.clone()).unwrap_or_default(),
                     inliers: c.inliers.len(),
