@@ -68,7 +68,7 @@ fn main() {
     let photo = std::fs::read(&photo_path).expect("photo");
     println!("photo {} against {} ({tiles} tiles, {:.1} MB); model load + optimize {model_ms:.0} ms, bundle load + check {bundle_ms:.0} ms; {runs} runs each", photo_path.display(), bundle_path.display(), bytes.len() as f64 / 1e6);
     println!(
-        "{:<22} {:>8} {:>9} {:>8} {:>8} {:>7} {:>8}  views  status",
+        "{:<26} {:>8} {:>9} {:>8} {:>8} {:>7} {:>8}  views  status",
         "setting", "decode", "features", "global", "rerank", "pnp", "total"
     );
     let d = LocateOptions::default;
@@ -104,9 +104,9 @@ fn main() {
         let m = |f: fn(&StageTimings) -> f64| median(t.iter().map(f).collect());
         let r = last.expect("runs > 0");
         let total = m(|s| s.total);
-        totals.push(total);
+        totals.push((name, total));
         println!(
-            "{name:<22} {:>8.1} {:>9.1} {:>8.2} {:>8.1} {:>7.1} {:>8.1}  {:>5}  {:?}",
+            "{name:<26} {:>8.1} {:>9.1} {:>8.2} {:>8.1} {:>7.1} {:>8.1}  {:>5}  {:?}",
             m(|s| s.decode),
             m(|s| s.features),
             m(|s| s.global),
@@ -117,11 +117,7 @@ fn main() {
             r.status
         );
     }
-    println!(
-        "ratios of total time to the default: 4 rotations {:.2}×, 1 view {:.2}×, 4 rotations reranking the global's view {:.2}×, no pose prior and no merge {:.2}×",
-        totals[1] / totals[0],
-        totals[2] / totals[0],
-        totals[3] / totals[0],
-        totals[4] / totals[0]
-    );
+    let ratios: Vec<String> =
+        totals[1..].iter().map(|(n, t)| format!("{n} {:.2}×", t / totals[0].1)).collect();
+    println!("ratios of total time to the default: {}", ratios.join(", "));
 }
