@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The project's whole test suite — what CI runs (`.ci/run`) and what the README names.
 #   1. installs missing tools (scripts/setup-tests.sh, idempotent)
-#   2. native unit + integration tests (cargo test), including real-data tests on ../shared/data
+#   2. native unit + integration tests (cargo test), including real-data tests on ../shared/data,
+#      and the API docs without broken intra-doc links (cargo doc, warnings are errors)
 #   3. the library for wasm32-unknown-unknown
 #   4. wasm-bindgen-test in headless Debian Chromium (native vs wasm parity)
 #   5. Python oracle tests: OpenCV / pyproj against our answers on the same inputs
@@ -22,6 +23,9 @@ bash scripts/setup-tests.sh
 
 step "native tests (cargo test)"
 cargo test --all-features
+
+step "API docs build without broken links (cargo doc)"
+RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --lib --quiet
 
 # The WebAssembly checks compile as the shipped module is (scripts/web-build.sh): with simd128,
 # so the browser test runs the SIMD matching kernel. One flag set for both steps shares one cache.

@@ -34,7 +34,7 @@
 //! | [`fix`] | pooled top-5 inliers lifted to the ground → PnP → latitude/longitude, or an honest fallback |
 //! | [`retrieval`] | exact global top-K over the bundle's tile descriptors |
 //! | [`tiling`] | cutting large orthophotos into overlapping reference tiles |
-//! | [`reference`] | reference tiles for a bundle: cut, described by the network, map JPEG |
+//! | [`reference`](mod@reference) | reference tiles for a bundle: cut, described by the network, map JPEG |
 //! | [`localize`] | the whole pipeline for one photo: views → retrieval → rerank → PnP, with progress and timings |
 //! | [`metrics`] | recall@N and position-error statistics |
 //! | `wasm` | (wasm32 only) the JavaScript bindings the Web Worker calls |

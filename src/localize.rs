@@ -74,7 +74,7 @@ pub const HEADING_PRIOR_TOLERANCE_DEG: f64 = 15.0;
 /// photos produced under any rerank setting (the aero-vloc query 178–263 m
 /// off in its own suburb, the same query "found" in a Brighton-only bundle,
 /// a Brighton photo placed in the aero-vloc map) had one confirming tile;
-/// right fixes had 3–9, the second best with 12–33 agreeing inliers. The
+/// right fixes had 2–9, the second best with 12–33 agreeing inliers. The
 /// agreeing-inlier floor matters: without the pose prior one Brighton photo
 /// was placed in the Turku map on 12 inliers, "confirmed" by the half-
 /// overlapping neighbour tile with 6 of its 9 inliers — the same chance
@@ -84,8 +84,10 @@ pub const MIN_CONFIRMING_TILES: usize = 2;
 
 /// Rotations tried without a yaw prior, every 45°: the network matches views
 /// within about ±10–20° of the truth, so 90° steps leave most headings
-/// between views (measured on Brighton with the yaw ignored: 4 steps 2–5 of
-/// 12 photos, 8 steps 8 of 12; 16 steps add no photo at twice the cost).
+/// between views (measured on Brighton with the yaw ignored: 4 steps
+/// localize 3 of 12 photos, 8 steps 8 of 12, 16 steps also 8 at twice the
+/// cost). Each step is one network pass and one rerank: 8 steps cost 6.6×
+/// a single view natively.
 pub const DEFAULT_ROTATION_STEPS: u32 = 8;
 
 /// Gimbal pitch (degrees, −90 = nadir) within this of nadir lets relative
@@ -287,8 +289,8 @@ pub struct PlaceReport {
     pub localized: bool,
     /// PnP inliers of the place's pose.
     pub inliers: usize,
-    /// Camera centre, WGS84 `[lat, lon]` degrees, when a pose was refined
-    /// (also for an untrusted one: this is diagnostics, not a fix).
+    /// Camera centre, WGS84 `[lat, lon]` degrees, when this place's pose
+    /// was trusted (a place in a local metric frame has none).
     pub centre: Option<[f64; 2]>,
     /// Why the pose was not trusted.
     pub reason: Option<String>,
@@ -383,8 +385,8 @@ pub struct LocateReport {
     /// The reranked tile with the most RANSAC inliers that mostly disagree
     /// with the fix's pose (localized fixes only).
     pub rival: Option<RivalReport>,
-    /// Reranked tiles with support of which at least half the RANSAC
-    /// inliers agree with the fix's pose (localized fixes only, else 0).
+    /// Reranked tiles that confirm the pose of the reported place on their
+    /// own (see [`MIN_CONFIRMING_TILES`]); 0 when that place had no pose.
     pub confirming_tiles: usize,
     /// Global top-K.
     pub global_top50: Vec<GlobalHit>,
@@ -916,8 +918,6 @@ fn check_heading(fix: &mut Fix, axis: Option<(f64, f64)>) {
     }
 }
 
-/// `fix` made a fallback without a position, because its pose contradicts
-/// the photo's metadata (`why`).
 /// Demotes a localized `fix` that fewer than `needed` reranked tiles confirm
 /// (`confirming`, see [`MIN_CONFIRMING_TILES`]).
 fn check_confirmation(fix: &mut Fix, confirming: usize, needed: usize) {
@@ -932,6 +932,9 @@ fn check_confirmation(fix: &mut Fix, confirming: usize, needed: usize) {
     }
 }
 
+/// `fix` made a fallback without a position, because its pose is not
+/// trustworthy (`why`: it contradicts the photo's metadata or lacks
+/// confirmation).
 fn demote(fix: &mut Fix, why: String) {
     fix.status = FixStatus::Fallback;
     fix.solved = None;
