@@ -156,12 +156,7 @@ impl Fix {
         camera: &Camera,
     ) -> Result<Option<usize>> {
         let Some(s) = &self.solved else { return Ok(Some(0)) };
-        let tile = tiles.get(c.tile).ok_or_else(|| {
-            Error::bad_input(
-                "reranked candidates",
-                format!("tile id {} has no georeference", c.tile),
-            )
-        })?;
+        let tile = georef_of(tiles, c.tile)?;
         let mut agree = 0;
         for pair in &c.inliers {
             let Ok(world) = lift_to_ground(tile, &s.frame, pair.tile_px) else { return Ok(None) };
@@ -327,6 +322,14 @@ pub struct GroundCorrespondence {
     pub ground: LatLon,
 }
 
+/// The georeference of caller tile id `id`; a [`Error::BadInput`] naming
+/// the id when `tiles` has none.
+fn georef_of(tiles: &[TileGeoref], id: usize) -> Result<&TileGeoref> {
+    tiles.get(id).ok_or_else(|| {
+        Error::bad_input("reranked candidates", format!("tile id {id} has no georeference"))
+    })
+}
+
 /// A tile pixel lifted to the ground plane of `frame`: `(east, north, 0)` metres.
 pub fn lift_to_ground(tile: &TileGeoref, frame: &GroundFrame, px: [f64; 2]) -> Result<[f64; 3]> {
     let [e, n] = frame.pixel_to_local(tile, px)?;
@@ -346,12 +349,7 @@ pub fn pooled_correspondences(
 ) -> Result<Vec<Correspondence>> {
     let mut out = Vec::new();
     for c in ranked.iter().take(count) {
-        let tile = tiles.get(c.tile).ok_or_else(|| {
-            Error::bad_input(
-                "reranked candidates",
-                format!("tile id {} has no georeference", c.tile),
-            )
-        })?;
+        let tile = georef_of(tiles, c.tile)?;
         for pair in &c.inliers {
             let world_m = lift_to_ground(tile, frame, pair.tile_px)
                 .with_context(|| format!("tile {}", tile.name))?;
@@ -418,9 +416,7 @@ pub fn position_fix(
             "no reference tile shares enough consistent matches with the photo",
         ));
     };
-    let top_tile = tiles.get(top.tile).ok_or_else(|| {
-        Error::bad_input("reranked candidates", format!("tile id {} has no georeference", top.tile))
-    })?;
+    let top_tile = georef_of(tiles, top.tile)?;
     let frame = GroundFrame::centred_on(top_tile)?;
     let mut correspondences = pooled_correspondences(ranked, tiles, &frame, params.candidates)?;
     if let Some(r) = params.merge_radius_m.filter(|r| *r > 0.0 && r.is_finite()) {
@@ -579,6 +575,21 @@ mod tests {
         }
     }
 
+    /// Tiles `a` and `b` (see [`tile`]) whose top-left corners lie 100 m
+    /// north of a point near Brighton Beach (returned as UTM), `a`'s 100 m
+    /// west of it and `b`'s `b_east_m` east of it (−100: the same ground as
+    /// `a`); a 1000 × 750 px, 70° camera; the frame centred on `a`.
+    fn two_tiles(b_east_m: f64) -> (crate::geo::Utm, Vec<TileGeoref>, Camera, GroundFrame) {
+        let u = to_utm(LatLon { lat_deg: 46.8426, lon_deg: -91.9945 }).unwrap();
+        let tiles = vec![
+            tile("a", u.zone, u.easting_m - 100.0, u.northing_m + 100.0),
+            tile("b", u.zone, u.easting_m + b_east_m, u.northing_m + 100.0),
+        ];
+        let camera = Camera::from_hfov(1000, 750, 70.0).unwrap();
+        let frame = GroundFrame::centred_on(&tiles[0]).unwrap();
+        (u, tiles, camera, frame)
+    }
+
     /// A nadir camera 60 m above `(east, north)` of the frame, image up = north.
     fn nadir_pose(centre: [f64; 3]) -> crate::pnp::Pose {
         // Camera x = east, y = south, z = down.
@@ -639,15 +650,8 @@ mod tests {
 
     #[test]
     fn a_keypoint_seen_in_overlapping_tiles_counts_once() {
-        let ll = LatLon { lat_deg: 46.8426, lon_deg: -91.9945 };
-        let u = to_utm(ll).unwrap();
         // The same ground twice: every photo keypoint is matched in both tiles.
-        let tiles = vec![
-            tile("a", u.zone, u.easting_m - 100.0, u.northing_m + 100.0),
-            tile("a2", u.zone, u.easting_m - 100.0, u.northing_m + 100.0),
-        ];
-        let camera = Camera::from_hfov(1000, 750, 70.0).unwrap();
-        let frame = GroundFrame::centred_on(&tiles[0]).unwrap();
+        let (_, tiles, camera, frame) = two_tiles(-100.0);
         let pose = nadir_pose([0.0, 0.0, 60.0]);
         let ranked = seen_by(&tiles, &frame, &pose, &camera, 8, |k| {
             [150.0 + 13.0 * k as f64, 160.0 + (k * 37 % 80) as f64]
@@ -668,14 +672,7 @@ mod tests {
 
     #[test]
     fn pooled_pnp_recovers_the_camera_over_two_tiles() {
-        let ll = LatLon { lat_deg: 46.8426, lon_deg: -91.9945 };
-        let u = to_utm(ll).unwrap();
-        let tiles = vec![
-            tile("a", u.zone, u.easting_m - 100.0, u.northing_m + 100.0),
-            tile("b", u.zone, u.easting_m + 100.0, u.northing_m + 100.0),
-        ];
-        let camera = Camera::from_hfov(1000, 750, 70.0).unwrap();
-        let frame = GroundFrame::centred_on(&tiles[0]).unwrap();
+        let (u, tiles, camera, frame) = two_tiles(100.0);
         let GroundFrame::Geographic(local) = frame else { panic!("UTM tiles: geographic frame") };
         let truth_local = [35.0, -12.0, 60.0];
         let pose = nadir_pose(truth_local);
@@ -700,14 +697,8 @@ mod tests {
 
     #[test]
     fn tiles_agree_with_the_pose_they_were_seen_by_and_not_with_another() {
-        let u = to_utm(LatLon { lat_deg: 46.8426, lon_deg: -91.9945 }).unwrap();
-        let tiles = vec![
-            tile("a", u.zone, u.easting_m - 100.0, u.northing_m + 100.0),
-            tile("b", u.zone, u.easting_m + 100.0, u.northing_m + 100.0),
-            local_tile("l", 0.0, 0.0),
-        ];
-        let camera = Camera::from_hfov(1000, 750, 70.0).unwrap();
-        let frame = GroundFrame::centred_on(&tiles[0]).unwrap();
+        let (_, mut tiles, camera, frame) = two_tiles(100.0);
+        tiles.push(local_tile("l", 0.0, 0.0));
         let px = |k: usize| [13.0 + 6.5 * k as f64, 17.0 + (k * 37 % 380) as f64];
         let geo = &tiles[..2];
         let ranked = seen_by(geo, &frame, &nadir_pose([35.0, -12.0, 60.0]), &camera, 60, px);

@@ -484,6 +484,20 @@ pub fn planar_distance_m(a: &Utm, b: &Utm) -> Result<f64> {
     Ok(libm::hypot(en[0], en[1]))
 }
 
+/// Mean radius of the WGS84 ellipsoid, (2a + b) / 3, metres.
+pub const MEAN_EARTH_RADIUS_M: f64 = 6_371_008.8;
+
+/// Haversine distance between `a` and `b`, metres, on a sphere of
+/// [`MEAN_EARTH_RADIUS_M`] (within about 0.5 % of the ellipsoidal distance):
+/// for positions too far apart for one UTM zone.
+pub fn great_circle_distance_m(a: LatLon, b: LatLon) -> f64 {
+    let (p1, p2) = (a.lat_deg.to_radians(), b.lat_deg.to_radians());
+    let dp = p2 - p1;
+    let dl = (b.lon_deg - a.lon_deg).to_radians();
+    let h = (dp / 2.0).sin().powi(2) + p1.cos() * p2.cos() * (dl / 2.0).sin().powi(2);
+    2.0 * MEAN_EARTH_RADIUS_M * h.sqrt().min(1.0).asin()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -674,8 +674,7 @@ impl Localizer {
                 localized: f.status == FixStatus::Localized,
                 inliers: f.inliers,
                 centre: match (f.status, f.lat_deg, f.lon_deg) {
-                    (FixStatus::Fallback, ..) => None,
-                    (_, Some(a), Some(b)) => Some([a, b]),
+                    (FixStatus::Localized, Some(a), Some(b)) => Some([a, b]),
                     _ => None,
                 },
                 reason: f.reason.clone(),
@@ -1027,19 +1026,9 @@ pub fn horizontal_distance_m(a: LatLon, b: LatLon) -> Option<f64> {
         Ok(ub) => Some(libm::hypot(ua.easting_m - ub.easting_m, ua.northing_m - ub.northing_m)),
         Err(_) => {
             b.validate().ok()?;
-            Some(great_circle_m(a, b))
+            Some(crate::geo::great_circle_distance_m(a, b))
         }
     }
-}
-
-/// Haversine distance, metres, on a sphere of the WGS84 mean radius.
-fn great_circle_m(a: LatLon, b: LatLon) -> f64 {
-    const MEAN_EARTH_RADIUS_M: f64 = 6_371_008.8;
-    let (p1, p2) = (a.lat_deg.to_radians(), b.lat_deg.to_radians());
-    let dp = p2 - p1;
-    let dl = (b.lon_deg - a.lon_deg).to_radians();
-    let h = (dp / 2.0).sin().powi(2) + p1.cos() * p2.cos() * (dl / 2.0).sin().powi(2);
-    2.0 * MEAN_EARTH_RADIUS_M * h.sqrt().min(1.0).asin()
 }
 
 #[cfg(test)]
