@@ -456,13 +456,27 @@ impl std::fmt::Display for PnpRejection {
                 write!(f, "camera centre is {height_m:.2} m above the ground plane, not above it")
             }
             PnpRejection::HighRmse { rmse_px, max_px } => {
-                write!(f, "inlier RMSE {rmse_px:.2} px exceeds {max_px:.2} px")
+                let (v, m) = distinct_decimals(*rmse_px, *max_px);
+                write!(f, "inlier RMSE {v} px exceeds {m} px")
             }
             PnpRejection::Uncertain { std_m, max_m } => {
-                write!(f, "position standard deviation {std_m:.2} m exceeds {max_m:.2} m")
+                let (v, m) = distinct_decimals(*std_m, *max_m);
+                write!(f, "position standard deviation {v} m exceeds {m} m")
             }
         }
     }
+}
+
+/// `value` and the `limit` it exceeds with two decimals, or as many more
+/// (up to six) as it takes for them not to read the same.
+fn distinct_decimals(value: f64, limit: f64) -> (String, String) {
+    for d in 2..6 {
+        let (v, m) = (format!("{value:.d$}"), format!("{limit:.d$}"));
+        if v != m {
+            return (v, m);
+        }
+    }
+    (format!("{value:.6}"), format!("{limit:.6}"))
 }
 
 /// Result of [`solve_planar_pnp`].
@@ -1363,6 +1377,14 @@ mod tests {
     fn rotation_angle(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
         let m = a.transpose() * b;
         (((m.trace() - 1.0) / 2.0).clamp(-1.0, 1.0)).acos()
+    }
+
+    #[test]
+    fn a_rejection_never_reads_as_a_value_exceeding_itself() {
+        let r = PnpRejection::HighRmse { rmse_px: 20.5712, max_px: 20.5699 };
+        assert_eq!(r.to_string(), "inlier RMSE 20.571 px exceeds 20.570 px");
+        let r = PnpRejection::Uncertain { std_m: 30.0, max_m: 25.0 };
+        assert_eq!(r.to_string(), "position standard deviation 30.00 m exceeds 25.00 m");
     }
 
     #[test]

@@ -57,6 +57,18 @@ class LocalGlobalExport(torch.nn.Module):
         return dense, g
 
 
+class LocalCnnGlobalExport(torch.nn.Module):
+    """Two networks, one interface: "dense" from Swin-Descriptors, "global" from the separate
+    small CNN + NetVLAD (train_global.py --backbone cnn), so the runtime can use either."""
+
+    def __init__(self, net, cnn):
+        super().__init__()
+        self.net, self.cnn = net, cnn
+
+    def forward(self, image):
+        return self.net(image, train_stride8=False), self.cnn(image)
+
+
 class LocalExport(torch.nn.Module):
     def __init__(self, net):
         super().__init__()
@@ -156,10 +168,18 @@ def main():
         g = torch.load(a.global_ckpt, map_location="cpu", weights_only=False)
         head = NetVLAD(g["C"], g["K"], g["dim"])
         head.load_state_dict(g["head"])
-        wrap = LocalGlobalExport(net, head.eval(), g["level"]).eval()
+        if g.get("backbone", "swin") == "cnn":
+            from skyloc_train.cnn_global import CNNGlobal
+            cnn = CNNGlobal(g["K"], g["dim"])
+            cnn.backbone.load_state_dict(g["cnn"])
+            cnn.head.load_state_dict(g["head"])
+            wrap = LocalCnnGlobalExport(net, cnn.eval()).eval()
+            meta["global"] = {"backbone": "cnn", "K": g["K"], "dim": g["dim"], "C": g["C"], "step": g.get("step")}
+        else:
+            wrap = LocalGlobalExport(net, head.eval(), g["level"]).eval()
+            meta["global"] = {"level": g["level"], "K": g["K"], "dim": g["dim"], "C": g["C"], "step": g.get("step")}
         names = ["dense", "global"]
         meta["global_ckpt"] = os.path.relpath(a.global_ckpt)
-        meta["global"] = {"level": g["level"], "K": g["K"], "dim": g["dim"], "C": g["C"], "step": g.get("step")}
     else:
         wrap = LocalExport(net).eval()
     if a.fp16_weights:

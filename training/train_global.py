@@ -1,8 +1,10 @@
 #!/usr/bin/env python3
 """Train the NetVLAD global descriptor (spec §4) on top of a trained, FROZEN Swin-Descriptors
-backbone (one network pass gives local + global features).
+backbone (one network pass gives local + global features), or -- for the comparison issue #3 asks
+for -- on a separate small CNN trained with the head (`--backbone cnn`, skyloc_train/cnn_global.py).
 
   python training/train_global.py --local-ckpt training/runs/ship_v1/best.pt --name glob_v1 --steps 400
+  python training/train_global.py --backbone cnn --name globcnn_v1 --steps 2000 --lr 3e-4
 
 Features: a decoder level of the Swin U-Net (--level 1 -> 28x28 x 2C for the shipped config).
 Head: per-location L2, soft-assignment 1x1 conv (K clusters), residuals, intra-norm, L2, then a
@@ -33,6 +35,7 @@ import torch.nn.functional as F
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from skyloc_train import data as D  # noqa: E402
 from skyloc_train.features import load_net  # noqa: E402
+from skyloc_train.cnn_global import SmallVGG  # noqa: E402
 from skyloc_train.swin_unet import NetVLAD  # noqa: E402
 
 torch.set_num_threads(int(os.environ.get("SKYLOC_TRAIN_THREADS", "1")))
@@ -46,8 +49,8 @@ GLOBAL_SOURCES = ["akagi-uav-satellite", "srif-optical-optical", "skoltech-uav-s
 class ViewSampler:
     """Two views of the same place: crop of A around cA and crop of B around H_ab(cA)."""
 
-    def __init__(self, sources, crop=224):
-        self.items = [p for s in GLOBAL_SOURCES for p in sources.get(s, [])]
+    def __init__(self, sources, crop=224, names=GLOBAL_SOURCES):
+        self.items = [p for s in names for p in sources.get(s, [])]
         self.cache = D.ImageCache()
         self.crop = crop
 
@@ -87,6 +90,34 @@ def vlad_feats(net, x, level):
         return t.transpose(1, 2).reshape(B, C, r, r)
 
 
+class SwinFeatures(torch.nn.Module):
+    """The frozen Swin-Descriptors decoder level `level` as a (B, C, r, r) feature map."""
+
+    trainable = False
+
+    def __init__(self, ckpt, level):
+        super().__init__()
+        self.net, self.level = load_net(ckpt), level
+        for q in self.net.parameters():
+            q.requires_grad_(False)
+
+    def forward(self, x):
+        return vlad_feats(self.net, x, self.level)
+
+
+class CNNFeatures(torch.nn.Module):
+    """The separate small CNN (skyloc_train.cnn_global.SmallVGG), trained with the head."""
+
+    trainable = True
+
+    def __init__(self):
+        super().__init__()
+        self.net = SmallVGG()
+
+    def forward(self, x):
+        return self.net(x)
+
+
 def batch_views(vs, items, rng, n, jitter):
     a, b = [], []
     chosen = rng.choice(len(items), size=n, replace=len(items) < n)
@@ -101,10 +132,10 @@ def batch_views(vs, items, rng, n, jitter):
     return torch.from_numpy(np.stack(a)), torch.from_numpy(np.stack(b))
 
 
-@torch.no_grad()
-def recall(net, head, level, val_items, vs, seed=7, per_item=2):
-    """Database: view of A at per_item places per validation pair (no rotation);
-    queries: rotated / rescaled views of B at the same places.  Positive = same place."""
+def validation_views(val_items, vs, seed=7, per_item=2):
+    """The held-out retrieval benchmark, as uint8 RGB views: database = view of A at per_item
+    places per validation pair (no rotation, no photometric change); queries = rotated /
+    rescaled / photometric views of B at the same places (query i's positive is database i)."""
     rng = np.random.default_rng(seed)
     db, q = [], []
     for p in val_items:
@@ -113,21 +144,75 @@ def recall(net, head, level, val_items, vs, seed=7, per_item=2):
             if r is None:
                 continue
             A, B, cA, cB = r
-            db.append(D.normalize(vs.view(A, None, cA, rng, rot=False, scale=(1.0, 1.0), photo=False)))
-            q.append(D.normalize(vs.view(B, None, cB, rng)))
-    gd, gq = [], []
-    for i in range(0, len(db), 8):
-        gd.append(head(vlad_feats(net, torch.from_numpy(np.stack(db[i:i + 8])), level)))
-        gq.append(head(vlad_feats(net, torch.from_numpy(np.stack(q[i:i + 8])), level)))
-    gd, gq = torch.cat(gd), torch.cat(gq)
+            db.append(vs.view(A, None, cA, rng, rot=False, scale=(1.0, 1.0), photo=False))
+            q.append(vs.view(B, None, cB, rng))
+    return db, q
+
+
+def recall_from(gq, gd):
+    """Recall@1/5 of L2-normalized query / database descriptors (rows), positive = same index."""
     sim = gq @ gd.t()
     rank = (sim >= sim.diag()[:, None]).sum(1) - 1  # ties count against the query
-    return {"n": len(db), "r1": float((rank < 1).float().mean()), "r5": float((rank < 5).float().mean())}
+    return {"n": len(gd), "r1": float((rank < 1).float().mean()), "r5": float((rank < 5).float().mean())}
+
+
+@torch.no_grad()
+def recall(feats, head, val_items, vs, seed=7, per_item=2):
+    """Recall@1/5 of feats + head on `validation_views`."""
+    was_training = feats.training
+    feats.eval()
+    db, q = validation_views(val_items, vs, seed, per_item)
+    db = [D.normalize(x) for x in db]
+    q = [D.normalize(x) for x in q]
+    gd, gq = [], []
+    for i in range(0, len(db), 8):
+        gd.append(head(feats(torch.from_numpy(np.stack(db[i:i + 8])))))
+        gq.append(head(feats(torch.from_numpy(np.stack(q[i:i + 8])))))
+    feats.train(was_training)
+    return recall_from(torch.cat(gq), torch.cat(gd))
+
+
+def plot(run, title):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    rows = list(csv.DictReader(open(os.path.join(run, "log.csv"))))
+    st = [int(r["step"]) for r in rows if r["loss"]]
+    lo = [float(r["loss"]) for r in rows if r["loss"]]
+    vs = [r for r in rows if r["val_r1"]]
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    if lo:
+        k = max(1, len(lo) // 50)
+        sm = np.convolve(lo, np.ones(k) / k, mode="valid")
+        ax[0].plot(st[k - 1:], sm, label=f"InfoNCE (running mean of {k})")
+    ax[0].set_xlabel("step"); ax[0].legend()
+    for key, lab in (("val_r1", "recall@1"), ("val_r5", "recall@5")):
+        ax[1].plot([int(r["step"]) for r in vs], [float(r[key]) for r in vs], "o-", label=lab)
+    ax[1].set_xlabel("step"); ax[1].set_title("held-out places"); ax[1].legend()
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(os.path.join(run, "curves.png"), dpi=90)
+    plt.close(fig)
+
+
+def save(path, a, feats, head, C, step, val=None, opt=None):
+    ck = {"head": head.state_dict(), "K": a.K, "dim": a.dim, "C": C, "step": step, "val": val,
+          "backbone": a.backbone}
+    if a.backbone == "swin":
+        ck.update(level=a.level, local_ckpt=a.local_ckpt)
+    else:
+        ck["cnn"] = feats.net.state_dict()
+    if opt is not None:
+        ck["opt"] = opt.state_dict()
+    torch.save(ck, path)
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--local-ckpt", required=True)
+    ap.add_argument("--backbone", default="swin", choices=["swin", "cnn"],
+                    help="swin: frozen Swin-Descriptors decoder level (one pass for local + global); "
+                         "cnn: a separate small VGG-style CNN trained with the head")
+    ap.add_argument("--local-ckpt", default=None, help="Swin-Descriptors checkpoint (--backbone swin)")
     ap.add_argument("--name", required=True)
     ap.add_argument("--level", type=int, default=3, help="decoder level (3 = last, best measured)")
     ap.add_argument("--K", type=int, default=32)
@@ -140,25 +225,37 @@ def main():
     ap.add_argument("--pca-batches", type=int, default=12, help="x 2 x 16 views for the PCA init")
     ap.add_argument("--whiten-shrink", type=float, default=0.1)
     ap.add_argument("--val-every", type=int, default=100)
+    ap.add_argument("--max-minutes", type=float, default=0, help="stop (with checkpoint) after this wall time")
+    ap.add_argument("--resume", action="store_true", help="continue from runs/<name>/last.pt")
+    ap.add_argument("--region-refs", default="", help="comma list of data folders whose reference/*.png join "
+                                                        "training (as in train_local.py)")
+    ap.add_argument("--region-prob", type=float, default=0.5, help="probability that a batch holds one region view pair")
+    ap.add_argument("--init", default="", help="start from this --backbone cnn checkpoint (fresh optimizer)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--data", default=None)
     a = ap.parse_args()
+    if a.backbone == "swin" and not a.local_ckpt:
+        ap.error("--backbone swin needs --local-ckpt")
     run = os.path.join(HERE, "runs", a.name)
     os.makedirs(run, exist_ok=True)
+    json.dump(vars(a), open(os.path.join(run, "args.json"), "w"), indent=1)
     torch.manual_seed(a.seed)
-    net = load_net(a.local_ckpt)
-    for q in net.parameters():
-        q.requires_grad_(False)
-    sources = D.load_sources(D.data_root(a.data))
+    feats = SwinFeatures(a.local_ckpt, a.level) if a.backbone == "swin" else CNNFeatures()
+    sources = D.load_sources(D.data_root(a.data), [r for r in a.region_refs.split(",") if r])
     split = D.make_split(sources)
     tr = D.apply_split(sources, split, "train")
     va = D.apply_split(sources, split, "val")
     vs = ViewSampler(tr)
+    # The deployment region's reference imagery (never its photos), at most one view pair per
+    # batch: its views overlap, so two in one batch would be each other's false negatives.
+    region = ViewSampler(tr, names=["region-reference"]) if a.region_refs else None
     vs_val = ViewSampler(va)
     rng = np.random.default_rng([a.seed, 10 ** 6])
     # init: centroids from sampled features, WPCA from PCA-whitening of VLAD vectors
-    xa, xb = batch_views(vs, vs.items, rng, 24, a.pos_jitter)
-    f = torch.cat([vlad_feats(net, xa, a.level), vlad_feats(net, xb, a.level)])
+    feats.eval()
+    with torch.no_grad():
+        xa, xb = batch_views(vs, vs.items, rng, 24, a.pos_jitter)
+        f = torch.cat([feats(xa), feats(xb)])
     C = f.shape[1]
     head = NetVLAD(C, a.K, a.dim)
     head.init_from_features(F.normalize(f, dim=1).permute(0, 2, 3, 1).reshape(-1, C))
@@ -166,8 +263,8 @@ def main():
         vl = []
         for _ in range(a.pca_batches):
             xa, xb = batch_views(vs, vs.items, rng, 16, a.pos_jitter)
-            vl.append(head.vlad(vlad_feats(net, xa, a.level)))
-            vl.append(head.vlad(vlad_feats(net, xb, a.level)))
+            vl.append(head.vlad(feats(xa)))
+            vl.append(head.vlad(feats(xb)))
         V = torch.cat(vl).double()
         mu = V.mean(0)
         U, S, Vt = torch.linalg.svd(V - mu, full_matrices=False)
@@ -178,35 +275,68 @@ def main():
         W[:k] = Vt[:k] / torch.sqrt(Sn[:, None] ** 2 + (a.whiten_shrink * Sn[0]) ** 2)
         head.wpca.weight.copy_(W.float())
         head.wpca.bias.copy_(-(W @ mu).float())
-    opt = torch.optim.Adam(head.parameters(), a.lr)
-    log = open(os.path.join(run, "log.csv"), "w", newline="")
-    wr = csv.writer(log); wr.writerow(["step", "loss", "val_r1", "val_r5", "val_n"])
-    r = recall(net, head, a.level, vs_val.items, vs_val)
-    print("init", r, flush=True)
-    wr.writerow([0, "", r["r1"], r["r5"], r["n"]]); log.flush()
+    if a.init:
+        if a.backbone != "cnn":
+            ap.error("--init is for --backbone cnn")
+        ck = torch.load(a.init, map_location="cpu", weights_only=False)
+        feats.net.load_state_dict(ck["cnn"])
+        head.load_state_dict(ck["head"])
+        print("initialized from", a.init, "step", ck.get("step"), flush=True)
+    params = list(head.parameters()) + (list(feats.parameters()) if feats.trainable else [])
+    opt = torch.optim.Adam(params, a.lr)
+    first = 1
+    last_path = os.path.join(run, "last.pt")
+    if a.resume and os.path.exists(last_path):
+        ck = torch.load(last_path, map_location="cpu", weights_only=False)
+        head.load_state_dict(ck["head"])
+        if feats.trainable:
+            feats.net.load_state_dict(ck["cnn"])
+        opt.load_state_dict(ck["opt"])
+        first = ck["step"] + 1
+        log = open(os.path.join(run, "log.csv"), "a", newline="")
+        wr = csv.writer(log)
+        print("resumed at step", first, flush=True)
+    else:
+        log = open(os.path.join(run, "log.csv"), "w", newline="")
+        wr = csv.writer(log); wr.writerow(["step", "loss", "val_r1", "val_r5", "val_n", "wall_s"])
+        r = recall(feats, head, vs_val.items, vs_val)
+        print("init", r, flush=True)
+        wr.writerow([0, "", r["r1"], r["r5"], r["n"], 0]); log.flush()
     best = -1
     t0 = time.time()
-    for step in range(1, a.steps + 1):
+    feats.train(feats.trainable)
+    for step in range(first, a.steps + 1):
         rng = np.random.default_rng([a.seed, step])
-        xa, xb = batch_views(vs, vs.items, rng, a.batch, a.pos_jitter)
-        ga = head(vlad_feats(net, xa, a.level))
-        gb = head(vlad_feats(net, xb, a.level))
+        if region is not None and region.items and rng.random() < a.region_prob:
+            xa, xb = batch_views(vs, vs.items, rng, a.batch - 1, a.pos_jitter)
+            ra, rb = batch_views(region, region.items, rng, 1, a.pos_jitter)
+            xa, xb = torch.cat([xa, ra]), torch.cat([xb, rb])
+        else:
+            xa, xb = batch_views(vs, vs.items, rng, a.batch, a.pos_jitter)
+        ga = head(feats(xa))
+        gb = head(feats(xb))
         lg = ga @ gb.t() / a.tau
         tgt = torch.arange(len(ga))
         loss = 0.5 * (F.cross_entropy(lg, tgt) + F.cross_entropy(lg.t(), tgt))
         opt.zero_grad(); loss.backward(); opt.step()
-        row = [step, f"{loss.item():.4f}", "", "", ""]
-        if step % a.val_every == 0 or step == a.steps:
-            r = recall(net, head, a.level, vs_val.items, vs_val)
-            row[2:] = [r["r1"], r["r5"], r["n"]]
+        row = [step, f"{loss.item():.4f}", "", "", "", round(time.time() - t0, 1)]
+        out_of_time = a.max_minutes and time.time() - t0 > 60 * a.max_minutes
+        if step % a.val_every == 0 or step == a.steps or out_of_time:
+            r = recall(feats, head, vs_val.items, vs_val)
+            row[2:5] = [r["r1"], r["r5"], r["n"]]
             print(f"step {step} loss {loss.item():.4f} val {r} ({time.time() - t0:.0f}s)", flush=True)
             if r["r1"] + r["r5"] > best:
                 best = r["r1"] + r["r5"]
-                torch.save({"head": head.state_dict(), "level": a.level, "K": a.K, "dim": a.dim, "C": C,
-                            "local_ckpt": a.local_ckpt, "step": step, "val": r}, os.path.join(run, "best.pt"))
+                save(os.path.join(run, "best.pt"), a, feats, head, C, step, r)
+            save(last_path, a, feats, head, C, step, r, opt)
         wr.writerow(row); log.flush()
-    torch.save({"head": head.state_dict(), "level": a.level, "K": a.K, "dim": a.dim, "C": C,
-                "local_ckpt": a.local_ckpt, "step": a.steps}, os.path.join(run, "last.pt"))
+        if out_of_time:
+            print(f"stopped after {a.max_minutes} min at step {step} (resume with --resume)", flush=True)
+            break
+    else:
+        save(last_path, a, feats, head, C, a.steps, None, opt)
+    log.close()
+    plot(run, f"{a.name} ({a.backbone} backbone)")
     print("done", flush=True)
 
 

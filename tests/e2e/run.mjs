@@ -208,9 +208,11 @@ async function waitWorkerReady(page) {
   await page.waitForFunction(() => document.body.dataset.worker === 'ready' && window.__skyloc.workerReady, null, { timeout: TIMEOUT_MS });
 }
 
+// A Brighton photo by file name, or any photo by path (e.g. the aero-vloc query, which has no
+// DJI yaw and so times the page's rotation search).
 function photo(name) {
-  const p = path.join(BRIGHTON, 'images', name);
-  return { name, type: 'image/jpeg', bytes: fs.readFileSync(p), path: p };
+  const p = name.includes('/') ? path.resolve(name) : path.join(BRIGHTON, 'images', name);
+  return { name: path.basename(p), type: 'image/jpeg', bytes: fs.readFileSync(p), path: p };
 }
 
 function checkFix(label, fix, gt) {

@@ -60,6 +60,16 @@ def test_netvlad_shape():
     assert g.shape == (2, 32) and torch.allclose(g.norm(dim=1), torch.ones(2), atol=1e-5)
 
 
+def test_cnn_global_shape_and_grid():
+    from skyloc_train.cnn_global import CNNGlobal
+    m = CNNGlobal(32, 256).eval()
+    x = torch.randn(2, 3, 224, 224)
+    assert m.backbone(x).shape == (2, 128, 14, 14)  # VGG-16 conv5's grid at 224
+    g = m(x)
+    assert g.shape == (2, 256) and torch.allclose(g.norm(dim=1), torch.ones(2), atol=1e-5)
+    assert count_params(m.backbone) < 500_000
+
+
 if __name__ == "__main__":
     for k, v in list(globals().items()):
         if k.startswith("test_"):
