@@ -26,7 +26,9 @@ done
 for r in 1 4 8 16; do
   "$S" eval --queries "$BR" --bundle "$B" --rotations $r --json > "$OUT/rotations_$r.json"
 done
-"$S" eval --queries "$BR" --bundle "$B" --rotations 4 --rerank-views global --json > "$OUT/rotations_4_global_view.json"
+for r in 4 8; do
+  "$S" eval --queries "$BR" --bundle "$B" --rotations $r --rerank-views global --json > "$OUT/rotations_${r}_global_view.json"
+done
 "$S" eval --queries "$BR" --bundle "$B" --no-scale-prior --json > "$OUT/no_scale_prior.json"
 "$S" eval --queries "$BR" --bundle "$B" --no-pose-prior --json > "$OUT/no_pose_prior.json"
 "$S" eval --queries "$BR" --bundle "$B" --merge-radius-m 0 --json > "$OUT/no_merge.json"

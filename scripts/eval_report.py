@@ -60,9 +60,10 @@ if br:
         r = load(f"rotations_{n}.json")
         if r:
             rows.append(summary_row(f"{n} rotation(s), no yaw prior", r))
-    r = load("rotations_4_global_view.json")
-    if r:
-        rows.append(summary_row("4 rotations, rerank only the global's view per tile", r))
+    for n in ["4", "8"]:
+        r = load(f"rotations_{n}_global_view.json")
+        if r:
+            rows.append(summary_row(f"{n} rotations, rerank only the global's view per tile", r))
     r = load("no_scale_prior.json")
     if r:
         rows.append(summary_row("no scale prior", r))

@@ -149,6 +149,8 @@ def main():
                     help="relative crop shift range in px (16 = ship_v1; larger defeats the position shortcut)")
     ap.add_argument("--region-refs", default="", help="comma list of data folders whose reference/*.png join training as source region-reference")
     ap.add_argument("--region-weight", type=float, default=0.3, help="sampling weight of region-reference")
+    ap.add_argument("--source-weight", action="append", default=[], metavar="SOURCE=W",
+                    help="override one source's sampling weight (repeatable; data.SOURCE_WEIGHTS)")
     ap.add_argument("--init", default="", help="start from this checkpoint's weights (fresh optimizer, step 0)")
     ap.add_argument("--rot-uniform-prob", type=float, default=None,
                     help="probability of a uniform 0-360 deg relative rotation at every difficulty (default: 0.5 x difficulty)")
@@ -201,7 +203,13 @@ def main():
     tr_src = D.apply_split(sources, split, "train")
     if a.only_sources:
         tr_src = {k: v for k, v in tr_src.items() if k in a.only_sources.split(",")}
-    train = D.PairSampler(tr_src, weights={**D.SOURCE_WEIGHTS, "region-reference": a.region_weight}, shift_px=a.shift_px,
+    weights = {**D.SOURCE_WEIGHTS, "region-reference": a.region_weight}
+    for spec in a.source_weight:
+        name, w = spec.split("=")
+        if name not in weights:
+            ap.error(f"--source-weight: unknown source {name!r} (known: {', '.join(sorted(weights))})")
+        weights[name] = float(w)
+    train = D.PairSampler(tr_src, weights=weights, shift_px=a.shift_px,
                           rot_uniform_prob=a.rot_uniform_prob)
     D.PHOTO_SCALE[0] = 1.0
     val = build_val(a, sources, split)
