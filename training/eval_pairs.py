@@ -51,6 +51,31 @@ def mutual_nn(d1, d2):
     return i, a[i]
 
 
+def distances(d1, d2):
+    """Descriptor distance matrix: Hamming for packed binary (uint8, ORB), else L2."""
+    if d1.dtype == np.uint8:
+        b1, b2 = np.unpackbits(d1, axis=1).astype(np.float32), np.unpackbits(d2, axis=1).astype(np.float32)
+        return b1 @ (1 - b2).T + (1 - b1) @ b2.T
+    d1, d2 = d1.astype(np.float64), d2.astype(np.float64)
+    sq = (d1 ** 2).sum(1)[:, None] + (d2 ** 2).sum(1)[None] - 2 * d1 @ d2.T
+    return np.sqrt(np.maximum(sq, 0))
+
+
+def mutual_ratio(d1, d2, ratio):
+    """Mutual nearest neighbours that also pass Lowe's ratio test in both directions
+    (nearest / second nearest distance < ratio)."""
+    D = distances(d1, d2)
+    if D.shape[0] < 2 or D.shape[1] < 2:
+        return np.zeros(0, int), np.zeros(0, int)
+    a, b = D.argmin(1), D.argmin(0)
+    i = np.nonzero(b[a] == np.arange(len(d1)))[0]
+    j = a[i]
+    row = np.sort(D, 1)[:, :2]
+    col = np.sort(D, 0)[:2].T
+    ok = (row[i, 0] < ratio * row[i, 1]) & (col[j, 0] < ratio * col[j, 1])
+    return i[ok], j[ok]
+
+
 def score(kA, kB, H_gt, wA, hA):
     n = len(kA)
     out = {"matches": n, "correct": 0, "precision": 0.0, "success": False, "corner_err": None,
@@ -72,7 +97,7 @@ def score(kA, kB, H_gt, wA, hA):
     return out
 
 
-def classical(name, A, B):
+def classical(name, A, B, ratio=0.0):
     gA = cv2.cvtColor(A, cv2.COLOR_RGB2GRAY)
     gB = cv2.cvtColor(B, cv2.COLOR_RGB2GRAY)
     if name == "orb":
@@ -85,6 +110,11 @@ def classical(name, A, B):
     kb, db = det.detectAndCompute(gB, None)
     if da is None or db is None or len(ka) == 0 or len(kb) == 0:
         return np.zeros((0, 2)), np.zeros((0, 2))
+    if ratio:
+        i, j = mutual_ratio(da, db, ratio)
+        pa = np.array([ka[x].pt for x in i]).reshape(-1, 2)
+        pb = np.array([kb[x].pt for x in j]).reshape(-1, 2)
+        return pa, pb
     m = cv2.BFMatcher(norm, crossCheck=True).match(da, db)
     pa = np.array([ka[x.queryIdx].pt for x in m]).reshape(-1, 2)
     pb = np.array([kb[x.trainIdx].pt for x in m]).reshape(-1, 2)
@@ -154,6 +184,8 @@ def main():
     ap.add_argument("--desc", default="raw", choices=["raw", "relu"])
     ap.add_argument("--methods", default="ours,ours_rot,orb,sift")
     ap.add_argument("--rot-steps", type=int, default=16, help="turns of image A tried by ours_rot")
+    ap.add_argument("--ratio", type=float, default=0.0,
+                    help="also require Lowe's ratio test (nearest / second < RATIO, both ways); 0 = plain mutual NN / cross-check")
     ap.add_argument("--limit", type=int, default=0)
     ap.add_argument("--data", default=None)
     ap.add_argument("--out", default=None)
@@ -188,12 +220,12 @@ def main():
                     ka, da, _ = extract(nets[S], A, a.max_kp, a.desc)
                     kb, db, _ = extract(nets[S], B, a.max_kp, a.desc)
                     if len(ka) and len(kb):
-                        i, j = mutual_nn(da, db)
+                        i, j = mutual_ratio(da, db, a.ratio) if a.ratio else mutual_nn(da, db)
                         pa, pb = ka[i], kb[j]
                     else:
                         pa = pb = np.zeros((0, 2))
                 else:
-                    pa, pb = classical(meth, A, B)
+                    pa, pb = classical(meth, A, B, a.ratio)
                 r = score(pa, pb, p.H_ab, A.shape[1], A.shape[0])
                 r.update({"set": s, "pair": p.name, "method": meth})
                 rows.append(r)
