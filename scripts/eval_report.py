@@ -77,6 +77,10 @@ if br:
             rows.append(summary_row(label, r))
     if rows:
         out += ["## Ablations on Brighton (the paper's switches, our data)", "", HEAD] + rows + [""]
+def top5_text(r):
+    return ", ".join(f"{c['name']} ({c['inliers']})" for c in r["top5"])
+
+
 def one_query(q):
     return (f"status **{q['status']}**, error {f(q['error_m'])} m, PnP inliers {q['inliers']}, "
             f"top-1 tile {q['top1_tile']} ({q['top1_inliers']} RANSAC inliers), global top-1 centre {f(q['global_top1_distance_m'], 1)} m "
@@ -101,12 +105,12 @@ if r:
             f"Oblique frame (≈ 25° from nadir) with the dataset's intrinsics (`--intrinsics`), against the default bundle "
             f"(ortholoc-demo DOP/xDOP tiles in their local metres). Status **{r['status']}**, PnP inliers {r['inliers']} of "
             f"{r['correspondences']}; true centre ({tc}) m; {got}. Top-5: "
-            + ", ".join(f"{c['name']} ({c['inliers']})" for c in r["top5"]) + f"; reason: {r.get('reason') or '–'}", ""]
+            + top5_text(r) + f"; reason: {r.get('reason') or '–'}", ""]
 r = load("ortholoc_paper_f_dist.json")
 if r:
     e = r.get("pose_error")
     out += ["With the paper's ADF and F_dist (`--adf paper --score f_dist`): status **" + r["status"] + "**, PnP inliers "
-            f"{r['inliers']}; top-5: " + ", ".join(f"{c['name']} ({c['inliers']})" for c in r["top5"])
+            f"{r['inliers']}; top-5: " + top5_text(r)
             + (f"; horizontal error {f(e['horizontal_m'])} m" if e else "") + f"; reason: {r.get('reason') or '–'}", ""]
 notes = os.path.join(os.path.dirname(d.rstrip("/")), "results_notes.md")
 if os.path.exists(notes):

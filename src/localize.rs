@@ -463,6 +463,11 @@ impl Localizer {
         Ok(Localizer { extractor, bundle, georefs, globals, tile_gsd_m })
     }
 
+    /// The name of tile `id` (empty for an id the bundle does not have).
+    fn tile_name(&self, id: usize) -> String {
+        self.georefs.get(id).map(|g| g.name.clone()).unwrap_or_default()
+    }
+
     /// The bundle.
     pub fn bundle(&self) -> &Bundle {
         &self.bundle
@@ -670,7 +675,7 @@ impl Localizer {
                 self.support_for(&f, &ranked, &camera, opts.min_candidate_inliers)?;
             check_confirmation(&mut f, confirming, opts.min_confirming_tiles);
             places.push(PlaceReport {
-                anchor: self.georefs.get(anchor).map(|g| g.name.clone()).unwrap_or_default(),
+                anchor: self.tile_name(anchor),
                 localized: f.status == FixStatus::Localized,
                 inliers: f.inliers,
                 centre: match (f.status, f.lat_deg, f.lon_deg) {
@@ -717,7 +722,7 @@ impl Localizer {
             .enumerate()
             .map(|(rank, (c, rot))| TopCandidate {
                 tile_id: c.tile,
-                name: self.georefs.get(c.tile).map(|g| g.name.clone()).unwrap_or_default(),
+                name: self.tile_name(c.tile),
                 rank,
                 global_rank: c.global_rank,
                 score: c.score,
@@ -823,7 +828,7 @@ impl Localizer {
             let stronger = rival.as_ref().is_none_or(|r| c.inliers.len() > r.inliers);
             if !mostly && stronger {
                 rival = Some(RivalReport {
-                    name: self.georefs.get(c.tile).map(|g| g.name.clone()).unwrap_or_default(),
+                    name: self.tile_name(c.tile),
                     inliers: c.inliers.len(),
                     agreeing,
                 });

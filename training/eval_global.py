@@ -31,41 +31,23 @@ import torch.nn.functional as F
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from skyloc_train import data as D  # noqa: E402
-from skyloc_train.cnn_global import CNNGlobal  # noqa: E402
-from skyloc_train.features import load_net  # noqa: E402
+from skyloc_train.cnn_global import load_cnn_global  # noqa: E402
 from skyloc_train.swin_unet import NetVLAD  # noqa: E402
-from train_global import ViewSampler, recall_from, validation_views, vlad_feats  # noqa: E402
+from train_global import SwinFeatures, ViewSampler, embed, recall_from, validation_views  # noqa: E402
 
 torch.set_num_threads(int(os.environ.get("SKYLOC_TRAIN_THREADS", "1")))
 VLAD_WORDS = 32
 SIFT_PER_VIEW = 500
 
 
-@torch.no_grad()
-def embed(fn, views):
-    out = []
-    for i in range(0, len(views), 8):
-        x = torch.from_numpy(np.stack([D.normalize(v) for v in views[i:i + 8]]))
-        out.append(fn(x))
-    return torch.cat(out)
-
-
 def swin_fn(spec):
     local, glob = spec.split(":")
-    net = load_net(local)
     g = torch.load(glob, map_location="cpu", weights_only=False)
+    feats = SwinFeatures(local, g["level"])
     head = NetVLAD(g["C"], g["K"], g["dim"])
     head.load_state_dict(g["head"])
     head.eval()
-    return lambda x: head(vlad_feats(net, x, g["level"]))
-
-
-def cnn_fn(path):
-    g = torch.load(path, map_location="cpu", weights_only=False)
-    m = CNNGlobal(g["K"], g["dim"])
-    m.backbone.load_state_dict(g["cnn"])
-    m.head.load_state_dict(g["head"])
-    return m.eval()
+    return lambda x: head(feats(x))
 
 
 def root_sift(img, sift):
@@ -133,7 +115,7 @@ def main():
         report("swin", embed(fn, q), embed(fn, db), t0, {"ckpt": a.swin})
     for spec in a.cnn:
         name, path = spec.split("=", 1) if "=" in spec else ("cnn", spec)
-        t0 = time.time(); m = cnn_fn(path)
+        t0 = time.time(); m = load_cnn_global(path)
         report(name, embed(m, q), embed(m, db), t0, {"ckpt": path})
     t0 = time.time()
     rng = np.random.default_rng([a.seed, 7])

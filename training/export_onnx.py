@@ -169,11 +169,8 @@ def main():
         head = NetVLAD(g["C"], g["K"], g["dim"])
         head.load_state_dict(g["head"])
         if g.get("backbone", "swin") == "cnn":
-            from skyloc_train.cnn_global import CNNGlobal
-            cnn = CNNGlobal(g["K"], g["dim"])
-            cnn.backbone.load_state_dict(g["cnn"])
-            cnn.head.load_state_dict(g["head"])
-            wrap = LocalCnnGlobalExport(net, cnn.eval()).eval()
+            from skyloc_train.cnn_global import load_cnn_global
+            wrap = LocalCnnGlobalExport(net, load_cnn_global(g)).eval()
             meta["global"] = {"backbone": "cnn", "K": g["K"], "dim": g["dim"], "C": g["C"], "step": g.get("step")}
         else:
             wrap = LocalGlobalExport(net, head.eval(), g["level"]).eval()

@@ -157,19 +157,24 @@ def recall_from(gq, gd):
 
 
 @torch.no_grad()
+def embed(fn, views, batch=8):
+    """fn (normalized NCHW batch -> descriptors) over uint8 RGB views, `batch` at a time."""
+    out = []
+    for i in range(0, len(views), batch):
+        out.append(fn(torch.from_numpy(np.stack([D.normalize(v) for v in views[i:i + batch]]))))
+    return torch.cat(out)
+
+
+@torch.no_grad()
 def recall(feats, head, val_items, vs, seed=7, per_item=2):
     """Recall@1/5 of feats + head on `validation_views`."""
     was_training = feats.training
     feats.eval()
     db, q = validation_views(val_items, vs, seed, per_item)
-    db = [D.normalize(x) for x in db]
-    q = [D.normalize(x) for x in q]
-    gd, gq = [], []
-    for i in range(0, len(db), 8):
-        gd.append(head(feats(torch.from_numpy(np.stack(db[i:i + 8])))))
-        gq.append(head(feats(torch.from_numpy(np.stack(q[i:i + 8])))))
+    fn = lambda x: head(feats(x))  # noqa: E731
+    r = recall_from(embed(fn, q), embed(fn, db))
     feats.train(was_training)
-    return recall_from(torch.cat(gq), torch.cat(gd))
+    return r
 
 
 def plot(run, title):
@@ -236,6 +241,8 @@ def main():
     a = ap.parse_args()
     if a.backbone == "swin" and not a.local_ckpt:
         ap.error("--backbone swin needs --local-ckpt")
+    if a.init and a.backbone != "cnn":
+        ap.error("--init is for --backbone cnn")
     run = os.path.join(HERE, "runs", a.name)
     os.makedirs(run, exist_ok=True)
     json.dump(vars(a), open(os.path.join(run, "args.json"), "w"), indent=1)
@@ -276,8 +283,6 @@ def main():
         head.wpca.weight.copy_(W.float())
         head.wpca.bias.copy_(-(W @ mu).float())
     if a.init:
-        if a.backbone != "cnn":
-            ap.error("--init is for --backbone cnn")
         ck = torch.load(a.init, map_location="cpu", weights_only=False)
         feats.net.load_state_dict(ck["cnn"])
         head.load_state_dict(ck["head"])

@@ -57,3 +57,13 @@ class CNNGlobal(nn.Module):
 
     def forward(self, x):
         return self.head(self.backbone(x))
+
+
+def load_cnn_global(ck) -> CNNGlobal:
+    """The CNNGlobal of a `train_global.py --backbone cnn` checkpoint (a path or a loaded dict), in eval mode."""
+    if isinstance(ck, str):
+        ck = torch.load(ck, map_location="cpu", weights_only=False)
+    m = CNNGlobal(ck["K"], ck["dim"])
+    m.backbone.load_state_dict(ck["cnn"])
+    m.head.load_state_dict(ck["head"])
+    return m.eval()
