@@ -8,8 +8,16 @@ Sets (validation split from training/skyloc_train/data.make_split, i.e. held out
   srif-optical-optical (aerial orthophotos at two dates; GT affine image1 -> image2)
 Per pair and method: matches = brute-force mutual nearest neighbours (cross-check);
   correct = |H_gt(pA) - pB| <= 3 px (B pixels); precision = correct / matches;
-  RANSAC homography (cv2.findHomography, 5 px); success = mean corner error of A's four
-  corners under H_est vs H_gt < 5 px (also reported: max-corner variant).
+  RANSAC transform at 5 px (--estimator: homography = cv2.findHomography, the issue's protocol
+  and the default; affine = cv2.estimateAffine2D; similarity = cv2.estimateAffinePartial2D —
+  the same estimator for every method, --ransac-iters trials at confidence 0.995, default 2000 = findHomography's defaults);
+  success = mean corner error of A's four corners under the estimate vs H_gt < 5 px (also
+  reported: max-corner variant).
+Why the smaller models: RANSAC needs an all-inlier minimal sample, so at an inlier ratio w it
+  needs about ln(1 - 0.99) / ln(1 - w^m) trials for m points. At w = 0.02 (our Akagi precision)
+  that is 2.9e7 trials for a homography (m = 4), 5.8e5 for an affine map (m = 3) and 1.2e4 for a
+  similarity (m = 2); nadir UAV photo vs satellite tile is close to a similarity (rotation,
+  scale, shift), and the pipeline's rerank estimates the same low-order models.
 Baselines: ORB and SIFT with 2000 features, BF cross-check (Hamming / L2).
 Method `ours_rot` is ours with a test-time rotation search, as the pipeline searches rotations
 (the network is trained for near-aligned views; srif pairs are rotated by up to 90 degrees):
@@ -36,6 +44,7 @@ from skyloc_train.features import extract, load_net  # noqa: E402
 
 torch.set_num_threads(int(os.environ.get("SKYLOC_TRAIN_THREADS", "1")))
 cv2.setNumThreads(1)
+cv2.setRNGSeed(0)
 
 
 def apply_h(H, p):
@@ -76,7 +85,23 @@ def mutual_ratio(d1, d2, ratio):
     return i[ok], j[ok]
 
 
-def score(kA, kB, H_gt, wA, hA):
+def estimate(kA, kB, estimator, iters):
+    """RANSAC fit at 5 px of the chosen model, A pixels -> B pixels: (3x3 or None, inlier mask)."""
+    kA, kB = kA.astype(np.float32), kB.astype(np.float32)
+    if estimator == "homography":
+        return cv2.findHomography(kA, kB, cv2.RANSAC, 5.0, maxIters=iters, confidence=0.995)
+    fit = cv2.estimateAffine2D if estimator == "affine" else cv2.estimateAffinePartial2D
+    M, inl = fit(kA, kB, method=cv2.RANSAC, ransacReprojThreshold=5.0, maxIters=iters,
+                 confidence=0.995, refineIters=10)
+    if M is None:
+        return None, inl
+    return np.vstack([M, [0, 0, 1]]), inl
+
+
+MIN_POINTS = {"homography": 4, "affine": 3, "similarity": 2}
+
+
+def score(kA, kB, H_gt, wA, hA, estimator="homography", iters=2000):
     n = len(kA)
     out = {"matches": n, "correct": 0, "precision": 0.0, "success": False, "corner_err": None,
            "corner_err_max": None}
@@ -85,8 +110,8 @@ def score(kA, kB, H_gt, wA, hA):
     err = np.linalg.norm(apply_h(H_gt, kA) - kB, axis=1)
     out["correct"] = int((err <= 3).sum())
     out["precision"] = out["correct"] / n
-    if n >= 4:
-        H, inl = cv2.findHomography(kA.astype(np.float32), kB.astype(np.float32), cv2.RANSAC, 5.0)
+    if n >= max(4, MIN_POINTS[estimator]):
+        H, inl = estimate(kA, kB, estimator, iters)
         if H is not None:
             corners = np.array([[0, 0], [wA - 1, 0], [wA - 1, hA - 1], [0, hA - 1]], np.float64)
             ce = np.linalg.norm(apply_h(H, corners) - apply_h(H_gt, corners), axis=1)
@@ -186,6 +211,9 @@ def main():
     ap.add_argument("--rot-steps", type=int, default=16, help="turns of image A tried by ours_rot")
     ap.add_argument("--ratio", type=float, default=0.0,
                     help="also require Lowe's ratio test (nearest / second < RATIO, both ways); 0 = plain mutual NN / cross-check")
+    ap.add_argument("--estimator", default="homography", choices=["homography", "affine", "similarity"],
+                    help="transform fitted by RANSAC (5 px) for the success count, for every method")
+    ap.add_argument("--ransac-iters", type=int, default=2000)
     ap.add_argument("--limit", type=int, default=0)
     ap.add_argument("--data", default=None)
     ap.add_argument("--out", default=None)
@@ -226,7 +254,7 @@ def main():
                         pa = pb = np.zeros((0, 2))
                 else:
                     pa, pb = classical(meth, A, B, a.ratio)
-                r = score(pa, pb, p.H_ab, A.shape[1], A.shape[0])
+                r = score(pa, pb, p.H_ab, A.shape[1], A.shape[0], a.estimator, a.ransac_iters)
                 r.update({"set": s, "pair": p.name, "method": meth})
                 rows.append(r)
         print(f"{s}: {len(lst)} pairs done ({time.time() - t0:.0f}s)", flush=True)

@@ -147,6 +147,9 @@ def main():
     ap.add_argument("--device", default="auto", help="auto (cuda if available) | cpu | cuda")
     ap.add_argument("--shift-px", type=float, default=16.0,
                     help="relative crop shift range in px (16 = ship_v1; larger defeats the position shortcut)")
+    ap.add_argument("--min-shift-px", type=float, default=0.0,
+                    help="smallest relative shift (px, max of |x|, |y|) of the training pairs; > 32 px = the "
+                         "safe radius makes the same crop position a negative in every pair (validation unchanged)")
     ap.add_argument("--region-refs", default="", help="comma list of data folders whose reference/*.png join training as source region-reference")
     ap.add_argument("--region-weight", type=float, default=0.3, help="sampling weight of region-reference")
     ap.add_argument("--source-weight", action="append", default=[], metavar="SOURCE=W",
@@ -209,7 +212,7 @@ def main():
         if name not in weights:
             ap.error(f"--source-weight: unknown source {name!r} (known: {', '.join(sorted(weights))})")
         weights[name] = float(w)
-    train = D.PairSampler(tr_src, weights=weights, shift_px=a.shift_px,
+    train = D.PairSampler(tr_src, weights=weights, shift_px=a.shift_px, min_shift_px=a.min_shift_px,
                           rot_uniform_prob=a.rot_uniform_prob)
     D.PHOTO_SCALE[0] = 1.0
     val = build_val(a, sources, split)

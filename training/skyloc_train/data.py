@@ -308,10 +308,21 @@ class Sample:
     raw2: Optional[np.ndarray] = None
 
 
+def draw_shift(rng: np.random.Generator, shift_px: float, min_shift_px: float = 0.0) -> np.ndarray:
+    """Relative shift (x, y) px of a pair's second crop: uniform in [-shift_px, shift_px]^2 outside
+    the square max(|x|, |y|) < min_shift_px (rejection; with min_shift_px 0 exactly one draw, as
+    before the flag existed, so old runs replay)."""
+    sh = rng.uniform(-shift_px, shift_px, 2)
+    while np.abs(sh).max() < min(min_shift_px, shift_px):
+        sh = rng.uniform(-shift_px, shift_px, 2)
+    return sh
+
+
 class PairSampler:
     def __init__(self, sources: Dict[str, List[PairSpec]], weights: Optional[Dict[str, float]] = None,
                  crop: int = CROP, stride: int = STRIDE, min_corr: int = 128, rot360_prob: float = 0.5,
-                 keep_raw: bool = False, shift_px: float = 16.0, rot_uniform_prob: Optional[float] = None):
+                 keep_raw: bool = False, shift_px: float = 16.0, rot_uniform_prob: Optional[float] = None,
+                 min_shift_px: float = 0.0):
         self.sources = {k: v for k, v in sources.items() if v}
         w = weights or SOURCE_WEIGHTS
         self.names = sorted(self.sources)
@@ -324,6 +335,10 @@ class PairSampler:
         # Relative shift range of crop 2 (px). Small shifts let the network match by position in
         # the crop (padding reveals it): ship_v1 (16 px) learned that shortcut.
         self.shift_px = shift_px
+        # Smallest relative shift (px, largest of |x|, |y|, as the loss's safe radius measures it).
+        # Below the safe radius (4 cells = 32 px) the same crop position is not a negative, so
+        # pairs with smaller shifts still reward matching by position; 0 keeps old runs' draws.
+        self.min_shift_px = min(min_shift_px, shift_px)
         self.cache = ImageCache()
         self.keep_raw = keep_raw
         self.difficulty = 1.0  # curriculum in [0, 1]: scales rotation / scale / tilt ranges
@@ -378,7 +393,7 @@ class PairSampler:
         tilt = np.eye(3)
         tmax = (0.8 if p.synthetic else 0.4) / self.crop * d
         tilt[2, 0], tilt[2, 1] = rng.uniform(-tmax, tmax, 2)
-        sh = rng.uniform(-self.shift_px, self.shift_px, 2)
+        sh = draw_shift(rng, self.shift_px, self.min_shift_px)
         G = _T(c0 + sh[0], c0 + sh[1]) @ _RS(th, sc) @ tilt @ _T(-c0, -c0)
         H2 = p.H_ab @ H1 @ G
         flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
