@@ -19,6 +19,12 @@ Why the smaller models: RANSAC needs an all-inlier minimal sample, so at an inli
   similarity (m = 2); nadir UAV photo vs satellite tile is close to a similarity (rotation,
   scale, shift), and the pipeline's rerank estimates the same low-order models.
 Baselines: ORB and SIFT with 2000 features, BF cross-check (Hamming / L2).
+Padding (--pad-margin, network pixels, default 6 as the runtime): no method keeps keypoints
+  within that margin of black padding (srif image 2, a turned canvas's corners) or of the image
+  border. Without it (0, the protocol before session 7) our network's descriptors in flat black
+  padding differ only by their position in the crop, so they match the same crop position in
+  the other image and form a large, consistent, wrong set that RANSAC prefers: on srif with the
+  rotation search 300-900 "inliers" with 0-14 correct. ORB and SIFT find no corners there.
 Method `ours_rot` is ours with a test-time rotation search, as the pipeline searches rotations
 (the network is trained for near-aligned views; srif pairs are rotated by up to 90 degrees):
 image A is turned by k * 360 / N degrees (k < N = --rot-steps, 16: steps of 22.5 degrees) on a
@@ -122,7 +128,29 @@ def score(kA, kB, H_gt, wA, hA, estimator="homography", iters=2000):
     return out
 
 
-def classical(name, A, B, ratio=0.0):
+def content(img, padded):
+    """1 where the image has content: everywhere, or (an image with black padding) everywhere
+    but the near-black (every channel <= 8) regions that touch the image border — padding is
+    connected to the border, dark ground inside the image (shadow, water) is not."""
+    if not padded:
+        return np.ones(img.shape[:2], np.uint8)
+    dark = (img.max(-1) <= 8).astype(np.uint8)
+    _, lab = cv2.connectedComponents(dark, connectivity=8)
+    edge = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
+    pad = np.isin(lab, edge[edge > 0])
+    return (~pad).astype(np.uint8)
+
+
+def usable(content_mask, margin_px):
+    """Where keypoints may lie: content at least margin_px from padding and from the image
+    border (the runtime's rule, `views::VIEW_BORDER_MARGIN_NET_PX`); None when margin_px is 0."""
+    if margin_px <= 0:
+        return None
+    k = 2 * int(round(margin_px)) + 1
+    return cv2.erode(content_mask, np.ones((k, k), np.uint8), borderType=cv2.BORDER_CONSTANT, borderValue=0)
+
+
+def classical(name, A, B, ratio=0.0, mA=None, mB=None):
     gA = cv2.cvtColor(A, cv2.COLOR_RGB2GRAY)
     gB = cv2.cvtColor(B, cv2.COLOR_RGB2GRAY)
     if name == "orb":
@@ -131,8 +159,8 @@ def classical(name, A, B, ratio=0.0):
     else:
         det = cv2.SIFT_create(2000)
         norm = cv2.NORM_L2
-    ka, da = det.detectAndCompute(gA, None)
-    kb, db = det.detectAndCompute(gB, None)
+    ka, da = det.detectAndCompute(gA, mA)
+    kb, db = det.detectAndCompute(gB, mB)
     if da is None or db is None or len(ka) == 0 or len(kb) == 0:
         return np.zeros((0, 2)), np.zeros((0, 2))
     if ratio:
@@ -160,12 +188,20 @@ def rotated_canvas(A, deg):
     return img, cv2.invertAffineTransform(M)
 
 
-def ours_rotation_search(net, A, B, max_kp, desc, steps):
-    kb, db, _ = extract(net, B, max_kp, desc)
+def ours_rotation_search(net, A, B, max_kp, desc, steps, cA=None, mB=None, margin_net=0.0):
+    """cA: A's content mask (turned with A; None = all content); mB: B's usable mask;
+    margin_net: the padding margin in network pixels (0 = keypoints anywhere)."""
+    kb, db, _ = extract(net, B, max_kp, desc, mB)
     best = (-1, np.zeros((0, 2)), np.zeros((0, 2)))
+    cA = np.ones(A.shape[:2], np.uint8) if cA is None else cA
     for k in range(steps):
         img, back = rotated_canvas(A, 360.0 * k / steps)
-        ka, da, _ = extract(net, img, max_kp, desc)
+        m = None
+        if margin_net > 0:
+            M = cv2.invertAffineTransform(back)
+            c = cv2.warpAffine(cA, M, img.shape[1::-1], flags=cv2.INTER_NEAREST, borderValue=0)
+            m = usable(c, margin_net * img.shape[1] / net.cfg.img_size)
+        ka, da, _ = extract(net, img, max_kp, desc, m)
         if not len(ka) or not len(kb):
             continue
         i, j = mutual_nn(da, db)
@@ -211,6 +247,9 @@ def main():
     ap.add_argument("--rot-steps", type=int, default=16, help="turns of image A tried by ours_rot")
     ap.add_argument("--ratio", type=float, default=0.0,
                     help="also require Lowe's ratio test (nearest / second < RATIO, both ways); 0 = plain mutual NN / cross-check")
+    ap.add_argument("--pad-margin", type=float, default=6.0,
+                    help="no keypoints (any method) within this many network pixels of black padding or the "
+                         "image border, as the runtime; 0 = anywhere (results before session 7)")
     ap.add_argument("--estimator", default="homography", choices=["homography", "affine", "similarity"],
                     help="transform fitted by RANSAC (5 px) for the success count, for every method")
     ap.add_argument("--ransac-iters", type=int, default=2000)
@@ -241,19 +280,22 @@ def main():
         S = a.akagi_size if s.startswith("akagi") else a.srif_size
         for p in lst:
             A, B = cache.rgb(p.a), cache.rgb(p.b)
+            cA, cB = content(A, p.pad_a), content(B, p.pad_b)
+            mA = usable(cA, a.pad_margin * A.shape[1] / S)
+            mB = usable(cB, a.pad_margin * B.shape[1] / S)
             for meth in methods:
                 if meth == "ours_rot":
-                    pa, pb = ours_rotation_search(nets[S], A, B, a.max_kp, a.desc, a.rot_steps)
+                    pa, pb = ours_rotation_search(nets[S], A, B, a.max_kp, a.desc, a.rot_steps, cA, mB, a.pad_margin)
                 elif meth == "ours":
-                    ka, da, _ = extract(nets[S], A, a.max_kp, a.desc)
-                    kb, db, _ = extract(nets[S], B, a.max_kp, a.desc)
+                    ka, da, _ = extract(nets[S], A, a.max_kp, a.desc, mA)
+                    kb, db, _ = extract(nets[S], B, a.max_kp, a.desc, mB)
                     if len(ka) and len(kb):
                         i, j = mutual_ratio(da, db, a.ratio) if a.ratio else mutual_nn(da, db)
                         pa, pb = ka[i], kb[j]
                     else:
                         pa = pb = np.zeros((0, 2))
                 else:
-                    pa, pb = classical(meth, A, B, a.ratio)
+                    pa, pb = classical(meth, A, B, a.ratio, mA, mB)
                 r = score(pa, pb, p.H_ab, A.shape[1], A.shape[0], a.estimator, a.ransac_iters)
                 r.update({"set": s, "pair": p.name, "method": meth})
                 rows.append(r)

@@ -67,9 +67,12 @@ def sample_desc(Fm: torch.Tensor, fi: torch.Tensor, fj: torch.Tensor):
 
 
 @torch.no_grad()
-def extract(net: SwinUNet, img_rgb: np.ndarray, max_kp: int = 2000, desc: str = "raw"):
+def extract(net: SwinUNet, img_rgb: np.ndarray, max_kp: int = 2000, desc: str = "raw",
+            valid: np.ndarray | None = None):
     """img_rgb: HxWx3 uint8.  Resized to the net's S x S.  Returns keypoints (N, 2) in ORIGINAL
-    image pixel coordinates (x, y; 0-based pixel centres), descriptors (N, D), scores (N,)."""
+    image pixel coordinates (x, y; 0-based pixel centres), descriptors (N, D), scores (N,).
+    valid: optional HxW mask (non-zero = usable); keypoints on a zero pixel are dropped before
+    the top-max_kp cap (the runtime drops keypoints whose descriptors see a view's padding)."""
     import cv2
     S = net.cfg.img_size
     H, W = img_rgb.shape[:2]
@@ -81,6 +84,13 @@ def extract(net: SwinUNet, img_rgb: np.ndarray, max_kp: int = 2000, desc: str = 
     src = Fm if desc == "raw" else Dm
     d, ok = sample_desc(src, fi, fj)
     fi, fj, sc = fi[ok], fj[ok], sc[ok]
+    if valid is not None:
+        xo = ((4 * fj + 1.5) + 0.5) * (W / S) - 0.5
+        yo = ((4 * fi + 1.5) + 0.5) * (H / S) - 0.5
+        c_ = torch.clamp(torch.round(xo).long(), 0, W - 1)
+        r_ = torch.clamp(torch.round(yo).long(), 0, H - 1)
+        keep = torch.from_numpy(valid[r_.numpy(), c_.numpy()] > 0)
+        fi, fj, sc, d = fi[keep], fj[keep], sc[keep], d[keep]
     if max_kp and sc.numel() > max_kp:
         top = torch.argsort(sc, descending=True)[:max_kp]
         fi, fj, sc, d = fi[top], fj[top], sc[top], d[top]
