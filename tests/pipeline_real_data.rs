@@ -26,7 +26,7 @@ use skyloc::localize::{
 };
 use skyloc::metrics::{camera_centre, pose_error};
 use skyloc::photo::Limits;
-use skyloc::reference::describe_reference_image;
+use skyloc::reference::{decode_reference_image, describe_reference_image, NODATA_MARGIN_NET_PX};
 use skyloc::tiling::{DEFAULT_TILE_OVERLAP, DEFAULT_TILE_SIDE_M};
 
 /// A fix reported as localized must be at least this close to the photo's
@@ -78,8 +78,12 @@ fn bundle_bytes_with(rel_dir: &str, region: &str, options: &RegionOptions) -> Ve
     };
     let mut records = Vec::new();
     for (path, georef) in &folder.tiles {
-        let img = image::open(path).unwrap().to_rgb8();
-        records.extend(describe_reference_image(&ex, &img, georef, region, "t", &tiling).unwrap());
+        let bytes = std::fs::read(path).unwrap();
+        let (img, nodata) = decode_reference_image(&bytes, "reference image").unwrap();
+        records.extend(
+            describe_reference_image(&ex, &img, nodata.as_ref(), georef, region, "t", &tiling)
+                .unwrap(),
+        );
     }
     write_bundle(ex.model(), &tiling, &records).unwrap()
 }
@@ -267,4 +271,62 @@ fn a_bundle_of_another_model_or_a_damaged_bundle_is_refused() {
     let mid = flipped.len() / 2;
     flipped[mid] ^= 1;
     assert!(Bundle::from_bytes(&flipped, &BundleLimits::default()).is_err());
+}
+
+/// Transparent (alpha 0, no data) pixels give a tile no keypoints within the
+/// margin. The Brighton orthophoto's own are a thin rim where the network
+/// finds no keypoints anyway, so a white transparent square is cut into its
+/// middle (in memory), like the outside of a survey; the check reads the
+/// alpha channel directly, not the mask the bundle code builds, and the same
+/// tiles without the mask do have keypoints there.
+#[test]
+fn transparent_reference_pixels_give_no_keypoints() {
+    let ex = extractor();
+    let dir = data::data_dir().join("brighton-beach/reference");
+    let folder = load_region_folder_with(&dir, &RegionOptions::default()).unwrap();
+    let (path, georef) = &folder.tiles[0];
+    let mut rgba = image::open(path).unwrap().to_rgba8();
+    for y in 80..140 {
+        for x in 70..130 {
+            rgba.put_pixel(x, y, image::Rgba([255, 255, 255, 0]));
+        }
+    }
+    let mut png = std::io::Cursor::new(Vec::new());
+    rgba.write_to(&mut png, image::ImageFormat::Png).unwrap();
+    let (img, nodata) = decode_reference_image(png.get_ref(), "orthophoto").unwrap();
+    assert!(nodata.is_some());
+    let tiling = TilingInfo {
+        tile_side_m: DEFAULT_TILE_SIDE_M,
+        overlap: DEFAULT_TILE_OVERLAP,
+        max_keypoints: 512,
+    };
+    let near_nodata = |records: &[skyloc::bundle::TileRecord]| {
+        let mut near = 0;
+        for r in records {
+            let origin = r.georef.name.rsplit('@').next().unwrap();
+            let (x0, y0) = origin.split_once(',').unwrap();
+            let (x0, y0): (f64, f64) = (x0.parse().unwrap(), y0.parse().unwrap());
+            let side = f64::from(r.georef.width.max(r.georef.height));
+            let radius = NODATA_MARGIN_NET_PX * side / f64::from(ex.input_size().0);
+            for p in &r.keypoints {
+                let (cx, cy) = (p[0] + x0, p[1] + y0);
+                let ys = (cy - radius).round().max(0.0) as u32..=((cy + radius).round() as u32);
+                let hit = ys.into_iter().any(|y| {
+                    let xs = (cx - radius).round().max(0.0) as u32..=((cx + radius).round() as u32);
+                    xs.into_iter().any(|x| {
+                        x < rgba.width() && y < rgba.height() && rgba.get_pixel(x, y)[3] == 0
+                    })
+                });
+                near += usize::from(hit);
+            }
+        }
+        near
+    };
+    let describe = |mask| describe_reference_image(&ex, &img, mask, georef, "b", "o", &tiling);
+    let masked = describe(nodata.as_ref()).unwrap();
+    let unmasked = describe(None).unwrap();
+    assert_eq!(masked.len(), unmasked.len(), "a 60 x 60 px hole leaves every tile");
+    assert!(masked.iter().map(|r| r.keypoints.len()).sum::<usize>() > 100);
+    assert_eq!(near_nodata(&masked), 0);
+    assert!(near_nodata(&unmasked) > 0, "without the mask the hole has keypoints");
 }

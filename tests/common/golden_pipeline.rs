@@ -12,7 +12,7 @@ use skyloc::features::Extractor;
 use skyloc::georef::{parse_sidecar_json, TileGeoref};
 use skyloc::localize::{Localizer, LocateOptions, Silent};
 use skyloc::photo::Limits;
-use skyloc::reference::describe_reference_image;
+use skyloc::reference::{decode_reference_image, describe_reference_image};
 
 const MODEL: &[u8] = include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/models/skyloc.onnx"));
 const ORTHO: &[u8] = include_bytes!(concat!(
@@ -45,13 +45,20 @@ pub struct PipelineAnswer {
 
 pub fn solve() -> PipelineAnswer {
     let ex = Extractor::from_onnx_bytes(MODEL, "skyloc").unwrap();
-    let img = image::load_from_memory(ORTHO).unwrap().to_rgb8();
+    let (img, nodata) = decode_reference_image(ORTHO, "orthophoto.png").unwrap();
     let t = parse_sidecar_json(ORTHO_GEOREF).unwrap();
     let georef = TileGeoref::new("orthophoto", img.width(), img.height(), t).unwrap();
     let tiling = TilingInfo { tile_side_m: 100.0, overlap: 0.5, max_keypoints: 512 };
-    let records =
-        describe_reference_image(&ex, &img, &georef, "brighton-beach", "orthophoto", &tiling)
-            .unwrap();
+    let records = describe_reference_image(
+        &ex,
+        &img,
+        nodata.as_ref(),
+        &georef,
+        "brighton-beach",
+        "orthophoto",
+        &tiling,
+    )
+    .unwrap();
     let tile0_global = records[0].global.clone();
     let tile0_keypoints = records[0].keypoints.iter().take(32).copied().collect();
     let bytes = write_bundle(ex.model(), &tiling, &records).unwrap();

@@ -19,7 +19,7 @@ use skyloc::metrics::{
     camera_centre, error_stats, pose_error, recall_at_n, PoseError, RECALL_N_VALUES, RECALL_RADII_M,
 };
 use skyloc::photo::{decode_photo, Limits};
-use skyloc::reference::describe_reference_image;
+use skyloc::reference::{decode_reference_image, describe_reference_image};
 use skyloc::rerank::{score_candidate, Features, RerankParams, RerankScore};
 use skyloc::transform2d::TransformModel;
 use skyloc::{Error, Result, ResultExt};
@@ -285,15 +285,19 @@ pub fn cmd_bundle(
         let folder = load_region_folder_with(dir, &RegionOptions { crs_override })?;
         for (path, georef) in &folder.tiles {
             let bytes = read_file(path)?;
-            let img = image::load_from_memory(&bytes)
-                .map_err(|e| {
-                    Error::bad_input(path.display().to_string(), format!("cannot decode: {e}"))
-                })?
-                .to_rgb8();
+            let (img, nodata) = decode_reference_image(&bytes, &path.display().to_string())?;
             let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("tile");
             records.extend(
-                describe_reference_image(&extractor, &img, georef, &region, stem, &tiling)
-                    .with_context(|| path.display())?,
+                describe_reference_image(
+                    &extractor,
+                    &img,
+                    nodata.as_ref(),
+                    georef,
+                    &region,
+                    stem,
+                    &tiling,
+                )
+                .with_context(|| path.display())?,
             );
         }
     }
