@@ -67,7 +67,14 @@ impl NoDataMask {
         if !image.color().has_alpha() {
             return None;
         }
-        let rgba = image.to_rgba8();
+        let converted;
+        let rgba = match image.as_rgba8() {
+            Some(rgba) => rgba,
+            None => {
+                converted = image.to_rgba8();
+                &converted
+            }
+        };
         let mask =
             NoDataMask::from_fn(rgba.width(), rgba.height(), |x, y| rgba.get_pixel(x, y)[3] == 0);
         (mask.count(0, 0, mask.width, mask.height) > 0).then_some(mask)
