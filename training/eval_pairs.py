@@ -174,6 +174,17 @@ def classical(name, A, B, ratio=0.0, mA=None, mB=None):
     return pa, pb
 
 
+def ours_pairs(net, A, B, max_kp, desc="raw", mA=None, mB=None, ratio=0.0):
+    """Our matched points (pa in A pixels, pb in B pixels): keypoints outside the usable masks
+    mA / mB dropped (None = anywhere), mutual nearest neighbours (+ Lowe's ratio if ratio > 0)."""
+    ka, da, _ = extract(net, A, max_kp, desc, mA)
+    kb, db, _ = extract(net, B, max_kp, desc, mB)
+    if not (len(ka) and len(kb)):
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    i, j = mutual_ratio(da, db, ratio) if ratio else mutual_nn(da, db)
+    return ka[i], kb[j]
+
+
 def rotated_canvas(A, deg):
     """A turned by `deg` degrees (counter-clockwise, OpenCV) about its centre on a square canvas
     of side max(h, w), corners cropped and the uncovered parts black; returns the image and the
@@ -287,13 +298,7 @@ def main():
                 if meth == "ours_rot":
                     pa, pb = ours_rotation_search(nets[S], A, B, a.max_kp, a.desc, a.rot_steps, cA, mB, a.pad_margin)
                 elif meth == "ours":
-                    ka, da, _ = extract(nets[S], A, a.max_kp, a.desc, mA)
-                    kb, db, _ = extract(nets[S], B, a.max_kp, a.desc, mB)
-                    if len(ka) and len(kb):
-                        i, j = mutual_ratio(da, db, a.ratio) if a.ratio else mutual_nn(da, db)
-                        pa, pb = ka[i], kb[j]
-                    else:
-                        pa = pb = np.zeros((0, 2))
+                    pa, pb = ours_pairs(nets[S], A, B, a.max_kp, a.desc, mA, mB, a.ratio)
                 else:
                     pa, pb = classical(meth, A, B, a.ratio, mA, mB)
                 r = score(pa, pb, p.H_ab, A.shape[1], A.shape[0], a.estimator, a.ransac_iters)

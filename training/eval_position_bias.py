@@ -33,7 +33,7 @@ import torch
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import eval_pairs as E  # noqa: E402
 from skyloc_train import data as D  # noqa: E402
-from skyloc_train.features import extract, load_net  # noqa: E402
+from skyloc_train.features import load_net  # noqa: E402
 
 CROP = 224
 ORIGIN = 100
@@ -80,10 +80,7 @@ def main():
             A, B = crops(img, dx, dy)
             found = {m: E.classical(m, A, B) for m in ("orb", "sift")}
             for name, net in nets.items():
-                ka, da, _ = extract(net, A, 2000, "raw")
-                kb, db, _ = extract(net, B, 2000, "raw")
-                i, j = E.mutual_nn(da, db) if len(ka) and len(kb) else (np.zeros(0, int), np.zeros(0, int))
-                found[name] = (ka[i], kb[j])
+                found[name] = E.ours_pairs(net, A, B, 2000)
             for m, (pa, pb) in found.items():
                 tot[m] = [x + y for x, y in zip(tot[m], counts(pa, pb, dx, dy))]
     chance = np.pi * CORRECT_PX ** 2 / CROP ** 2

@@ -338,7 +338,7 @@ class PairSampler:
         # Smallest relative shift (px, largest of |x|, |y|, as the loss's safe radius measures it).
         # Below the safe radius (4 cells = 32 px) the same crop position is not a negative, so
         # pairs with smaller shifts still reward matching by position; 0 keeps old runs' draws.
-        self.min_shift_px = min(min_shift_px, shift_px)
+        self.min_shift_px = min_shift_px
         self.cache = ImageCache()
         self.keep_raw = keep_raw
         self.difficulty = 1.0  # curriculum in [0, 1]: scales rotation / scale / tilt ranges

@@ -84,19 +84,15 @@ def extract(net: SwinUNet, img_rgb: np.ndarray, max_kp: int = 2000, desc: str = 
     src = Fm if desc == "raw" else Dm
     d, ok = sample_desc(src, fi, fj)
     fi, fj, sc = fi[ok], fj[ok], sc[ok]
+    # map cell -> S-pixel centre (p_pix = 4 p + 1.5) -> original pixel centre
+    xo = (4 * fj + 1.5 + 0.5) * (W / S) - 0.5
+    yo = (4 * fi + 1.5 + 0.5) * (H / S) - 0.5
     if valid is not None:
-        xo = ((4 * fj + 1.5) + 0.5) * (W / S) - 0.5
-        yo = ((4 * fi + 1.5) + 0.5) * (H / S) - 0.5
         c_ = torch.clamp(torch.round(xo).long(), 0, W - 1)
         r_ = torch.clamp(torch.round(yo).long(), 0, H - 1)
         keep = torch.from_numpy(valid[r_.numpy(), c_.numpy()] > 0)
-        fi, fj, sc, d = fi[keep], fj[keep], sc[keep], d[keep]
+        xo, yo, sc, d = xo[keep], yo[keep], sc[keep], d[keep]
     if max_kp and sc.numel() > max_kp:
         top = torch.argsort(sc, descending=True)[:max_kp]
-        fi, fj, sc, d = fi[top], fj[top], sc[top], d[top]
-    xs = 4 * fj + 1.5
-    ys = 4 * fi + 1.5
-    # S-pixel centre -> original pixel centre
-    xo = (xs + 0.5) * (W / S) - 0.5
-    yo = (ys + 0.5) * (H / S) - 0.5
+        xo, yo, sc, d = xo[top], yo[top], sc[top], d[top]
     return np.stack([xo.numpy(), yo.numpy()], 1), d.numpy(), sc.numpy()
