@@ -4,6 +4,10 @@
 # wildnav-turku (satellite tiles) and ortholoc-demo (two DOP GeoTIFFs whose coordinates are
 # local metres, although tagged EPSG:4326: read with `--crs <folder>=LOCAL`; they have no
 # latitude/longitude, so the web map leaves them out, and fixes there are in local metres).
+# Tile sides match the photos flown over each region (about √ of the footprint area): Brighton's
+# DJI photos at 40 m see 68 × 38 m, so 50 m tiles (measured: 9 of 12 localized, against 8 with
+# 100 m tiles, docs/results.md); the other regions keep the 100 m default. The localizer gives
+# each side its own scale level. $SKYLOC_BRIGHTON_TILE_SIDE_M overrides Brighton's side.
 # Output: $SKYLOC_BUNDLE, default $HOME/.cache/skyloc/bundle/default.skyb. Rebuilt only when
 # the model, the feature/bundle code, this script or the data listing changed.
 set -euo pipefail
@@ -12,11 +16,12 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/skyloc/target}"
 DATA="${SKYLOC_DATA:-$(cd .. && pwd)/shared/data}"
 OUT="${SKYLOC_BUNDLE:-$HOME/.cache/skyloc/bundle/default.skyb}"
 MODEL="${SKYLOC_MODEL:-models/skyloc.onnx}"
+BRIGHTON_SIDE="${SKYLOC_BRIGHTON_TILE_SIDE_M:-50}"
 REGIONS=("$DATA/brighton-beach/reference" "$DATA/aero-vloc-sample/map" "$DATA/wildnav-turku/map"
          "$DATA/ortholoc-demo/reference")
 
 stamp=$( { sha256sum "$MODEL" src/bundle.rs src/features.rs src/reference.rs src/tiling.rs src/inference.rs src/keypoints.rs \
-            src/bin/skyloc/pipeline_cmds.rs "$0"; ls -l "${REGIONS[@]}"; } | sha256sum | cut -c1-16)
+            src/bin/skyloc/pipeline_cmds.rs "$0"; echo "$BRIGHTON_SIDE"; ls -l "${REGIONS[@]}"; } | sha256sum | cut -c1-16)
 if [[ -f "$OUT" && -f "$OUT.stamp" && "$(cat "$OUT.stamp")" == "$stamp" ]]; then
   echo "bundle up to date: $OUT"
   exit 0
@@ -24,6 +29,6 @@ fi
 cargo build --quiet --bin skyloc
 mkdir -p "$(dirname "$OUT")"
 "$CARGO_TARGET_DIR/debug/skyloc" bundle "${REGIONS[@]}" --crs "$DATA/ortholoc-demo/reference=LOCAL" \
-  --model "$MODEL" --out "$OUT.tmp" --max-keypoints 512
+  --tile-side-m "$DATA/brighton-beach/reference=$BRIGHTON_SIDE" --model "$MODEL" --out "$OUT.tmp" --max-keypoints 512
 mv "$OUT.tmp" "$OUT"
 echo "$stamp" > "$OUT.stamp"

@@ -34,6 +34,11 @@ done
 "$S" eval --queries "$BR" --bundle "$B" --merge-radius-m 0 --json > "$OUT/no_merge.json"
 "$S" eval --queries "$BR" --bundle "$B" --no-pose-prior --merge-radius-m 0 --json > "$OUT/no_pose_prior_no_merge.json"
 "$S" eval --queries "$BR" --bundle "$B" --min-confirming-tiles 1 --json > "$OUT/no_confirmation.json"
+"$S" eval --queries "$BR" --bundle "$B" --no-footprint-level-first --json > "$OUT/all_levels.json"
+# The tile side: Brighton cut at 100 m like the other regions (the bundle before session 8).
+B100="$HOME/.cache/skyloc/bundle/default-brighton-100m.skyb"
+SKYLOC_BRIGHTON_TILE_SIDE_M=100 SKYLOC_BUNDLE="$B100" bash scripts/build-bundle.sh
+"$S" eval --queries "$BR" --bundle "$B100" --json > "$OUT/brighton_100m.json"
 # The previous rerank defaults (the paper's ADF and F_dist) without the tile confirmation.
 "$S" eval --queries "$BR" --bundle "$B" --adf paper --score f_dist --min-confirming-tiles 1 --json > "$OUT/previous_defaults.json"
 AQ=(--queries "$DATA/aero-vloc-sample/queries/queries.csv" --images "$DATA/aero-vloc-sample/queries")
@@ -41,7 +46,8 @@ AQ=(--queries "$DATA/aero-vloc-sample/queries/queries.csv" --images "$DATA/aero-
 "$S" eval "${AQ[@]}" --bundle "$B" --min-confirming-tiles 1 --json > "$OUT/aero_vloc_no_confirmation.json"
 # A photo from elsewhere: the aero-vloc query against a Brighton-only bundle.
 BB="$HOME/.cache/skyloc/bundle/brighton-only.skyb"
-"$S" bundle "$DATA/brighton-beach/reference" --model models/skyloc.onnx --out "$BB" --max-keypoints 512 > /dev/null
+"$S" bundle "$DATA/brighton-beach/reference" --model models/skyloc.onnx --out "$BB" --tile-side-m 50 --max-keypoints 512 > /dev/null
+"$S" eval --queries "$BR" --bundle "$BB" --json > "$OUT/brighton_only.json"
 "$S" eval "${AQ[@]}" --bundle "$BB" --json > "$OUT/elsewhere.json"
 "$S" eval "${AQ[@]}" --bundle "$BB" --min-confirming-tiles 1 --json > "$OUT/elsewhere_no_confirmation.json"
 # OrthoLoC: the oblique frame with its calibrated intrinsics, pose compared with its 6-DoF truth.

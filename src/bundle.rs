@@ -32,6 +32,7 @@
 use crate::error::{Error, Result, ResultExt};
 use crate::georef::TileGeoref;
 use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
 
 /// The first eight bytes of every bundle.
 pub const MAGIC: [u8; 8] = *b"SKYLOCB\0";
@@ -152,6 +153,17 @@ pub struct TilingInfo {
     pub overlap: f64,
     /// Most keypoints kept per tile.
     pub max_keypoints: usize,
+    /// Regions cut at other sides than `tile_side_m` (metres; several sides
+    /// make the region multi-scale). Absent in bundles that use one side.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub region_sides_m: BTreeMap<String, Vec<f64>>,
+}
+
+impl TilingInfo {
+    /// One side for every region.
+    pub fn new(tile_side_m: f64, overlap: f64, max_keypoints: usize) -> TilingInfo {
+        TilingInfo { tile_side_m, overlap, max_keypoints, region_sides_m: BTreeMap::new() }
+    }
 }
 
 /// Everything about one tile that goes into a bundle.
@@ -549,7 +561,7 @@ mod tests {
     }
 
     fn tiling() -> TilingInfo {
-        TilingInfo { tile_side_m: 100.0, overlap: 0.5, max_keypoints: 512 }
+        TilingInfo::new(100.0, 0.5, 512)
     }
 
     #[test]

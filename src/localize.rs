@@ -50,7 +50,7 @@ pub const POOL_RADIUS_M: f64 = 1000.0;
 
 /// Pooled pairs of one photo keypoint whose ground points lie within this
 /// many tile feature cells (stride [`TEST_STRIDE`] network pixels at the
-/// bundle's median network GSD; 1.8 m for Brighton) are one observation:
+/// pooled tiles' network GSD; 0.9 m for Brighton's 50 m tiles) are one observation:
 /// overlapping tiles detect the same ground feature to within about a cell
 /// ([`crate::fix::merge_duplicates`]).
 pub const DUPLICATE_RADIUS_CELLS: f64 = 1.0;
@@ -89,6 +89,13 @@ pub const MIN_CONFIRMING_TILES: usize = 2;
 /// cost). Each step is one network pass and one rerank: 8 steps cost 6.6×
 /// a single view natively.
 pub const DEFAULT_ROTATION_STEPS: u32 = 8;
+
+/// Tiles whose network GSDs (ground metres per network pixel) lie within
+/// this fraction of the finest of them share one scale level: one set of
+/// query views. A bundle cut at one tile side has one level (edge tiles
+/// differ by rounding only); a multi-scale bundle, or one whose regions were
+/// cut at different sides, has one level per side.
+pub const SCALE_LEVEL_TOLERANCE: f64 = 0.1;
 
 /// Gimbal pitch (degrees, −90 = nadir) within this of nadir lets relative
 /// altitude ÷ focal length stand for the photo's ground sample distance.
@@ -140,6 +147,14 @@ pub struct LocateOptions {
     /// trusted fix (half the work when the tag is right; some DJI yaw tags
     /// are off by 180°).
     pub yaw_first: bool,
+    /// With a scale prior and a bundle of several scale levels: localize
+    /// against the level whose tile side is nearest the photo's footprint
+    /// (√(width · height) on the ground) first, and bring in the other
+    /// levels only when that gives no trusted fix. Each level is one more
+    /// network pass per rotation and one more set of tiles to rerank
+    /// (measured: a Brighton photo against the default bundle 4.3 s with every
+    /// level, 1.5 s with its own level first).
+    pub footprint_level_first: bool,
     /// Solve nadir photos (DJI gimbal pitch within
     /// [`NADIR_SOLVER_TOLERANCE_DEG`] of −90°) with the vertical known.
     pub nadir_prior: bool,
@@ -173,6 +188,7 @@ impl Default for LocateOptions {
                 ..FixParams::default()
             },
             yaw_first: true,
+            footprint_level_first: true,
             nadir_prior: true,
             pose_prior: true,
             intrinsics: None,
@@ -407,13 +423,59 @@ pub struct LocateReport {
 }
 
 /// The network and a bundle, ready to localize photos.
+///
+/// Tiles are grouped into scale levels ([`SCALE_LEVEL_TOLERANCE`]). With a
+/// scale prior the photo is brought to each level's GSD (one set of views
+/// per level), and a tile is only compared with the views of its own level:
+/// the descriptors are not scale-invariant, so a region cut at the side that
+/// matches its flights' footprint (Brighton's 40 m DJI flights: 50 m) and
+/// another cut at 100 m each get a photo at their own scale.
 #[derive(Clone, Debug)]
 pub struct Localizer {
     extractor: Extractor,
     bundle: Bundle,
     georefs: Vec<TileGeoref>,
+    levels: Vec<ScaleLevel>,
+    tile_level: Vec<usize>,
+}
+
+/// Tiles that share one network GSD ([`SCALE_LEVEL_TOLERANCE`]).
+#[derive(Clone, Debug)]
+struct ScaleLevel {
+    /// Median network GSD of the level's tiles, metres per network pixel.
+    gsd_m: f64,
+    /// Tile ids, ascending.
+    tiles: Vec<usize>,
+    /// Their global descriptors, row-major in the order of `tiles`.
     globals: Vec<f32>,
-    tile_gsd_m: f64,
+}
+
+/// The scale levels of tiles with network GSDs `gsd` (metres per network
+/// pixel, indexed by tile id): sorted finest first, a level holding every
+/// tile within [`SCALE_LEVEL_TOLERANCE`] of its finest one. Returns the
+/// levels' `(median GSD, tile ids)` and each tile's level.
+fn scale_levels(gsd: &[f64]) -> (Vec<(f64, Vec<usize>)>, Vec<usize>) {
+    let mut order: Vec<usize> = (0..gsd.len()).collect();
+    order.sort_by(|&a, &b| gsd[a].total_cmp(&gsd[b]).then(a.cmp(&b)));
+    let mut levels: Vec<(f64, Vec<usize>)> = Vec::new();
+    let mut tile_level = vec![0; gsd.len()];
+    let mut finest = f64::NAN;
+    for id in order {
+        if levels.is_empty() || gsd[id] > finest * (1.0 + SCALE_LEVEL_TOLERANCE) {
+            finest = gsd[id];
+            levels.push((0.0, Vec::new()));
+        }
+        let l = levels.len() - 1;
+        levels[l].1.push(id);
+        tile_level[id] = l;
+    }
+    for (g, tiles) in levels.iter_mut() {
+        let mut v: Vec<f64> = tiles.iter().map(|&t| gsd[t]).collect();
+        v.sort_by(f64::total_cmp);
+        *g = v[v.len() / 2];
+        tiles.sort_unstable();
+    }
+    (levels, tile_level)
 }
 
 struct Clock<'a> {
@@ -455,12 +517,25 @@ impl Localizer {
             ));
         }
         let georefs = bundle.georefs();
-        let globals: Vec<f32> =
-            bundle.tiles().iter().flat_map(|t| t.global.iter().copied()).collect();
-        let mut gsd: Vec<f64> = bundle.tiles().iter().map(|t| t.entry.network_gsd_m).collect();
-        gsd.sort_by(f64::total_cmp);
-        let tile_gsd_m = gsd[gsd.len() / 2];
-        Ok(Localizer { extractor, bundle, georefs, globals, tile_gsd_m })
+        let gsd: Vec<f64> = bundle.tiles().iter().map(|t| t.entry.network_gsd_m).collect();
+        let (groups, tile_level) = scale_levels(&gsd);
+        let mut levels: Vec<ScaleLevel> = groups
+            .into_iter()
+            .map(|(gsd_m, tiles)| ScaleLevel { gsd_m, tiles, globals: Vec::new() })
+            .collect();
+        // Tile ids ascend within a level, so rows land in the order of `tiles`.
+        for (t, &l) in bundle.tiles().iter().zip(&tile_level) {
+            if let Some(level) = levels.get_mut(l) {
+                level.globals.extend_from_slice(&t.global);
+            }
+        }
+        Ok(Localizer { extractor, bundle, georefs, levels, tile_level })
+    }
+
+    /// The network GSDs of the bundle's scale levels, finest first, metres
+    /// per network pixel (see [`Localizer`]).
+    pub fn scale_levels_m(&self) -> Vec<f64> {
+        self.levels.iter().map(|l| l.gsd_m).collect()
     }
 
     /// The name of tile `id` (empty for an id the bundle does not have).
@@ -515,8 +590,10 @@ impl Localizer {
         Ok(report)
     }
 
-    /// With a yaw prior and [`LocateOptions::yaw_first`]: the recorded yaw
-    /// alone first, both views only when that gives no trusted fix.
+    /// The cheapest views first, more only when they give no trusted fix:
+    /// with a yaw prior and [`LocateOptions::yaw_first`], the recorded yaw's
+    /// view before both; with [`LocateOptions::footprint_level_first`], the
+    /// scale level that fits the photo's footprint before every level.
     fn locate_photo_with(
         &self,
         photo: &Photo,
@@ -524,81 +601,171 @@ impl Localizer {
         clock: &mut Clock,
     ) -> Result<LocateReport> {
         let all = rotations(photo, opts.rotations);
-        let mut views = Vec::new();
         let prior = opts.rotations == RotationSearch::Auto && yaw_deg(photo).is_some();
-        if !(opts.yaw_first && prior && all.len() > 1) {
-            return self.locate_views(photo, opts, clock, &all, &mut views);
+        let rotation_tries = if opts.yaw_first && prior && all.len() > 1 {
+            vec![1, all.len()]
+        } else {
+            vec![all.len()]
+        };
+        let every: Vec<usize> = (0..self.levels.len()).collect();
+        let level_tries = match self.footprint_level(photo, opts)? {
+            Some(best) if opts.footprint_level_first && self.levels.len() > 1 => {
+                vec![vec![best], every]
+            }
+            _ => vec![every],
+        };
+        let mut tries = Vec::new();
+        for (li, levels) in level_tries.iter().enumerate() {
+            for &n in &rotation_tries {
+                // Past the first level set, only with every rotation.
+                if li == 0 || n == all.len() {
+                    tries.push((levels.as_slice(), n));
+                }
+            }
         }
-        let first = self.locate_views(photo, opts, clock, &all[..1], &mut views)?;
-        if first.status == LocateStatus::Localized {
-            return Ok(first);
+        let mut views = Vec::new();
+        let mut spent = StageTimings::default();
+        let mut report = None;
+        for (levels, n) in tries {
+            let mut r = self.locate_views(photo, opts, clock, &all[..n], levels, &mut views)?;
+            let t = &mut r.timings_ms;
+            spent.features += t.features;
+            spent.global += t.global;
+            spent.rerank += t.rerank;
+            spent.pnp += t.pnp;
+            (t.features, t.global, t.rerank, t.pnp) =
+                (spent.features, spent.global, spent.rerank, spent.pnp);
+            let done = r.status == LocateStatus::Localized;
+            report = Some(r);
+            if done {
+                break;
+            }
         }
-        let mut both = self.locate_views(photo, opts, clock, &all, &mut views)?;
-        let (a, b) = (&first.timings_ms, &mut both.timings_ms);
-        b.features += a.features;
-        b.global += a.global;
-        b.rerank += a.rerank;
-        b.pnp += a.pnp;
-        Ok(both)
+        report.ok_or_else(|| Error::internal("locate", "no views were tried"))
     }
 
-    /// The pipeline over the views of `rotations`; `views` caches the views
-    /// already computed for a prefix of `rotations`.
+    /// The photo's camera: the given intrinsics, else the EXIF estimate.
+    fn camera_of(photo: &Photo, opts: &LocateOptions) -> Result<(Camera, IntrinsicsSource)> {
+        let md = &photo.metadata;
+        let (w, h) = photo.image.dimensions();
+        match opts.intrinsics {
+            Some([fx, fy, cx, cy]) => Ok((
+                Camera::new(w, h, fx, fy, cx, cy).context("given intrinsics")?,
+                IntrinsicsSource::Given,
+            )),
+            None => {
+                Camera::from_exif(w, h, md.focal_length_mm, md.focal_35mm_mm, md.model.as_deref())
+            }
+        }
+    }
+
+    /// The scale level whose tile side is nearest (by ratio) the photo's
+    /// footprint √(width · height) on the ground, from the scale prior;
+    /// `None` without one.
+    fn footprint_level(&self, photo: &Photo, opts: &LocateOptions) -> Result<Option<usize>> {
+        let (camera, _) = Self::camera_of(photo, opts)?;
+        let Some(g) = scale_prior_m(photo, &camera).filter(|_| opts.scale_prior) else {
+            return Ok(None);
+        };
+        let (w, h) = photo.image.dimensions();
+        let footprint_m = g * (f64::from(w) * f64::from(h)).sqrt();
+        let input_px = f64::from(self.extractor.input_size().0);
+        let misfit = |l: &ScaleLevel| (l.gsd_m * input_px / footprint_m).ln().abs();
+        let mut best: Option<(usize, f64)> = None;
+        for (i, l) in self.levels.iter().enumerate() {
+            let m = misfit(l);
+            if best.is_none_or(|(_, b)| m < b) {
+                best = Some((i, m));
+            }
+        }
+        Ok(best.map(|(i, _)| i))
+    }
+
+    /// The pipeline over the views of `rotations` at the scale levels
+    /// `active` (tiles of other levels take no part); `views` caches, per
+    /// view set, the views already computed for a prefix of `rotations`.
     fn locate_views(
         &self,
         photo: &Photo,
         opts: &LocateOptions,
         clock: &mut Clock,
         rotations: &[f64],
-        views: &mut Vec<(View, ImageFeatures)>,
+        active: &[usize],
+        views: &mut Vec<Vec<(View, ImageFeatures)>>,
     ) -> Result<LocateReport> {
         let md = &photo.metadata;
         let (w, h) = photo.image.dimensions();
-        let (camera, intrinsics) = match opts.intrinsics {
-            Some([fx, fy, cx, cy]) => (
-                Camera::new(w, h, fx, fy, cx, cy).context("given intrinsics")?,
-                IntrinsicsSource::Given,
-            ),
-            None => {
-                Camera::from_exif(w, h, md.focal_length_mm, md.focal_35mm_mm, md.model.as_deref())?
-            }
-        };
+        let (camera, intrinsics) = Self::camera_of(photo, opts)?;
         let photo_gsd_m = if opts.scale_prior { scale_prior_m(photo, &camera) } else { None };
         let input = self.extractor.input_size();
-        let scale = match photo_gsd_m {
-            Some(g) => g / self.tile_gsd_m,
-            None => f64::from(input.0.min(input.1)) / f64::from(w.min(h)),
+        // One view set per scale level with a prior; without one the photo's short side
+        // fills the input whatever the level, so every level shares one set.
+        let set_scales: Vec<f64> = match photo_gsd_m {
+            Some(g) => self.levels.iter().map(|l| g / l.gsd_m).collect(),
+            None => vec![f64::from(input.0.min(input.1)) / f64::from(w.min(h))],
         };
-        views.truncate(rotations.len());
-        if views.len() < rotations.len() {
-            let shrunk = ShrunkPhoto::new(&photo.image, scale);
-            for (i, &rot) in rotations.iter().enumerate().skip(views.len()) {
-                clock.report(Stage::Features, i, rotations.len())?;
-                let view = View::new((w, h), input, scale, rot)?;
-                let f = self.extractor.describe_view(&shrunk, &view, opts.query_keypoints)?;
-                views.push((view, f));
+        let set_of = |level: usize| if set_scales.len() > 1 { level } else { 0 };
+        let mut sets: Vec<usize> = active.iter().map(|&l| set_of(l)).collect();
+        sets.dedup();
+        views.resize_with(set_scales.len(), Vec::new);
+        let total = set_scales.len() * rotations.len();
+        for (si, (&scale, set)) in set_scales.iter().zip(views.iter_mut()).enumerate() {
+            if !sets.contains(&si) {
+                continue;
+            }
+            set.truncate(rotations.len());
+            if set.len() < rotations.len() {
+                let shrunk = ShrunkPhoto::new(&photo.image, scale);
+                for (i, &rot) in rotations.iter().enumerate().skip(set.len()) {
+                    clock.report(Stage::Features, si * rotations.len() + i, total)?;
+                    let view = View::new((w, h), input, scale, rot)?;
+                    let f = self.extractor.describe_view(&shrunk, &view, opts.query_keypoints)?;
+                    set.push((view, f));
+                }
             }
         }
         let views = &views[..];
+        // Flat view index (as in `Retrieved::view` and the report) of view `r` of set `si`.
+        let flat = |si: usize, r: usize| si * rotations.len() + r;
         let t_features = clock.lap();
 
         clock.report(Stage::Global, 0, 1)?;
-        let globals: Vec<Vec<f32>> = views.iter().map(|(_, f)| f.global.clone()).collect();
-        let hits = top_k(
-            &globals,
-            &self.globals,
-            self.extractor.model().global_dim,
-            opts.global_top_k.max(1),
-        )?;
+        let k = opts.global_top_k.max(1);
+        let mut hits = Vec::new();
+        for &li in active {
+            let level =
+                self.levels.get(li).ok_or_else(|| Error::internal("global", "no such level"))?;
+            let si = set_of(li);
+            let set = views.get(si).ok_or_else(|| Error::internal("global", "no view set"))?;
+            let globals: Vec<Vec<f32>> = set.iter().map(|(_, f)| f.global.clone()).collect();
+            for mut hit in top_k(&globals, &level.globals, self.extractor.model().global_dim, k)? {
+                hit.tile = *level
+                    .tiles
+                    .get(hit.tile)
+                    .ok_or_else(|| Error::internal("global", "tile id out of range"))?;
+                hit.view = flat(si, hit.view);
+                hits.push(hit);
+            }
+        }
+        hits.sort_by(|a, b| a.distance.total_cmp(&b.distance).then(a.tile.cmp(&b.tile)));
+        hits.truncate(k);
         let t_global = clock.lap();
 
         let queries = views
             .iter()
-            .map(|(view, f)| {
-                let descriptors = DescriptorSet::new(&f.keypoints.descriptors, f.keypoints.dim)?;
-                let q =
-                    Features { keypoints: &f.keypoints.positions, descriptors, image_size: (w, h) };
-                Ok((view.rotation_deg, q))
+            .map(|set| {
+                set.iter()
+                    .map(|(view, f)| {
+                        let descriptors =
+                            DescriptorSet::new(&f.keypoints.descriptors, f.keypoints.dim)?;
+                        let q = Features {
+                            keypoints: &f.keypoints.positions,
+                            descriptors,
+                            image_size: (w, h),
+                        };
+                        Ok((view.rotation_deg, q))
+                    })
+                    .collect::<Result<Vec<_>>>()
             })
             .collect::<Result<Vec<_>>>()?;
         let mut ranked: Vec<(RankedCandidate, f64)> = Vec::with_capacity(hits.len());
@@ -609,6 +776,8 @@ impl Localizer {
                 .tiles()
                 .get(hit.tile)
                 .ok_or_else(|| Error::internal("rerank", "tile id out of range"))?;
+            let si = set_of(self.level_of(hit.tile)?);
+            let set = queries.get(si).ok_or_else(|| Error::internal("rerank", "no view set"))?;
             let tile_features = Features {
                 keypoints: &tile.keypoints,
                 descriptors: DescriptorSet::new(
@@ -618,8 +787,8 @@ impl Localizer {
                 image_size: (tile.entry.georef.width, tile.entry.georef.height),
             };
             let mut best: Option<(RankedCandidate, f64)> = None;
-            for (vi, (rotation_deg, q)) in queries.iter().enumerate() {
-                if !opts.rerank_all_views && vi != hit.view {
+            for (r, (rotation_deg, q)) in set.iter().enumerate() {
+                if !opts.rerank_all_views && flat(si, r) != hit.view {
                     continue;
                 }
                 let mut c = score_candidate(q, &tile_features, hit.tile, rank, &opts.rerank)
@@ -645,18 +814,25 @@ impl Localizer {
         let heading_axis = yaw_deg(photo)
             .filter(|_| opts.pose_prior && opts.rotations == RotationSearch::Auto)
             .map(|y| (y, HEADING_PRIOR_TOLERANCE_DEG));
-        let fix_params = FixParams {
+        let base_params = FixParams {
             prior: NadirPrior {
                 height_range_m: recorded.filter(|_| opts.pose_prior).map(plausible_heights_m),
                 heading_axis_deg: heading_axis,
             },
-            photo_px_per_feature_px: Some(1.0 / scale),
             nadir: opts.nadir_prior && is_nadir(photo),
-            merge_radius_m: opts
-                .fix
-                .merge_radius_m
-                .or(Some(DUPLICATE_RADIUS_CELLS * TEST_STRIDE * self.tile_gsd_m)),
             ..opts.fix.clone()
+        };
+        // A level's pixel thresholds and duplicate radius follow its own scale.
+        let params_for = |candidates: &[RankedCandidate]| -> Result<FixParams> {
+            let (scale, gsd_m) = self.coarsest_level(candidates, &set_scales, set_of)?;
+            Ok(FixParams {
+                photo_px_per_feature_px: Some(1.0 / scale),
+                merge_radius_m: opts
+                    .fix
+                    .merge_radius_m
+                    .or(Some(DUPLICATE_RADIUS_CELLS * TEST_STRIDE * gsd_m)),
+                ..base_params.clone()
+            })
         };
         let top: Vec<RankedCandidate> =
             ranked.iter().take(opts.fix.candidates).map(|(c, _)| c.clone()).collect();
@@ -668,7 +844,8 @@ impl Localizer {
         let mut places = Vec::new();
         for anchor in self.place_anchors(&top)? {
             let candidates = self.pooled_around(top.clone(), anchor)?;
-            let mut f = position_fix(&candidates, &self.georefs, &camera, &fix_params)?;
+            let mut f =
+                position_fix(&candidates, &self.georefs, &camera, &params_for(&candidates)?)?;
             check_height(&mut f, recorded);
             check_heading(&mut f, heading_axis);
             let (rival, confirming) =
@@ -697,7 +874,7 @@ impl Localizer {
         }
         let (fix, rival, confirming_tiles) = match fix {
             Some(f) => f,
-            None => (position_fix(&top, &self.georefs, &camera, &fix_params)?, None, 0),
+            None => (position_fix(&top, &self.georefs, &camera, &params_for(&top)?)?, None, 0),
         };
         let t_pnp = clock.lap();
 
@@ -741,7 +918,7 @@ impl Localizer {
             height_m: fix.height_m.filter(|_| localized),
             heading_deg: fix.heading_deg.filter(|_| localized),
             tilt_deg: fix.tilt_deg.filter(|_| localized),
-            pose_model: if fix_params.nadir { "nadir" } else { "general" },
+            pose_model: if base_params.nadir { "nadir" } else { "general" },
             inliers: fix.inliers,
             correspondences: fix.correspondences,
             rmse_px: fix.rmse_px,
@@ -759,8 +936,10 @@ impl Localizer {
                 .collect(),
             photo_gps,
             gps_error_m,
-            views: views
+            views: sets
                 .iter()
+                .filter_map(|&si| views.get(si))
+                .flat_map(|set| set.iter().take(rotations.len()))
                 .map(|(v, f)| ViewReport {
                     rotation_deg: v.rotation_deg,
                     scale: v.scale,
@@ -783,6 +962,51 @@ impl Localizer {
 }
 
 impl Localizer {
+    /// The scale level of tile `id`.
+    fn level_of(&self, id: usize) -> Result<usize> {
+        self.tile_level
+            .get(id)
+            .copied()
+            .ok_or_else(|| Error::internal("scale level", "tile id out of range"))
+    }
+
+    /// `(view scale, level GSD in metres)` of the coarsest scale level among
+    /// the `candidates` with inliers (all of them when none has any): the
+    /// pose's pixel thresholds must admit the coarsest keypoints it pools.
+    /// `set_scales[set_of(level)]` is a level's view scale (network pixels
+    /// per photo pixel).
+    fn coarsest_level(
+        &self,
+        candidates: &[RankedCandidate],
+        set_scales: &[f64],
+        set_of: impl Fn(usize) -> usize,
+    ) -> Result<(f64, f64)> {
+        let supported: Vec<&RankedCandidate> =
+            candidates.iter().filter(|c| !c.inliers.is_empty()).collect();
+        let pool: Vec<&RankedCandidate> =
+            if supported.is_empty() { candidates.iter().collect() } else { supported };
+        let mut best: Option<(f64, f64)> = None;
+        for c in pool {
+            let l = self.level_of(c.tile)?;
+            let gsd = self.levels.get(l).map(|x| x.gsd_m);
+            let scale = set_scales.get(set_of(l)).copied();
+            if let (Some(g), Some(s)) = (gsd, scale) {
+                if best.is_none_or(|(_, bg)| g > bg) {
+                    best = Some((s, g));
+                }
+            }
+        }
+        match best {
+            Some(b) => Ok(b),
+            None => {
+                let l = self.levels.last().ok_or_else(|| Error::internal("scale level", "none"))?;
+                let s =
+                    set_scales.last().ok_or_else(|| Error::internal("scale level", "no view"))?;
+                Ok((*s, l.gsd_m))
+            }
+        }
+    }
+
     /// The best-ranked supported tile of each place among `top`, in rank
     /// order: a supported tile more than [`POOL_RADIUS_M`] from every
     /// earlier anchor (or not comparable with it) starts a new place.
@@ -1039,6 +1263,26 @@ pub fn horizontal_distance_m(a: LatLon, b: LatLon) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tiles_group_into_scale_levels_by_network_gsd() {
+        // Two regions at 50 m (0.223 m/px, edge tiles a little off) and one at 100 m.
+        let gsd = [0.446, 0.223, 0.229, 0.45, 0.221, 0.446];
+        let (levels, of) = scale_levels(&gsd);
+        assert_eq!(levels.len(), 2, "{levels:?}");
+        assert_eq!(levels[0].1, vec![1, 2, 4]);
+        assert_eq!(levels[1].1, vec![0, 3, 5]);
+        assert_eq!((levels[0].0, levels[1].0), (0.223, 0.446));
+        assert_eq!(of, vec![1, 0, 0, 1, 0, 1]);
+        // One side: one level, whatever the rounding of edge tiles.
+        let (one, of) = scale_levels(&[0.45, 0.446, 0.47]);
+        assert_eq!((one.len(), of), (1, vec![0, 0, 0]));
+        // A chain of small steps does not merge levels 2× apart: each level is
+        // measured from its own finest tile.
+        let chain: Vec<f64> = (0..10).map(|i| 1.0 + 0.09 * f64::from(i)).collect();
+        let (levels, _) = scale_levels(&chain);
+        assert!(levels.len() >= 5, "{levels:?}");
+    }
 
     #[test]
     fn distances_beyond_a_utm_zone_are_great_circle_metres() {

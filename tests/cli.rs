@@ -397,3 +397,42 @@ fn ortholoc_pose_is_compared_with_its_ground_truth_in_local_metres() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `--tile-side-m FOLDER=SIDE,SIDE` cuts that folder at both sides (a
+/// multi-scale region) and records it in the bundle's tiling; bad values and
+/// unknown folders are refused. OrthoLoC's two 1024² DOPs of 185.9 m: 100 m
+/// tiles at 50 m steps are 3 × 3 per DOP, 150 m tiles 2 × 2.
+#[test]
+fn tile_sides_are_set_per_folder_and_several_make_a_region_multi_scale() {
+    let dir = temp_dir("sides");
+    let refs = data_dir().join("ortholoc-demo/reference");
+    let out = dir.join("multi.skyb");
+    let side = format!("{}=100,150", refs.display());
+    let v = bundle(&refs, &["--crs", "LOCAL", "--tile-side-m", &side], &out);
+    assert_eq!(v["tiles"], 18 + 8, "{v}");
+    assert_eq!(v["tiling"]["region_sides_m"]["ortholoc-demo"], serde_json::json!([100.0, 150.0]));
+    let plain = bundle(&refs, &["--crs", "LOCAL", "--tile-side-m", "150"], &dir.join("p.skyb"));
+    assert_eq!(plain["tiles"], 8, "{plain}");
+    for bad in ["0", "50,50", "fifty", "/no/such/folder=50"] {
+        let o = skyloc(
+            &[
+                "bundle",
+                refs.to_str().unwrap(),
+                "--crs",
+                "LOCAL",
+                "--tile-side-m",
+                bad,
+                "--model",
+                &model(),
+                "--out",
+                dir.join("bad.skyb").to_str().unwrap(),
+                "--json",
+            ],
+            None,
+        );
+        assert_eq!(o.status.code(), Some(1), "--tile-side-m {bad} is refused");
+        let v = json(&o);
+        assert!(v["error"].as_str().unwrap().contains("--tile-side-m"), "{bad}: {v}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

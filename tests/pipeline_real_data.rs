@@ -16,7 +16,7 @@ mod data;
 
 use std::sync::OnceLock;
 
-use skyloc::bundle::{write_bundle, Bundle, BundleLimits, TilingInfo};
+use skyloc::bundle::{write_bundle, Bundle, BundleLimits, TileRecord, TilingInfo};
 use skyloc::features::Extractor;
 use skyloc::geo::LatLon;
 use skyloc::georef::Crs;
@@ -33,13 +33,17 @@ use skyloc::tiling::{DEFAULT_TILE_OVERLAP, DEFAULT_TILE_SIDE_M};
 /// GNSS (metres): beyond it the trust checks have let a wrong pose through.
 const MAX_TRUSTED_ERROR_M: f64 = 25.0;
 
-/// Brighton photos (of 12) the shipped model must localize against the
-/// Brighton-only bundle (measured: 8, errors 1.3–2.5 m, each fix confirmed
-/// by 3–4 tiles, with the inlier-count rerank and the released ADF; 8 with
-/// errors up to 8.7 m under F_dist and the paper's ADF).
-const MIN_BRIGHTON_LOCALIZED: usize = 7;
+/// Ground side of the Brighton tiles, metres: the photos' footprint (a DJI
+/// at 40 m sees 68 × 38 m, √area ≈ 51 m), as `scripts/build-bundle.sh` cuts
+/// Brighton in the default bundle.
+const BRIGHTON_TILE_SIDE_M: f64 = 50.0;
 
-/// Largest median error (metres) of the localized Brighton photos (measured 1.5 m;
+/// Brighton photos (of 12) the shipped model must localize against the
+/// Brighton-only bundle (measured: 9, errors 1.2–2.9 m, with 50 m tiles;
+/// 8 with 100 m tiles).
+const MIN_BRIGHTON_LOCALIZED: usize = 8;
+
+/// Largest median error (metres) of the localized Brighton photos (measured 1.8 m;
 /// the goal is ≤ 5 m).
 const MAX_BRIGHTON_MEDIAN_ERROR_M: f64 = 5.0;
 
@@ -63,19 +67,28 @@ fn extractor() -> Extractor {
     Extractor::from_onnx_bytes(model_bytes(), "skyloc").expect("model loads")
 }
 
-fn bundle_bytes(rel_dir: &str, region: &str) -> Vec<u8> {
-    bundle_bytes_with(rel_dir, region, &RegionOptions::default())
+/// A bundle of the region in `rel_dir`, cut into tiles of `side_m` metres.
+fn bundle_bytes(rel_dir: &str, region: &str, side_m: f64) -> Vec<u8> {
+    bundle_bytes_with(rel_dir, region, side_m, &RegionOptions::default())
 }
 
-fn bundle_bytes_with(rel_dir: &str, region: &str, options: &RegionOptions) -> Vec<u8> {
+fn bundle_bytes_with(rel_dir: &str, region: &str, side_m: f64, options: &RegionOptions) -> Vec<u8> {
+    let records = tile_records(rel_dir, region, side_m, options);
+    let tiling = TilingInfo::new(side_m, DEFAULT_TILE_OVERLAP, 512);
+    write_bundle(extractor().model(), &tiling, &records).unwrap()
+}
+
+/// The bundle records of the region in `rel_dir`, tiles of `side_m` metres.
+fn tile_records(
+    rel_dir: &str,
+    region: &str,
+    side_m: f64,
+    options: &RegionOptions,
+) -> Vec<TileRecord> {
     let ex = extractor();
     let dir = data::data_dir().join(rel_dir);
     let folder = load_region_folder_with(&dir, options).unwrap();
-    let tiling = TilingInfo {
-        tile_side_m: DEFAULT_TILE_SIDE_M,
-        overlap: DEFAULT_TILE_OVERLAP,
-        max_keypoints: 512,
-    };
+    let tiling = TilingInfo::new(side_m, DEFAULT_TILE_OVERLAP, 512);
     let mut records = Vec::new();
     for (path, georef) in &folder.tiles {
         let bytes = std::fs::read(path).unwrap();
@@ -85,12 +98,14 @@ fn bundle_bytes_with(rel_dir: &str, region: &str, options: &RegionOptions) -> Ve
                 .unwrap(),
         );
     }
-    write_bundle(ex.model(), &tiling, &records).unwrap()
+    records
 }
 
 fn brighton() -> &'static Localizer {
     static L: OnceLock<Localizer> = OnceLock::new();
-    L.get_or_init(|| localizer(&bundle_bytes("brighton-beach/reference", "brighton-beach")))
+    L.get_or_init(|| {
+        localizer(&bundle_bytes("brighton-beach/reference", "brighton-beach", BRIGHTON_TILE_SIDE_M))
+    })
 }
 
 fn localizer(bundle: &[u8]) -> Localizer {
@@ -147,6 +162,53 @@ fn every_brighton_photo_runs_and_no_fix_is_confidently_wrong() {
     assert!(median <= MAX_BRIGHTON_MEDIAN_ERROR_M, "median error {median:.2} m: {errors:?}");
 }
 
+/// A bundle whose regions were cut at different sides (Brighton at 50 m, the
+/// OrthoLoC DOPs at 100 m) has two scale levels; a Brighton photo is brought
+/// to each level's GSD, and with its footprint's level first (the default)
+/// the 100 m views are only computed when the 50 m ones give no fix.
+#[test]
+fn a_bundle_of_two_tile_sides_matches_each_side_at_its_own_scale() {
+    let local = RegionOptions { crs_override: Some(Crs::LocalMetric) };
+    let mut records = tile_records(
+        "brighton-beach/reference",
+        "brighton-beach",
+        BRIGHTON_TILE_SIDE_M,
+        &RegionOptions::default(),
+    );
+    records.extend(tile_records("ortholoc-demo/reference", "ortholoc-demo", 100.0, &local));
+    let mut tiling = TilingInfo::new(DEFAULT_TILE_SIDE_M, DEFAULT_TILE_OVERLAP, 512);
+    tiling.region_sides_m.insert("brighton-beach".into(), vec![BRIGHTON_TILE_SIDE_M]);
+    let loc = localizer(&write_bundle(extractor().model(), &tiling, &records).unwrap());
+    let levels = loc.scale_levels_m();
+    let input = f64::from(loc.extractor().input_size().0);
+    assert_eq!(levels.len(), 2, "{levels:?}");
+    assert!((levels[0] * input / BRIGHTON_TILE_SIDE_M - 1.0).abs() < 0.05, "{levels:?}");
+    assert!((levels[1] * input / 100.0 - 1.0).abs() < 0.05, "{levels:?}");
+
+    let bytes = data::read("brighton-beach/images/DJI_0033.JPG");
+    let first =
+        loc.locate(&bytes, &Limits::default(), &LocateOptions::default(), &mut Silent).unwrap();
+    let every = LocateOptions { footprint_level_first: false, ..LocateOptions::default() };
+    let all = loc.locate(&bytes, &Limits::default(), &every, &mut Silent).unwrap();
+    for r in [&first, &all] {
+        assert_eq!(r.status, LocateStatus::Localized, "{:?}", r.reason);
+        assert!(r.gps_error_m.unwrap() <= MAX_TRUSTED_ERROR_M, "{:?}", r.gps_error_m);
+        let g = r.photo_gsd_m.unwrap();
+        for v in &r.views {
+            let level = levels.iter().position(|l| (g / l / v.scale - 1.0).abs() < 1e-9);
+            assert!(level.is_some(), "view scale {} is no level's", v.scale);
+        }
+    }
+    let fine = |r: &skyloc::localize::LocateReport| {
+        r.views
+            .iter()
+            .filter(|v| (r.photo_gsd_m.unwrap() / levels[0] / v.scale - 1.0).abs() < 1e-9)
+            .count()
+    };
+    assert_eq!(fine(&first), first.views.len(), "the 50 m level alone sufficed");
+    assert_eq!(all.views.len(), 2 * fine(&all), "both levels, the same rotations each");
+}
+
 #[test]
 fn a_photo_of_another_region_is_not_localized() {
     let bytes = data::read("aero-vloc-sample/queries/0.jpg");
@@ -164,7 +226,8 @@ fn the_aero_vloc_query_is_not_placed_in_a_lookalike_street() {
     // we measured registers the two (docs/results_notes.md), and the suburb
     // repeats, so a tile 200 m away offers 20–30 consistent matches. The
     // honest answers are "not localized" or a fix near the true centre.
-    let loc = localizer(&bundle_bytes("aero-vloc-sample/map", "aero-vloc-sample"));
+    let loc =
+        localizer(&bundle_bytes("aero-vloc-sample/map", "aero-vloc-sample", DEFAULT_TILE_SIDE_M));
     let r = loc
         .locate(
             &data::read("aero-vloc-sample/queries/0.jpg"),
@@ -188,7 +251,13 @@ fn the_aero_vloc_query_is_not_placed_in_a_lookalike_street() {
 #[test]
 fn the_ortholoc_oblique_frame_is_localized_near_its_true_pose() {
     let options = RegionOptions { crs_override: Some(Crs::LocalMetric) };
-    let loc = localizer(&bundle_bytes_with("ortholoc-demo/reference", "ortholoc-demo", &options));
+    let bytes = bundle_bytes_with(
+        "ortholoc-demo/reference",
+        "ortholoc-demo",
+        DEFAULT_TILE_SIDE_M,
+        &options,
+    );
+    let loc = localizer(&bytes);
     let k = json_matrix(
         &data::read("ortholoc-demo/gt/urban_residential_intrinsics.json"),
         "intrinsics",
@@ -261,7 +330,7 @@ fn bad_photos_are_errors_and_the_localizer_stays_usable() {
 
 #[test]
 fn a_bundle_of_another_model_or_a_damaged_bundle_is_refused() {
-    let bytes = bundle_bytes("brighton-beach/reference", "brighton-beach");
+    let bytes = bundle_bytes("brighton-beach/reference", "brighton-beach", DEFAULT_TILE_SIDE_M);
     let ok = Bundle::from_bytes(&bytes, &BundleLimits::default()).unwrap();
     assert_eq!(ok.tiles().len(), 4);
     assert!(ok.check_model(&skyloc::bundle::sha256_hex(b"another model")).is_err());
@@ -295,11 +364,7 @@ fn transparent_reference_pixels_give_no_keypoints() {
     rgba.write_to(&mut png, image::ImageFormat::Png).unwrap();
     let (img, nodata) = decode_reference_image(png.get_ref(), "orthophoto").unwrap();
     assert!(nodata.is_some());
-    let tiling = TilingInfo {
-        tile_side_m: DEFAULT_TILE_SIDE_M,
-        overlap: DEFAULT_TILE_OVERLAP,
-        max_keypoints: 512,
-    };
+    let tiling = TilingInfo::new(DEFAULT_TILE_SIDE_M, DEFAULT_TILE_OVERLAP, 512);
     let near_nodata = |records: &[skyloc::bundle::TileRecord]| {
         let mut near = 0;
         for r in records {

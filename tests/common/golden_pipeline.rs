@@ -48,7 +48,7 @@ pub fn solve() -> PipelineAnswer {
     let (img, nodata) = decode_reference_image(ORTHO, "orthophoto.png").unwrap();
     let t = parse_sidecar_json(ORTHO_GEOREF).unwrap();
     let georef = TileGeoref::new("orthophoto", img.width(), img.height(), t).unwrap();
-    let tiling = TilingInfo { tile_side_m: 100.0, overlap: 0.5, max_keypoints: 512 };
+    let tiling = TilingInfo::new(100.0, 0.5, 512);
     let records = describe_reference_image(
         &ex,
         &img,

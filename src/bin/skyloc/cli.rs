@@ -60,9 +60,12 @@ enum Command {
         /// Output bundle file.
         #[arg(long, short)]
         out: PathBuf,
-        /// Ground side of a tile, metres.
-        #[arg(long, default_value_t = skyloc::tiling::DEFAULT_TILE_SIDE_M)]
-        tile_side_m: f64,
+        /// Ground side of a tile, metres: `SIDE` for every folder, or `FOLDER=SIDE` for one
+        /// (repeatable; default 100). Several sides, `SIDE,SIDE`, make the folder multi-scale.
+        /// Match the footprint of the photos flown there: about √(width × height) on the ground
+        /// (a DJI at 40 m sees 68 × 38 m: 50).
+        #[arg(long)]
+        tile_side_m: Vec<String>,
         /// Overlap of neighbouring tiles, fraction of the side.
         #[arg(long, default_value_t = skyloc::tiling::DEFAULT_TILE_OVERLAP)]
         overlap: f64,
@@ -164,7 +167,7 @@ pub fn main() -> ExitCode {
                 &dirs,
                 &model,
                 &out,
-                tile_side_m,
+                &tile_side_m,
                 overlap,
                 max_keypoints,
                 &crs,

@@ -21,6 +21,7 @@ use skyloc::metrics::{
 use skyloc::photo::{decode_photo, Limits};
 use skyloc::reference::{decode_reference_image, describe_reference_image};
 use skyloc::rerank::{score_candidate, Features, RerankParams, RerankScore};
+use skyloc::tiling::DEFAULT_TILE_SIDE_M;
 use skyloc::transform2d::TransformModel;
 use skyloc::{Error, Result, ResultExt};
 
@@ -56,6 +57,9 @@ pub struct PipelineArgs {
     /// With a DJI yaw, always use both views (yaw and yaw + 180°) instead of the yaw alone first.
     #[arg(long)]
     pub no_yaw_first: bool,
+    /// With a bundle of several tile sides, always use every side instead of the one nearest the photo's footprint first.
+    #[arg(long)]
+    pub no_footprint_level_first: bool,
     /// Solve nadir photos with the general 6-DoF PnP instead of the vertical-known one.
     #[arg(long)]
     pub no_nadir_prior: bool,
@@ -137,6 +141,7 @@ impl PipelineArgs {
             nadir_prior: !self.no_nadir_prior,
             pose_prior: !self.no_pose_prior,
             yaw_first: !self.no_yaw_first,
+            footprint_level_first: !self.no_footprint_level_first,
             global_top_k: self.top_k,
             min_candidate_inliers: self.min_tile_inliers,
             min_confirming_tiles: self.min_confirming_tiles,
@@ -269,36 +274,47 @@ pub fn cmd_bundle(
     dirs: &[PathBuf],
     model: &Path,
     out: &Path,
-    tile_side_m: f64,
+    tile_side_m: &[String],
     overlap: f64,
     max_keypoints: usize,
     crs: &[String],
     json: bool,
 ) -> Result<()> {
     let t0 = Instant::now();
+    let overrides = per_folder("--crs", crs, dirs, |c| Crs::parse(c).context("--crs"))?;
+    let sides = per_folder("--tile-side-m", tile_side_m, dirs, parse_sides)?;
     let extractor = load_extractor(model)?;
-    let overrides = crs_overrides(crs, dirs)?;
     let mut records = Vec::new();
-    let tiling = TilingInfo { tile_side_m, overlap, max_keypoints };
-    for (dir, crs_override) in dirs.iter().zip(overrides) {
+    let mut tiling = TilingInfo::new(DEFAULT_TILE_SIDE_M, overlap, max_keypoints);
+    for ((dir, crs_override), sides) in dirs.iter().zip(overrides).zip(sides) {
         let region = region_name(dir);
+        let sides = sides.unwrap_or_else(|| vec![DEFAULT_TILE_SIDE_M]);
+        if sides != [DEFAULT_TILE_SIDE_M] {
+            tiling.region_sides_m.insert(region.clone(), sides.clone());
+        }
         let folder = load_region_folder_with(dir, &RegionOptions { crs_override })?;
         for (path, georef) in &folder.tiles {
             let bytes = read_file(path)?;
             let (img, nodata) = decode_reference_image(&bytes, &path.display().to_string())?;
             let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("tile");
-            records.extend(
-                describe_reference_image(
-                    &extractor,
-                    &img,
-                    nodata.as_ref(),
-                    georef,
-                    &region,
-                    stem,
-                    &tiling,
-                )
-                .with_context(|| path.display())?,
-            );
+            for &side in &sides {
+                // Several sides in one folder: the side goes into the tile names.
+                let stem =
+                    if sides.len() > 1 { format!("{stem}-{side}m") } else { stem.to_owned() };
+                let at_side = TilingInfo { tile_side_m: side, ..tiling.clone() };
+                records.extend(
+                    describe_reference_image(
+                        &extractor,
+                        &img,
+                        nodata.as_ref(),
+                        georef,
+                        &region,
+                        &stem,
+                        &at_side,
+                    )
+                    .with_context(|| path.display())?,
+                );
+            }
         }
     }
     let bytes = write_bundle(extractor.model(), &tiling, &records)?;
@@ -310,7 +326,7 @@ pub fn cmd_bundle(
     if json {
         println!(
             "{}",
-            json!({"bundle": out.display().to_string(), "tiles": records.len(), "bytes": bytes.len(), "model": extractor.model(), "seconds": secs})
+            json!({"bundle": out.display().to_string(), "tiles": records.len(), "bytes": bytes.len(), "model": extractor.model(), "tiling": tiling, "seconds": secs})
         );
     } else {
         println!(
@@ -325,28 +341,52 @@ pub fn cmd_bundle(
     Ok(())
 }
 
-/// The CRS override of each of `dirs` from `--crs` values: `CRS` for every
-/// folder, `FOLDER=CRS` for the folder given as `FOLDER` (same path text, or
-/// the same folder on disk). A `FOLDER=` that names none of `dirs` is an error.
-fn crs_overrides(args: &[String], dirs: &[PathBuf]) -> Result<Vec<Option<Crs>>> {
-    let mut all: Option<Crs> = None;
-    let mut one: Vec<(PathBuf, Crs)> = Vec::new();
+/// The value of `flag` for each of `dirs`: `VALUE` for every folder,
+/// `FOLDER=VALUE` for the folder given as `FOLDER` (same path text, or the
+/// same folder on disk; it wins over a plain `VALUE`). A `FOLDER=` that names
+/// none of `dirs` is an error.
+fn per_folder<T: Clone>(
+    flag: &str,
+    args: &[String],
+    dirs: &[PathBuf],
+    parse: impl Fn(&str) -> Result<T>,
+) -> Result<Vec<Option<T>>> {
+    let mut all: Option<T> = None;
+    let mut one: Vec<(PathBuf, T)> = Vec::new();
     for a in args {
         match a.split_once('=') {
-            Some((dir, c)) => one.push((PathBuf::from(dir), Crs::parse(c).context("--crs")?)),
-            None => all = Some(Crs::parse(a).context("--crs")?),
+            Some((dir, v)) => one.push((PathBuf::from(dir), parse(v)?)),
+            None => all = Some(parse(a)?),
         }
     }
     let same = |a: &Path, b: &Path| {
         a == b || matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y)
     };
     if let Some((d, _)) = one.iter().find(|(d, _)| !dirs.iter().any(|x| same(x, d))) {
-        return Err(Error::bad_input(
-            "--crs",
-            format!("{} is not one of the folders", d.display()),
-        ));
+        return Err(Error::bad_input(flag, format!("{} is not one of the folders", d.display())));
     }
-    Ok(dirs.iter().map(|d| one.iter().find(|(x, _)| same(x, d)).map(|(_, c)| *c).or(all)).collect())
+    Ok(dirs
+        .iter()
+        .map(|d| one.iter().find(|(x, _)| same(x, d)).map(|(_, v)| v.clone()).or(all.clone()))
+        .collect())
+}
+
+/// Tile sides from `SIDE[,SIDE…]`: positive finite metres, no repeats.
+fn parse_sides(text: &str) -> Result<Vec<f64>> {
+    let mut sides = Vec::new();
+    for part in text.split(',') {
+        let side: f64 = part.trim().parse().map_err(|_| {
+            Error::bad_input("--tile-side-m", format!("{part:?} is not a number of metres"))
+        })?;
+        if !(side.is_finite() && side > 0.0) || sides.contains(&side) {
+            return Err(Error::bad_input(
+                "--tile-side-m",
+                format!("{part:?} is not a new positive side in metres"),
+            ));
+        }
+        sides.push(side);
+    }
+    Ok(sides)
 }
 
 pub fn cmd_locate(
