@@ -4,10 +4,11 @@
 # wildnav-turku (satellite tiles) and ortholoc-demo (two DOP GeoTIFFs whose coordinates are
 # local metres, although tagged EPSG:4326: read with `--crs <folder>=LOCAL`; they have no
 # latitude/longitude, so the web map leaves them out, and fixes there are in local metres).
-# Tile sides match the photos flown over each region (about √ of the footprint area): Brighton's
-# DJI photos at 40 m see 68 × 38 m, so 50 m tiles (measured: 9 of 12 localized, against 8 with
-# 100 m tiles, docs/results.md); the other regions keep the 100 m default. The localizer gives
-# each side its own scale level. $SKYLOC_BRIGHTON_TILE_SIDE_M overrides Brighton's side.
+# Tile sides: Brighton's DJI photos (40 m up, 68 × 38 m on the ground) are matched at 40 m tiles,
+# the photo described whole in overlapping crops at that scale (measured on its 12 photos: 10
+# localized against 8 with the old 100 m tiles; the sweep 30–100 m is in docs/results.md); the
+# other regions keep the 100 m default. The localizer gives each side its own scale level.
+# $SKYLOC_BRIGHTON_TILE_SIDE_M overrides Brighton's side.
 # Output: $SKYLOC_BUNDLE, default $HOME/.cache/skyloc/bundle/default.skyb. Rebuilt only when
 # the model, the feature/bundle code, this script or the data listing changed.
 set -euo pipefail
@@ -16,7 +17,7 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/skyloc/target}"
 DATA="${SKYLOC_DATA:-$(cd .. && pwd)/shared/data}"
 OUT="${SKYLOC_BUNDLE:-$HOME/.cache/skyloc/bundle/default.skyb}"
 MODEL="${SKYLOC_MODEL:-models/skyloc.onnx}"
-BRIGHTON_SIDE="${SKYLOC_BRIGHTON_TILE_SIDE_M:-50}"
+BRIGHTON_SIDE="${SKYLOC_BRIGHTON_TILE_SIDE_M:-40}"
 REGIONS=("$DATA/brighton-beach/reference" "$DATA/aero-vloc-sample/map" "$DATA/wildnav-turku/map"
          "$DATA/ortholoc-demo/reference")
 

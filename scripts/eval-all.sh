@@ -35,6 +35,7 @@ done
 "$S" eval --queries "$BR" --bundle "$B" --no-pose-prior --merge-radius-m 0 --json > "$OUT/no_pose_prior_no_merge.json"
 "$S" eval --queries "$BR" --bundle "$B" --min-confirming-tiles 1 --json > "$OUT/no_confirmation.json"
 "$S" eval --queries "$BR" --bundle "$B" --no-footprint-level-first --json > "$OUT/all_levels.json"
+"$S" eval --queries "$BR" --bundle "$B" --centre-crop-only --json > "$OUT/centre_crop_only.json"
 # The tile side: Brighton cut at 100 m like the other regions (the bundle before session 8).
 B100="$HOME/.cache/skyloc/bundle/default-brighton-100m.skyb"
 SKYLOC_BRIGHTON_TILE_SIDE_M=100 SKYLOC_BUNDLE="$B100" bash scripts/build-bundle.sh
@@ -46,7 +47,7 @@ AQ=(--queries "$DATA/aero-vloc-sample/queries/queries.csv" --images "$DATA/aero-
 "$S" eval "${AQ[@]}" --bundle "$B" --min-confirming-tiles 1 --json > "$OUT/aero_vloc_no_confirmation.json"
 # A photo from elsewhere: the aero-vloc query against a Brighton-only bundle.
 BB="$HOME/.cache/skyloc/bundle/brighton-only.skyb"
-"$S" bundle "$DATA/brighton-beach/reference" --model models/skyloc.onnx --out "$BB" --tile-side-m 50 --max-keypoints 512 > /dev/null
+"$S" bundle "$DATA/brighton-beach/reference" --model models/skyloc.onnx --out "$BB" --tile-side-m 40 --max-keypoints 512 > /dev/null
 "$S" eval --queries "$BR" --bundle "$BB" --json > "$OUT/brighton_only.json"
 "$S" eval "${AQ[@]}" --bundle "$BB" --json > "$OUT/elsewhere.json"
 "$S" eval "${AQ[@]}" --bundle "$BB" --min-confirming-tiles 1 --json > "$OUT/elsewhere_no_confirmation.json"
@@ -56,5 +57,14 @@ OL="$DATA/ortholoc-demo"
   --pose-gt "$OL/gt/urban_residential_extrinsics.json" --json > "$OUT/ortholoc.json"
 "$S" locate "$OL/query/urban_residential.jpg" --bundle "$B" --intrinsics "$OL/gt/urban_residential_intrinsics.json" \
   --pose-gt "$OL/gt/urban_residential_extrinsics.json" --adf paper --score f_dist --json > "$OUT/ortholoc_paper_f_dist.json"
+# The tile side: Brighton-only bundles cut at each side, the photo described whole and by its
+# centre alone.
+for side in 30 40 50 60 80 100; do
+  "$S" bundle "$DATA/brighton-beach/reference" --model models/skyloc.onnx --out "$OUT/../side.skyb" \
+    --tile-side-m $side --max-keypoints 512 > /dev/null
+  "$S" eval --queries "$BR" --bundle "$OUT/../side.skyb" --json > "$OUT/side_${side}m.json"
+  "$S" eval --queries "$BR" --bundle "$OUT/../side.skyb" --centre-crop-only --json > "$OUT/side_${side}m_centre.json"
+done
+rm -f "$OUT/../side.skyb"
 python3 scripts/eval_report.py "$OUT" > docs/results.md
 echo "wrote docs/results.md"

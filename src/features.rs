@@ -12,7 +12,7 @@ use crate::bundle::ModelIdentity;
 use crate::error::{Error, Result, ResultExt};
 use crate::inference::{find_output, preprocess, Network, Normalization, SWIN_INPUT_SIDE_PX};
 use crate::keypoints::{detect, DenseMap, DetectParams, Keypoints};
-use crate::views::{render_view, ShrunkPhoto, View};
+use crate::views::{owning_crop, render_view, ShrunkPhoto, View};
 use image::RgbImage;
 
 /// Name of the dense local-feature output.
@@ -145,5 +145,60 @@ impl Extractor {
             }
         }
         Ok(ImageFeatures { global: f.global, keypoints: kept })
+    }
+
+    /// Features of a photo seen as `view` but over its whole extent: one
+    /// network pass per crop of [`View::covering`], each photo keypoint taken
+    /// from the crop whose centre is nearest it ([`owning_crop`]), at most
+    /// `max_keypoints` per crop (0 = all), ordered by score (highest first,
+    /// ties in crop order). The global descriptor is the L2-normalized mean of
+    /// the crops'. A photo that fits the input gives exactly
+    /// [`Extractor::describe_view`] of `view`.
+    pub fn describe_covering(
+        &self,
+        photo: &ShrunkPhoto,
+        view: &View,
+        max_keypoints: usize,
+    ) -> Result<ImageFeatures> {
+        let crops = view.covering();
+        if let [only] = crops.as_slice() {
+            return self.describe_view(photo, only, max_keypoints);
+        }
+        let mut global: Vec<f32> = Vec::new();
+        let mut all: Vec<(f32, usize, [f64; 2], Vec<f32>)> = Vec::new();
+        for (ci, crop) in crops.iter().enumerate() {
+            let f = self.describe_view(photo, crop, 0)?;
+            if global.is_empty() {
+                global = vec![0.0; f.global.len()];
+            }
+            for (g, x) in global.iter_mut().zip(&f.global) {
+                *g += x;
+            }
+            let k = &f.keypoints;
+            let mut taken = 0;
+            for (i, &p) in k.positions.iter().enumerate() {
+                if max_keypoints > 0 && taken >= max_keypoints {
+                    break;
+                }
+                let (Some(d), Some(&s)) = (k.descriptor(i), k.scores.get(i)) else { continue };
+                if owning_crop(&crops, p) == Some(ci) {
+                    all.push((s, ci, p, d.to_vec()));
+                    taken += 1;
+                }
+            }
+        }
+        let norm = global.iter().map(|x| x * x).sum::<f32>().sqrt();
+        if norm > 0.0 {
+            global.iter_mut().for_each(|x| *x /= norm);
+        }
+        all.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        let dim = all.first().map_or(0, |a| a.3.len());
+        let mut keypoints = Keypoints { dim, ..Keypoints::default() };
+        for (s, _, p, d) in all {
+            keypoints.positions.push(p);
+            keypoints.scores.push(s);
+            keypoints.descriptors.extend_from_slice(&d);
+        }
+        Ok(ImageFeatures { global, keypoints })
     }
 }

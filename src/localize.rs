@@ -50,7 +50,7 @@ pub const POOL_RADIUS_M: f64 = 1000.0;
 
 /// Pooled pairs of one photo keypoint whose ground points lie within this
 /// many tile feature cells (stride [`TEST_STRIDE`] network pixels at the
-/// pooled tiles' network GSD; 0.9 m for Brighton's 50 m tiles) are one observation:
+/// pooled tiles' network GSD; 0.7 m for Brighton's 40 m tiles) are one observation:
 /// overlapping tiles detect the same ground feature to within about a cell
 /// ([`crate::fix::merge_duplicates`]).
 pub const DUPLICATE_RADIUS_CELLS: f64 = 1.0;
@@ -155,6 +155,11 @@ pub struct LocateOptions {
     /// (measured: a Brighton photo against the default bundle 4.3 s with every
     /// level, 1.5 s with its own level first).
     pub footprint_level_first: bool,
+    /// With a scale prior, where the photo at the tiles' scale is larger
+    /// than the network input, describe all of it in overlapping crops
+    /// ([`View::covering`]) instead of its centre alone (one network pass
+    /// per crop, and as many more query keypoints to match).
+    pub cover_photo: bool,
     /// Solve nadir photos (DJI gimbal pitch within
     /// [`NADIR_SOLVER_TOLERANCE_DEG`] of −90°) with the vertical known.
     pub nadir_prior: bool,
@@ -189,6 +194,7 @@ impl Default for LocateOptions {
             },
             yaw_first: true,
             footprint_level_first: true,
+            cover_photo: true,
             nadir_prior: true,
             pose_prior: true,
             intrinsics: None,
@@ -428,7 +434,7 @@ pub struct LocateReport {
 /// scale prior the photo is brought to each level's GSD (one set of views
 /// per level), and a tile is only compared with the views of its own level:
 /// the descriptors are not scale-invariant, so a region cut at the side that
-/// matches its flights' footprint (Brighton's 40 m DJI flights: 50 m) and
+/// suits its flights (Brighton's DJI photos from 40 m up: 40 m tiles) and
 /// another cut at 100 m each get a photo at their own scale.
 #[derive(Clone, Debug)]
 pub struct Localizer {
@@ -719,7 +725,13 @@ impl Localizer {
                 for (i, &rot) in rotations.iter().enumerate().skip(set.len()) {
                     clock.report(Stage::Features, si * rotations.len() + i, total)?;
                     let view = View::new((w, h), input, scale, rot)?;
-                    let f = self.extractor.describe_view(&shrunk, &view, opts.query_keypoints)?;
+                    // Without a scale prior the photo's short side fills the input and
+                    // its central square is seen, as in the paper (spec §6.2).
+                    let f = if opts.cover_photo && photo_gsd_m.is_some() {
+                        self.extractor.describe_covering(&shrunk, &view, opts.query_keypoints)?
+                    } else {
+                        self.extractor.describe_view(&shrunk, &view, opts.query_keypoints)?
+                    };
                     set.push((view, f));
                 }
             }

@@ -26,6 +26,17 @@ use image::RgbImage;
 /// padding.
 pub const VIEW_BORDER_MARGIN_NET_PX: f64 = 6.0;
 
+/// Most crops per axis of a covering ([`View::covering`]): a photo more than
+/// this many inputs across at the tiles' scale is cut to its centre (the
+/// scale prior of a sane flight never gets there: a Brighton photo at its
+/// 50 m tiles is 1.4 inputs wide).
+pub const MAX_COVERING_CROPS_PER_AXIS: u32 = 3;
+
+/// A crop of a covering that sees the photo in fewer than this fraction of
+/// its input pixels is left out (a turned photo leaves the corners of its
+/// bounding box empty).
+pub const MIN_CROP_PHOTO_FRACTION: f64 = 0.15;
+
 /// A similarity from photo pixels to network-input pixels (see module docs).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct View {
@@ -37,6 +48,9 @@ pub struct View {
     pub scale: f64,
     /// Rotation θ in degrees (positive turns the photo clockwise on screen).
     pub rotation_deg: f64,
+    /// The photo point (pixels) that lands on the input centre: the photo
+    /// centre, or another point for the crops of a covering.
+    pub centre_photo: [f64; 2],
 }
 
 impl View {
@@ -57,12 +71,86 @@ impl View {
                 format!("scale {scale} / rotation {rotation_deg}° is invalid"),
             ));
         }
-        Ok(View { photo_size, input_size, scale, rotation_deg })
+        let centre_photo = centre_of(photo_size);
+        Ok(View { photo_size, input_size, scale, rotation_deg, centre_photo })
     }
 
     fn centres(&self) -> ([f64; 2], [f64; 2]) {
-        let c = |(w, h): (u32, u32)| [(f64::from(w) - 1.0) / 2.0, (f64::from(h) - 1.0) / 2.0];
-        (c(self.photo_size), c(self.input_size))
+        (self.centre_photo, centre_of(self.input_size))
+    }
+
+    /// Crops of this view — the same scale and rotation, other centres — whose
+    /// inputs together show the whole photo: the turned, scaled photo's
+    /// bounding box cut into `n × m` evenly overlapping inputs (at most
+    /// [`MAX_COVERING_CROPS_PER_AXIS`] a side, crops seeing less than
+    /// [`MIN_CROP_PHOTO_FRACTION`] photo left out). A photo that fits the
+    /// input gives this view alone, unchanged. The network sees the photo at
+    /// the tiles' scale, so where the photo is larger than the input a single
+    /// view would drop its edges (a Brighton photo at 50 m tiles: 27 % of its
+    /// width).
+    pub fn covering(&self) -> Vec<View> {
+        let (c, s) = self.cos_sin();
+        let (w, h) = (f64::from(self.photo_size.0), f64::from(self.photo_size.1));
+        let (iw, ih) = (f64::from(self.input_size.0), f64::from(self.input_size.1));
+        let bw = self.scale * (w * c.abs() + h * s.abs());
+        let bh = self.scale * (w * s.abs() + h * c.abs());
+        let count = |b: f64, i: f64| {
+            let n = (b / i).ceil();
+            if n.is_finite() && n > 1.0 {
+                (n as u32).min(MAX_COVERING_CROPS_PER_AXIS)
+            } else {
+                1
+            }
+        };
+        let (nx, ny) = (count(bw, iw), count(bh, ih));
+        if nx == 1 && ny == 1 {
+            return vec![*self];
+        }
+        // Offsets of the crop centres from the bounding box centre, input pixels: the
+        // first crop starts at the box edge, the last ends at the other.
+        let offsets = |n: u32, b: f64, i: f64| -> Vec<f64> {
+            if n == 1 {
+                return vec![0.0];
+            }
+            let span = (b - i).max(0.0);
+            (0..n).map(|k| -span / 2.0 + span * f64::from(k) / f64::from(n - 1)).collect()
+        };
+        let cn = centre_of(self.input_size);
+        let mut crops = Vec::new();
+        for &oy in &offsets(ny, bh, ih) {
+            for &ox in &offsets(nx, bw, iw) {
+                let centre_photo = self.to_photo([cn[0] + ox, cn[1] + oy]);
+                let crop = View { centre_photo, ..*self };
+                if crop.photo_fraction() >= MIN_CROP_PHOTO_FRACTION {
+                    crops.push(crop);
+                }
+            }
+        }
+        if crops.is_empty() {
+            vec![*self]
+        } else {
+            crops
+        }
+    }
+
+    /// Fraction of the input's pixels that see the photo, sampled on a 16 × 16 grid.
+    fn photo_fraction(&self) -> f64 {
+        const N: u32 = 16;
+        let (w, h) = (f64::from(self.photo_size.0), f64::from(self.photo_size.1));
+        let (iw, ih) = (f64::from(self.input_size.0), f64::from(self.input_size.1));
+        let mut inside = 0u32;
+        for j in 0..N {
+            for i in 0..N {
+                let q = [
+                    (f64::from(i) + 0.5) * iw / f64::from(N) - 0.5,
+                    (f64::from(j) + 0.5) * ih / f64::from(N) - 0.5,
+                ];
+                let p = self.to_photo(q);
+                inside +=
+                    u32::from(p[0] >= -0.5 && p[1] >= -0.5 && p[0] <= w - 0.5 && p[1] <= h - 0.5);
+            }
+        }
+        f64::from(inside) / f64::from(N * N)
     }
 
     fn cos_sin(&self) -> (f64, f64) {
@@ -94,6 +182,27 @@ impl View {
         let (w, h) = (f64::from(self.photo_size.0), f64::from(self.photo_size.1));
         p[0] >= m - 0.5 && p[1] >= m - 0.5 && p[0] <= w - 0.5 - m && p[1] <= h - 0.5 - m
     }
+}
+
+/// The centre of an image of `(w, h)` pixels, pixel-centre convention.
+fn centre_of((w, h): (u32, u32)) -> [f64; 2] {
+    [(f64::from(w) - 1.0) / 2.0, (f64::from(h) - 1.0) / 2.0]
+}
+
+/// The index of the crop whose centre is nearest the photo pixel `p` (the
+/// crops of one covering share scale and rotation, so this is the nearest
+/// centre in the input frame too): each photo keypoint is taken from one
+/// crop only. `None` for no crops.
+pub fn owning_crop(crops: &[View], p: [f64; 2]) -> Option<usize> {
+    let d2 = |v: &View| (v.centre_photo[0] - p[0]).powi(2) + (v.centre_photo[1] - p[1]).powi(2);
+    let mut best: Option<(usize, f64)> = None;
+    for (i, v) in crops.iter().enumerate() {
+        let d = d2(v);
+        if best.is_none_or(|(_, b)| d < b) {
+            best = Some((i, d));
+        }
+    }
+    best.map(|(i, _)| i)
 }
 
 /// A photo box-averaged by an integer factor `k` (the largest that keeps at
@@ -215,6 +324,45 @@ mod tests {
             &norm
         )
         .is_err());
+    }
+
+    #[test]
+    fn a_photo_that_fits_is_its_own_covering() {
+        let v = View::new((4000, 2250), (224, 224), 0.038, 33.0).unwrap();
+        assert_eq!(v.covering(), vec![v]);
+    }
+
+    #[test]
+    fn a_covering_shows_every_photo_pixel_in_the_crop_that_owns_it() {
+        // A Brighton photo at 40 m tiles (383 × 216 network pixels), straight and turned.
+        for rot in [0.0, 42.9, 90.0, 180.0, 301.0] {
+            let v = View::new((4000, 2250), (224, 224), 0.0959, rot).unwrap();
+            let crops = v.covering();
+            let n = crops.len();
+            assert!((2..=4).contains(&n), "{rot}°: {n} crops");
+            assert!(rot % 180.0 != 0.0 || n == 2, "{rot}°: {n} crops");
+            for c in &crops {
+                assert_eq!((c.scale, c.rotation_deg, c.input_size), (v.scale, rot, v.input_size));
+            }
+            for j in 0..=20 {
+                for i in 0..=20 {
+                    let p = [f64::from(i) * 3999.0 / 20.0, f64::from(j) * 2249.0 / 20.0];
+                    let own = owning_crop(&crops, p).unwrap();
+                    let q = crops[own].to_input(p);
+                    assert!(
+                        (-0.5..=223.5).contains(&q[0]) && (-0.5..=223.5).contains(&q[1]),
+                        "{rot}°: photo {p:?} at {q:?} in crop {own}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_covering_has_at_most_three_crops_a_side() {
+        let v = View::new((4000, 3000), (224, 224), 1.0, 0.0).unwrap();
+        assert_eq!(v.covering().len(), 9);
+        assert_eq!(owning_crop(&[], [0.0, 0.0]), None);
     }
 
     #[test]

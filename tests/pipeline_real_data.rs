@@ -28,22 +28,23 @@ use skyloc::metrics::{camera_centre, pose_error};
 use skyloc::photo::Limits;
 use skyloc::reference::{decode_reference_image, describe_reference_image, NODATA_MARGIN_NET_PX};
 use skyloc::tiling::{DEFAULT_TILE_OVERLAP, DEFAULT_TILE_SIDE_M};
+use skyloc::views::{ShrunkPhoto, View};
 
 /// A fix reported as localized must be at least this close to the photo's
 /// GNSS (metres): beyond it the trust checks have let a wrong pose through.
 const MAX_TRUSTED_ERROR_M: f64 = 25.0;
 
-/// Ground side of the Brighton tiles, metres: the photos' footprint (a DJI
-/// at 40 m sees 68 × 38 m, √area ≈ 51 m), as `scripts/build-bundle.sh` cuts
-/// Brighton in the default bundle.
-const BRIGHTON_TILE_SIDE_M: f64 = 50.0;
+/// Ground side of the Brighton tiles, metres, as `scripts/build-bundle.sh`
+/// cuts Brighton in the default bundle (its photos see 68 × 38 m from 40 m
+/// up, and are described whole in overlapping crops at the tiles' scale).
+const BRIGHTON_TILE_SIDE_M: f64 = 40.0;
 
 /// Brighton photos (of 12) the shipped model must localize against the
-/// Brighton-only bundle (measured: 9, errors 1.2–2.9 m, with 50 m tiles;
-/// 8 with 100 m tiles).
-const MIN_BRIGHTON_LOCALIZED: usize = 8;
+/// Brighton-only bundle (measured: 10, errors 1.0–2.5 m, with 40 m tiles;
+/// 8 with the 100 m tiles of earlier sessions).
+const MIN_BRIGHTON_LOCALIZED: usize = 9;
 
-/// Largest median error (metres) of the localized Brighton photos (measured 1.8 m;
+/// Largest median error (metres) of the localized Brighton photos (measured 1.5 m;
 /// the goal is ≤ 5 m).
 const MAX_BRIGHTON_MEDIAN_ERROR_M: f64 = 5.0;
 
@@ -162,10 +163,10 @@ fn every_brighton_photo_runs_and_no_fix_is_confidently_wrong() {
     assert!(median <= MAX_BRIGHTON_MEDIAN_ERROR_M, "median error {median:.2} m: {errors:?}");
 }
 
-/// A bundle whose regions were cut at different sides (Brighton at 50 m, the
+/// A bundle whose regions were cut at different sides (Brighton at 40 m, the
 /// OrthoLoC DOPs at 100 m) has two scale levels; a Brighton photo is brought
 /// to each level's GSD, and with its footprint's level first (the default)
-/// the 100 m views are only computed when the 50 m ones give no fix.
+/// the 100 m views are only computed when the 40 m ones give no fix.
 #[test]
 fn a_bundle_of_two_tile_sides_matches_each_side_at_its_own_scale() {
     let local = RegionOptions { crs_override: Some(Crs::LocalMetric) };
@@ -205,8 +206,51 @@ fn a_bundle_of_two_tile_sides_matches_each_side_at_its_own_scale() {
             .filter(|v| (r.photo_gsd_m.unwrap() / levels[0] / v.scale - 1.0).abs() < 1e-9)
             .count()
     };
-    assert_eq!(fine(&first), first.views.len(), "the 50 m level alone sufficed");
+    assert_eq!(fine(&first), first.views.len(), "the 40 m level alone sufficed");
     assert_eq!(all.views.len(), 2 * fine(&all), "both levels, the same rotations each");
+}
+
+/// At the scale of fine tiles a photo is wider than the network input; its
+/// covering describes all of it (keypoints across the whole width), one
+/// crop's worth per crop, while a photo that fits gives exactly the single
+/// view's features.
+#[test]
+fn a_photo_larger_than_the_input_is_described_whole() {
+    let ex = extractor();
+    let photo = skyloc::photo::decode_photo(
+        &data::read("brighton-beach/images/DJI_0033.JPG"),
+        &Limits::default(),
+    )
+    .unwrap();
+    let (w, h) = photo.image.dimensions();
+    let wide = View::new((w, h), ex.input_size(), 0.0959, 0.0).unwrap();
+    let shrunk = ShrunkPhoto::new(&photo.image, wide.scale);
+    let one = ex.describe_view(&shrunk, &wide, 1024).unwrap();
+    let all = ex.describe_covering(&shrunk, &wide, 1024).unwrap();
+    let span = |f: &skyloc::features::ImageFeatures| {
+        let xs = f.keypoints.positions.iter().map(|p| p[0]);
+        (xs.clone().fold(f64::INFINITY, f64::min), xs.fold(f64::NEG_INFINITY, f64::max))
+    };
+    let (a, b) = (span(&one), span(&all));
+    println!(
+        "centre view x {a:?}, {} keypoints; covering x {b:?}, {}",
+        one.keypoints.len(),
+        all.keypoints.len()
+    );
+    // The centre view sees photo x in about [832, 3167]; the covering nearly all of [0, 3999].
+    assert!(a.0 > 700.0 && a.1 < 3300.0, "{a:?}");
+    assert!(b.0 < 300.0 && b.1 > 3700.0, "{b:?}");
+    assert!(all.keypoints.len() > one.keypoints.len() && all.keypoints.len() <= 2 * 1024);
+    assert_eq!(all.keypoints.descriptors.len(), all.keypoints.len() * all.keypoints.dim);
+    let norm: f32 = all.global.iter().map(|x| x * x).sum::<f32>().sqrt();
+    assert!((norm - 1.0).abs() < 1e-5, "{norm}");
+
+    let fits = View::new((w, h), ex.input_size(), 0.038, 0.0).unwrap();
+    let shrunk = ShrunkPhoto::new(&photo.image, fits.scale);
+    assert_eq!(
+        ex.describe_covering(&shrunk, &fits, 1024).unwrap(),
+        ex.describe_view(&shrunk, &fits, 1024).unwrap()
+    );
 }
 
 #[test]

@@ -17,7 +17,7 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/skyloc/target}"
 DATA="${SKYLOC_DATA:-$(cd .. && pwd)/shared/data}"
 S="$CARGO_TARGET_DIR/debug/skyloc"
 SKYLOC_MODEL="$MODEL" SKYLOC_BUNDLE="$OUT/default.skyb" bash scripts/build-bundle.sh > /dev/null
-"$S" bundle "$DATA/brighton-beach/reference" --model "$MODEL" --out "$OUT/brighton-only.skyb" --tile-side-m 50 --max-keypoints 512 > /dev/null
+"$S" bundle "$DATA/brighton-beach/reference" --model "$MODEL" --out "$OUT/brighton-only.skyb" --tile-side-m 40 --max-keypoints 512 > /dev/null
 BR=(--queries "$DATA/brighton-beach/ground_truth.csv")
 AQ=(--queries "$DATA/aero-vloc-sample/queries/queries.csv" --images "$DATA/aero-vloc-sample/queries")
 "$S" eval "${BR[@]}" --model "$MODEL" --bundle "$OUT/default.skyb" --json > "$OUT/brighton.json"

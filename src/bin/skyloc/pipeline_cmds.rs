@@ -60,6 +60,9 @@ pub struct PipelineArgs {
     /// With a bundle of several tile sides, always use every side instead of the one nearest the photo's footprint first.
     #[arg(long)]
     pub no_footprint_level_first: bool,
+    /// Describe only the photo's centre where it is larger than the network input at the tiles' scale (default: the whole photo in overlapping crops).
+    #[arg(long)]
+    pub centre_crop_only: bool,
     /// Solve nadir photos with the general 6-DoF PnP instead of the vertical-known one.
     #[arg(long)]
     pub no_nadir_prior: bool,
@@ -84,6 +87,9 @@ pub struct PipelineArgs {
     /// Tiles kept by global retrieval.
     #[arg(long, default_value_t = 50)]
     pub top_k: usize,
+    /// Query keypoints kept per view (per crop of a photo described whole).
+    #[arg(long, default_value_t = skyloc::localize::DEFAULT_QUERY_KEYPOINTS)]
+    pub query_keypoints: usize,
     /// Calibrated intrinsics instead of the EXIF estimate: `fx,fy,cx,cy` (photo pixels) or a
     /// JSON file with a 3×3 `"intrinsics"` (OpenCV K, as OrthoLoC's) or `fx`, `fy`, `cx`, `cy`.
     #[arg(long)]
@@ -142,7 +148,9 @@ impl PipelineArgs {
             pose_prior: !self.no_pose_prior,
             yaw_first: !self.no_yaw_first,
             footprint_level_first: !self.no_footprint_level_first,
+            cover_photo: !self.centre_crop_only,
             global_top_k: self.top_k,
+            query_keypoints: self.query_keypoints,
             min_candidate_inliers: self.min_tile_inliers,
             min_confirming_tiles: self.min_confirming_tiles,
             intrinsics: self.intrinsics.as_deref().map(parse_intrinsics).transpose()?,
