@@ -4,10 +4,16 @@
 //! the 8-rotation search a photo without yaw gets, a 4-rotation search, no
 //! search (1 view), a 4-rotation search that reranks only the view the
 //! global retrieval chose per tile, and the previous rerank defaults (the
-//! paper's ADF and F_dist, no tile confirmation). Not a test: it prints medians.
+//! paper's ADF and F_dist, no tile confirmation), the photo's centre crop
+//! only (not described whole), every scale level at once, and — when the
+//! baseline bundle exists — the default against it (Brighton in 100 m
+//! tiles, the bundle before session 8). Not a test: it prints medians.
 //!
 //! Run: `bash scripts/build-bundle.sh && cargo bench --bench locate`
-//! (env: `SKYLOC_BUNDLE`, default `$HOME/.cache/skyloc/bundle/default.skyb`;
+//! (baseline: `SKYLOC_BRIGHTON_TILE_SIDE_M=100
+//! SKYLOC_BUNDLE=$HOME/.cache/skyloc/bundle/default-brighton-100m.skyb bash scripts/build-bundle.sh`;
+//! env: `SKYLOC_BUNDLE`, default `$HOME/.cache/skyloc/bundle/default.skyb`;
+//! `SKYLOC_BENCH_BASELINE`, default `$HOME/.cache/skyloc/bundle/default-brighton-100m.skyb`;
 //! `SKYLOC_BENCH_PHOTO`, default Brighton `DJI_0033.JPG`; `SKYLOC_MODEL`).
 
 use std::path::PathBuf;
@@ -41,7 +47,10 @@ fn main() {
     let home = std::env::var("HOME").unwrap_or_default();
     let bundle_path = std::env::var("SKYLOC_BUNDLE")
         .map(PathBuf::from)
-        .unwrap_or_else(|_| PathBuf::from(home).join(".cache/skyloc/bundle/default.skyb"));
+        .unwrap_or_else(|_| PathBuf::from(&home).join(".cache/skyloc/bundle/default.skyb"));
+    let baseline_path = std::env::var("SKYLOC_BENCH_BASELINE").map(PathBuf::from).unwrap_or_else(
+        |_| PathBuf::from(&home).join(".cache/skyloc/bundle/default-brighton-100m.skyb"),
+    );
     let model_path = std::env::var("SKYLOC_MODEL")
         .map(PathBuf::from)
         .unwrap_or_else(|_| root.join("models/skyloc.onnx"));
@@ -64,6 +73,11 @@ fn main() {
     let bundle = Bundle::from_bytes(&bytes, &BundleLimits::default()).expect("bundle loads");
     let bundle_ms = t.elapsed().as_secs_f64() * 1e3;
     let tiles = bundle.tiles().len();
+    let baseline = std::fs::read(&baseline_path).ok().map(|b| {
+        let bundle = Bundle::from_bytes(&b, &BundleLimits::default()).expect("baseline loads");
+        println!("baseline {} ({} tiles)", baseline_path.display(), bundle.tiles().len());
+        Localizer::new(extractor.clone(), bundle).expect("baseline localizer")
+    });
     let loc = Localizer::new(extractor, bundle).expect("localizer");
     let photo = std::fs::read(&photo_path).expect("photo");
     println!("photo {} against {} ({tiles} tiles, {:.1} MB); model load + optimize {model_ms:.0} ms, bundle load + check {bundle_ms:.0} ms; {runs} runs each", photo_path.display(), bundle_path.display(), bytes.len() as f64 / 1e6);
@@ -79,19 +93,25 @@ fn main() {
         o.min_confirming_tiles = 1;
         o
     };
-    let settings = [
-        ("default (yaw prior)", d()),
-        ("8 rotations (no yaw)", LocateOptions { rotations: RotationSearch::Steps(8), ..d() }),
-        ("4 rotations", LocateOptions { rotations: RotationSearch::Steps(4), ..d() }),
-        ("1 view (no search)", LocateOptions { rotations: RotationSearch::Steps(1), ..d() }),
+    let mut settings = vec![
+        ("default (yaw prior)", &loc, d()),
+        ("8 rotations (no yaw)", &loc, LocateOptions { rotations: RotationSearch::Steps(8), ..d() }),
+        ("4 rotations", &loc, LocateOptions { rotations: RotationSearch::Steps(4), ..d() }),
+        ("1 view (no search)", &loc, LocateOptions { rotations: RotationSearch::Steps(1), ..d() }),
         (
             "4 rot., view by global",
+            &loc,
             LocateOptions { rotations: RotationSearch::Steps(4), rerank_all_views: false, ..d() },
         ),
-        ("ADF paper, F_dist, 1 tile", previous),
+        ("ADF paper, F_dist, 1 tile", &loc, previous),
+        ("centre crop only", &loc, LocateOptions { cover_photo: false, ..d() }),
+        ("every level at once", &loc, LocateOptions { footprint_level_first: false, ..d() }),
     ];
+    if let Some(b) = &baseline {
+        settings.push(("baseline bundle (100 m)", b, d()));
+    }
     let mut totals = Vec::new();
-    for (name, opts) in settings {
+    for (name, loc, opts) in settings {
         let mut t: Vec<StageTimings> = Vec::new();
         let mut last = None;
         for _ in 0..runs {
