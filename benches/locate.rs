@@ -48,9 +48,10 @@ fn main() {
     let bundle_path = std::env::var("SKYLOC_BUNDLE")
         .map(PathBuf::from)
         .unwrap_or_else(|_| PathBuf::from(&home).join(".cache/skyloc/bundle/default.skyb"));
-    let baseline_path = std::env::var("SKYLOC_BENCH_BASELINE").map(PathBuf::from).unwrap_or_else(
-        |_| PathBuf::from(&home).join(".cache/skyloc/bundle/default-brighton-100m.skyb"),
-    );
+    let baseline_path =
+        std::env::var("SKYLOC_BENCH_BASELINE").map(PathBuf::from).unwrap_or_else(|_| {
+            PathBuf::from(&home).join(".cache/skyloc/bundle/default-brighton-100m.skyb")
+        });
     let model_path = std::env::var("SKYLOC_MODEL")
         .map(PathBuf::from)
         .unwrap_or_else(|_| root.join("models/skyloc.onnx"));
@@ -95,7 +96,11 @@ fn main() {
     };
     let mut settings = vec![
         ("default (yaw prior)", &loc, d()),
-        ("8 rotations (no yaw)", &loc, LocateOptions { rotations: RotationSearch::Steps(8), ..d() }),
+        (
+            "8 rotations (no yaw)",
+            &loc,
+            LocateOptions { rotations: RotationSearch::Steps(8), ..d() },
+        ),
         ("4 rotations", &loc, LocateOptions { rotations: RotationSearch::Steps(4), ..d() }),
         ("1 view (no search)", &loc, LocateOptions { rotations: RotationSearch::Steps(1), ..d() }),
         (

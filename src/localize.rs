@@ -152,8 +152,8 @@ pub struct LocateOptions {
     /// (√(width · height) on the ground) first, and bring in the other
     /// levels only when that gives no trusted fix. Each level is one more
     /// network pass per rotation and one more set of tiles to rerank
-    /// (measured: a Brighton photo against the default bundle 4.3 s with every
-    /// level, 1.5 s with its own level first).
+    /// (measured, `cargo bench --bench locate`: DJI_0033 against the default
+    /// bundle 1.63 s with every level, 1.33 s with its own level first).
     pub footprint_level_first: bool,
     /// With a scale prior, where the photo at the tiles' scale is larger
     /// than the network input, describe all of it in overlapping crops

@@ -2,8 +2,8 @@
 //! reference tiles before it goes through the network.
 //!
 //! A [`View`] is a similarity from photo pixels to network-input pixels:
-//! `p_net = c_net + s·R(θ)·(p_photo − c_photo)`, the photo centre landing on
-//! the input centre. `s` (network pixels per photo pixel) comes from the scale
+//! `p_net = c_net + s·R(θ)·(p_photo − c_photo)`, the point `c_photo` (the
+//! photo centre, or a crop's centre) landing on the input centre. `s` (network pixels per photo pixel) comes from the scale
 //! prior — the photo's ground sample distance (height ÷ focal length) over the
 //! tiles' network GSD — so a metre covers the same number of network pixels in
 //! the photo as in the tiles; without a prior the photo's short side fills the
@@ -15,7 +15,8 @@
 //!
 //! Input pixels that fall outside the photo are black (0 before
 //! normalization), as the warped crops of training are. Where the scaled
-//! photo is larger than the input, the view is its centre crop.
+//! photo is larger than the input, a view is its centre crop, and
+//! [`View::covering`] gives the crops that together show all of it.
 
 use crate::error::{Error, Result};
 use crate::inference::{box_average_by, normalize_to_chw, Normalization};
