@@ -48,7 +48,6 @@ AQ=(--queries "$DATA/aero-vloc-sample/queries/queries.csv" --images "$DATA/aero-
 # A photo from elsewhere: the aero-vloc query against a Brighton-only bundle.
 BB="$HOME/.cache/skyloc/bundle/brighton-only.skyb"
 "$S" bundle "$DATA/brighton-beach/reference" --model models/skyloc.onnx --out "$BB" --tile-side-m 40 --max-keypoints 512 > /dev/null
-"$S" eval --queries "$BR" --bundle "$BB" --json > "$OUT/brighton_only.json"
 "$S" eval "${AQ[@]}" --bundle "$BB" --json > "$OUT/elsewhere.json"
 "$S" eval "${AQ[@]}" --bundle "$BB" --min-confirming-tiles 1 --json > "$OUT/elsewhere_no_confirmation.json"
 # OrthoLoC: the oblique frame with its calibrated intrinsics, pose compared with its 6-DoF truth.

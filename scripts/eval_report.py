@@ -74,7 +74,6 @@ if br:
                         ("all_levels", "every tile side at once (no footprint level first)"),
                         ("brighton_100m", "Brighton cut at 100 m like the other regions (258 tiles, the previous bundle)"),
                         ("centre_crop_only", "the photo's centre crop only (not described whole)"),
-                        ("brighton_only", "Brighton-only bundle (25 tiles of 40 m)"),
                         ("previous_defaults", "previous defaults: ADF paper, F_dist, no tile confirmation")]:
         r = load(f"{name}.json")
         if r:

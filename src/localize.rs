@@ -445,6 +445,16 @@ pub struct Localizer {
     tile_level: Vec<usize>,
 }
 
+/// How the photo is seen, derived once per photo: its camera, where the
+/// intrinsics came from, and the scale prior (metres per photo pixel) when
+/// used.
+#[derive(Clone, Copy, Debug)]
+struct PhotoGeometry {
+    camera: Camera,
+    intrinsics: IntrinsicsSource,
+    photo_gsd_m: Option<f64>,
+}
+
 /// Tiles that share one network GSD ([`SCALE_LEVEL_TOLERANCE`]).
 #[derive(Clone, Debug)]
 struct ScaleLevel {
@@ -613,8 +623,11 @@ impl Localizer {
         } else {
             vec![all.len()]
         };
+        let (camera, intrinsics) = Self::camera_of(photo, opts)?;
+        let photo_gsd_m = if opts.scale_prior { scale_prior_m(photo, &camera) } else { None };
+        let geometry = PhotoGeometry { camera, intrinsics, photo_gsd_m };
         let every: Vec<usize> = (0..self.levels.len()).collect();
-        let level_tries = match self.footprint_level(photo, opts)? {
+        let level_tries = match self.footprint_level(photo, photo_gsd_m) {
             Some(best) if opts.footprint_level_first && self.levels.len() > 1 => {
                 vec![vec![best], every]
             }
@@ -633,7 +646,8 @@ impl Localizer {
         let mut spent = StageTimings::default();
         let mut report = None;
         for (levels, n) in tries {
-            let mut r = self.locate_views(photo, opts, clock, &all[..n], levels, &mut views)?;
+            let mut r =
+                self.locate_views(photo, opts, &geometry, clock, &all[..n], levels, &mut views)?;
             let t = &mut r.timings_ms;
             spent.features += t.features;
             spent.global += t.global;
@@ -666,13 +680,10 @@ impl Localizer {
     }
 
     /// The scale level whose tile side is nearest (by ratio) the photo's
-    /// footprint √(width · height) on the ground, from the scale prior;
-    /// `None` without one.
-    fn footprint_level(&self, photo: &Photo, opts: &LocateOptions) -> Result<Option<usize>> {
-        let (camera, _) = Self::camera_of(photo, opts)?;
-        let Some(g) = scale_prior_m(photo, &camera).filter(|_| opts.scale_prior) else {
-            return Ok(None);
-        };
+    /// footprint √(width · height) on the ground, from the scale prior
+    /// `photo_gsd_m` (metres per photo pixel); `None` without one.
+    fn footprint_level(&self, photo: &Photo, photo_gsd_m: Option<f64>) -> Option<usize> {
+        let g = photo_gsd_m?;
         let (w, h) = photo.image.dimensions();
         let footprint_m = g * (f64::from(w) * f64::from(h)).sqrt();
         let input_px = f64::from(self.extractor.input_size().0);
@@ -684,16 +695,18 @@ impl Localizer {
                 best = Some((i, m));
             }
         }
-        Ok(best.map(|(i, _)| i))
+        best.map(|(i, _)| i)
     }
 
     /// The pipeline over the views of `rotations` at the scale levels
     /// `active` (tiles of other levels take no part); `views` caches, per
     /// view set, the views already computed for a prefix of `rotations`.
+    #[allow(clippy::too_many_arguments)]
     fn locate_views(
         &self,
         photo: &Photo,
         opts: &LocateOptions,
+        geometry: &PhotoGeometry,
         clock: &mut Clock,
         rotations: &[f64],
         active: &[usize],
@@ -701,8 +714,7 @@ impl Localizer {
     ) -> Result<LocateReport> {
         let md = &photo.metadata;
         let (w, h) = photo.image.dimensions();
-        let (camera, intrinsics) = Self::camera_of(photo, opts)?;
-        let photo_gsd_m = if opts.scale_prior { scale_prior_m(photo, &camera) } else { None };
+        let PhotoGeometry { camera, intrinsics, photo_gsd_m } = *geometry;
         let input = self.extractor.input_size();
         // One view set per scale level with a prior; without one the photo's short side
         // fills the input whatever the level, so every level shares one set.
@@ -743,14 +755,16 @@ impl Localizer {
 
         clock.report(Stage::Global, 0, 1)?;
         let k = opts.global_top_k.max(1);
+        let set_globals: Vec<Vec<Vec<f32>>> =
+            views.iter().map(|set| set.iter().map(|(_, f)| f.global.clone()).collect()).collect();
         let mut hits = Vec::new();
         for &li in active {
             let level =
                 self.levels.get(li).ok_or_else(|| Error::internal("global", "no such level"))?;
             let si = set_of(li);
-            let set = views.get(si).ok_or_else(|| Error::internal("global", "no view set"))?;
-            let globals: Vec<Vec<f32>> = set.iter().map(|(_, f)| f.global.clone()).collect();
-            for mut hit in top_k(&globals, &level.globals, self.extractor.model().global_dim, k)? {
+            let globals =
+                set_globals.get(si).ok_or_else(|| Error::internal("global", "no view set"))?;
+            for mut hit in top_k(globals, &level.globals, self.extractor.model().global_dim, k)? {
                 hit.tile = *level
                     .tiles
                     .get(hit.tile)
