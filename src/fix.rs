@@ -339,6 +339,10 @@ pub fn lift_to_ground(tile: &TileGeoref, frame: &GroundFrame, px: [f64; 2]) -> R
 /// The inlier pairs of the first `count` candidates of `ranked`, lifted to
 /// `frame`'s ground plane. `tiles[c.tile]` is the georeference of candidate `c`.
 ///
+/// The pairs come in [`canonical_order`], not in rank order: the pool, and
+/// so the RANSAC's samples, depend on which candidates are pooled and not on
+/// how ties among them were ranked.
+///
 /// Errors: a candidate whose tile id has no georeference ([`Error::BadInput`]),
 /// or a georeference that cannot be expressed in `frame`.
 pub fn pooled_correspondences(
@@ -348,7 +352,7 @@ pub fn pooled_correspondences(
     count: usize,
 ) -> Result<Vec<Correspondence>> {
     let mut out = Vec::new();
-    for c in ranked.iter().take(count) {
+    for c in canonical_order(&ranked[..count.min(ranked.len())], tiles)? {
         let tile = georef_of(tiles, c.tile)?;
         for pair in &c.inliers {
             let world_m = lift_to_ground(tile, frame, pair.tile_px)
@@ -357,6 +361,24 @@ pub fn pooled_correspondences(
         }
     }
     Ok(out)
+}
+
+/// `candidates` sorted by their tiles' names, then by tile id: an order
+/// that does not change when retrieval or the rerank break ties among equal
+/// scores differently (as they do when another region's tiles are added to
+/// a bundle and shift the global ranks). Measured before this order: the
+/// OrthoLoC frame's fix moved between 1.7 and 5.3 m with the other regions
+/// of the bundle.
+fn canonical_order<'a>(
+    candidates: &'a [RankedCandidate],
+    tiles: &'a [TileGeoref],
+) -> Result<Vec<&'a RankedCandidate>> {
+    let mut keyed = candidates
+        .iter()
+        .map(|c| Ok((georef_of(tiles, c.tile)?.name.as_str(), c.tile, c)))
+        .collect::<Result<Vec<_>>>()?;
+    keyed.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+    Ok(keyed.into_iter().map(|(_, _, c)| c).collect())
 }
 
 /// `correspondences` with each group of pairs that share a photo keypoint
@@ -417,7 +439,13 @@ pub fn position_fix(
         ));
     };
     let top_tile = georef_of(tiles, top.tile)?;
-    let frame = GroundFrame::centred_on(top_tile)?;
+    // The frame's origin, like the pool's order, must not depend on rank ties.
+    let pooled = &ranked[..params.candidates.min(ranked.len())];
+    let first = canonical_order(pooled, tiles)?
+        .into_iter()
+        .find(|c| !c.inliers.is_empty())
+        .map_or(top.tile, |c| c.tile);
+    let frame = GroundFrame::centred_on(georef_of(tiles, first)?)?;
     let mut correspondences = pooled_correspondences(ranked, tiles, &frame, params.candidates)?;
     if let Some(r) = params.merge_radius_m.filter(|r| *r > 0.0 && r.is_finite()) {
         correspondences = merge_duplicates(&correspondences, r);
@@ -693,6 +721,42 @@ mod tests {
         let c = tiles[0].transform.pixel_to_crs(tiles[0].centre_pixel());
         assert_eq!(p.crs, Crs::Utm(u.zone));
         assert!((p.x - (c[0] + 35.0)).abs() < 1e-3 && (p.y - (c[1] - 12.0)).abs() < 1e-3, "{p:?}");
+    }
+
+    #[test]
+    fn the_fix_depends_on_the_pooled_candidates_and_not_on_their_order() {
+        let u = to_utm(LatLon { lat_deg: 46.8426, lon_deg: -91.9945 }).unwrap();
+        let tiles: Vec<TileGeoref> = ["e", "c", "a", "d", "b"]
+            .iter()
+            .enumerate()
+            .map(|(i, n)| {
+                tile(n, u.zone, u.easting_m - 120.0 + 40.0 * i as f64, u.northing_m + 90.0)
+            })
+            .collect();
+        let camera = Camera::from_hfov(1000, 750, 70.0).unwrap();
+        let frame = GroundFrame::centred_on(&tiles[0]).unwrap();
+        let pose = nadir_pose([30.0, -20.0, 60.0]);
+        let mut ranked = seen_by(&tiles, &frame, &pose, &camera, 40, |k| {
+            [20.0 + 9.0 * k as f64, 30.0 + (k * 53 % 340) as f64]
+        });
+        // A third of each tile's pairs are wrong, so RANSAC's samples matter.
+        for (t, c) in ranked.iter_mut().enumerate() {
+            for (k, p) in c.inliers.iter_mut().enumerate().filter(|(k, _)| k % 3 == t % 3) {
+                p.tile_px = [(k * 71 % 400) as f64, (k * 29 % 400) as f64];
+            }
+        }
+        let params = FixParams::default();
+        let fix = position_fix(&ranked, &tiles, &camera, &params).unwrap();
+        assert_eq!(fix.status, FixStatus::Localized, "{fix}");
+        for order in [[4, 3, 2, 1, 0], [2, 0, 4, 1, 3]] {
+            let permuted: Vec<RankedCandidate> = order.iter().map(|&i| ranked[i].clone()).collect();
+            let other = position_fix(&permuted, &tiles, &camera, &params).unwrap();
+            assert_eq!(
+                (other.lat_deg, other.lon_deg, other.height_m, other.inliers, other.rmse_px),
+                (fix.lat_deg, fix.lon_deg, fix.height_m, fix.inliers, fix.rmse_px),
+                "order {order:?}"
+            );
+        }
     }
 
     #[test]
