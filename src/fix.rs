@@ -2,8 +2,8 @@
 //!
 //! The inlier pairs of the top reranked tiles (spec §6.1, §9 row 18) are
 //! pooled: each tile keypoint is lifted onto the ground plane `up = 0`
-//! through its tile's georeference, in one [`GroundFrame`] centred on the top-1
-//! tile (so the solver never sees UTM magnitudes, §9 row 17). One planar PnP
+//! through its tile's georeference, in one [`GroundFrame`] centred on one of
+//! the pooled tiles (so the solver never sees UTM magnitudes, §9 row 17). One planar PnP
 //! ([`solve_planar_pnp`]) gives the camera centre, which is converted back to
 //! latitude/longitude, and to the top tile's own CRS coordinates. Tiles in a
 //! local metric CRS without geographic anchor ([`Crs::LocalMetric`], e.g.
@@ -25,6 +25,21 @@ use crate::georef::{Crs, TileGeoref};
 use crate::nadir_pnp::{solve_nadir_pnp, NadirPrior};
 use crate::pnp::{solve_planar_pnp, Correspondence, PnpOutcome, PnpParams};
 use crate::rerank::{RankedCandidate, DEFAULT_TOP_N};
+
+/// Standard deviation, in ground pixels of the reference imagery, of the
+/// position error that the PnP covariance cannot see, added on each axis of
+/// a fix's covariance.
+///
+/// The PnP covariance treats the pixel errors of the pooled pairs as
+/// independent, so with 200 inliers it shrinks to centimetres (±0.1 m at
+/// 95 % for a Brighton photo whose fix lies 1.3 m from its GNSS). What every
+/// pair shares is not in it: the reference's own georeferencing and
+/// resampling, and that a feature is placed in the reference to no better
+/// than about one of its pixels, however finely the tile was resampled for
+/// the network. One pixel (0.5 m for the Brighton orthophoto) is a floor
+/// for that, not a calibration: no figure of the orthophotos' absolute
+/// accuracy comes with the data.
+pub const REFERENCE_PIXEL_STD: f64 = 1.0;
 
 /// Settings of the fix stage.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -106,7 +121,10 @@ pub struct Fix {
     pub correspondences: usize,
     /// RMS reprojection error of the inliers in photo pixels.
     pub rmse_px: Option<f64>,
-    /// East/north covariance of the position, m² (localized only).
+    /// East/north covariance of the position, m² (localized only): the
+    /// PnP's first-order covariance under independent pixel noise plus, on
+    /// each axis, the variance of [`REFERENCE_PIXEL_STD`] ground pixels of
+    /// the coarsest pooled tile.
     pub covariance_en_m2: Option<[[f64; 2]; 2]>,
     /// Plain-language reason when not localized.
     pub reason: Option<String>,
@@ -452,7 +470,21 @@ pub fn position_fix(
     }
     let mut fix = solve_in_frame(&correspondences, &frame, camera, params, Some(top_tile))?;
     fix.top_tiles = ranked.iter().take(params.candidates).map(|c| c.tile).collect();
+    let mut coarsest_m = 0.0f64;
+    for c in pooled.iter().filter(|c| !c.inliers.is_empty()) {
+        let g = georef_of(tiles, c.tile)?;
+        coarsest_m = coarsest_m.max(g.ground_sample_distance_m().with_context(|| g.name.clone())?);
+    }
+    if let Some(cov) = fix.covariance_en_m2.as_mut() {
+        add_isotropic_variance(cov, (REFERENCE_PIXEL_STD * coarsest_m).powi(2));
+    }
     Ok(fix)
+}
+
+/// `cov` with `variance` (m²) added on both axes.
+fn add_isotropic_variance(cov: &mut [[f64; 2]; 2], variance: f64) {
+    cov[0][0] += variance;
+    cov[1][1] += variance;
 }
 
 /// The position fix from explicit pixel ↔ ground correspondences (the
@@ -716,6 +748,11 @@ mod tests {
         let d = ((err[0] - want_local[0]).powi(2) + (err[1] - want_local[1]).powi(2)).sqrt();
         assert!(d < 1e-3, "position error {d} m");
         assert!((fix.height_m.unwrap() - 60.0).abs() < 1e-3);
+        // Exact pairs leave no pixel noise: the covariance is the floor of one 0.5 m tile pixel.
+        let [[ee, en], [ne, nn]] = fix.covariance_en_m2.unwrap();
+        for (got, want) in [(ee, 0.25), (nn, 0.25), (en, 0.0), (ne, 0.0)] {
+            assert!((got - want).abs() < 1e-6, "{:?}", fix.covariance_en_m2);
+        }
         assert_eq!(fix.top_tiles, vec![0, 1]);
         let p = fix.position_crs.unwrap();
         let c = tiles[0].transform.pixel_to_crs(tiles[0].centre_pixel());

@@ -1,4 +1,5 @@
-//! Recall@N and position-error statistics (spec §7.1, §9 row 20).
+//! Recall@N, position-error statistics (spec §7.1, §9 row 20) and how well
+//! a fix's covariance covers its error.
 //!
 //! Recall follows the intended (Patch-NetVLAD) definition, not the reference
 //! code's: a query counts for every `N ≥` the 1-based rank of its first
@@ -211,9 +212,43 @@ pub fn pose_error(
     }
 }
 
+/// χ² quantile of 2 degrees of freedom at 95 % (−2 ln 0.05): a 2-D error
+/// lies inside its 95 % ellipse iff its squared Mahalanobis distance is at
+/// most this.
+pub const CHI2_2DOF_95: f64 = 5.991_464_547_107_979;
+
+/// The Mahalanobis distance `√(eᵀ Σ⁻¹ e)` of the east/north error
+/// `error_en_m` (metres) under covariance `cov_en_m2` (m²): how many
+/// standard deviations the error is along its own direction. `None` when
+/// the covariance is not positive definite or a value is not finite.
+pub fn mahalanobis_2d(error_en_m: [f64; 2], cov_en_m2: [[f64; 2]; 2]) -> Option<f64> {
+    let [[a, b], [c, d]] = cov_en_m2;
+    let b = 0.5 * (b + c);
+    let det = a * d - b * b;
+    if !(a > 0.0 && det > 0.0 && det.is_finite()) {
+        return None;
+    }
+    let [x, y] = error_en_m;
+    let q = (d * x * x - 2.0 * b * x * y + a * y * y) / det;
+    q.is_finite().then(|| q.max(0.0).sqrt())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn mahalanobis_distance_follows_the_covariance() {
+        assert_eq!(mahalanobis_2d([3.0, 4.0], [[1.0, 0.0], [0.0, 1.0]]), Some(5.0));
+        assert_eq!(mahalanobis_2d([2.0, 3.0], [[4.0, 0.0], [0.0, 9.0]]), Some(2f64.sqrt()));
+        // Correlated: along the long axis (1, 1)/√2 the variance is 1 + 0.8 = 1.8.
+        let d = mahalanobis_2d([1.0, 1.0], [[1.0, 0.8], [0.8, 1.0]]).unwrap();
+        assert!((d - (2.0f64 / 1.8).sqrt()).abs() < 1e-12, "{d}");
+        assert_eq!(mahalanobis_2d([1.0, 0.0], [[1.0, 1.0], [1.0, 1.0]]), None);
+        assert_eq!(mahalanobis_2d([1.0, 0.0], [[0.0, 0.0], [0.0, 0.0]]), None);
+        assert_eq!(mahalanobis_2d([f64::NAN, 0.0], [[1.0, 0.0], [0.0, 1.0]]), None);
+        assert!((CHI2_2DOF_95 - (-2.0 * 0.05f64.ln())).abs() < 1e-12);
+    }
 
     /// Database on a line, 10 m apart: entry d at (10·d, 0).
     fn db(n: usize) -> Vec<[f64; 2]> {

@@ -28,7 +28,11 @@
 //! # Method
 //!
 //! RANSAC over 2-point samples ([`SplitMix64`], the caller's seed; an inlier
-//! has reprojection error ≤ `threshold_px`), least squares on the inliers,
+//! has reprojection error ≤ `threshold_px`) — every pair, in order, when
+//! there are no more pairs than `max_iterations` (up to about 100 pooled
+//! pairs at the default budget: the best consensus of all, whatever the
+//! pairs' order), else the sample budget as in [`crate::pnp`]
+//! ([`crate::pnp::DEFAULT_MIN_ITERATIONS`]) — least squares on the inliers,
 //! inliers recomputed and refitted while they change (at most
 //! [`crate::pnp::MAX_INLIER_REFINEMENTS`] times). Covariance of `(Cₑ, Cₙ)`
 //! by first-order propagation of `σ²(AᵀA)⁻¹` through `C = −β/α`, with
@@ -258,13 +262,30 @@ pub fn solve_nadir_pnp(
     let mut iterations = 0u32;
     let mut out_of_range = 0u32; // samples the prior rejected
     let mut needed_iter = u64::from(max_iter);
+    // Every pair, in order, when they fit in the budget: no sampling at all.
+    let all_pairs = n.saturating_mul(n - 1) / 2;
+    let exhaustive = all_pairs <= max_iter as usize;
+    let (mut next_i, mut next_j) = (0usize, 1usize);
     // Samples outside the height range do not count towards the adaptive
     // stopping rule (it assumes every sample is scored); `max_iterations`
     // still bounds all samples drawn.
-    while u64::from(iterations - out_of_range) < needed_iter && iterations < max_iter {
+    while iterations < max_iter
+        && if exhaustive {
+            next_i + 1 < n
+        } else {
+            u64::from(iterations - out_of_range) < needed_iter
+        }
+    {
         iterations += 1;
         let mut sample = [0usize; NADIR_SAMPLE_SIZE];
-        if !rng.distinct_indices(n, &mut sample) {
+        if exhaustive {
+            sample = [next_i, next_j];
+            next_j += 1;
+            if next_j == n {
+                next_i += 1;
+                next_j = next_i + 1;
+            }
+        } else if !rng.distinct_indices(n, &mut sample) {
             continue;
         }
         let Some(s) = fit(&problem, &sample) else { continue };
@@ -280,12 +301,15 @@ pub fn solve_nadir_pnp(
         };
         if better {
             let ratio = inl.len() as f64 / n as f64;
-            needed_iter = needed_iter.min(ransac_iterations_needed(
-                params.confidence,
-                ratio,
-                NADIR_SAMPLE_SIZE,
-                u64::from(max_iter),
-            ));
+            needed_iter = needed_iter.min(
+                ransac_iterations_needed(
+                    params.confidence,
+                    ratio,
+                    NADIR_SAMPLE_SIZE,
+                    u64::from(max_iter),
+                )
+                .max(u64::from(params.min_iterations)),
+            );
             best = Some((inl, cost));
         }
     }
@@ -480,6 +504,40 @@ mod tests {
             assert_eq!(s.inliers.len(), n - n.div_ceil(4));
             assert!(s.rmse_px < 1e-6 && s.position_std_m() < 1e-6);
         }
+    }
+
+    #[test]
+    fn few_pairs_are_searched_exhaustively_and_many_by_the_whole_budget() {
+        let (camera, _, mut pts) = scene(12.0, -7.0, 45.0, 37.0);
+        pts.truncate(60);
+        for k in (0..pts.len()).step_by(3) {
+            pts[k].image_px[0] += 40.0 + k as f64;
+        }
+        let params = PnpParams::default();
+        let solve = |pts: &[Correspondence], p: &PnpParams| match solve_nadir_pnp(
+            pts,
+            &camera,
+            p,
+            &NadirPrior::default(),
+        )
+        .unwrap()
+        {
+            PnpOutcome::Solved(s) => s,
+            other => panic!("{other:?}"),
+        };
+        let s = solve(&pts, &params);
+        assert_eq!(s.iterations as usize, 60 * 59 / 2, "every pair once");
+        // Every pair is tried whatever their order: the same inliers and pose.
+        let mut reversed = pts.clone();
+        reversed.reverse();
+        let r = solve(&reversed, &params);
+        assert_eq!(r.inliers.len(), s.inliers.len());
+        assert!((0..3).all(|k| (r.centre_m[k] - s.centre_m[k]).abs() < 1e-9));
+        // More pairs than the budget: the whole budget, unless the adaptive stop is allowed.
+        let few = PnpParams { max_iterations: 500, ..params };
+        assert_eq!(solve(&pts, &few).iterations, 500);
+        let adaptive = PnpParams { min_iterations: 0, ..few };
+        assert!(solve(&pts, &adaptive).iterations < 100);
     }
 
     #[test]

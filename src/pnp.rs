@@ -23,8 +23,10 @@
 //!    is an inlier iff its squared reprojection error is ≤ threshold² and it
 //!    is in front of the camera (OpenCV's rule); hypotheses with a sample
 //!    point behind the camera or the camera not above the plane are dropped;
-//!    the most inliers wins (ties: smaller inlier error sum); the iteration
-//!    count adapts to the inlier ratio and `confidence` as in OpenCV.
+//!    the most inliers wins (ties: smaller inlier error sum). By default the
+//!    whole sample budget is spent; with a smaller `min_iterations` the
+//!    count adapts to the inlier ratio and `confidence` as in OpenCV
+//!    ([`DEFAULT_MIN_ITERATIONS`]).
 //! 3. **Refinement**: Levenberg–Marquardt on all inliers of
 //!    `Σ ‖p − π(K(R·X + t))‖²` (pixels; the paper's Eq. (pnp), the cost of
 //!    OpenCV's `SOLVEPNP_ITERATIVE`), over 6 DoF parametrized as a rotation
@@ -77,6 +79,20 @@ pub const REFERENCE_IMAGE_SIZE_PX: f64 = 500.0;
 
 /// Most RANSAC samples drawn (spec §6.3: `iterationsCount = 5000`).
 pub const DEFAULT_MAX_ITERATIONS: u32 = 5000;
+
+/// Samples drawn before the adaptive stopping rule may end RANSAC: by
+/// default the whole budget ([`DEFAULT_MAX_ITERATIONS`]).
+///
+/// The rule (OpenCV's) stops once one all-inlier sample has been drawn with
+/// probability `confidence`, which is not the same as having drawn a good
+/// one: a sample of four noisy inliers close together gives a poor pose
+/// whose consensus is smaller, and which consensus wins then depends on the
+/// sample sequence. Measured on the OrthoLoC frame (80 inliers): stopping
+/// by the rule gave 5.3 m / 4.0° or 1.7 m / 2.2° from the true pose
+/// depending only on the order of the pooled pairs; the whole budget gave
+/// 1.9 m / 2.2°, for about 60 ms of scoring natively. Set 0 for OpenCV's
+/// behaviour.
+pub const DEFAULT_MIN_ITERATIONS: u32 = DEFAULT_MAX_ITERATIONS;
 
 /// RANSAC confidence that at least one all-inlier sample was drawn
 /// (spec §6.3: OpenCV's default 0.99).
@@ -163,6 +179,9 @@ pub struct PnpParams {
     pub threshold_px: f64,
     /// Most RANSAC samples (≥ 1).
     pub max_iterations: u32,
+    /// Samples drawn before the adaptive stop may apply
+    /// ([`DEFAULT_MIN_ITERATIONS`]); at most `max_iterations` are drawn.
+    pub min_iterations: u32,
     /// RANSAC confidence, strictly between 0 and 1.
     pub confidence: f64,
     /// Seed of the RANSAC sampler.
@@ -183,6 +202,7 @@ impl Default for PnpParams {
         PnpParams {
             threshold_px: DEFAULT_REPROJECTION_THRESHOLD_PX,
             max_iterations: DEFAULT_MAX_ITERATIONS,
+            min_iterations: DEFAULT_MIN_ITERATIONS,
             confidence: DEFAULT_CONFIDENCE,
             seed: 0,
             min_inliers: MIN_INLIERS,
@@ -747,7 +767,7 @@ fn run_ransac(problem: &Problem, params: &PnpParams, thr2: f64) -> RansacResult 
                     MIN_SAMPLE_SIZE,
                     params.max_iterations as u64,
                 );
-                limit = limit.min(needed);
+                limit = limit.min(needed.max(u64::from(params.min_iterations)));
                 best = Some(Hypothesis { pose, count, sum });
             }
         }
@@ -1721,6 +1741,22 @@ mod tests {
             solve_planar_pnp(&[], &cam, &p).unwrap(),
             PnpOutcome::Untrusted { rejection: PnpRejection::TooFewCorrespondences { .. }, .. }
         ));
+    }
+
+    #[test]
+    fn the_whole_sample_budget_is_spent_unless_the_adaptive_stop_is_allowed() {
+        let cam = cam1000();
+        let truth = look_pose(30.0, 20.0, [5.0, -3.0, 80.0]);
+        let s = scene(&cam, &truth, 120, 0.5, 0.3, 7);
+        let solve = |p: &PnpParams| match solve_planar_pnp(&s.corr, &cam, p).unwrap() {
+            PnpOutcome::Solved(sol) => sol,
+            other => panic!("{other:?}"),
+        };
+        let whole = solve(&params_for(&cam));
+        assert_eq!(whole.iterations, DEFAULT_MAX_ITERATIONS);
+        let adaptive = solve(&PnpParams { min_iterations: 0, ..params_for(&cam) });
+        assert!(adaptive.iterations < 200, "{} samples", adaptive.iterations);
+        assert!(whole.inliers.len() >= adaptive.inliers.len());
     }
 
     #[test]

@@ -8,7 +8,7 @@ use serde_json::json;
 use skyloc::adf::AdfMode;
 use skyloc::bundle::{write_bundle, Bundle, BundleLimits, TilingInfo};
 use skyloc::features::Extractor;
-use skyloc::geo::{from_utm, to_utm, LatLon, Utm, UtmZone};
+use skyloc::geo::{from_utm, to_utm, LatLon, LocalFrame, Utm, UtmZone};
 use skyloc::georef::{load_region_folder_with, Crs, RegionOptions};
 use skyloc::localize::{
     horizontal_distance_m, Localizer, LocateOptions, LocateReport, Observer, Progress,
@@ -16,7 +16,8 @@ use skyloc::localize::{
 };
 use skyloc::matching::DescriptorSet;
 use skyloc::metrics::{
-    camera_centre, error_stats, pose_error, recall_at_n, PoseError, RECALL_N_VALUES, RECALL_RADII_M,
+    camera_centre, error_stats, mahalanobis_2d, pose_error, recall_at_n, PoseError, CHI2_2DOF_95,
+    RECALL_N_VALUES, RECALL_RADII_M,
 };
 use skyloc::photo::{decode_photo, Limits};
 use skyloc::reference::{decode_reference_image, describe_reference_image};
@@ -681,6 +682,9 @@ struct EvalRow {
     lat: Option<f64>,
     lon: Option<f64>,
     error_m: Option<f64>,
+    /// The error in standard deviations of the reported covariance
+    /// ([`mahalanobis_2d`]); within √[`CHI2_2DOF_95`] it lies inside the 95 % ellipse.
+    error_sigmas: Option<f64>,
     inliers: usize,
     top1_tile: Option<String>,
     top1_inliers: usize,
@@ -751,6 +755,14 @@ pub fn cmd_eval(
             (Some(a), Some(b)) => horizontal_distance_m(LatLon { lat_deg: a, lon_deg: b }, q.truth),
             _ => None,
         };
+        let error_sigmas = match (r.lat, r.lon, r.covariance_m2) {
+            (Some(a), Some(b), Some(cov)) => {
+                let e = LocalFrame::from_latlon(q.truth)?
+                    .latlon_to_local(LatLon { lat_deg: a, lon_deg: b })?;
+                mahalanobis_2d(e, cov)
+            }
+            _ => None,
+        };
         let top1 = r.top5.first();
         rows.push(EvalRow {
             name: q.name.clone(),
@@ -758,6 +770,7 @@ pub fn cmd_eval(
             lat: r.lat,
             lon: r.lon,
             error_m,
+            error_sigmas,
             inliers: r.inliers,
             top1_tile: top1.map(|c| c.name.clone()),
             top1_inliers: top1.map_or(0, |c| c.inliers),
@@ -786,6 +799,9 @@ pub fn cmd_eval(
         recall.insert(format!("reranked@{radius}m"), json!(r));
     }
     let stats = error_stats(&rows.iter().map(|r| r.error_m).collect::<Vec<_>>());
+    let sigmas: Vec<f64> = rows.iter().filter_map(|r| r.error_sigmas).collect();
+    let inside_95 = sigmas.iter().filter(|d| **d * **d <= CHI2_2DOF_95).count();
+    let coverage = json!({"with_covariance": sigmas.len(), "inside_95_ellipse": inside_95});
     let options =
         serde_json::to_value(&opts).map_err(|e| Error::internal("options", e.to_string()))?;
     if let Some(out) = csv_out {
@@ -811,7 +827,7 @@ pub fn cmd_eval(
     if json {
         println!(
             "{}",
-            json!({"queries": rows, "recall_n": RECALL_N_VALUES, "recall": recall, "error": stats, "options": options})
+            json!({"queries": rows, "recall_n": RECALL_N_VALUES, "recall": recall, "error": stats, "covariance": coverage, "options": options})
         );
         return Ok(());
     }
@@ -843,6 +859,10 @@ pub fn cmd_eval(
         f(stats.median_m),
         f(stats.rmse_m),
         f(stats.max_m)
+    );
+    println!(
+        "ground truth inside the fix's 95 % ellipse: {inside_95} of {} localized",
+        sigmas.len()
     );
     Ok(())
 }
