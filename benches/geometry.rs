@@ -91,6 +91,7 @@ fn main() {
     let camera = Camera::from_hfov(QUERY_SIZE.0, QUERY_SIZE.1, 70.0).expect("camera");
 
     let (mut t_nn, mut t_adf, mut t_ransac, mut t_pnp) = (vec![], vec![], vec![], vec![]);
+    let mut t_pnp_adaptive = vec![];
     let mut last_inliers = 0usize;
     for _ in 0..runs {
         let (mut nn_total, mut adf_total, mut ransac_total) =
@@ -135,8 +136,13 @@ fn main() {
         let t4 = Instant::now();
         let outcome = solve_planar_pnp(&pooled, &camera, &PnpParams::default()).expect("pnp");
         t_pnp.push(t4.elapsed());
-        last_inliers = pooled.len();
         std::hint::black_box(outcome);
+        // OpenCV's adaptive stop instead of the whole sample budget, for the ratio.
+        let adaptive = PnpParams { min_iterations: 0, ..PnpParams::default() };
+        let t5 = Instant::now();
+        std::hint::black_box(solve_planar_pnp(&pooled, &camera, &adaptive).expect("pnp"));
+        t_pnp_adaptive.push(t5.elapsed());
+        last_inliers = pooled.len();
         t_nn.push(nn_total);
         t_adf.push(adf_total);
         t_ransac.push(ransac_total);
@@ -162,4 +168,10 @@ fn main() {
     }
     println!("  {:<28} {:>10.2}", "total", ms(total));
     println!("  pooled PnP correspondences: {last_inliers}");
+    let adaptive = median(t_pnp_adaptive);
+    println!(
+        "  pooled PnP with the adaptive stop (min_iterations 0): {:.2} ms (whole budget / adaptive = {:.1}×)",
+        ms(adaptive),
+        median(t_pnp).as_secs_f64() / adaptive.as_secs_f64()
+    );
 }

@@ -5,7 +5,7 @@
 # local metres, although tagged EPSG:4326: read with `--crs <folder>=LOCAL`; they have no
 # latitude/longitude, so the web map leaves them out, and fixes there are in local metres).
 # Tile sides: Brighton's DJI photos (40 m up, 68 × 38 m on the ground) are matched at 40 m tiles,
-# the photo described whole in overlapping crops at that scale (measured on its 12 photos: 10
+# the photo described whole in overlapping crops at that scale (measured on its 12 photos: 9
 # localized against 8 with the old 100 m tiles; the sweep 30–100 m is in docs/results.md); the
 # other regions keep the 100 m default. The localizer gives each side its own scale level.
 # $SKYLOC_BRIGHTON_TILE_SIDE_M overrides Brighton's side.

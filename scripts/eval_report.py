@@ -40,11 +40,17 @@ out = ["# skyloc — evaluation results", "",
        "fix and the ground truth, metres; recall@N = a tile centre within 20 / 50 m among the first N.", ""]
 if br:
     out += ["## Brighton Beach, default settings", "", HEAD, summary_row("default", br), "",
-            "| photo | status | error m | PnP inliers | top-1 tile (inliers) | global top-1 centre → GT m | reason |", "|---|---|---|---|---|---|---|"]
+            "| photo | status | error m | error σ | PnP inliers | top-1 tile (inliers) | global top-1 centre → GT m | reason |", "|---|---|---|---|---|---|---|---|"]
     for q in br["queries"]:
-        out.append(f"| {q['name']} | {q['status']} | {f(q['error_m'])} | {q['inliers']} | {q['top1_tile'] or '–'} ({q['top1_inliers']}) | "
+        out.append(f"| {q['name']} | {q['status']} | {f(q['error_m'])} | {f(q.get('error_sigmas'), 1)} | {q['inliers']} | {q['top1_tile'] or '–'} ({q['top1_inliers']}) | "
                    f"{f(q['global_top1_distance_m'], 1)} | {q['reason'] or ''} |")
     out.append("")
+    cov = br.get("covariance")
+    if cov:
+        out += [f"Error σ: the error in standard deviations of the fix's reported covariance (Mahalanobis distance); "
+                f"the ground truth lies inside the reported 95 % ellipse (σ ≤ 2.45) for **{cov['inside_95_ellipse']} of "
+                f"{cov['with_covariance']}** localized photos. The ground truth is the photos' own consumer GNSS, itself off by "
+                f"metres, so this fraction understates how often the ellipse holds the true position: a check, not a calibration.", ""]
     out += ["![error per photo](results/errors.svg)", ""]
     rows = []
     for adf in ["paper", "legacy", "off"]:

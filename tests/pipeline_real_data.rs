@@ -40,16 +40,18 @@ const MAX_TRUSTED_ERROR_M: f64 = 25.0;
 const BRIGHTON_TILE_SIDE_M: f64 = 40.0;
 
 /// Brighton photos (of 12) the shipped model must localize against the
-/// Brighton-only bundle (measured: 10, errors 1.0–2.5 m, with 40 m tiles;
-/// 8 with the 100 m tiles of earlier sessions).
+/// Brighton-only bundle (measured: 9, errors 1.0–2.5 m, with 40 m tiles;
+/// 8 with the 100 m tiles of earlier sessions). The floor is the measured
+/// figure: it guards against a regression, not against noise (every run is
+/// seeded and gives the same fixes).
 const MIN_BRIGHTON_LOCALIZED: usize = 9;
 
-/// Largest median error (metres) of the localized Brighton photos (measured 1.5 m;
+/// Largest median error (metres) of the localized Brighton photos (measured 1.4 m;
 /// the goal is ≤ 5 m).
 const MAX_BRIGHTON_MEDIAN_ERROR_M: f64 = 5.0;
 
 /// Largest horizontal distance (metres) between the OrthoLoC frame's fix and
-/// its true camera centre (measured 1.7 m; the camera is 100 m up and tilted
+/// its true camera centre (measured 1.9 m; the camera is 100 m up and tilted
 /// 25°, and its height is the poorly constrained coordinate, ~14 m off).
 const MAX_ORTHOLOC_HORIZONTAL_ERROR_M: f64 = 10.0;
 
@@ -334,6 +336,42 @@ fn the_ortholoc_oblique_frame_is_localized_near_its_true_pose() {
     println!("{} inliers, {} confirming tiles: {e:?}", r.inliers, r.confirming_tiles);
     assert!(e.horizontal_m <= MAX_ORTHOLOC_HORIZONTAL_ERROR_M, "{e:?}");
     assert!(e.rotation_deg <= MAX_ORTHOLOC_ROTATION_ERROR_DEG, "{e:?}");
+
+    // Another region's tiles in the bundle shift the global ranks (and so how ties among
+    // equally scored OrthoLoC tiles are broken) but not which tiles are pooled: the same pose.
+    let mut records = tile_records(
+        "brighton-beach/reference",
+        "brighton-beach",
+        BRIGHTON_TILE_SIDE_M,
+        &RegionOptions::default(),
+    );
+    records.extend(tile_records("ortholoc-demo/reference", "ortholoc-demo", 100.0, &options));
+    let mut tiling = TilingInfo::new(DEFAULT_TILE_SIDE_M, DEFAULT_TILE_OVERLAP, 512);
+    tiling.region_sides_m.insert("brighton-beach".into(), vec![BRIGHTON_TILE_SIDE_M]);
+    let both = localizer(&write_bundle(extractor().model(), &tiling, &records).unwrap());
+    let q = both
+        .locate(
+            &data::read("ortholoc-demo/query/urban_residential.jpg"),
+            &Limits::default(),
+            &opts,
+            &mut Silent,
+        )
+        .unwrap();
+    let names = |r: &skyloc::localize::LocateReport| -> Vec<String> {
+        let mut v: Vec<String> = r
+            .top5
+            .iter()
+            .filter(|c| c.name.starts_with("ortholoc-demo"))
+            .map(|c| c.name.clone())
+            .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(names(&q), names(&r), "the same OrthoLoC tiles pooled");
+    assert_eq!(
+        (q.position_crs.map(|p| (p.x, p.y)), q.height_m, q.rotation_w2c, q.inliers),
+        (r.position_crs.map(|p| (p.x, p.y)), r.height_m, r.rotation_w2c, r.inliers)
+    );
 }
 
 /// The rows of the 2-D array `key` of a JSON object.
