@@ -357,9 +357,9 @@ pub fn lift_to_ground(tile: &TileGeoref, frame: &GroundFrame, px: [f64; 2]) -> R
 /// The inlier pairs of the first `count` candidates of `ranked`, lifted to
 /// `frame`'s ground plane. `tiles[c.tile]` is the georeference of candidate `c`.
 ///
-/// The pairs come in [`canonical_order`], not in rank order: the pool, and
-/// so the RANSAC's samples, depend on which candidates are pooled and not on
-/// how ties among them were ranked.
+/// The pairs come in the order of their tiles' names (then tile ids), not in
+/// rank order: the pool, and so the RANSAC's samples, depend on which
+/// candidates are pooled and not on how ties among them were ranked.
 ///
 /// Errors: a candidate whose tile id has no georeference ([`Error::BadInput`]),
 /// or a georeference that cannot be expressed in `frame`.
