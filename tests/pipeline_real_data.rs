@@ -165,12 +165,9 @@ fn every_brighton_photo_runs_and_no_fix_is_confidently_wrong() {
     assert!(median <= MAX_BRIGHTON_MEDIAN_ERROR_M, "median error {median:.2} m: {errors:?}");
 }
 
-/// A bundle whose regions were cut at different sides (Brighton at 40 m, the
-/// OrthoLoC DOPs at 100 m) has two scale levels; a Brighton photo is brought
-/// to each level's GSD, and with its footprint's level first (the default)
-/// the 100 m views are only computed when the 40 m ones give no fix.
-#[test]
-fn a_bundle_of_two_tile_sides_matches_each_side_at_its_own_scale() {
+/// A bundle of Brighton at [`BRIGHTON_TILE_SIDE_M`] and the OrthoLoC DOPs
+/// (local metres) at 100 m, as the default bundle cuts them.
+fn brighton_and_ortholoc_bundle() -> Vec<u8> {
     let local = RegionOptions { crs_override: Some(Crs::LocalMetric) };
     let mut records = tile_records(
         "brighton-beach/reference",
@@ -181,7 +178,16 @@ fn a_bundle_of_two_tile_sides_matches_each_side_at_its_own_scale() {
     records.extend(tile_records("ortholoc-demo/reference", "ortholoc-demo", 100.0, &local));
     let mut tiling = TilingInfo::new(DEFAULT_TILE_SIDE_M, DEFAULT_TILE_OVERLAP, 512);
     tiling.region_sides_m.insert("brighton-beach".into(), vec![BRIGHTON_TILE_SIDE_M]);
-    let loc = localizer(&write_bundle(extractor().model(), &tiling, &records).unwrap());
+    write_bundle(extractor().model(), &tiling, &records).unwrap()
+}
+
+/// A bundle whose regions were cut at different sides (Brighton at 40 m, the
+/// OrthoLoC DOPs at 100 m) has two scale levels; a Brighton photo is brought
+/// to each level's GSD, and with its footprint's level first (the default)
+/// the 100 m views are only computed when the 40 m ones give no fix.
+#[test]
+fn a_bundle_of_two_tile_sides_matches_each_side_at_its_own_scale() {
+    let loc = localizer(&brighton_and_ortholoc_bundle());
     let levels = loc.scale_levels_m();
     let input = f64::from(loc.extractor().input_size().0);
     assert_eq!(levels.len(), 2, "{levels:?}");
@@ -314,14 +320,8 @@ fn the_ortholoc_oblique_frame_is_localized_near_its_true_pose() {
         intrinsics: Some([k[0][0], k[1][1], k[0][2], k[1][2]]),
         ..LocateOptions::default()
     };
-    let r = loc
-        .locate(
-            &data::read("ortholoc-demo/query/urban_residential.jpg"),
-            &Limits::default(),
-            &opts,
-            &mut Silent,
-        )
-        .unwrap();
+    let photo = data::read("ortholoc-demo/query/urban_residential.jpg");
+    let r = loc.locate(&photo, &Limits::default(), &opts, &mut Silent).unwrap();
     assert_eq!(r.status, LocateStatus::Localized, "{r:?}");
     assert_eq!(r.pose_model, "general", "no gimbal metadata: the 6-DoF solver");
     let rot: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| pose[i][j]));
@@ -339,24 +339,8 @@ fn the_ortholoc_oblique_frame_is_localized_near_its_true_pose() {
 
     // Another region's tiles in the bundle shift the global ranks (and so how ties among
     // equally scored OrthoLoC tiles are broken) but not which tiles are pooled: the same pose.
-    let mut records = tile_records(
-        "brighton-beach/reference",
-        "brighton-beach",
-        BRIGHTON_TILE_SIDE_M,
-        &RegionOptions::default(),
-    );
-    records.extend(tile_records("ortholoc-demo/reference", "ortholoc-demo", 100.0, &options));
-    let mut tiling = TilingInfo::new(DEFAULT_TILE_SIDE_M, DEFAULT_TILE_OVERLAP, 512);
-    tiling.region_sides_m.insert("brighton-beach".into(), vec![BRIGHTON_TILE_SIDE_M]);
-    let both = localizer(&write_bundle(extractor().model(), &tiling, &records).unwrap());
-    let q = both
-        .locate(
-            &data::read("ortholoc-demo/query/urban_residential.jpg"),
-            &Limits::default(),
-            &opts,
-            &mut Silent,
-        )
-        .unwrap();
+    let both = localizer(&brighton_and_ortholoc_bundle());
+    let q = both.locate(&photo, &Limits::default(), &opts, &mut Silent).unwrap();
     let names = |r: &skyloc::localize::LocateReport| -> Vec<String> {
         let mut v: Vec<String> = r
             .top5
