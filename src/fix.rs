@@ -384,9 +384,11 @@ pub fn pooled_correspondences(
 /// `candidates` sorted by their tiles' names, then by tile id: an order
 /// that does not change when retrieval or the rerank break ties among equal
 /// scores differently (as they do when another region's tiles are added to
-/// a bundle and shift the global ranks). Measured before this order: the
-/// OrthoLoC frame's fix moved between 1.7 and 5.3 m with the other regions
-/// of the bundle.
+/// a bundle and shift the global ranks). Before this order the OrthoLoC
+/// frame's fix moved between 1.7 and 5.3 m with the other regions of the
+/// bundle; with it, and with the PnP spending its whole sample budget
+/// ([`crate::pnp::DEFAULT_MIN_ITERATIONS`]), it is the same pose for every
+/// bundle we built.
 fn canonical_order<'a>(
     candidates: &'a [RankedCandidate],
     tiles: &'a [TileGeoref],
