@@ -836,8 +836,7 @@ impl Localizer {
         let t_rerank = clock.lap();
 
         clock.report(Stage::Pnp, 0, 1)?;
-        let recorded =
-            md.dji.and_then(|d| d.relative_altitude_m).filter(|a| a.is_finite() && *a > 0.0);
+        let recorded = relative_altitude_m(photo);
         let heading_axis = yaw_deg(photo)
             .filter(|_| opts.pose_prior && opts.rotations == RotationSearch::Auto)
             .map(|y| (y, HEADING_PRIOR_TOLERANCE_DEG));
@@ -1215,12 +1214,31 @@ fn better(a: &RankedCandidate, b: &RankedCandidate, score: RerankScore) -> bool 
     }
 }
 
+/// Largest DJI relative altitude (metres above the take-off point) taken as
+/// a fact about the photo. DJI firmware limits flight to 500 m above take-off
+/// and small-UAS rules to 120 m, so a larger value is a damaged or hostile
+/// tag: it is ignored (no scale prior, no height prior or veto), as for a
+/// photo without altitude. Taken at its word, the parser's bound of 100 km
+/// would ask for the most covering crops per view and veto every fix.
+pub const MAX_RELATIVE_ALTITUDE_M: f64 = 1000.0;
+
+/// The photo's DJI relative altitude, metres, when finite, positive and at
+/// most [`MAX_RELATIVE_ALTITUDE_M`].
+pub fn relative_altitude_m(photo: &Photo) -> Option<f64> {
+    photo
+        .metadata
+        .dji?
+        .relative_altitude_m
+        .filter(|a| a.is_finite() && *a > 0.0 && *a <= MAX_RELATIVE_ALTITUDE_M)
+}
+
 /// Ground metres per photo pixel of a nadir photo: DJI relative altitude ÷
-/// focal length in pixels, when the photo has both and its gimbal is within
-/// [`NADIR_PITCH_TOLERANCE_DEG`] of nadir (or reports no pitch).
+/// focal length in pixels, when the photo has a [`relative_altitude_m`]
+/// above 1 m and its gimbal is within [`NADIR_PITCH_TOLERANCE_DEG`] of nadir
+/// (or reports no pitch).
 pub fn scale_prior_m(photo: &Photo, camera: &Camera) -> Option<f64> {
     let dji = photo.metadata.dji?;
-    let alt = dji.relative_altitude_m.filter(|a| a.is_finite() && *a > 1.0)?;
+    let alt = relative_altitude_m(photo).filter(|a| *a > 1.0)?;
     if let Some(p) = dji.gimbal_pitch_deg {
         if (p + 90.0).abs() > NADIR_PITCH_TOLERANCE_DEG {
             return None;
@@ -1401,6 +1419,14 @@ mod tests {
         assert_eq!(scale_prior_m(&p, &cam), None, "oblique gimbal");
         p.metadata.dji = dji(Some(0.5), Some(-90.0));
         assert_eq!(scale_prior_m(&p, &cam), None, "on the ground");
+        assert_eq!(relative_altitude_m(&p), Some(0.5));
+        p.metadata.dji = dji(Some(MAX_RELATIVE_ALTITUDE_M), Some(-90.0));
+        assert!(scale_prior_m(&p, &cam).is_some());
+        for absurd in [MAX_RELATIVE_ALTITUDE_M + 1.0, 99_000.0, f64::NAN, -40.0] {
+            p.metadata.dji = dji(Some(absurd), Some(-90.0));
+            assert_eq!(scale_prior_m(&p, &cam), None, "altitude {absurd}");
+            assert_eq!(relative_altitude_m(&p), None, "altitude {absurd}");
+        }
     }
 
     #[test]
