@@ -165,7 +165,9 @@ impl Extractor {
             return self.describe_view(photo, only, max_keypoints);
         }
         let mut global: Vec<f32> = Vec::new();
-        let mut all: Vec<(f32, usize, [f64; 2], Vec<f32>)> = Vec::new();
+        let mut per_crop: Vec<Keypoints> = Vec::with_capacity(crops.len());
+        // (score, crop, keypoint index in that crop's features) of each kept keypoint.
+        let mut kept: Vec<(f32, usize, usize)> = Vec::new();
         for (ci, crop) in crops.iter().enumerate() {
             let f = self.describe_view(photo, crop, 0)?;
             if global.is_empty() {
@@ -180,24 +182,29 @@ impl Extractor {
                 if max_keypoints > 0 && taken >= max_keypoints {
                     break;
                 }
-                let (Some(d), Some(&s)) = (k.descriptor(i), k.scores.get(i)) else { continue };
+                let (Some(_), Some(&s)) = (k.descriptor(i), k.scores.get(i)) else { continue };
                 if owning_crop(&crops, p) == Some(ci) {
-                    all.push((s, ci, p, d.to_vec()));
+                    kept.push((s, ci, i));
                     taken += 1;
                 }
             }
+            per_crop.push(f.keypoints);
         }
         let norm = global.iter().map(|x| x * x).sum::<f32>().sqrt();
         if norm > 0.0 {
             global.iter_mut().for_each(|x| *x /= norm);
         }
-        all.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
-        let dim = all.first().map_or(0, |a| a.3.len());
+        kept.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        let dim = kept.first().and_then(|&(_, ci, _)| per_crop.get(ci)).map_or(0, |k| k.dim);
         let mut keypoints = Keypoints { dim, ..Keypoints::default() };
-        for (s, _, p, d) in all {
+        for (s, ci, i) in kept {
+            let k = per_crop.get(ci).ok_or_else(|| Error::internal("covering", "no such crop"))?;
+            let (Some(&p), Some(d)) = (k.positions.get(i), k.descriptor(i)) else {
+                return Err(Error::internal("covering", "keypoint index out of range"));
+            };
             keypoints.positions.push(p);
             keypoints.scores.push(s);
-            keypoints.descriptors.extend_from_slice(&d);
+            keypoints.descriptors.extend_from_slice(d);
         }
         Ok(ImageFeatures { global, keypoints })
     }

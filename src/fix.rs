@@ -369,8 +369,18 @@ pub fn pooled_correspondences(
     frame: &GroundFrame,
     count: usize,
 ) -> Result<Vec<Correspondence>> {
+    lift_pairs(&canonical_order(&ranked[..count.min(ranked.len())], tiles)?, tiles, frame)
+}
+
+/// The inlier pairs of `candidates`, in that order, lifted to `frame`'s
+/// ground plane.
+fn lift_pairs(
+    candidates: &[&RankedCandidate],
+    tiles: &[TileGeoref],
+    frame: &GroundFrame,
+) -> Result<Vec<Correspondence>> {
     let mut out = Vec::new();
-    for c in canonical_order(&ranked[..count.min(ranked.len())], tiles)? {
+    for c in candidates {
         let tile = georef_of(tiles, c.tile)?;
         for pair in &c.inliers {
             let world_m = lift_to_ground(tile, frame, pair.tile_px)
@@ -459,21 +469,19 @@ pub fn position_fix(
         ));
     };
     let top_tile = georef_of(tiles, top.tile)?;
-    // The frame's origin, like the pool's order, must not depend on rank ties.
-    let pooled = &ranked[..params.candidates.min(ranked.len())];
-    let first = canonical_order(pooled, tiles)?
-        .into_iter()
-        .find(|c| !c.inliers.is_empty())
-        .map_or(top.tile, |c| c.tile);
+    // The pool's order and the frame's origin must not depend on rank ties.
+    let mut pooled = canonical_order(&ranked[..params.candidates.min(ranked.len())], tiles)?;
+    pooled.retain(|c| !c.inliers.is_empty());
+    let first = pooled.first().map_or(top.tile, |c| c.tile);
     let frame = GroundFrame::centred_on(georef_of(tiles, first)?)?;
-    let mut correspondences = pooled_correspondences(ranked, tiles, &frame, params.candidates)?;
+    let mut correspondences = lift_pairs(&pooled, tiles, &frame)?;
     if let Some(r) = params.merge_radius_m.filter(|r| *r > 0.0 && r.is_finite()) {
         correspondences = merge_duplicates(&correspondences, r);
     }
     let mut fix = solve_in_frame(&correspondences, &frame, camera, params, Some(top_tile))?;
     fix.top_tiles = ranked.iter().take(params.candidates).map(|c| c.tile).collect();
     let mut coarsest_m = 0.0f64;
-    for c in pooled.iter().filter(|c| !c.inliers.is_empty()) {
+    for c in &pooled {
         let g = georef_of(tiles, c.tile)?;
         coarsest_m = coarsest_m.max(g.ground_sample_distance_m().with_context(|| g.name.clone())?);
     }
