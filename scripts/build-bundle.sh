@@ -21,7 +21,7 @@ BRIGHTON_SIDE="${SKYLOC_BRIGHTON_TILE_SIDE_M:-40}"
 REGIONS=("$DATA/brighton-beach/reference" "$DATA/aero-vloc-sample/map" "$DATA/wildnav-turku/map"
          "$DATA/ortholoc-demo/reference")
 
-stamp=$( { sha256sum "$MODEL" src/bundle.rs src/features.rs src/reference.rs src/tiling.rs src/inference.rs src/keypoints.rs \
+stamp=$( { sha256sum "$MODEL" src/bundle.rs src/features.rs src/reference.rs src/georef.rs src/tiling.rs src/inference.rs src/keypoints.rs \
             src/bin/skyloc/pipeline_cmds.rs "$0"; echo "$BRIGHTON_SIDE"; ls -l "${REGIONS[@]}"; } | sha256sum | cut -c1-16)
 if [[ -f "$OUT" && -f "$OUT.stamp" && "$(cat "$OUT.stamp")" == "$stamp" ]]; then
   echo "bundle up to date: $OUT"

@@ -497,6 +497,9 @@ pub struct GeoTiffGeoref {
     pub transform: GeoTransform,
     /// The file's raster type.
     pub raster_type: RasterType,
+    /// The value that marks pixels without data (GDAL's `GDAL_NODATA` tag,
+    /// 42113), if the file declares one; see [`geotiff_nodata`].
+    pub nodata: Option<NoDataValue>,
 }
 
 impl GeoTiffGeoref {
@@ -504,6 +507,57 @@ impl GeoTiffGeoref {
     pub fn into_tile(self, name: impl Into<String>) -> Result<TileGeoref> {
         TileGeoref::new(name, self.width, self.height, self.transform)
     }
+}
+
+/// TIFF compression codes (tag 259) whose coding is lossy: old-style and
+/// new-style JPEG, JPEG 2000, WebP, JPEG XL and DNG lossy JPEG.
+pub const LOSSY_TIFF_COMPRESSIONS: [u16; 6] = [6, 7, 34712, 50001, 50002, 34892];
+
+/// A TIFF's declared no-data value (GDAL's `GDAL_NODATA` tag, 42113).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct NoDataValue {
+    /// The value every band of a pixel without data holds (may be NaN).
+    pub value: f64,
+    /// The pixels are lossy-coded ([`LOSSY_TIFF_COMPRESSIONS`]): decoded
+    /// values move, so an exact value both misses pixels without data and
+    /// hits dark valid ones. GDAL's own advice is an internal mask for lossy
+    /// TIFFs; rio-cogeo warns about JPEG with a no-data value. Measured on
+    /// the OrthoLoC DOPs (JPEG, GDAL_NODATA 0, no region without data): 46
+    /// black shadow pixels, whose masking moved the frame's fix from 1.9 to
+    /// 5.0 m; so the reference decoder ignores a lossy file's value.
+    pub lossy: bool,
+}
+
+/// The no-data value a TIFF declares in GDAL's `GDAL_NODATA` tag (42113):
+/// an ASCII number (`"0"`, `"-9999"`, `"nan"`). `None` for a TIFF without the
+/// tag; `BadInput` for a tag that is not one number, or bytes that are not a
+/// TIFF.
+///
+/// GDAL keeps one value for all bands; a pixel is taken as no data when
+/// every colour band equals it, as GDAL's warper does by default
+/// (`UNIFIED_SRC_NODATA`), so a black pixel of an RGB image with nodata 0
+/// is no data and a dark red one is not.
+pub fn geotiff_nodata(bytes: &[u8]) -> Result<Option<NoDataValue>> {
+    let mut dec = tiff::decoder::Decoder::new(std::io::Cursor::new(bytes)).map_err(tiff_err)?;
+    read_nodata(&mut dec)
+}
+
+fn read_nodata<R: std::io::Read + std::io::Seek>(
+    dec: &mut tiff::decoder::Decoder<R>,
+) -> Result<Option<NoDataValue>> {
+    use tiff::tags::Tag;
+    let what = "GeoTIFF GDAL_NODATA tag (42113)";
+    let Some(tag) = dec.find_tag(Tag::GdalNodata).map_err(tiff_err)? else {
+        return Ok(None);
+    };
+    let text = tag.into_string().map_err(|_| Error::bad_input(what, "is not ASCII text"))?;
+    let trimmed = text.trim_matches(|c: char| c == '\0' || c.is_whitespace());
+    let value = trimmed
+        .parse::<f64>()
+        .map_err(|_| Error::bad_input(what, format!("{trimmed:?} is not a number")))?;
+    let compression = dec.find_tag_unsigned::<u16>(Tag::Compression).map_err(tiff_err)?;
+    let lossy = compression.is_some_and(|c| LOSSY_TIFF_COMPRESSIONS.contains(&c));
+    Ok(Some(NoDataValue { value, lossy }))
 }
 
 /// The georeference of the first image of a GeoTIFF (tags only; pixels are not
@@ -588,7 +642,8 @@ fn parse_geotiff_reader<R: std::io::Read + std::io::Seek>(
         RasterType::PixelIsPoint => (x00 - 0.5 * sx, y00 + 0.5 * sy),
     };
     let transform = GeoTransform { crs, origin_x, origin_y, pixel_width: sx, pixel_height: sy };
-    let g = GeoTiffGeoref { width, height, transform, raster_type };
+    let nodata = read_nodata(&mut dec)?;
+    let g = GeoTiffGeoref { width, height, transform, raster_type, nodata };
     if let Err(e) = TileGeoref::new("", width, height, transform) {
         if crs == Crs::Wgs84 && crs_override.is_none() {
             let c = TileGeoref { name: String::new(), width, height, transform }.corners_crs();

@@ -10,7 +10,10 @@
 //! image pairs: `training/eval_pairs.py --pad-margin`). So no-data pixels are
 //! painted black, as the padding of the training crops is, and no keypoint is
 //! kept within [`NODATA_MARGIN_NET_PX`] network pixels of one — the rule a
-//! photo view's padding already follows ([`crate::views`]).
+//! photo view's padding already follows ([`crate::views`]). A pixel has no
+//! data when its alpha is 0, or, in a losslessly coded TIFF that declares a
+//! no-data value (GDAL's `GDAL_NODATA`, [`crate::georef::geotiff_nodata`]),
+//! when every colour band holds that value.
 
 use crate::bundle::{TileRecord, TilingInfo};
 use crate::error::{Error, Result, ResultExt};
@@ -35,8 +38,9 @@ pub const NODATA_MARGIN_NET_PX: f64 = crate::views::VIEW_BORDER_MARGIN_NET_PX;
 /// its global descriptor would mostly describe the fill.
 pub const MAX_TILE_NODATA_FRACTION: f64 = 0.5;
 
-/// Which pixels of a reference image hold no data (alpha 0), with a summed
-/// area table so that "any no-data pixel in this box" is O(1).
+/// Which pixels of a reference image hold no data (alpha 0, or the file's
+/// no-data value), with a summed area table so that "any no-data pixel in
+/// this box" is O(1).
 #[derive(Clone, Debug, PartialEq)]
 pub struct NoDataMask {
     width: u32,
@@ -64,20 +68,35 @@ impl NoDataMask {
     /// The alpha-0 pixels of `image`; `None` when it has no alpha channel or
     /// every pixel holds data.
     pub fn from_alpha(image: &DynamicImage) -> Option<NoDataMask> {
-        if !image.color().has_alpha() {
+        NoDataMask::of_image(image, None)
+    }
+
+    /// The pixels of `image` without data: alpha 0, or (with `nodata_value`)
+    /// every colour band equal to it — a NaN value matches NaN samples.
+    /// `None` when every pixel holds data.
+    pub fn of_image(image: &DynamicImage, nodata_value: Option<f64>) -> Option<NoDataMask> {
+        if nodata_value.is_none() && !image.color().has_alpha() {
             return None;
         }
-        let converted;
-        let rgba = match image.as_rgba8() {
-            Some(rgba) => rgba,
-            None => {
-                converted = image.to_rgba8();
-                &converted
+        let (w, h, v) = (image.width(), image.height(), nodata_value);
+        match image {
+            DynamicImage::ImageLuma8(i) => mask_of(w, h, i.as_raw(), 1, false, v),
+            DynamicImage::ImageLumaA8(i) => mask_of(w, h, i.as_raw(), 2, true, v),
+            DynamicImage::ImageRgb8(i) => mask_of(w, h, i.as_raw(), 3, false, v),
+            DynamicImage::ImageRgba8(i) => mask_of(w, h, i.as_raw(), 4, true, v),
+            DynamicImage::ImageLuma16(i) => mask_of(w, h, i.as_raw(), 1, false, v),
+            DynamicImage::ImageLumaA16(i) => mask_of(w, h, i.as_raw(), 2, true, v),
+            DynamicImage::ImageRgb16(i) => mask_of(w, h, i.as_raw(), 3, false, v),
+            DynamicImage::ImageRgba16(i) => mask_of(w, h, i.as_raw(), 4, true, v),
+            DynamicImage::ImageRgb32F(i) => mask_of(w, h, i.as_raw(), 3, false, v),
+            DynamicImage::ImageRgba32F(i) => mask_of(w, h, i.as_raw(), 4, true, v),
+            // A layout the crate may add later: its samples are not in the
+            // file's units once converted, so only its alpha counts.
+            other => {
+                let rgba = other.to_rgba32f();
+                mask_of(w, h, rgba.as_raw(), 4, other.color().has_alpha(), None)
             }
-        };
-        let mask =
-            NoDataMask::from_fn(rgba.width(), rgba.height(), |x, y| rgba.get_pixel(x, y)[3] == 0);
-        (mask.count(0, 0, mask.width, mask.height) > 0).then_some(mask)
+        }
     }
 
     /// No-data pixels with `x0 ≤ x < x1`, `y0 ≤ y < y1` (clamped to the image).
@@ -106,12 +125,47 @@ impl NoDataMask {
     }
 }
 
+/// The mask of a `w × h` image of interleaved `samples` (`channels` per
+/// pixel, the last one alpha when `alpha`): a pixel has no data when its
+/// alpha is zero or every colour sample equals `value`. `None` when none.
+fn mask_of<T: Copy + Into<f64>>(
+    w: u32,
+    h: u32,
+    samples: &[T],
+    channels: usize,
+    alpha: bool,
+    value: Option<f64>,
+) -> Option<NoDataMask> {
+    let colour = if alpha { channels - 1 } else { channels };
+    let equal = |s: T| {
+        let s: f64 = s.into();
+        value.is_some_and(|v| s == v || (v.is_nan() && s.is_nan()))
+    };
+    let nodata = |px: &[T]| {
+        let transparent = alpha && px.last().is_some_and(|&a| a.into() == 0.0);
+        transparent || px.iter().take(colour).all(|&s| equal(s))
+    };
+    if !samples.chunks_exact(channels).any(nodata) {
+        return None;
+    }
+    let at = |x: u32, y: u32| {
+        let i = (y as usize * w as usize + x as usize) * channels;
+        samples.get(i..i + channels).is_some_and(nodata)
+    };
+    Some(NoDataMask::from_fn(w, h, at))
+}
+
 /// Decodes a reference image (PNG, JPEG, TIFF, ... as the `image` crate
-/// reads them) into RGB pixels and its no-data mask. `what` names it in errors.
+/// reads them) into RGB pixels and its no-data mask (alpha 0, and for a
+/// losslessly coded TIFF its declared no-data value; a lossy one's is
+/// ignored, see [`crate::georef::NoDataValue::lossy`]). `what` names it in errors.
 pub fn decode_reference_image(bytes: &[u8], what: &str) -> Result<(RgbImage, Option<NoDataMask>)> {
     let dynamic = image::load_from_memory(bytes)
         .map_err(|e| Error::bad_input(what, format!("cannot decode: {e}")))?;
-    let mask = NoDataMask::from_alpha(&dynamic);
+    let is_tiff = [b"II*\0", b"MM\0*", b"II+\0", b"MM\0+"].iter().any(|m| bytes.starts_with(*m));
+    let declared = if is_tiff { crate::georef::geotiff_nodata(bytes).context(what)? } else { None };
+    let nodata_value = declared.filter(|n| !n.lossy).map(|n| n.value);
+    let mask = NoDataMask::of_image(&dynamic, nodata_value);
     Ok((dynamic.to_rgb8(), mask))
 }
 
@@ -248,6 +302,85 @@ mod tests {
                 .count() as u32;
             assert_eq!(m.count(x0, y0, x1, y1), direct, "box {x0},{y0}..{x1},{y1}");
         }
+    }
+
+    /// A TIFF of `pixels` (RGB, 8 bits, `w × h`) with `nodata` as its
+    /// GDAL_NODATA tag when given.
+    fn rgb_tiff(w: u32, h: u32, pixels: &[u8], nodata: Option<&str>) -> Vec<u8> {
+        use tiff::encoder::{colortype::RGB8, TiffEncoder};
+        let mut out = std::io::Cursor::new(Vec::new());
+        let mut enc = TiffEncoder::new(&mut out).unwrap();
+        let mut img = enc.new_image::<RGB8>(w, h).unwrap();
+        if let Some(v) = nodata {
+            img.encoder().write_tag(tiff::tags::Tag::GdalNodata, v).unwrap();
+        }
+        img.write_data(pixels).unwrap();
+        out.into_inner()
+    }
+
+    #[test]
+    fn a_tiff_nodata_value_marks_the_pixels_whose_every_band_holds_it() {
+        let (w, h) = (8u32, 6u32);
+        let mut px = [10u8, 20, 30].repeat((w * h) as usize);
+        let set = |px: &mut Vec<u8>, x: u32, y: u32, v: [u8; 3]| {
+            let i = 3 * (y * w + x) as usize;
+            px[i..i + 3].copy_from_slice(&v);
+        };
+        set(&mut px, 1, 1, [0, 0, 0]);
+        set(&mut px, 2, 1, [0, 0, 5]);
+        set(&mut px, 7, 5, [0, 0, 0]);
+        let (img, mask) = decode_reference_image(&rgb_tiff(w, h, &px, Some("0")), "t").unwrap();
+        assert_eq!(img.dimensions(), (w, h));
+        let m = mask.expect("a mask");
+        assert_eq!(m.count(0, 0, w, h), 2);
+        assert_eq!(m.count(1, 1, 2, 2), 1);
+        assert_eq!(m.count(2, 1, 3, 2), 0, "one band off the value is data");
+        assert_eq!(m.count(7, 5, 8, 6), 1);
+        // The same pixels without the tag, with another value, or with a value no 8-bit
+        // sample can hold: every pixel has data.
+        assert!(decode_reference_image(&rgb_tiff(w, h, &px, None), "t").unwrap().1.is_none());
+        assert!(decode_reference_image(&rgb_tiff(w, h, &px, Some("7")), "t").unwrap().1.is_none());
+        let odd = rgb_tiff(w, h, &px, Some("-9999"));
+        assert!(decode_reference_image(&odd, "t").unwrap().1.is_none());
+        let e = decode_reference_image(&rgb_tiff(w, h, &px, Some("none")), "t").unwrap_err();
+        assert_eq!(e.kind(), crate::error::ErrorKind::BadInput);
+        assert!(e.to_string().contains("42113"), "{e}");
+        // The same file marked JPEG-coded (only the Compression entry patched): its value is
+        // declared lossy, and the reference decoder would ignore it.
+        let mut jpeg = rgb_tiff(w, h, &px, Some("0"));
+        let entry = [3u8, 1, 3, 0, 1, 0, 0, 0];
+        let at = jpeg.windows(8).position(|x| x == entry).expect("Compression entry") + 8;
+        jpeg[at] = 7;
+        let declared = crate::georef::geotiff_nodata(&jpeg).unwrap();
+        assert_eq!(declared, Some(crate::georef::NoDataValue { value: 0.0, lossy: true }));
+        let plain = crate::georef::geotiff_nodata(&rgb_tiff(w, h, &px, Some(" 0 "))).unwrap();
+        assert_eq!(plain, Some(crate::georef::NoDataValue { value: 0.0, lossy: false }));
+        // A PNG of the same pixels has no tag to read.
+        let mut png = std::io::Cursor::new(Vec::new());
+        RgbImage::from_raw(w, h, px).unwrap().write_to(&mut png, image::ImageFormat::Png).unwrap();
+        assert!(decode_reference_image(png.get_ref(), "t").unwrap().1.is_none());
+    }
+
+    #[test]
+    fn nodata_values_match_wide_and_float_samples_and_alpha_still_counts() {
+        let grey = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(3, 1, vec![9u16, 65535, 0])
+            .unwrap();
+        let m = NoDataMask::of_image(&DynamicImage::ImageLuma16(grey), Some(65535.0)).unwrap();
+        assert_eq!((m.count(0, 0, 1, 1), m.count(1, 0, 2, 1), m.count(2, 0, 3, 1)), (0, 1, 0));
+        let f = image::Rgb32FImage::from_raw(
+            2,
+            1,
+            vec![f32::NAN, f32::NAN, f32::NAN, 0.0, f32::NAN, 0.0],
+        )
+        .unwrap();
+        let m = NoDataMask::of_image(&DynamicImage::ImageRgb32F(f), Some(f64::NAN)).unwrap();
+        assert_eq!((m.count(0, 0, 1, 1), m.count(1, 0, 2, 1)), (1, 0));
+        let mut rgba = image::RgbaImage::from_pixel(2, 1, image::Rgba([5, 5, 5, 255]));
+        rgba.put_pixel(1, 0, image::Rgba([5, 5, 5, 0]));
+        let m = NoDataMask::of_image(&DynamicImage::ImageRgba8(rgba.clone()), Some(5.0)).unwrap();
+        assert_eq!(m.count(0, 0, 2, 1), 2);
+        let m = NoDataMask::of_image(&DynamicImage::ImageRgba8(rgba), Some(0.0)).unwrap();
+        assert_eq!((m.count(0, 0, 1, 1), m.count(1, 0, 2, 1)), (0, 1));
     }
 
     #[test]

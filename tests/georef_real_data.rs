@@ -51,6 +51,7 @@ fn brighton_geotiff_equals_sidecar_json() {
         georef::parse_geotiff(&read(&d.join("brighton-beach/reference/orthophoto.tif"))).unwrap();
     assert_eq!((g.width, g.height), (212, 212));
     assert_eq!(g.raster_type, georef::RasterType::PixelIsArea);
+    assert_eq!(g.nodata, None, "its no-data is the alpha band, not a GDAL_NODATA tag");
     let json_path = d.join("brighton-beach/reference/orthophoto_georef.json");
     let s = georef::parse_sidecar(&text(&json_path)).unwrap();
     assert_eq!(s.transform, g.transform, "GeoTIFF and JSON georefs differ");
@@ -224,6 +225,16 @@ fn ortholoc_local_metric_geotiffs() {
         )
         .unwrap();
         assert_eq!((g.width, g.height), (1024, 1024));
+        // tifffile reads GDAL_NODATA '0' and JPEG compression in both files.
+        assert_eq!(g.nodata, Some(georef::NoDataValue { value: 0.0, lossy: true }), "{file}");
+        // The DOPs have no region without data; their value is ignored (black shadow pixels
+        // are ground), and they have no alpha channel.
+        let (_, mask) = skyloc::reference::decode_reference_image(
+            &read(&d.join("ortholoc-demo/reference").join(file)),
+            file,
+        )
+        .unwrap();
+        assert!(mask.is_none(), "{file}");
         let t = g.transform;
         assert_eq!(t.crs, Crs::LocalMetric);
         assert!((t.origin_x - x0).abs() < 1e-6 && (t.origin_y - y0).abs() < 1e-6, "{t:?}");
