@@ -34,6 +34,10 @@ done
 "$S" eval --queries "$BR" --bundle "$B" --merge-radius-m 0 --json > "$OUT/no_merge.json"
 "$S" eval --queries "$BR" --bundle "$B" --no-pose-prior --merge-radius-m 0 --json > "$OUT/no_pose_prior_no_merge.json"
 "$S" eval --queries "$BR" --bundle "$B" --min-confirming-tiles 1 --json > "$OUT/no_confirmation.json"
+"$S" eval --queries "$BR" --bundle "$B" --rerank-prior off --json > "$OUT/rerank_prior_off.json"
+"$S" eval --queries "$BR" --bundle "$B" --rerank-prior selection --json > "$OUT/rerank_prior_selection.json"
+"$S" eval --queries "$BR" --bundle "$B" --rerank-prior selection --min-confirming-tiles 1 --json > "$OUT/rerank_prior_selection_no_confirmation.json"
+"$S" eval --queries "$BR" --bundle "$B" --no-height-veto --json > "$OUT/no_height_veto.json"
 "$S" eval --queries "$BR" --bundle "$B" --no-footprint-level-first --json > "$OUT/all_levels.json"
 "$S" eval --queries "$BR" --bundle "$B" --centre-crop-only --json > "$OUT/centre_crop_only.json"
 # The tile side: Brighton cut at 100 m like the other regions (the bundle before session 8).

@@ -19,7 +19,10 @@ use crate::keypoints::TEST_STRIDE;
 use crate::matching::DescriptorSet;
 use crate::nadir_pnp::{axis_difference_deg, NadirPrior};
 use crate::photo::{decode_photo, Limits, Photo};
-use crate::rerank::{score_candidate, Features, RankedCandidate, RerankParams, RerankScore};
+use crate::rerank::{
+    score_candidate_with_prior, Features, RankedCandidate, RerankParams, RerankScore,
+    TransformPrior,
+};
 use crate::retrieval::{top_k, DEFAULT_GLOBAL_TOP_K};
 use crate::views::{ShrunkPhoto, View};
 
@@ -118,6 +121,40 @@ pub enum RotationSearch {
     Steps(u32),
 }
 
+/// Where the photo's priors restrict the tiles' RANSAC
+/// ([`LocateOptions::rerank_prior`]; the priors: the recorded relative
+/// altitude as a scale range, [`plausible_heights_m`], and with the automatic
+/// rotation search the recorded yaw as a turn within
+/// [`HEADING_PRIOR_TOLERANCE_DEG`] of the view's).
+///
+/// Why the confirmation only (measured on the 12 Brighton photos, default
+/// bundle; `docs/results_notes.md`, session 10): a tile at the orthophoto's
+/// edge shares a strip with the photo, and its free RANSAC can settle on a
+/// distorted affine of chance matches that outnumbers its right consensus;
+/// it then does not confirm the right pose. Under the priors it does:
+/// DJI_0019 (0.14 m) and DJI_0021 (2.3 m) are localized, 11 of 12, with no
+/// other fix changed. Restricting the ranking and the pose too (`Selection`)
+/// localizes 10 of 12, but each tile then reports its best prior-consistent
+/// chance consensus, which the pose's own height and heading checks cannot
+/// tell from a right one: without the confirmation 4 photos were placed
+/// 30–83 m off (none with `Off`), e.g. DJI_0024, whose recorded yaw is 180°
+/// wrong, got a 13-inlier fix from the wrong view before the right view ran.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RerankPrior {
+    /// Nowhere: each tile's RANSAC admits every transform of its model.
+    Off,
+    /// Only in the confirmation (the default): ranking and pose use the free
+    /// RANSAC, and when a fix is short of [`MIN_CONFIRMING_TILES`] the tiles
+    /// of its place are judged again by their best consensus among the
+    /// transforms the priors admit (it confirms when the pose reprojects
+    /// most of it, as for the free one). Costs one more RANSAC per tile of
+    /// the place, for such fixes only.
+    Confirmation,
+    /// In the ranking, the pose and the confirmation.
+    Selection,
+}
+
 /// Settings of [`Localizer::locate`].
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
@@ -167,8 +204,23 @@ pub struct LocateOptions {
     /// altitude, [`plausible_heights_m`]) and, with the automatic rotation
     /// search, its recorded yaw (within [`HEADING_PRIOR_TOLERANCE_DEG`] of
     /// the yaw axis) restrict the nadir solver's RANSAC hypotheses and veto
-    /// a fix that contradicts them. The recorded height vetoes a fix either way.
+    /// a fix that contradicts them. The recorded height vetoes a fix either
+    /// way, unless [`LocateOptions::height_veto`] is off.
     pub pose_prior: bool,
+    /// Refuse a fix whose height lies outside the [`plausible_heights_m`] of
+    /// the photo's recorded relative altitude. That altitude is above the
+    /// take-off point, not above the ground in the photo: where the two lie
+    /// at different levels (a take-off from a hill or a roof), the right pose
+    /// is refused — measured on DJI_0033 (40 m up) with its altitude tag
+    /// rewritten to 28 m: 213 PnP inliers at 39 m, refused; with the veto off
+    /// it is localized as with the true tag. Switch it off for such flights;
+    /// the default keeps it, as it refuses wrong-scale consensus.
+    pub height_veto: bool,
+    /// With [`LocateOptions::pose_prior`]: where the recorded height (as a
+    /// scale range) and yaw (as a turn within [`HEADING_PRIOR_TOLERANCE_DEG`])
+    /// restrict each tile's RANSAC too
+    /// ([`crate::rerank::score_candidate_with_prior`]).
+    pub rerank_prior: RerankPrior,
     /// Calibrated intrinsics `[fx, fy, cx, cy]` of the photo in its decoded,
     /// orientation-applied pixels (crate pixel convention, as OpenCV's K),
     /// replacing the EXIF estimate.
@@ -197,6 +249,8 @@ impl Default for LocateOptions {
             cover_photo: true,
             nadir_prior: true,
             pose_prior: true,
+            height_veto: true,
+            rerank_prior: RerankPrior::Confirmation,
             intrinsics: None,
             seed: 0x5EED_0001,
         }
@@ -778,6 +832,26 @@ impl Localizer {
         hits.truncate(k);
         let t_global = clock.lap();
 
+        // The rerank's share of the pose prior (see `score_candidate_with_prior`).
+        let recorded = relative_altitude_m(photo);
+        let use_prior = opts.pose_prior && opts.rerank_prior != RerankPrior::Off;
+        // A camera at height h sees the ground at alt/h of the recorded scale.
+        let scale_ratios = recorded.filter(|_| use_prior && photo_gsd_m.is_some()).map(|alt| {
+            let [lo, hi] = plausible_heights_m(alt);
+            [alt / hi, if lo > 0.0 { alt / lo } else { f64::INFINITY }]
+        });
+        let turn_prior =
+            use_prior && opts.rotations == RotationSearch::Auto && yaw_deg(photo).is_some();
+        let prior_for = |view_scale: f64, rotation_deg: f64, tile_size: (u32, u32)| {
+            let per_tile_px = (f64::from(input.0) / f64::from(tile_size.0.max(1))
+                * (f64::from(input.1) / f64::from(tile_size.1.max(1))))
+            .sqrt();
+            TransformPrior {
+                scale: scale_ratios.map(|r| (view_scale / per_tile_px, r)),
+                rotation_deg: turn_prior.then_some((rotation_deg, HEADING_PRIOR_TOLERANCE_DEG)),
+            }
+        };
+
         let queries = views
             .iter()
             .map(|set| {
@@ -796,47 +870,80 @@ impl Localizer {
             })
             .collect::<Result<Vec<_>>>()?;
         let mut ranked: Vec<(RankedCandidate, f64)> = Vec::with_capacity(hits.len());
+        // tile → (view set, view, global rank) of the view that ranked it.
+        let mut best_view: std::collections::HashMap<usize, (usize, usize, usize)> =
+            std::collections::HashMap::new();
         for (rank, hit) in hits.iter().enumerate() {
             clock.report(Stage::Rerank, rank, hits.len())?;
-            let tile = self
-                .bundle
-                .tiles()
-                .get(hit.tile)
-                .ok_or_else(|| Error::internal("rerank", "tile id out of range"))?;
             let si = set_of(self.level_of(hit.tile)?);
             let set = queries.get(si).ok_or_else(|| Error::internal("rerank", "no view set"))?;
-            let tile_features = Features {
-                keypoints: &tile.keypoints,
-                descriptors: DescriptorSet::new(
-                    &tile.descriptors,
-                    self.extractor.model().descriptor_dim,
-                )?,
-                image_size: (tile.entry.georef.width, tile.entry.georef.height),
+            let tile_features = self.tile_features(hit.tile)?;
+            let view_scale = set_scales.get(si).copied().unwrap_or(0.0);
+            let prior_of = |rotation_deg: f64| {
+                Some(prior_for(view_scale, rotation_deg, tile_features.image_size))
+                    .filter(|p| p.scale.is_some() || p.rotation_deg.is_some())
+                    .filter(|_| opts.rerank_prior == RerankPrior::Selection)
             };
-            let mut best: Option<(RankedCandidate, f64)> = None;
+            let mut best: Option<(RankedCandidate, f64, usize)> = None;
             for (r, (rotation_deg, q)) in set.iter().enumerate() {
                 if !opts.rerank_all_views && flat(si, r) != hit.view {
                     continue;
                 }
-                let mut c = score_candidate(q, &tile_features, hit.tile, rank, &opts.rerank)
-                    .with_context(|| format!("tile {}", tile.entry.georef.name))?;
+                let prior = prior_of(*rotation_deg);
+                let mut c = score_candidate_with_prior(
+                    q,
+                    &tile_features,
+                    hit.tile,
+                    rank,
+                    &opts.rerank,
+                    prior.as_ref(),
+                )
+                .with_context(|| format!("tile {}", self.tile_name(hit.tile)))?;
                 if c.inliers.len() < opts.min_candidate_inliers {
                     c = unsupported(c, opts.rerank.score);
                 }
-                if best.as_ref().is_none_or(|(b, _)| better(&c, b, opts.rerank.score)) {
-                    best = Some((c, *rotation_deg));
+                if best.as_ref().is_none_or(|(b, ..)| better(&c, b, opts.rerank.score)) {
+                    best = Some((c, *rotation_deg, r));
                 }
             }
-            if let Some(b) = best {
-                ranked.push(b);
+            if let Some((b, rotation_deg, r)) = best {
+                best_view.insert(hit.tile, (si, r, rank));
+                ranked.push((b, rotation_deg));
             }
         }
         clock.report(Stage::Rerank, hits.len(), hits.len())?;
+        // A tile's best consensus among the transforms the priors admit, from the
+        // view that ranked it (`None` without priors); computed only for a fix that
+        // the free consensus leaves short of confirmations.
+        let constrained = |tile_id: usize| -> Result<Option<RankedCandidate>> {
+            let Some(&(si, r, rank)) = best_view.get(&tile_id) else { return Ok(None) };
+            let Some((rotation_deg, q)) = queries.get(si).and_then(|set| set.get(r)) else {
+                return Ok(None);
+            };
+            let tile_features = self.tile_features(tile_id)?;
+            let view_scale = set_scales.get(si).copied().unwrap_or(0.0);
+            let prior = prior_for(view_scale, *rotation_deg, tile_features.image_size);
+            if prior.scale.is_none() && prior.rotation_deg.is_none() {
+                return Ok(None);
+            }
+            let mut c = score_candidate_with_prior(
+                q,
+                &tile_features,
+                tile_id,
+                rank,
+                &opts.rerank,
+                Some(&prior),
+            )
+            .with_context(|| format!("tile {}", self.tile_name(tile_id)))?;
+            if c.inliers.len() < opts.min_candidate_inliers {
+                c = unsupported(c, opts.rerank.score);
+            }
+            Ok(Some(c))
+        };
         ranked.sort_by(|a, b| opts.rerank.score.best_first(a.0.score, b.0.score));
         let t_rerank = clock.lap();
 
         clock.report(Stage::Pnp, 0, 1)?;
-        let recorded = relative_altitude_m(photo);
         let heading_axis = yaw_deg(photo)
             .filter(|_| opts.pose_prior && opts.rotations == RotationSearch::Auto)
             .map(|y| (y, HEADING_PRIOR_TOLERANCE_DEG));
@@ -868,14 +975,31 @@ impl Localizer {
         // trusted with the most inliers wins; with none trusted, the top-1 place's answer.
         let mut fix: Option<(Fix, Option<RivalReport>, usize)> = None;
         let mut places = Vec::new();
+        let mut confirmers: std::collections::HashMap<usize, RankedCandidate> =
+            std::collections::HashMap::new();
         for anchor in self.place_anchors(&top)? {
             let candidates = self.pooled_around(top.clone(), anchor)?;
             let mut f =
                 position_fix(&candidates, &self.georefs, &camera, &params_for(&candidates)?)?;
-            check_height(&mut f, recorded);
+            check_height(&mut f, recorded.filter(|_| opts.height_veto));
             check_heading(&mut f, heading_axis);
-            let (rival, confirming) =
-                self.support_for(&f, &ranked, &camera, opts.min_candidate_inliers)?;
+            let (rival, mut confirming) =
+                self.support_for(&f, &ranked, &confirmers, &camera, opts.min_candidate_inliers)?;
+            let short = f.status == FixStatus::Localized && confirming < opts.min_confirming_tiles;
+            if short && opts.pose_prior && opts.rerank_prior == RerankPrior::Confirmation {
+                for (c, _) in &ranked {
+                    let near =
+                        self.tile_distance_m(anchor, c.tile)?.is_some_and(|d| d <= POOL_RADIUS_M);
+                    if near && !confirmers.contains_key(&c.tile) {
+                        if let Some(k) = constrained(c.tile)? {
+                            confirmers.insert(c.tile, k);
+                        }
+                    }
+                }
+                confirming = self
+                    .support_for(&f, &ranked, &confirmers, &camera, opts.min_candidate_inliers)?
+                    .1;
+            }
             check_confirmation(&mut f, confirming, opts.min_confirming_tiles);
             places.push(PlaceReport {
                 anchor: self.tile_name(anchor),
@@ -988,6 +1112,23 @@ impl Localizer {
 }
 
 impl Localizer {
+    /// Tile `id`'s keypoints and descriptors for the rerank.
+    fn tile_features(&self, id: usize) -> Result<Features<'_>> {
+        let tile = self
+            .bundle
+            .tiles()
+            .get(id)
+            .ok_or_else(|| Error::internal("rerank", "tile id out of range"))?;
+        Ok(Features {
+            keypoints: &tile.keypoints,
+            descriptors: DescriptorSet::new(
+                &tile.descriptors,
+                self.extractor.model().descriptor_dim,
+            )?,
+            image_size: (tile.entry.georef.width, tile.entry.georef.height),
+        })
+    }
+
     /// The scale level of tile `id`.
     fn level_of(&self, id: usize) -> Result<usize> {
         self.tile_level
@@ -1063,6 +1204,7 @@ impl Localizer {
         &self,
         fix: &Fix,
         ranked: &[(RankedCandidate, f64)],
+        confirmers: &std::collections::HashMap<usize, RankedCandidate>,
         camera: &Camera,
         min_agreeing: usize,
     ) -> Result<(Option<RivalReport>, usize)> {
@@ -1071,10 +1213,18 @@ impl Localizer {
         }
         let mut rival: Option<RivalReport> = None;
         let mut confirming = 0;
-        for (c, _) in ranked.iter().filter(|(c, _)| !c.inliers.is_empty()) {
+        for (c, _) in ranked {
+            let judge = confirmers.get(&c.tile).unwrap_or(c);
+            if !judge.inliers.is_empty() {
+                let agreeing = fix.agreeing_inliers(judge, &self.georefs, camera)?.unwrap_or(0);
+                let mostly = 2 * agreeing >= judge.inliers.len();
+                confirming += usize::from(mostly && agreeing >= min_agreeing);
+            }
+            if c.inliers.is_empty() {
+                continue;
+            }
             let agreeing = fix.agreeing_inliers(c, &self.georefs, camera)?.unwrap_or(0);
             let mostly = 2 * agreeing >= c.inliers.len();
-            confirming += usize::from(mostly && agreeing >= min_agreeing);
             let stronger = rival.as_ref().is_none_or(|r| c.inliers.len() > r.inliers);
             if !mostly && stronger {
                 rival = Some(RivalReport {
@@ -1150,7 +1300,11 @@ fn check_height(fix: &mut Fix, recorded: Option<f64>) {
         if !(lo..=hi).contains(&h) {
             demote(
                 fix,
-                format!("its height {h:.0} m disagrees with the photo's recorded {alt:.0} m above take-off"),
+                format!(
+                    "its height {h:.0} m disagrees with the photo's recorded {alt:.0} m above \
+                     take-off (if the ground here lies above or below the take-off point, turn \
+                     the height veto off)"
+                ),
             );
         }
     }

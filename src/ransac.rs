@@ -188,6 +188,20 @@ pub fn ransac(
     dst: &[[f64; 2]],
     params: &RansacParams,
 ) -> Result<Option<RansacFit>> {
+    ransac_with(src, dst, params, &|_| true)
+}
+
+/// [`ransac`] restricted to the transforms `admit` accepts (a prior on the
+/// answer): a sampled hypothesis it rejects counts as a trial but is not
+/// scored, and a least-squares refit it rejects is not taken, so the result
+/// is the best-supported admissible transform (`None` when no admissible
+/// hypothesis has more than the minimal sample's support).
+pub fn ransac_with(
+    src: &[[f64; 2]],
+    dst: &[[f64; 2]],
+    params: &RansacParams,
+    admit: &dyn Fn(&Transform2) -> bool,
+) -> Result<Option<RansacFit>> {
     params.validate()?;
     if src.len() != dst.len() {
         return Err(Error::bad_input(
@@ -233,6 +247,9 @@ pub fn ransac(
             continue;
         };
         trials += 1;
+        if !admit(&t) {
+            continue;
+        }
         let (count, cost) = score(&t.to_row_major(), src, dst, thr);
         let better = match &best {
             None => true,
@@ -256,6 +273,9 @@ pub fn ransac(
         let Ok(t) = fit(model, &gather(src, &inliers), &gather(dst, &inliers)) else {
             break;
         };
+        if !admit(&t) {
+            break;
+        }
         let new_inliers = inlier_set(&t.to_row_major(), src, dst, thr);
         // The first refit replaces the hypothesis unless it loses all support;
         // later refits are kept only while the inlier count grows.
@@ -356,6 +376,33 @@ mod tests {
                 assert!(fit.trials >= 1 && fit.trials <= DEFAULT_MAX_TRIALS);
             }
         }
+    }
+
+    #[test]
+    fn a_prior_keeps_the_best_admissible_consensus_over_a_larger_inadmissible_one() {
+        // 60 % of the pairs follow a turn of 0.4 rad (23°), 30 % a near-identity
+        // shift, 10 % are junk.
+        let turned = truth(TransformModel::Euclidean);
+        let shifted = Matrix3::new(1.0, 0.0, 12.0, 0.0, 1.0, -7.0, 0.0, 0.0, 1.0);
+        let (mut src, mut dst, _) = data(8, 180, 0.15, &turned);
+        let (s2, d2, good2) = data(9, 90, 0.0, &shifted);
+        let offset = src.len();
+        src.extend(s2);
+        dst.extend(d2);
+        let p = RansacParams { model: TransformModel::Affine, ..Default::default() };
+        let free = ransac(&src, &dst, &p).unwrap().unwrap();
+        assert!(corner_error(&free.transform.matrix, &turned) < 3.0);
+        let small_turn = |t: &Transform2| {
+            let m = &t.matrix;
+            (m[(1, 0)] - m[(0, 1)]).atan2(m[(0, 0)] + m[(1, 1)]).abs() < 0.17
+        };
+        let fit = ransac_with(&src, &dst, &p, &small_turn).unwrap().unwrap();
+        assert!(corner_error(&fit.transform.matrix, &shifted) < 3.0);
+        // Every shifted pair, plus the few turned ones that happen to lie within 20 px of it.
+        assert!(good2.iter().all(|i| fit.inliers.contains(&(i + offset))));
+        assert!(fit.inliers.len() < good2.len() + 10, "{}", fit.inliers.len());
+        assert!(small_turn(&fit.transform));
+        assert!(ransac_with(&src, &dst, &p, &|_| false).unwrap().is_none());
     }
 
     #[test]

@@ -41,9 +41,9 @@ use nalgebra::Matrix3;
 use crate::adf::{adaptive_distance_filter, AdfMode};
 use crate::error::{Error, Result, ResultExt};
 use crate::matching::{nearest_neighbours, DescriptorSet};
-use crate::ransac::{ransac, RansacParams};
+use crate::ransac::{ransac_with, RansacParams};
 use crate::rng::SplitMix64;
-use crate::transform2d::{Transform2, TransformModel};
+use crate::transform2d::{linear_part, Transform2, TransformModel};
 
 /// Side S of the square frame both images are mapped to before RANSAC and
 /// F_dist, in pixels (spec §5, `--img_size 500`, the paper's size).
@@ -209,6 +209,42 @@ pub struct RankedCandidate {
     pub transform: Option<Transform2>,
 }
 
+/// What the photo's priors say about the transform from a query view's
+/// photo pixels to a tile's own pixels, for [`score_candidate_with_prior`].
+/// Each part is optional; a transform must satisfy every part present.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct TransformPrior {
+    /// `(expected, [lo, hi])`: tile pixels per photo pixel the scale prior
+    /// expects, and the range of ratios of each singular value of the
+    /// transform's linear part to it (so an affine may not shear or stretch
+    /// beyond what the scale's uncertainty allows either).
+    pub scale: Option<(f64, [f64; 2])>,
+    /// `(expected, tolerance)`, degrees: the rotation the view's turn
+    /// implies (the turn itself: a north-up tile and a view turned by the
+    /// recorded yaw) and how far the transform's nearest rotation may be
+    /// from it.
+    pub rotation_deg: Option<(f64, f64)>,
+}
+
+impl TransformPrior {
+    /// Whether the linear part of `own` (query photo px → tile px) fits the
+    /// prior; a mirror never does.
+    pub fn admits(&self, own: &Matrix3<f64>) -> bool {
+        let l = linear_part(own);
+        if !l.preserves_orientation {
+            return false;
+        }
+        let scale_ok = self
+            .scale
+            .is_none_or(|(e, [lo, hi])| e > 0.0 && l.scales[0] / e >= lo && l.scales[1] / e <= hi);
+        let turn_ok = self.rotation_deg.is_none_or(|(e, tol)| {
+            let d = (l.rotation_deg - e).rem_euclid(360.0);
+            d.min(360.0 - d) <= tol
+        });
+        scale_ok && turn_ok
+    }
+}
+
 /// The RANSAC seed of the candidate at `global_rank`: one SplitMix64 output
 /// of a state mixing `seed` and `global_rank`.
 pub fn candidate_seed(seed: u64, global_rank: usize) -> u64 {
@@ -259,6 +295,28 @@ pub fn score_candidate(
     global_rank: usize,
     params: &RerankParams,
 ) -> Result<RankedCandidate> {
+    score_candidate_with_prior(query, tile, tile_id, global_rank, params, None)
+}
+
+/// [`score_candidate`] whose RANSAC only admits transforms that fit `prior`
+/// ([`crate::ransac::ransac_with`]; the prior is in own pixels, the check
+/// converts each S-frame hypothesis back to them). With the photo's
+/// recorded scale and yaw this is the rerank's share of the pose prior: the
+/// transform from a view brought to the tiles' scale and turned north-up is
+/// near a translation, and a consensus that needs a large turn, scale or
+/// shear is chance matches or repeated structure. Measured on the Brighton
+/// photo DJI_0019: the free RANSAC of the neighbour tile of its right pose
+/// settles on a 24-inlier affine turned 24° from the view, so that tile does
+/// not confirm the pose; the localizer uses this function for the
+/// confirmation only ([`crate::localize::RerankPrior`] says why).
+pub fn score_candidate_with_prior(
+    query: &Features,
+    tile: &Features,
+    tile_id: usize,
+    global_rank: usize,
+    params: &RerankParams,
+    prior: Option<&TransformPrior>,
+) -> Result<RankedCandidate> {
     query.validate().context("query")?;
     tile.validate().with_context(|| format!("tile {tile_id}"))?;
     let nn = nearest_neighbours(&query.descriptors, &tile.descriptors)
@@ -279,8 +337,16 @@ pub fn score_candidate(
         seed: candidate_seed(params.ransac.seed, global_rank),
         ..params.ransac.clone()
     };
-    let Some(fit) =
-        ransac(&src, &dst, &ransac_params).with_context(|| format!("tile {tile_id}"))?
+    let dq = frame_matrix(query.image_size);
+    let dt = frame_matrix(tile.image_size);
+    let dt_inv = dt.try_inverse();
+    let admit = |t: &Transform2| match (prior, dt_inv) {
+        (None, _) => true,
+        (Some(p), Some(inv)) => p.admits(&(inv * t.matrix * dq)),
+        (Some(_), None) => false,
+    };
+    let Some(fit) = ransac_with(&src, &dst, &ransac_params, &admit)
+        .with_context(|| format!("tile {tile_id}"))?
     else {
         return Ok(empty_candidate(tile_id, global_rank, kept.len(), params.score));
     };
@@ -301,9 +367,7 @@ pub fn score_candidate(
         RerankScore::FNum => inliers.len() as f64,
     };
 
-    let dq = frame_matrix(query.image_size);
-    let dt = frame_matrix(tile.image_size);
-    let transform = dt.try_inverse().map(|dt_inv| Transform2 {
+    let transform = dt_inv.map(|dt_inv| Transform2 {
         model: own_pixel_model(
             fit.transform.model,
             (dq[(0, 0)], dq[(1, 1)]),
@@ -500,6 +564,71 @@ mod tests {
             image_size: (9, 9),
         };
         assert!(score_candidate(&q.features(), &f, 4, 0, &RerankParams::default()).is_err());
+    }
+
+    #[test]
+    fn a_transform_prior_admits_only_the_expected_scale_turn_and_handedness() {
+        let sim = |k: f64, deg: f64| {
+            let (c, s) = (deg.to_radians().cos(), deg.to_radians().sin());
+            Matrix3::new(k * c, -k * s, 40.0, k * s, k * c, -9.0, 0.0, 0.0, 1.0)
+        };
+        let p =
+            TransformPrior { scale: Some((0.04, [0.75, 1.5])), rotation_deg: Some((170.0, 15.0)) };
+        assert!(p.admits(&sim(0.04, 170.0)));
+        assert!(p.admits(&sim(0.031, -176.0)), "the turn wraps around ±180°");
+        assert!(p.admits(&sim(0.059, 156.0)));
+        assert!(!p.admits(&sim(0.029, 170.0)), "too small");
+        assert!(!p.admits(&sim(0.061, 170.0)), "too large");
+        assert!(!p.admits(&sim(0.04, 150.0)), "turned too far");
+        let mut mirrored = sim(0.04, 170.0);
+        mirrored[(0, 1)] = -mirrored[(0, 1)];
+        mirrored[(1, 1)] = -mirrored[(1, 1)];
+        assert!(!p.admits(&mirrored));
+        // A shear whose area scale is right but that stretches one direction 2×.
+        let sheared = sim(0.04, 170.0) * Matrix3::new(2.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 1.0);
+        assert!(!p.admits(&sheared));
+        let turn_only = TransformPrior { scale: None, ..p };
+        assert!(turn_only.admits(&sim(7.0, 165.0)) && !turn_only.admits(&sim(1.0, 0.0)));
+        assert!(TransformPrior::default().admits(&sim(123.0, 45.0)));
+    }
+
+    #[test]
+    fn the_prior_is_checked_in_own_pixels_and_refuses_a_consensus_outside_it() {
+        // Query 1000×600 own px, tile 250×250: the true own-pixel map is a 30° turn at
+        // scale 0.2 — anisotropic in the S-frame, a similarity in own pixels.
+        let q = Tile {
+            kps: keypoints(3, 80, 1000.0, 600.0),
+            desc: descriptors(4, 80),
+            size: (1000, 600),
+        };
+        let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
+        let own = Matrix3::new(0.2 * c, -0.2 * s, 40.0, 0.2 * s, 0.2 * c, 20.0, 0.0, 0.0, 1.0);
+        let kps = q.kps.iter().map(|p| crate::transform2d::apply_matrix(&own, *p).unwrap());
+        let t = Tile { kps: kps.collect(), desc: q.desc.clone(), size: (250, 250) };
+        let params = RerankParams { score: RerankScore::FNum, ..Default::default() };
+        let free = score_candidate(&q.features(), &t.features(), 0, 0, &params).unwrap();
+        assert_eq!(free.inliers.len(), 80);
+        let right =
+            TransformPrior { scale: Some((0.2, [0.9, 1.1])), rotation_deg: Some((30.0, 5.0)) };
+        let c =
+            score_candidate_with_prior(&q.features(), &t.features(), 0, 0, &params, Some(&right))
+                .unwrap();
+        assert_eq!(c, free);
+        for wrong in [
+            TransformPrior { rotation_deg: Some((0.0, 15.0)), ..right },
+            TransformPrior { scale: Some((0.4, [0.75, 1.5])), ..right },
+        ] {
+            let c = score_candidate_with_prior(
+                &q.features(),
+                &t.features(),
+                0,
+                0,
+                &params,
+                Some(&wrong),
+            )
+            .unwrap();
+            assert!(c.inliers.is_empty() && c.transform.is_none(), "{wrong:?}");
+        }
     }
 
     #[test]

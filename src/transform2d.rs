@@ -201,6 +201,38 @@ pub(crate) fn apply_matrix(m: &Matrix3<f64>, p: [f64; 2]) -> Option<[f64; 2]> {
     (q[0].is_finite() && q[1].is_finite()).then_some(q)
 }
 
+/// The linear part of a 2-D transform, `[[a, b], [c, d]]` (the top-left 2×2
+/// of its matrix), as its two singular values and the angle of its nearest
+/// rotation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LinearPart {
+    /// Smallest and largest singular value: the least and most a length is
+    /// scaled, in any direction.
+    pub scales: [f64; 2],
+    /// Angle of the rotation of the polar decomposition, degrees in
+    /// (−180, 180]; positive turns clockwise on screen (image y down), as
+    /// `[[cos, −sin], [sin, cos]]` does.
+    pub rotation_deg: f64,
+    /// `ad − bc > 0`: no mirror.
+    pub preserves_orientation: bool,
+}
+
+/// The [`LinearPart`] of `m` (any bottom row; only the top-left 2×2 is read).
+pub fn linear_part(m: &Matrix3<f64>) -> LinearPart {
+    let (a, b, c, d) = (m[(0, 0)], m[(0, 1)], m[(1, 0)], m[(1, 1)]);
+    let det = a * d - b * c;
+    // Singular values of a 2×2: σ₁² + σ₂² = ‖M‖²_F and σ₁σ₂ = |det|.
+    let frob2 = a * a + b * b + c * c + d * d;
+    let disc = (frob2 * frob2 - 4.0 * det * det).max(0.0).sqrt();
+    let big = ((frob2 + disc) / 2.0).max(0.0).sqrt();
+    let small = if big > 0.0 { det.abs() / big } else { 0.0 };
+    LinearPart {
+        scales: [small, big],
+        rotation_deg: libm::atan2(c - b, a + d).to_degrees(),
+        preserves_orientation: det > 0.0,
+    }
+}
+
 /// The least-squares transform of `model` mapping `src[i]` to `dst[i]`
 /// (see the module docs for each model's estimator).
 ///
@@ -427,6 +459,36 @@ fn fit_projective(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Result<Matrix3<f64>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn linear_part_of_known_matrices() {
+        let close = |x: f64, y: f64| (x - y).abs() < 1e-12;
+        // 2·R(30°) with a translation: both scales 2, angle 30°.
+        let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
+        let m = Matrix3::new(2.0 * c, -2.0 * s, 5.0, 2.0 * s, 2.0 * c, -3.0, 0.0, 0.0, 1.0);
+        let l = linear_part(&m);
+        assert!(close(l.scales[0], 2.0) && close(l.scales[1], 2.0), "{l:?}");
+        assert!(close(l.rotation_deg, 30.0) && l.preserves_orientation);
+        // R(−50°)·diag(3, 0.5): scales 0.5 and 3 whatever the rotation, angle −50°.
+        let (c, s) = ((-50f64).to_radians().cos(), (-50f64).to_radians().sin());
+        let m = Matrix3::new(3.0 * c, -0.5 * s, 0.0, 3.0 * s, 0.5 * c, 0.0, 0.0, 0.0, 1.0);
+        let l = linear_part(&m);
+        assert!(close(l.scales[0], 0.5) && close(l.scales[1], 3.0), "{l:?}");
+        assert!(close(l.rotation_deg, -50.0), "{l:?}");
+        // A mirror, and the zero map.
+        assert!(
+            !linear_part(&Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0))
+                .preserves_orientation
+        );
+        let z = linear_part(&Matrix3::new(0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0));
+        assert_eq!(z.scales, [0.0, 0.0]);
+        assert!(!z.preserves_orientation);
+        // A shear: singular values from the eigenvalues of MᵀM = [[1, 1], [1, 2]].
+        let l = linear_part(&Matrix3::new(1.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0));
+        let (lo, hi) = ((3.0 - 5f64.sqrt()) / 2.0, (3.0 + 5f64.sqrt()) / 2.0);
+        assert!(close(l.scales[0], lo.sqrt()) && close(l.scales[1], hi.sqrt()), "{l:?}");
+    }
+
     use crate::rng::SplitMix64;
 
     fn gauss(r: &mut SplitMix64) -> f64 {

@@ -22,7 +22,8 @@ use skyloc::geo::LatLon;
 use skyloc::georef::Crs;
 use skyloc::georef::{load_region_folder_with, RegionOptions};
 use skyloc::localize::{
-    horizontal_distance_m, Localizer, LocateOptions, LocateStatus, Silent, DEFAULT_ROTATION_STEPS,
+    horizontal_distance_m, Localizer, LocateOptions, LocateStatus, RerankPrior, Silent,
+    DEFAULT_ROTATION_STEPS, MIN_CONFIRMING_TILES,
 };
 use skyloc::metrics::{camera_centre, pose_error};
 use skyloc::photo::Limits;
@@ -40,11 +41,12 @@ const MAX_TRUSTED_ERROR_M: f64 = 25.0;
 const BRIGHTON_TILE_SIDE_M: f64 = 40.0;
 
 /// Brighton photos (of 12) the shipped model must localize against the
-/// Brighton-only bundle (measured: 9, errors 1.0–2.5 m, with 40 m tiles;
-/// 8 with the 100 m tiles of earlier sessions). The floor is the measured
+/// Brighton-only bundle (measured: 11, errors 0.1–2.5 m, with 40 m tiles and
+/// the confirmation under the priors; 9 without that, 8 with the 100 m tiles
+/// of earlier sessions). The floor is the measured
 /// figure: it guards against a regression, not against noise (every run is
 /// seeded and gives the same fixes).
-const MIN_BRIGHTON_LOCALIZED: usize = 9;
+const MIN_BRIGHTON_LOCALIZED: usize = 11;
 
 /// Largest median error (metres) of the localized Brighton photos (measured 1.4 m;
 /// the issue's goal is ≤ 5 m).
@@ -362,6 +364,63 @@ fn the_ortholoc_oblique_frame_is_localized_near_its_true_pose() {
 fn json_matrix(bytes: &[u8], key: &str) -> Vec<Vec<f64>> {
     let v: serde_json::Value = serde_json::from_slice(bytes).unwrap();
     serde_json::from_value(v[key].clone()).unwrap()
+}
+
+#[test]
+fn an_edge_photo_is_confirmed_by_its_neighbour_tiles_under_the_priors() {
+    // DJI_0019 sees the orthophoto's edge: its neighbour tiles' free RANSAC settles on a
+    // distorted affine, so only its own tile confirms the pose until the tiles are judged
+    // by their best consensus under the recorded scale and yaw.
+    let bytes = data::read("brighton-beach/images/DJI_0019.JPG");
+    let loc = brighton();
+    let off = LocateOptions { rerank_prior: RerankPrior::Off, ..LocateOptions::default() };
+    let free = loc.locate(&bytes, &Limits::default(), &off, &mut Silent).unwrap();
+    assert_eq!(free.status, LocateStatus::NotLocalized);
+    assert!(free.reason.as_deref().unwrap_or("").contains("confirm"), "{:?}", free.reason);
+    assert_eq!(free.confirming_tiles, 1);
+    let r = loc.locate(&bytes, &Limits::default(), &LocateOptions::default(), &mut Silent).unwrap();
+    assert_eq!(r.status, LocateStatus::Localized, "{:?}", r.reason);
+    assert!(r.confirming_tiles >= MIN_CONFIRMING_TILES);
+    let e = r.gps_error_m.unwrap();
+    assert!(e <= 5.0, "{e:.1} m from its GNSS");
+    // The same pose (the same pooled inliers): only its confirmation changed.
+    assert_eq!(r.inliers, free.inliers);
+}
+
+/// `bytes` of a DJI photo with its XMP relative altitude rewritten to `alt`
+/// (same length, e.g. `"+28.00"` for `"+40.10"`); only the tag changes.
+fn with_relative_altitude(bytes: &[u8], alt: &str) -> Vec<u8> {
+    let key = b"RelativeAltitude=\"";
+    let at = bytes.windows(key.len()).position(|w| w == key).expect("an XMP relative altitude");
+    let start = at + key.len();
+    let len = bytes[start..].iter().position(|&b| b == b'"').unwrap();
+    assert_eq!(len, alt.len(), "same length, so no offset in the file moves");
+    let mut out = bytes.to_vec();
+    out[start..start + len].copy_from_slice(alt.as_bytes());
+    out
+}
+
+#[test]
+fn a_recorded_altitude_off_the_ground_height_refuses_the_fix_unless_the_veto_is_off() {
+    let orig = data::read("brighton-beach/images/DJI_0033.JPG");
+    // The take-off 12 m above this photo's ground: the tag says 28 m, the camera is 40 m up.
+    let bytes = with_relative_altitude(&orig, "+28.00");
+    let loc = brighton();
+    let truth = loc.locate(&orig, &Limits::default(), &LocateOptions::default(), &mut Silent);
+    let truth = truth.unwrap();
+    assert_eq!(truth.status, LocateStatus::Localized);
+    let vetoed =
+        loc.locate(&bytes, &Limits::default(), &LocateOptions::default(), &mut Silent).unwrap();
+    assert_eq!(vetoed.status, LocateStatus::NotLocalized);
+    let reason = vetoed.reason.unwrap_or_default();
+    assert!(reason.contains("recorded 28 m above take-off"), "{reason}");
+    let opts = LocateOptions { height_veto: false, ..LocateOptions::default() };
+    let r = loc.locate(&bytes, &Limits::default(), &opts, &mut Silent).unwrap();
+    assert_eq!(r.status, LocateStatus::Localized, "{:?}", r.reason);
+    let e = r.gps_error_m.unwrap();
+    assert!(e <= MAX_TRUSTED_ERROR_M, "{e:.1} m from its GNSS");
+    let h = r.height_m.unwrap();
+    assert!((h - truth.height_m.unwrap()).abs() < 2.0, "height {h:.1} m");
 }
 
 #[test]

@@ -11,7 +11,7 @@ use skyloc::features::Extractor;
 use skyloc::geo::{from_utm, to_utm, LatLon, LocalFrame, Utm, UtmZone};
 use skyloc::georef::{load_region_folder_with, Crs, RegionOptions};
 use skyloc::localize::{
-    horizontal_distance_m, Localizer, LocateOptions, LocateReport, Observer, Progress,
+    horizontal_distance_m, Localizer, LocateOptions, LocateReport, Observer, Progress, RerankPrior,
     RotationSearch,
 };
 use skyloc::matching::DescriptorSet;
@@ -70,6 +70,12 @@ pub struct PipelineArgs {
     /// Do not let the recorded relative altitude and yaw restrict the pose hypotheses or veto a fix by heading (the altitude still vetoes a fix).
     #[arg(long)]
     pub no_pose_prior: bool,
+    /// Do not refuse a fix whose height disagrees with the recorded relative altitude (that altitude is above the take-off point: use this when the photo's ground lies well above or below it).
+    #[arg(long)]
+    pub no_height_veto: bool,
+    /// Where the recorded height and yaw restrict each tile's RANSAC: off, confirmation (a fix short of confirming tiles is judged again by each tile's best consensus under them), selection (ranking and pose too).
+    #[arg(long, default_value = "confirmation")]
+    pub rerank_prior: String,
     /// Pooled pairs of one photo keypoint within this many metres on the ground count once (0 keeps every pair; default: one tile feature cell).
     #[arg(long)]
     pub merge_radius_m: Option<f64>,
@@ -147,6 +153,18 @@ impl PipelineArgs {
             scale_prior: !self.no_scale_prior,
             nadir_prior: !self.no_nadir_prior,
             pose_prior: !self.no_pose_prior,
+            height_veto: !self.no_height_veto,
+            rerank_prior: match self.rerank_prior.as_str() {
+                "off" => RerankPrior::Off,
+                "confirmation" => RerankPrior::Confirmation,
+                "selection" => RerankPrior::Selection,
+                other => {
+                    return Err(Error::bad_input(
+                        "--rerank-prior",
+                        format!("{other:?} is not off, confirmation or selection"),
+                    ))
+                }
+            },
             yaw_first: !self.no_yaw_first,
             footprint_level_first: !self.no_footprint_level_first,
             cover_photo: !self.centre_crop_only,
