@@ -1,11 +1,14 @@
 //! Per-stage time of one real photo against the default region bundle, for
-//! six settings measured in the same run (medians of `SKYLOC_BENCH_RUNS`,
+//! several settings measured in the same run (medians of `SKYLOC_BENCH_RUNS`,
 //! default 5): the default (DJI yaw prior: the recorded yaw's view first),
 //! the 8-rotation search a photo without yaw gets, a 4-rotation search, no
 //! search (1 view), a 4-rotation search that reranks only the view the
 //! global retrieval chose per tile, and the previous rerank defaults (the
 //! paper's ADF and F_dist, no tile confirmation), the photo's centre crop
-//! only (not described whole), every scale level at once, and — when the
+//! only (not described whole), every scale level at once, the tiles'
+//! confirmation without the priors (`RerankPrior::Off`: what the default
+//! saves for a photo its free RANSAC confirms, and pays for one it does not,
+//! e.g. `SKYLOC_BENCH_PHOTO=…/DJI_0019.JPG`), and — when the
 //! baseline bundle exists — the default against it (Brighton in 100 m
 //! tiles, the bundle before session 8). Not a test: it prints medians.
 //!
@@ -21,7 +24,9 @@ use std::time::Instant;
 
 use skyloc::bundle::{Bundle, BundleLimits};
 use skyloc::features::Extractor;
-use skyloc::localize::{Localizer, LocateOptions, Observer, RotationSearch, StageTimings};
+use skyloc::localize::{
+    Localizer, LocateOptions, Observer, RerankPrior, RotationSearch, StageTimings,
+};
 use skyloc::photo::Limits;
 
 struct Clock(Instant);
@@ -111,6 +116,7 @@ fn main() {
         ("ADF paper, F_dist, 1 tile", &loc, previous),
         ("centre crop only", &loc, LocateOptions { cover_photo: false, ..d() }),
         ("every level at once", &loc, LocateOptions { footprint_level_first: false, ..d() }),
+        ("free confirmation only", &loc, LocateOptions { rerank_prior: RerankPrior::Off, ..d() }),
     ];
     if let Some(b) = &baseline {
         settings.push(("baseline bundle (100 m)", b, d()));

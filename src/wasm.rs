@@ -181,12 +181,20 @@ impl Localizer {
 
     /// Localizes one photo (JPEG/PNG bytes). `progress` is called with
     /// `{stage, done, total, elapsed_ms}`; returning `false` cancels.
-    pub fn locate(&self, photo: &[u8], progress: &Function) -> Result<JsValue, JsError> {
+    /// `height_veto` (default `true`, [`LocateOptions::height_veto`]): `false`
+    /// for a flight whose take-off lies well above or below the photographed
+    /// ground, where the recorded relative altitude would refuse a right fix.
+    pub fn locate(
+        &self,
+        photo: &[u8],
+        progress: &Function,
+        height_veto: Option<bool>,
+    ) -> Result<JsValue, JsError> {
         let mut obs = JsObserver { progress };
-        let report = self
-            .inner
-            .locate(photo, &Limits::default(), &LocateOptions::default(), &mut obs)
-            .map_err(|e| js_error(&e))?;
+        let defaults = LocateOptions::default();
+        let opts = LocateOptions { height_veto: height_veto.unwrap_or(defaults.height_veto), ..defaults };
+        let report =
+            self.inner.locate(photo, &Limits::default(), &opts, &mut obs).map_err(|e| js_error(&e))?;
         to_js(&report)
     }
 }

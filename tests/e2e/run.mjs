@@ -215,6 +215,19 @@ function photo(name) {
   return { name: path.basename(p), type: 'image/jpeg', bytes: fs.readFileSync(p), path: p };
 }
 
+/** `f` with its XMP RelativeAltitude rewritten to `alt` (same length), or null. */
+function withRelativeAltitude(f, alt) {
+  const key = Buffer.from('RelativeAltitude="');
+  const at = f.bytes.indexOf(key);
+  if (at < 0) return null;
+  const start = at + key.length;
+  const end = f.bytes.indexOf('"', start);
+  if (end - start !== alt.length) return null;
+  const bytes = Buffer.from(f.bytes);
+  bytes.write(alt, start, 'latin1');
+  return { name: f.name.replace(/\.[^.]+$/, '') + '-alt28.jpg', type: f.type, bytes };
+}
+
 function checkFix(label, fix, gt) {
   const status = fix.status;
   if (status === 'localized') {
@@ -435,6 +448,24 @@ async function e2eSteps(page, context, rec, origin) {
   checkFix(p2.name, fix2, gt.get(p2.name));
   const histItems = await page.evaluate(() => document.querySelectorAll('#history li[data-job]').length);
   check('every photo is in the history list', histItems === (await nextJobId(page)) - 1, `${histItems} entries`);
+
+  // 7. (real engine) a recorded altitude off the ground's height: refused unless the page's
+  // switch says the take-off was not at the photographed ground's level
+  if (!args.mock) {
+    const off = withRelativeAltitude(p1, '+28.00');
+    if (off) {
+      id = await nextJobId(page);
+      await dropFiles(page, [off]);
+      const vetoed = await waitFix(page, id);
+      check(`${off.name} (altitude tag 28 m for a 40 m flight): refused for its height`, vetoed.status === 'not_localized' && /take-off/.test(vetoed.reason || ''), `data-status=${vetoed.status}; reason "${vetoed.reason}"`);
+      await page.check('#off-ground');
+      id = await nextJobId(page);
+      await dropFiles(page, [off]);
+      const freed = await waitFix(page, id);
+      await page.uncheck('#off-ground');
+      checkFix(`${off.name} with the take-off switch`, freed, gt.get(p1.name));
+    } else note('altitude switch', `${p1.name} has no XMP relative altitude of the expected form; step skipped`);
+  }
 
   const stall = await page.evaluate(() => window.__skyloc.maxStallMs);
   check('the page never froze (longest main-thread stall < 2 s while running)', stall < 2000, `${stall.toFixed(0)} ms`);

@@ -377,7 +377,8 @@ async function pump() {
   preview(job);
   if (app.current !== job) return;
   job.t0 = performance.now();
-  app.worker.postMessage({ type: 'locate', job: job.id, bytes, name: job.name }, [bytes]);
+  const heightVeto = !document.getElementById('off-ground').checked;
+  app.worker.postMessage({ type: 'locate', job: job.id, bytes, name: job.name, heightVeto }, [bytes]);
 }
 
 function startJobUi(job) {

@@ -121,7 +121,7 @@ export class MockLocalizer {
     return [{ name: REGION.name, bounds: [[REGION.south, REGION.west], [REGION.north, REGION.east]], tiles: GRID * GRID }];
   }
 
-  locate(bytes, progress) {
+  locate(bytes, progress, _heightVeto) {
     const t0 = performance.now();
     const timings = {};
     const stage = (name, total, ms) => {

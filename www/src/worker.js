@@ -3,7 +3,7 @@
 //
 // Messages in:
 //   {type:'init', base, mock, cached?: {wasm?: ArrayBuffer|WebAssembly.Module, model, bundle}}
-//   {type:'locate', job, bytes: ArrayBuffer, name}
+//   {type:'locate', job, bytes: ArrayBuffer, name, heightVeto}
 // Messages out:
 //   {type:'load', asset, loaded, total}                 download progress (bytes)
 //   {type:'assets', wasm, model, bundle}                the downloaded bytes, for a fast respawn
@@ -168,7 +168,7 @@ function errMessage(e) {
 /** An error the Rust side raised on purpose carries one of these kinds; anything else is a trap. */
 const KINDS = /^(bad_input|unsupported|limits|internal|too_few_matches)\b/;
 
-function locate({ job, bytes }) {
+function locate({ job, bytes, heightVeto }) {
   if (!localizer || broken) {
     post({ type: 'error', job, message: 'internal: the engine is not ready', fatal: true });
     return;
@@ -188,7 +188,7 @@ function locate({ job, bytes }) {
     }
   };
   try {
-    const report = localizer.locate(new Uint8Array(bytes), progress);
+    const report = localizer.locate(new Uint8Array(bytes), progress, heightVeto !== false);
     post({ type: 'result', job, report: plain(report), wall_ms: performance.now() - t0 });
   } catch (e) {
     const message = errMessage(e);
