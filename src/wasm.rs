@@ -192,9 +192,12 @@ impl Localizer {
     ) -> Result<JsValue, JsError> {
         let mut obs = JsObserver { progress };
         let defaults = LocateOptions::default();
-        let opts = LocateOptions { height_veto: height_veto.unwrap_or(defaults.height_veto), ..defaults };
-        let report =
-            self.inner.locate(photo, &Limits::default(), &opts, &mut obs).map_err(|e| js_error(&e))?;
+        let opts =
+            LocateOptions { height_veto: height_veto.unwrap_or(defaults.height_veto), ..defaults };
+        let report = self
+            .inner
+            .locate(photo, &Limits::default(), &opts, &mut obs)
+            .map_err(|e| js_error(&e))?;
         to_js(&report)
     }
 }
