@@ -145,11 +145,12 @@ pub enum RerankPrior {
     /// Nowhere: each tile's RANSAC admits every transform of its model.
     Off,
     /// Only in the confirmation (the default): ranking and pose use the free
-    /// RANSAC, and when a fix is short of [`MIN_CONFIRMING_TILES`] the tiles
-    /// of its place are judged again by their best consensus among the
-    /// transforms the priors admit (it confirms when the pose reprojects
-    /// most of it, as for the free one). Costs one more RANSAC per tile of
-    /// the place, for such fixes only.
+    /// RANSAC, and when a fix is short of [`MIN_CONFIRMING_TILES`] each tile
+    /// of its place that does not confirm it by its free consensus is judged
+    /// again by its best consensus among the transforms the priors admit (it
+    /// confirms when the pose reprojects most of that, at least
+    /// [`MIN_CANDIDATE_INLIERS`]). So this only adds confirmations to the free
+    /// rule. Costs one more RANSAC per tile of the place, for such fixes only.
     Confirmation,
     /// In the ranking, the pose and the confirmation.
     Selection,
@@ -1197,9 +1198,11 @@ impl Localizer {
     /// Checks `fix`'s pose against every reranked candidate with support:
     /// the number of tiles that confirm it — the pose reprojects at least
     /// `min_agreeing` of the tile's RANSAC inliers and at least half of them
-    /// ([`Fix::agreeing_inliers`]) — and the strongest rival, the tile with
-    /// the most RANSAC inliers of which fewer than half agree (evidence for
-    /// another place or orientation). A fix without a pose has neither.
+    /// ([`Fix::agreeing_inliers`]), or, failing that, does so for the tile's
+    /// consensus under the priors in `confirmers` ([`RerankPrior`]) — and the
+    /// strongest rival, the tile with the most (free) RANSAC inliers of which
+    /// fewer than half agree (evidence for another place or orientation). A
+    /// fix without a pose has neither.
     fn support_for(
         &self,
         fix: &Fix,
@@ -1213,18 +1216,22 @@ impl Localizer {
         }
         let mut rival: Option<RivalReport> = None;
         let mut confirming = 0;
+        // (agreeing, mostly): the pose reprojects `agreeing` of `k`'s inliers, at least half.
+        let agreement = |k: &RankedCandidate| -> Result<(usize, bool)> {
+            let agreeing = fix.agreeing_inliers(k, &self.georefs, camera)?.unwrap_or(0);
+            Ok((agreeing, !k.inliers.is_empty() && 2 * agreeing >= k.inliers.len()))
+        };
         for (c, _) in ranked {
-            let judge = confirmers.get(&c.tile).unwrap_or(c);
-            if !judge.inliers.is_empty() {
-                let agreeing = fix.agreeing_inliers(judge, &self.georefs, camera)?.unwrap_or(0);
-                let mostly = 2 * agreeing >= judge.inliers.len();
-                confirming += usize::from(mostly && agreeing >= min_agreeing);
+            let (agreeing, mostly) = agreement(c)?;
+            let mut confirms = mostly && agreeing >= min_agreeing;
+            if let Some(k) = confirmers.get(&c.tile).filter(|_| !confirms) {
+                let (a, m) = agreement(k)?;
+                confirms = m && a >= min_agreeing;
             }
+            confirming += usize::from(confirms);
             if c.inliers.is_empty() {
                 continue;
             }
-            let agreeing = fix.agreeing_inliers(c, &self.georefs, camera)?.unwrap_or(0);
-            let mostly = 2 * agreeing >= c.inliers.len();
             let stronger = rival.as_ref().is_none_or(|r| c.inliers.len() > r.inliers);
             if !mostly && stronger {
                 rival = Some(RivalReport {
