@@ -211,7 +211,9 @@ pub struct RankedCandidate {
 
 /// What the photo's priors say about the transform from a query view's
 /// photo pixels to a tile's own pixels, for [`score_candidate_with_prior`].
-/// Each part is optional; a transform must satisfy every part present.
+/// Each part is optional; a transform must satisfy every part present. Only
+/// the top-left 2×2 of the matrix is read: for a projective model that is its
+/// linear part at the query's origin, an approximation.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct TransformPrior {
     /// `(expected, [lo, hi])`: tile pixels per photo pixel the scale prior
