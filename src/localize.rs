@@ -833,24 +833,46 @@ impl Localizer {
         hits.truncate(k);
         let t_global = clock.lap();
 
-        // The rerank's share of the pose prior (see `score_candidate_with_prior`).
+        // The pose prior: the recorded height and yaw axis restrict the PnP, and
+        // (`opts.rerank_prior`) the tiles' RANSAC (see `score_candidate_with_prior`).
         let recorded = relative_altitude_m(photo);
-        let use_prior = opts.pose_prior && opts.rerank_prior != RerankPrior::Off;
+        let height_range = recorded.filter(|_| opts.pose_prior).map(plausible_heights_m);
+        let heading_axis = yaw_deg(photo)
+            .filter(|_| opts.pose_prior && opts.rotations == RotationSearch::Auto)
+            .map(|y| (y, HEADING_PRIOR_TOLERANCE_DEG));
+        let rerank_prior = opts.rerank_prior != RerankPrior::Off;
         // A camera at height h sees the ground at alt/h of the recorded scale.
-        let scale_ratios = recorded.filter(|_| use_prior && photo_gsd_m.is_some()).map(|alt| {
-            let [lo, hi] = plausible_heights_m(alt);
-            [alt / hi, if lo > 0.0 { alt / lo } else { f64::INFINITY }]
-        });
-        let turn_prior =
-            use_prior && opts.rotations == RotationSearch::Auto && yaw_deg(photo).is_some();
+        let scale_ratios = match (recorded, height_range) {
+            (Some(alt), Some([lo, hi])) if rerank_prior && photo_gsd_m.is_some() => {
+                Some([alt / hi, if lo > 0.0 { alt / lo } else { f64::INFINITY }])
+            }
+            _ => None,
+        };
+        let turn_tolerance = heading_axis.filter(|_| rerank_prior).map(|(_, tol)| tol);
+        // The prior on a view (scale, turn) → tile transform; `None` when it has no part.
         let prior_for = |view_scale: f64, rotation_deg: f64, tile_size: (u32, u32)| {
             let per_tile_px = (f64::from(input.0) / f64::from(tile_size.0.max(1))
                 * (f64::from(input.1) / f64::from(tile_size.1.max(1))))
             .sqrt();
-            TransformPrior {
+            let p = TransformPrior {
                 scale: scale_ratios.map(|r| (view_scale / per_tile_px, r)),
-                rotation_deg: turn_prior.then_some((rotation_deg, HEADING_PRIOR_TOLERANCE_DEG)),
-            }
+                rotation_deg: turn_tolerance.map(|tol| (rotation_deg, tol)),
+            };
+            (p.scale.is_some() || p.rotation_deg.is_some()).then_some(p)
+        };
+        // One tile against one view, `unsupported` below the tile inlier bar.
+        let score = |q: &Features,
+                     tile: &Features,
+                     tile_id: usize,
+                     rank: usize,
+                     prior: Option<&TransformPrior>| {
+            let c = score_candidate_with_prior(q, tile, tile_id, rank, &opts.rerank, prior)
+                .with_context(|| format!("tile {}", self.tile_name(tile_id)))?;
+            Ok::<_, Error>(if c.inliers.len() < opts.min_candidate_inliers {
+                unsupported(c, opts.rerank.score)
+            } else {
+                c
+            })
         };
 
         let queries = views
@@ -880,29 +902,14 @@ impl Localizer {
             let set = queries.get(si).ok_or_else(|| Error::internal("rerank", "no view set"))?;
             let tile_features = self.tile_features(hit.tile)?;
             let view_scale = set_scales.get(si).copied().unwrap_or(0.0);
-            let prior_of = |rotation_deg: f64| {
-                Some(prior_for(view_scale, rotation_deg, tile_features.image_size))
-                    .filter(|p| p.scale.is_some() || p.rotation_deg.is_some())
-                    .filter(|_| opts.rerank_prior == RerankPrior::Selection)
-            };
             let mut best: Option<(RankedCandidate, f64, usize)> = None;
             for (r, (rotation_deg, q)) in set.iter().enumerate() {
                 if !opts.rerank_all_views && flat(si, r) != hit.view {
                     continue;
                 }
-                let prior = prior_of(*rotation_deg);
-                let mut c = score_candidate_with_prior(
-                    q,
-                    &tile_features,
-                    hit.tile,
-                    rank,
-                    &opts.rerank,
-                    prior.as_ref(),
-                )
-                .with_context(|| format!("tile {}", self.tile_name(hit.tile)))?;
-                if c.inliers.len() < opts.min_candidate_inliers {
-                    c = unsupported(c, opts.rerank.score);
-                }
+                let prior = prior_for(view_scale, *rotation_deg, tile_features.image_size)
+                    .filter(|_| opts.rerank_prior == RerankPrior::Selection);
+                let c = score(q, &tile_features, hit.tile, rank, prior.as_ref())?;
                 if best.as_ref().is_none_or(|(b, ..)| better(&c, b, opts.rerank.score)) {
                     best = Some((c, *rotation_deg, r));
                 }
@@ -923,36 +930,17 @@ impl Localizer {
             };
             let tile_features = self.tile_features(tile_id)?;
             let view_scale = set_scales.get(si).copied().unwrap_or(0.0);
-            let prior = prior_for(view_scale, *rotation_deg, tile_features.image_size);
-            if prior.scale.is_none() && prior.rotation_deg.is_none() {
-                return Ok(None);
+            match prior_for(view_scale, *rotation_deg, tile_features.image_size) {
+                Some(p) => score(q, &tile_features, tile_id, rank, Some(&p)).map(Some),
+                None => Ok(None),
             }
-            let mut c = score_candidate_with_prior(
-                q,
-                &tile_features,
-                tile_id,
-                rank,
-                &opts.rerank,
-                Some(&prior),
-            )
-            .with_context(|| format!("tile {}", self.tile_name(tile_id)))?;
-            if c.inliers.len() < opts.min_candidate_inliers {
-                c = unsupported(c, opts.rerank.score);
-            }
-            Ok(Some(c))
         };
         ranked.sort_by(|a, b| opts.rerank.score.best_first(a.0.score, b.0.score));
         let t_rerank = clock.lap();
 
         clock.report(Stage::Pnp, 0, 1)?;
-        let heading_axis = yaw_deg(photo)
-            .filter(|_| opts.pose_prior && opts.rotations == RotationSearch::Auto)
-            .map(|y| (y, HEADING_PRIOR_TOLERANCE_DEG));
         let base_params = FixParams {
-            prior: NadirPrior {
-                height_range_m: recorded.filter(|_| opts.pose_prior).map(plausible_heights_m),
-                heading_axis_deg: heading_axis,
-            },
+            prior: NadirPrior { height_range_m: height_range, heading_axis_deg: heading_axis },
             nadir: opts.nadir_prior && is_nadir(photo),
             ..opts.fix.clone()
         };
@@ -989,9 +977,7 @@ impl Localizer {
             let short = f.status == FixStatus::Localized && confirming < opts.min_confirming_tiles;
             if short && opts.pose_prior && opts.rerank_prior == RerankPrior::Confirmation {
                 for (c, _) in &ranked {
-                    let near =
-                        self.tile_distance_m(anchor, c.tile)?.is_some_and(|d| d <= POOL_RADIUS_M);
-                    if near && !confirmers.contains_key(&c.tile) {
+                    if self.same_place(anchor, c.tile)? && !confirmers.contains_key(&c.tile) {
                         if let Some(k) = constrained(c.tile)? {
                             confirmers.insert(c.tile, k);
                         }
@@ -1130,6 +1116,12 @@ impl Localizer {
         })
     }
 
+    /// Whether tile `b` lies within [`POOL_RADIUS_M`] of tile `a` (tiles of
+    /// frames that cannot be compared are not).
+    fn same_place(&self, a: usize, b: usize) -> Result<bool> {
+        Ok(self.tile_distance_m(a, b)?.is_some_and(|d| d <= POOL_RADIUS_M))
+    }
+
     /// The scale level of tile `id`.
     fn level_of(&self, id: usize) -> Result<usize> {
         self.tile_level
@@ -1183,7 +1175,7 @@ impl Localizer {
         for c in top.iter().filter(|c| !c.inliers.is_empty()) {
             let mut near = false;
             for &a in &anchors {
-                if self.tile_distance_m(a, c.tile)?.is_some_and(|d| d <= POOL_RADIUS_M) {
+                if self.same_place(a, c.tile)? {
                     near = true;
                     break;
                 }
@@ -1254,7 +1246,7 @@ impl Localizer {
         anchor: usize,
     ) -> Result<Vec<RankedCandidate>> {
         for c in top.iter_mut() {
-            let near = self.tile_distance_m(anchor, c.tile)?.is_some_and(|d| d <= POOL_RADIUS_M);
+            let near = self.same_place(anchor, c.tile)?;
             if !near {
                 c.inliers.clear();
                 c.transform = None;
