@@ -157,6 +157,10 @@ def main():
     ap.add_argument("--init", default="", help="start from this checkpoint's weights (fresh optimizer, step 0)")
     ap.add_argument("--rot-uniform-prob", type=float, default=None,
                     help="probability of a uniform 0-360 deg relative rotation at every difficulty (default: 0.5 x difficulty)")
+    ap.add_argument("--lowres-prob", type=float, default=0.0,
+                    help="probability that one crop of a training pair is seen 1.5x to --lowres-max coarser and "
+                         "upsampled back (the runtime's upsampled orthophoto tile vs a sharp photo); 0 = off")
+    ap.add_argument("--lowres-max", type=float, default=3.5, help="largest resolution factor of --lowres-prob")
     ap.add_argument("--clip", type=float, default=1.0, help="grad-norm clip (0 = off)")
     a = ap.parse_args()
     if a.halve_every <= 0:
@@ -213,7 +217,8 @@ def main():
             ap.error(f"--source-weight: unknown source {name!r} (known: {', '.join(sorted(weights))})")
         weights[name] = float(w)
     train = D.PairSampler(tr_src, weights=weights, shift_px=a.shift_px, min_shift_px=a.min_shift_px,
-                          rot_uniform_prob=a.rot_uniform_prob)
+                          rot_uniform_prob=a.rot_uniform_prob,
+                          lowres_prob=a.lowres_prob, lowres_max=a.lowres_max)
     D.PHOTO_SCALE[0] = 1.0
     val = build_val(a, sources, split)
     print(f"params {count_params(model)}  cfg {cfg.to_dict()}", flush=True)

@@ -295,6 +295,20 @@ def photometric(img: np.ndarray, rng: np.random.Generator, strong: bool) -> np.n
     return (np.clip(x, 0, 1) * 255.0 + 0.5).astype(np.uint8)
 
 
+LOWRES_MIN = 1.5
+
+
+def degrade_resolution(img: np.ndarray, factor: float) -> np.ndarray:
+    """`img` (uint8, square or not) as if imaged `factor` times coarser and upsampled back to its
+    size: box-area downsampling, then bilinear upsampling, the way the runtime brings a coarse
+    reference tile to the network input (`inference::preprocess`). Same shape and dtype; the
+    geometry (and so every correspondence and validity mask) is unchanged."""
+    h, w = img.shape[:2]
+    small = (max(1, round(w / factor)), max(1, round(h / factor)))
+    down = cv2.resize(img, small, interpolation=cv2.INTER_AREA)
+    return cv2.resize(down, (w, h), interpolation=cv2.INTER_LINEAR)
+
+
 @dataclass
 class Sample:
     img1: np.ndarray  # CHW float32
@@ -322,7 +336,7 @@ class PairSampler:
     def __init__(self, sources: Dict[str, List[PairSpec]], weights: Optional[Dict[str, float]] = None,
                  crop: int = CROP, stride: int = STRIDE, min_corr: int = 128, rot360_prob: float = 0.5,
                  keep_raw: bool = False, shift_px: float = 16.0, rot_uniform_prob: Optional[float] = None,
-                 min_shift_px: float = 0.0):
+                 min_shift_px: float = 0.0, lowres_prob: float = 0.0, lowres_max: float = 3.5):
         self.sources = {k: v for k, v in sources.items() if v}
         w = weights or SOURCE_WEIGHTS
         self.names = sorted(self.sources)
@@ -339,6 +353,11 @@ class PairSampler:
         # Below the safe radius (4 cells = 32 px) the same crop position is not a negative, so
         # pairs with smaller shifts still reward matching by position; 0 keeps old runs' draws.
         self.min_shift_px = min_shift_px
+        # Probability that one crop of a pair (either, at random) is seen at a coarser ground
+        # resolution: the runtime upsamples a 0.5 m/px orthophoto tile 2.8x to the network input
+        # while the photo's view is sharp. 0 draws nothing, so old runs replay.
+        self.lowres_prob = lowres_prob
+        self.lowres_max = lowres_max
         self.cache = ImageCache()
         self.keep_raw = keep_raw
         self.difficulty = 1.0  # curriculum in [0, 1]: scales rotation / scale / tilt ranges
@@ -418,6 +437,12 @@ class PairSampler:
             return None
         idx1 = np.nonzero(ok)[0]
         idx2 = q[ok, 1] * h + q[ok, 0]
+        if self.lowres_prob > 0 and rng.random() < self.lowres_prob:
+            f = math.exp(rng.uniform(math.log(LOWRES_MIN), math.log(self.lowres_max)))
+            if rng.random() < 0.5:
+                c1 = degrade_resolution(c1, f)
+            else:
+                c2 = degrade_resolution(c2, f)
         strong = p.synthetic
         c1a = photometric(c1, rng, strong)
         c2a = photometric(c2, rng, strong)

@@ -9,7 +9,7 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 import eval_pairs as E  # noqa: E402
 import eval_position_bias as P  # noqa: E402
-from skyloc_train.data import draw_shift  # noqa: E402
+from skyloc_train.data import degrade_resolution, draw_shift  # noqa: E402
 
 
 def similarity(deg, s, tx, ty):
@@ -56,6 +56,23 @@ def test_draw_shift_respects_the_minimum_and_replays_without_it():
     assert np.abs(sh).max(1).min() >= 40 and np.abs(sh).max() <= 72
     r1, r2 = np.random.default_rng(3), np.random.default_rng(3)
     assert np.array_equal(draw_shift(r1, 72), r2.uniform(-72, 72, 2))
+
+
+def test_degrade_resolution_keeps_the_geometry_and_removes_detail_finer_than_the_factor():
+    rng = np.random.default_rng(5)
+    flat = np.full((224, 224, 3), 117, np.uint8)
+    assert np.array_equal(degrade_resolution(flat, 2.8), flat)
+    yy, xx = np.mgrid[0:224, 0:224]
+    fine = np.repeat((((xx + yy) % 2) * 255).astype(np.uint8)[..., None], 3, -1)   # 1 px checkerboard
+    out = degrade_resolution(fine, 2.0)
+    assert out.shape == fine.shape and out.dtype == np.uint8
+    assert out.std() < 0.05 * fine.std()
+    coarse = np.repeat((((xx // 32 + yy // 32) % 2) * 255).astype(np.uint8)[..., None], 3, -1)
+    out = degrade_resolution(coarse, 3.0)
+    inner = (xx % 32 > 4) & (xx % 32 < 27) & (yy % 32 > 4) & (yy % 32 < 27)
+    assert np.abs(out[inner].astype(int) - coarse[inner].astype(int)).max() <= 1   # 32 px squares survive
+    noise = rng.integers(0, 256, (100, 60, 3), dtype=np.uint8)
+    assert degrade_resolution(noise, 3.5).shape == noise.shape
 
 
 if __name__ == "__main__":
