@@ -473,6 +473,17 @@ async function e2eSteps(page, context, rec, origin) {
   check('no Content-Security-Policy violations', csp.length === 0, csp.join('; '));
   check('no uncaught page errors', rec.pageErrors.length === 0, rec.pageErrors.join('; '));
   await page.screenshot({ path: path.join(OUT, `brighton-final${args.mock ? '-mock' : ''}.png`) });
+
+  // 8. the take-off switch is remembered across a reload, off and on
+  const offAfterReload = async () => {
+    await page.reload({ waitUntil: 'load' });
+    return page.evaluate(() => document.getElementById('off-ground').checked);
+  };
+  await page.check('#off-ground');
+  const keptOn = await offAfterReload();
+  await page.uncheck('#off-ground');
+  const keptOff = await offAfterReload();
+  check('the take-off switch is remembered across reloads', keptOn === true && keptOff === false, `after a reload: checked ${keptOn}, then unchecked ${keptOff}`);
   await finish(page, context, rec, null, err1);
 }
 

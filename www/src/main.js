@@ -59,6 +59,24 @@ const app = {
 /** Test and integration hook: the page's state, read-only by convention. */
 window.__skyloc = app;
 
+// The take-off switch is remembered on this device (localStorage, never sent anywhere), so a
+// field session flown from a hill keeps it across reloads; the box shows its state. Where storage
+// is unavailable (blocked, some private modes) the switch starts off and is not remembered.
+const OFF_GROUND_KEY = 'skyloc.offGround';
+const offGround = $('off-ground');
+try {
+  offGround.checked = localStorage.getItem(OFF_GROUND_KEY) === '1';
+} catch {
+  /* storage unavailable */
+}
+offGround.addEventListener('change', () => {
+  try {
+    localStorage.setItem(OFF_GROUND_KEY, offGround.checked ? '1' : '0');
+  } catch {
+    /* storage unavailable */
+  }
+});
+
 // ---------- map ----------
 const map = L.map('map', { zoomSnap: 0.25, maxZoom: 23, attributionControl: true, preferCanvas: false });
 map.attributionControl.setPrefix('Leaflet · basemap: the region bundle’s own tiles');
@@ -377,7 +395,7 @@ async function pump() {
   preview(job);
   if (app.current !== job) return;
   job.t0 = performance.now();
-  const heightVeto = !document.getElementById('off-ground').checked;
+  const heightVeto = !offGround.checked;
   app.worker.postMessage({ type: 'locate', job: job.id, bytes, name: job.name, heightVeto }, [bytes]);
 }
 
