@@ -15,6 +15,7 @@ S="$CARGO_TARGET_DIR/debug/skyloc"
 BR="$DATA/brighton-beach/ground_truth.csv"
 
 "$S" eval --queries "$BR" --bundle "$B" --csv "$OUT/brighton.csv" --json > "$OUT/brighton.json"
+python3 scripts/error_along_track.py "$OUT/brighton.json" "$BR" --json > "$OUT/brighton_along_track.json"
 for adf in paper legacy off; do
   for score in f_dist f_num; do
     "$S" eval --queries "$BR" --bundle "$B" --adf $adf --score $score --json > "$OUT/ablation_${adf}_${score}.json"

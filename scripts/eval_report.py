@@ -51,6 +51,18 @@ if br:
                 f"the ground truth lies inside the reported 95 % ellipse (σ ≤ 2.45) for **{cov['inside_95_ellipse']} of "
                 f"{cov['with_covariance']}** localized photos. The ground truth is the photos' own consumer GNSS, itself off by "
                 f"metres, so this fraction understates how often the ellipse holds the true position: a check, not a calibration.", ""]
+    at = load("brighton_along_track.json")
+    if at:
+        out += ["### How much of the error is the ground truth's", "",
+                "`scripts/error_along_track.py` splits each fix's error into its components along the drone's track (from the "
+                "GNSS positions of the photos before and after it) and to the right of it. An error of the localizer or of the "
+                "map has no reason to follow the direction of flight; an EXIF position recorded a moment off the exposure does.", "",
+                "| photo | along track m | right of track m | speed m/s |", "|---|---|---|---|"]
+        out += [f"| {r['name']} | {r['along_m']:+.2f} | {r['right_m']:+.2f} | {r['speed_mps']:.2f} |" for r in at["rows"]]
+        out += ["", f"The fix lies **ahead of the recorded position along the track for {at['ahead']} of {at['n']}** photos: "
+                f"median {at['along_median_m']:+.2f} m at a median {at['speed_median_mps']:.2f} m/s, as if the EXIF position were "
+                f"taken {at['delay_s']:.2f} s before the exposure. A consistent along-track component is the ground truth's "
+                f"error, not the localizer's (`docs/results_notes.md`, session 11, reads this table).", ""]
     out += ["![error per photo](results/errors.svg)", ""]
     rows = []
     for adf in ["paper", "legacy", "off"]:
