@@ -560,6 +560,34 @@ fn read_nodata<R: std::io::Read + std::io::Seek>(
     Ok(Some(NoDataValue { value, lossy }))
 }
 
+/// Bit of the TIFF NewSubfileType tag (254) that marks a transparency mask
+/// image (TIFF 6.0 §8), as GDAL writes a dataset's internal no-data mask.
+pub const TIFF_SUBFILE_MASK: u32 = 4;
+
+/// At most this many images (IFDs) of a TIFF are looked at for a mask: a
+/// GDAL pyramid holds one per overview level and mask, a few dozen at most.
+pub const MAX_TIFF_IMAGES_SCANNED: usize = 64;
+
+/// Whether a TIFF holds a transparency mask image (an image whose
+/// NewSubfileType has [`TIFF_SUBFILE_MASK`] set), among its first
+/// [`MAX_TIFF_IMAGES_SCANNED`] images. Only tags are read; the scan stops,
+/// answering `false`, at the first image the decoder cannot parse (the first
+/// image's own errors are reported).
+pub fn tiff_has_mask_image(bytes: &[u8]) -> Result<bool> {
+    use tiff::tags::Tag;
+    let mut dec = tiff::decoder::Decoder::new(std::io::Cursor::new(bytes)).map_err(tiff_err)?;
+    for _ in 0..MAX_TIFF_IMAGES_SCANNED {
+        let kind = dec.find_tag_unsigned::<u32>(Tag::NewSubfileType).unwrap_or(None);
+        if kind.is_some_and(|k| k & TIFF_SUBFILE_MASK != 0) {
+            return Ok(true);
+        }
+        if !dec.more_images() || dec.next_image().is_err() {
+            break;
+        }
+    }
+    Ok(false)
+}
+
 /// The georeference of the first image of a GeoTIFF (tags only; pixels are not
 /// decoded). See [`parse_geotiff_with`].
 pub fn parse_geotiff(bytes: &[u8]) -> Result<GeoTiffGeoref> {

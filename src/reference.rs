@@ -13,7 +13,9 @@
 //! photo view's padding already follows ([`crate::views`]). A pixel has no
 //! data when its alpha is 0, or, in a losslessly coded TIFF that declares a
 //! no-data value (GDAL's `GDAL_NODATA`, [`crate::georef::geotiff_nodata`]),
-//! when every colour band holds that value.
+//! when every colour band holds that value. A TIFF holding an internal mask
+//! image (GDAL's mask band) is refused: the mask is not read, and ignoring it
+//! would describe its fill as ground.
 
 use crate::bundle::{TileRecord, TilingInfo};
 use crate::error::{Error, Result, ResultExt};
@@ -159,10 +161,24 @@ fn mask_of<T: Copy + Into<f64>>(
 /// reads them) into RGB pixels and its no-data mask (alpha 0, and for a
 /// losslessly coded TIFF its declared no-data value; a lossy one's is
 /// ignored, see [`crate::georef::NoDataValue::lossy`]). `what` names it in errors.
+///
+/// Errors: undecodable bytes or a malformed no-data tag ([`Error::BadInput`]);
+/// a TIFF holding an internal mask image ([`crate::georef::tiff_has_mask_image`],
+/// [`Error::Unsupported`]: the mask is not read, and its pixels without data
+/// would be described as ground).
 pub fn decode_reference_image(bytes: &[u8], what: &str) -> Result<(RgbImage, Option<NoDataMask>)> {
     let dynamic = image::load_from_memory(bytes)
         .map_err(|e| Error::bad_input(what, format!("cannot decode: {e}")))?;
     let is_tiff = [b"II*\0", b"MM\0*", b"II+\0", b"MM\0+"].iter().any(|m| bytes.starts_with(*m));
+    if is_tiff && crate::georef::tiff_has_mask_image(bytes).context(what)? {
+        return Err(Error::unsupported(
+            what,
+            "it holds an internal no-data mask (a TIFF mask image, as GDAL writes), which is not \
+             read: its pixels without data would be described as ground. Write the mask as an \
+             alpha band instead (gdal_translate -b 1 -b 2 -b 3 -b mask -colorinterp_4 alpha \
+             IN.tif OUT.tif)",
+        ));
+    }
     let declared = if is_tiff { crate::georef::geotiff_nodata(bytes).context(what)? } else { None };
     let nodata_value = declared.filter(|n| !n.lossy).map(|n| n.value);
     let mask = NoDataMask::of_image(&dynamic, nodata_value);
@@ -359,6 +375,37 @@ mod tests {
         let mut png = std::io::Cursor::new(Vec::new());
         RgbImage::from_raw(w, h, px).unwrap().write_to(&mut png, image::ImageFormat::Png).unwrap();
         assert!(decode_reference_image(png.get_ref(), "t").unwrap().1.is_none());
+    }
+
+    /// A TIFF of an 8 × 6 RGB image followed by a 4 × 3 grey one whose
+    /// NewSubfileType is `second_kind` (1: an overview, 4: a mask).
+    fn tiff_with_second_image(second_kind: u32) -> Vec<u8> {
+        use tiff::encoder::{colortype, TiffEncoder};
+        let mut out = std::io::Cursor::new(Vec::new());
+        let mut enc = TiffEncoder::new(&mut out).unwrap();
+        enc.write_image::<colortype::RGB8>(8, 6, &[90u8; 8 * 6 * 3]).unwrap();
+        let mut second = enc.new_image::<colortype::Gray8>(4, 3).unwrap();
+        second.encoder().write_tag(tiff::tags::Tag::NewSubfileType, second_kind).unwrap();
+        second.write_data(&[255u8; 12]).unwrap();
+        out.into_inner()
+    }
+
+    #[test]
+    fn a_tiff_with_an_internal_mask_is_refused_as_unsupported_and_one_with_an_overview_is_not() {
+        let masked = tiff_with_second_image(crate::georef::TIFF_SUBFILE_MASK);
+        assert!(crate::georef::tiff_has_mask_image(&masked).unwrap());
+        let e = decode_reference_image(&masked, "ortho.tif").unwrap_err();
+        assert_eq!(e.kind(), crate::error::ErrorKind::Unsupported, "{e}");
+        assert!(e.to_string().contains("ortho.tif") && e.to_string().contains("alpha"), "{e}");
+        let overview = tiff_with_second_image(1);
+        assert!(!crate::georef::tiff_has_mask_image(&overview).unwrap());
+        let (img, mask) = decode_reference_image(&overview, "ortho.tif").unwrap();
+        assert_eq!((img.dimensions(), mask.is_none()), ((8, 6), true));
+        assert!(!crate::georef::tiff_has_mask_image(&rgb_tiff(8, 6, &[1u8; 144], None)).unwrap());
+        // Cut short anywhere, the scan answers or errs; it never panics.
+        for n in 0..masked.len() {
+            let _ = crate::georef::tiff_has_mask_image(&masked[..n]);
+        }
     }
 
     #[test]
