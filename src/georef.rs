@@ -1217,6 +1217,8 @@ pub fn load_region_folder(dir: &std::path::Path) -> Result<Vec<(std::path::PathB
 ///   A GeoTIFF and a PNG/JPEG with the same stem and the same georeference
 ///   count once, as the PNG/JPEG (the WASM build cannot decode TIFF pixels);
 ///   if they disagree, `BadInput`. Images without a georeference are skipped.
+///   A GeoTIFF with a GDAL external mask (`<name>.msk`) is `Unsupported`: the
+///   mask is not read, and its fill would be described as ground.
 ///
 /// Errors name the file; a folder with no georeferenced image is `BadInput`.
 #[cfg(not(target_arch = "wasm32"))]
@@ -1282,6 +1284,15 @@ pub fn load_region_folder_with(
         let exists = |p: &Path| files.iter().any(|f| f == p);
         let mut tiffs: Vec<(PathBuf, TileGeoref)> = Vec::new();
         for p in files.iter().filter(|p| matches!(ext(p).as_str(), "tif" | "tiff")) {
+            if exists(&dir.join(format!("{}.msk", file_name(p)))) {
+                return Err(Error::unsupported(
+                    shown(p),
+                    "it has an external no-data mask (GDAL's .msk file), which is not read: its \
+                     pixels without data would be described as ground. Write the mask as an \
+                     alpha band instead (gdal_translate -b 1 -b 2 -b 3 -b mask -colorinterp_4 \
+                     alpha IN.tif OUT.tif)",
+                ));
+            }
             let f = std::fs::File::open(p).map_err(|e| Error::io(shown(p), &e))?;
             let g = parse_geotiff_reader(std::io::BufReader::new(f), opts.crs_override)
                 .context(shown(p))?;

@@ -293,3 +293,18 @@ fn load_region_folder_on_every_reference_dir() {
     let nothing = georef::load_region_folder(&d.join("aero-vloc-sample/queries")).unwrap_err();
     assert!(nothing.to_string().contains("no georeferenced image"), "{nothing}");
 }
+
+#[test]
+fn a_geotiff_with_a_gdal_external_mask_is_refused_with_how_to_fix_it() {
+    let d = data_dir();
+    let dir = std::env::temp_dir().join(format!("skyloc-msk-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let tif = dir.join("orthophoto.tif");
+    std::fs::copy(d.join("brighton-beach/reference/orthophoto.tif"), &tif).unwrap();
+    assert_eq!(georef::load_region_folder(&dir).unwrap().len(), 1);
+    std::fs::write(dir.join("orthophoto.tif.msk"), b"").unwrap();
+    let e = georef::load_region_folder(&dir).unwrap_err();
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert_eq!(e.kind(), ErrorKind::Unsupported, "{e}");
+    assert!(e.to_string().contains("orthophoto.tif") && e.to_string().contains("alpha"), "{e}");
+}
