@@ -564,6 +564,11 @@ fn read_nodata<R: std::io::Read + std::io::Seek>(
 /// image (TIFF 6.0 §8), as GDAL writes a dataset's internal no-data mask.
 pub const TIFF_SUBFILE_MASK: u32 = 4;
 
+/// How to turn a GDAL no-data mask, which is not read, into an alpha band,
+/// which is: the end of the `Unsupported` errors for masked GeoTIFFs.
+pub const MASK_TO_ALPHA_HINT: &str = "Write the mask as an alpha band instead \
+    (gdal_translate -b 1 -b 2 -b 3 -b mask -colorinterp_4 alpha IN.tif OUT.tif)";
+
 /// At most this many images (IFDs) of a TIFF are looked at for a mask: a
 /// GDAL pyramid holds one per overview level and mask, a few dozen at most.
 pub const MAX_TIFF_IMAGES_SCANNED: usize = 64;
@@ -1287,10 +1292,11 @@ pub fn load_region_folder_with(
             if exists(&dir.join(format!("{}.msk", file_name(p)))) {
                 return Err(Error::unsupported(
                     shown(p),
-                    "it has an external no-data mask (GDAL's .msk file), which is not read: its \
-                     pixels without data would be described as ground. Write the mask as an \
-                     alpha band instead (gdal_translate -b 1 -b 2 -b 3 -b mask -colorinterp_4 \
-                     alpha IN.tif OUT.tif)",
+                    format!(
+                        "it has an external no-data mask (GDAL's .msk file), which is not read: \
+                         its pixels without data would be described as ground. \
+                         {MASK_TO_ALPHA_HINT}"
+                    ),
                 ));
             }
             let f = std::fs::File::open(p).map_err(|e| Error::io(shown(p), &e))?;

@@ -173,10 +173,11 @@ pub fn decode_reference_image(bytes: &[u8], what: &str) -> Result<(RgbImage, Opt
     if is_tiff && crate::georef::tiff_has_mask_image(bytes).context(what)? {
         return Err(Error::unsupported(
             what,
-            "it holds an internal no-data mask (a TIFF mask image, as GDAL writes), which is not \
-             read: its pixels without data would be described as ground. Write the mask as an \
-             alpha band instead (gdal_translate -b 1 -b 2 -b 3 -b mask -colorinterp_4 alpha \
-             IN.tif OUT.tif)",
+            format!(
+                "it holds an internal no-data mask (a TIFF mask image, as GDAL writes), which is \
+                 not read: its pixels without data would be described as ground. {}",
+                crate::georef::MASK_TO_ALPHA_HINT
+            ),
         ));
     }
     let declared = if is_tiff { crate::georef::geotiff_nodata(bytes).context(what)? } else { None };
