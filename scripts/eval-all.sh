@@ -61,6 +61,15 @@ OL="$DATA/ortholoc-demo"
   --pose-gt "$OL/gt/urban_residential_extrinsics.json" --json > "$OUT/ortholoc.json"
 "$S" locate "$OL/query/urban_residential.jpg" --bundle "$B" --intrinsics "$OL/gt/urban_residential_intrinsics.json" \
   --pose-gt "$OL/gt/urban_residential_extrinsics.json" --adf paper --score f_dist --json > "$OUT/ortholoc_paper_f_dist.json"
+# The frame against one orthophoto at a time: its own date's (DOP) and the other date's (xDOP).
+for which in DOP xDOP; do
+  T="$(mktemp -d)"
+  ln -s "$OL/reference/urban_residential_$which.tif" "$T/"
+  "$S" bundle "$T" --crs "$T=LOCAL" --model models/skyloc.onnx --out "$OUT/../ol.skyb" --max-keypoints 512 > /dev/null
+  "$S" locate "$OL/query/urban_residential.jpg" --bundle "$OUT/../ol.skyb" --intrinsics "$OL/gt/urban_residential_intrinsics.json" \
+    --pose-gt "$OL/gt/urban_residential_extrinsics.json" --json > "$OUT/ortholoc_only_$which.json"
+  rm -rf "$T" "$OUT/../ol.skyb"
+done
 # The tile side: Brighton-only bundles cut at each side, the photo described whole and by its
 # centre alone.
 for side in 30 40 50 60 80 100; do

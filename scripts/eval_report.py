@@ -145,6 +145,20 @@ if r:
     out += ["With the paper's ADF and F_dist (`--adf paper --score f_dist`): status **" + r["status"] + "**, PnP inliers "
             f"{r['inliers']}; top-5: " + top5_text(r)
             + (f"; horizontal error {f(e['horizontal_m'])} m" if e else "") + f"; reason: {r.get('reason') or '–'}", ""]
+rows = []
+for which, what in [("DOP", "its own date's orthophoto (DOP)"), ("xDOP", "the other date's orthophoto (xDOP)")]:
+    r = load(f"ortholoc_only_{which}.json")
+    if r:
+        e, c = r.get("pose_error"), r.get("covariance_m2")
+        sigma = (f(((c[0][0] + c[1][1]) / 2 + (((c[0][0] - c[1][1]) / 2) ** 2 + c[0][1] ** 2) ** 0.5) ** 0.5, 1)
+                 if c else "–")
+        rows.append(f"| {what} | {r['status']} | {r['inliers']} | {r.get('confirming_tiles', '–')} | "
+                    + (f"{f(e['horizontal_m'])} | {f(e['rotation_deg'])}" if e else "– | –") + f" | {sigma} |")
+if rows:
+    out += ["Against one orthophoto at a time (bundles of that file alone, 100 m tiles):", "",
+            "| reference | status | PnP inliers | confirming tiles | horizontal error m | rotation error ° | largest reported σ m |",
+            "|---|---|---|---|---|---|---|"]
+    out += rows + [""]
 notes = os.path.join(os.path.dirname(d.rstrip("/")), "results_notes.md")
 if os.path.exists(notes):
     out += [open(notes).read()]
