@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Split each fix's error into the components along and across the drone's track.
 
-    python3 scripts/error_along_track.py EVAL_JSON GROUND_TRUTH.csv [--markdown | --json]
+    python3 scripts/error_along_track.py EVAL_JSON GROUND_TRUTH.csv [--json]
 
 EVAL_JSON is `skyloc eval --json` output; GROUND_TRUTH.csv has the columns `filename`,
 `latitude`, `longitude` and `datetime_original` (EXIF, `YYYY:MM:DD HH:MM:SS`), as
@@ -81,16 +81,13 @@ def main(argv):
         rows = [{"name": n, "along_m": a, "right_m": r, "speed_mps": v} for n, a, r, v in out]
         print(json.dumps({"rows": rows, **summary}, indent=1))
         return
-    md = "--markdown" in argv
-    if md:
-        print("| photo | along track m | right of track m | speed m/s |\n| --- | --- | --- | --- |")
     for name, a, right, speed in out:
-        print(f"| {name} | {a:+.2f} | {right:+.2f} | {speed:.2f} |" if md
-              else f"{name}\talong {a:+.2f} m\tright {right:+.2f} m\tspeed {speed:.2f} m/s")
+        print(f"{name}\talong {a:+.2f} m\tright {right:+.2f} m\tspeed {speed:.2f} m/s")
     print(f"\nalong track: median {summary['along_median_m']:+.2f} m, mean {summary['along_mean_m']:+.2f} m, "
           f"{summary['ahead']} of {summary['n']} ahead of the recorded position; median speed "
           f"{summary['speed_median_mps']:.2f} m/s, so a delay of {summary['delay_s']:+.2f} s between the "
           f"recorded position and the exposure explains the median")
+
 
 if __name__ == "__main__":
     main(sys.argv)

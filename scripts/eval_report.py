@@ -21,6 +21,12 @@ def pct(v):
     return "–" if v is None else f"{100 * v:.0f} %"
 
 
+def largest_sigma(c):
+    """Square root of the larger eigenvalue of the symmetric 2 × 2 covariance `c` (m²), metres."""
+    mean, half = (c[0][0] + c[1][1]) / 2, (c[0][0] - c[1][1]) / 2
+    return (mean + (half ** 2 + c[0][1] ** 2) ** 0.5) ** 0.5
+
+
 def summary_row(label, r):
     e, rec = r["error"], r["recall"]
     return (f"| {label} | {e['localized']}/{e['queries']} | {f(e['median_m'])} | {f(e['mean_m'])} | {f(e['max_m'])} | "
@@ -150,8 +156,7 @@ for which, what in [("DOP", "its own date's orthophoto (DOP)"), ("xDOP", "the ot
     r = load(f"ortholoc_only_{which}.json")
     if r:
         e, c = r.get("pose_error"), r.get("covariance_m2")
-        sigma = (f(((c[0][0] + c[1][1]) / 2 + (((c[0][0] - c[1][1]) / 2) ** 2 + c[0][1] ** 2) ** 0.5) ** 0.5, 1)
-                 if c else "–")
+        sigma = f(largest_sigma(c), 1) if c else "–"
         rows.append(f"| {what} | {r['status']} | {r['inliers']} | {r.get('confirming_tiles', '–')} | "
                     + (f"{f(e['horizontal_m'])} | {f(e['rotation_deg'])}" if e else "– | –") + f" | {sigma} |")
 if rows:
