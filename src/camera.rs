@@ -9,9 +9,10 @@
 //! * **Camera frame** is OpenCV's: x right, y down, z forward (along the
 //!   optical axis). A camera-frame point `(X, Y, Z)` with `Z > 0` projects to
 //!   `(fx·X/Z + cx, fy·Y/Z + cy)`.
-//! * **No lens distortion** is modelled. DJI wide-angle lenses have visible
-//!   barrel distortion, and consumer EXIF carries no coefficients; callers that
-//!   have calibrated coefficients must undistort pixels before using this model.
+//! * **No lens distortion** is modelled here: a [`Camera`] is the pinhole of
+//!   *ideal* pixels. [`crate::lens`] maps a distorted photo's raw pixels to
+//!   them, from calibrated coefficients (given, or DJI's XMP `DewarpData`);
+//!   consumer EXIF carries none.
 //!
 //! # Where the focal length comes from
 //!
@@ -83,6 +84,9 @@ pub enum IntrinsicsSource {
     DefaultFov,
     /// Given by the caller (a calibration), not read from the photo.
     Given,
+    /// The factory calibration in the photo's DJI XMP `DewarpData`, with its
+    /// lens distortion ([`crate::localize::dji_lens`]).
+    DjiDewarpData,
 }
 
 /// Sensor widths in millimetres of common DJI cameras, keyed by the EXIF

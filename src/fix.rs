@@ -72,6 +72,10 @@ pub struct FixParams {
     /// Recorded height and heading the nadir solver's RANSAC hypotheses
     /// must agree with (empty: no prior). Not used by the general solver.
     pub prior: NadirPrior,
+    /// The photo's corners (TL, TR, BR, BL) in the camera's pixels, for the
+    /// ground footprint; `None` is the image rectangle. A dewarped photo's
+    /// corners lie outside it ([`crate::lens::Lens::ideal_corners`]).
+    pub image_corners_px: Option<[[f64; 2]; 4]>,
 }
 
 impl Default for FixParams {
@@ -83,6 +87,7 @@ impl Default for FixParams {
             nadir: false,
             merge_radius_m: None,
             prior: NadirPrior::default(),
+            image_corners_px: None,
         }
     }
 }
@@ -539,11 +544,12 @@ fn ground_footprint(
     pose: &crate::pnp::Pose,
     centre_m: [f64; 3],
     camera: &Camera,
+    corners_px: Option<[[f64; 2]; 4]>,
     frame: &GroundFrame,
 ) -> Option<Vec<[f64; 2]>> {
     let (w, h) = (f64::from(camera.width) - 0.5, f64::from(camera.height) - 0.5);
     let mut out = Vec::with_capacity(4);
-    for px in [[-0.5, -0.5], [w, -0.5], [w, h], [-0.5, h]] {
+    for px in corners_px.unwrap_or([[-0.5, -0.5], [w, -0.5], [w, h], [-0.5, h]]) {
         let ray = camera.unproject_ray(px);
         let r = &pose.rotation;
         let d: Vec<f64> =
@@ -594,7 +600,8 @@ fn solve_in_frame(
             fix.inliers = s.inliers.len();
             fix.rmse_px = Some(s.rmse_px);
             fix.covariance_en_m2 = Some(s.covariance_en_m2);
-            fix.footprint_latlon = ground_footprint(&s.pose, s.centre_m, camera, frame);
+            fix.footprint_latlon =
+                ground_footprint(&s.pose, s.centre_m, camera, params.image_corners_px, frame);
             fix.reason = None;
             fix.solved = Some(SolvedPose {
                 frame: *frame,

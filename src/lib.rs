@@ -18,6 +18,7 @@
 //! | [`geo`] | WGS84 ↔ UTM and the local east/north/up frame solvers work in |
 //! | [`georef`] | north-up georeferences of tiles, their file formats, pixel ↔ world |
 //! | [`camera`] | pinhole intrinsics, from EXIF or a documented default field of view |
+//! | [`lens`] | lens distortion (OpenCV's Brown–Conrady model): raw ↔ ideal pixels of a camera |
 //! | [`photo`] | untrusted photo decoding with limits, EXIF orientation, GPS, DJI XMP |
 //! | [`inference`] | ONNX models run by tract (one optimized plan per input size) and the exact preprocessing |
 //! | [`keypoints`] | hard detection, sub-pixel refinement and descriptors on a dense feature map; soft detection score |
@@ -63,6 +64,7 @@ pub mod geo;
 pub mod georef;
 pub mod inference;
 pub mod keypoints;
+pub mod lens;
 pub mod localize;
 pub mod matching;
 pub mod metrics;

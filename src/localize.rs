@@ -16,9 +16,10 @@ use crate::fix::{position_fix, CrsPosition, Fix, FixParams, FixStatus};
 use crate::geo::{to_utm, LatLon};
 use crate::georef::{Crs, TileGeoref};
 use crate::keypoints::TEST_STRIDE;
+use crate::lens::{Distortion, Lens};
 use crate::matching::DescriptorSet;
 use crate::nadir_pnp::{axis_difference_deg, NadirPrior};
-use crate::photo::{decode_photo, Limits, Photo};
+use crate::photo::{decode_photo, Limits, Photo, PhotoMetadata};
 use crate::rerank::{
     score_candidate_with_prior, Features, RankedCandidate, RerankParams, RerankScore,
     TransformPrior,
@@ -226,6 +227,13 @@ pub struct LocateOptions {
     /// orientation-applied pixels (crate pixel convention, as OpenCV's K),
     /// replacing the EXIF estimate.
     pub intrinsics: Option<[f64; 4]>,
+    /// With [`LocateOptions::intrinsics`]: the same calibration's lens
+    /// distortion (OpenCV's coefficients for that K); the views are then
+    /// dewarped ([`crate::lens`]). Without intrinsics it is refused.
+    pub distortion: Option<Distortion>,
+    /// Dewarp photos by the lens calibration DJI stores in their XMP
+    /// (`DewarpData`, [`dji_lens`]) when no intrinsics are given.
+    pub dewarp: bool,
     /// RANSAC seed.
     pub seed: u64,
 }
@@ -253,6 +261,8 @@ impl Default for LocateOptions {
             height_veto: true,
             rerank_prior: RerankPrior::Confirmation,
             intrinsics: None,
+            distortion: None,
+            dewarp: true,
             seed: 0x5EED_0001,
         }
     }
@@ -474,10 +484,14 @@ pub struct LocateReport {
     pub gps_error_m: Option<f64>,
     /// The query views.
     pub views: Vec<ViewReport>,
-    /// Intrinsics used, photo pixels.
+    /// Intrinsics used, photo pixels (ideal pixels when `distortion` is set).
     pub camera: Camera,
     /// Where the focal length came from.
     pub intrinsics: IntrinsicsSource,
+    /// The lens distortion the views were dewarped by, if any.
+    pub distortion: Option<Distortion>,
+    /// What of the photo's calibration metadata was used or ignored, and why.
+    pub notes: Vec<String>,
     /// Ground metres per photo pixel from the scale prior, when used.
     pub photo_gsd_m: Option<f64>,
     /// Per-stage timings, milliseconds.
@@ -508,6 +522,7 @@ pub struct Localizer {
 struct PhotoGeometry {
     camera: Camera,
     intrinsics: IntrinsicsSource,
+    lens: Option<Lens>,
     photo_gsd_m: Option<f64>,
 }
 
@@ -679,9 +694,9 @@ impl Localizer {
         } else {
             vec![all.len()]
         };
-        let (camera, intrinsics) = Self::camera_of(photo, opts)?;
+        let (camera, intrinsics, lens, note) = Self::camera_of(photo, opts)?;
         let photo_gsd_m = if opts.scale_prior { scale_prior_m(photo, &camera) } else { None };
-        let geometry = PhotoGeometry { camera, intrinsics, photo_gsd_m };
+        let geometry = PhotoGeometry { camera, intrinsics, lens, photo_gsd_m };
         let every: Vec<usize> = (0..self.levels.len()).collect();
         let level_tries = match self.footprint_level(photo, photo_gsd_m) {
             Some(best) if opts.footprint_level_first && self.levels.len() > 1 => {
@@ -711,6 +726,7 @@ impl Localizer {
             spent.pnp += t.pnp;
             (t.features, t.global, t.rerank, t.pnp) =
                 (spent.features, spent.global, spent.rerank, spent.pnp);
+            r.notes.extend(note.iter().cloned());
             let done = r.status == LocateStatus::Localized;
             report = Some(r);
             if done {
@@ -720,17 +736,47 @@ impl Localizer {
         report.ok_or_else(|| Error::internal("locate", "no views were tried"))
     }
 
-    /// The photo's camera: the given intrinsics, else the EXIF estimate.
-    fn camera_of(photo: &Photo, opts: &LocateOptions) -> Result<(Camera, IntrinsicsSource)> {
+    /// The photo's camera and lens: the given intrinsics (and distortion),
+    /// else the DJI `DewarpData` calibration where [`dji_lens`] accepts it,
+    /// else the EXIF estimate; with a note when a calibration was ignored.
+    fn camera_of(
+        photo: &Photo,
+        opts: &LocateOptions,
+    ) -> Result<(Camera, IntrinsicsSource, Option<Lens>, Option<String>)> {
         let md = &photo.metadata;
         let (w, h) = photo.image.dimensions();
-        match opts.intrinsics {
-            Some([fx, fy, cx, cy]) => Ok((
-                Camera::new(w, h, fx, fy, cx, cy).context("given intrinsics")?,
-                IntrinsicsSource::Given,
+        match (opts.intrinsics, opts.distortion) {
+            (Some([fx, fy, cx, cy]), distortion) => {
+                let camera = Camera::new(w, h, fx, fy, cx, cy).context("given intrinsics")?;
+                let lens = distortion
+                    .filter(|d| !d.is_identity())
+                    .map(|d| Lens::new(camera, d))
+                    .transpose()
+                    .context("given distortion")?;
+                Ok((camera, IntrinsicsSource::Given, lens, None))
+            }
+            (None, Some(_)) => Err(Error::bad_input(
+                "given distortion",
+                "distortion coefficients belong to a calibrated K: give the intrinsics too",
             )),
-            None => {
-                Camera::from_exif(w, h, md.focal_length_mm, md.focal_35mm_mm, md.model.as_deref())
+            (None, None) => {
+                let (exif, source) = Camera::from_exif(
+                    w,
+                    h,
+                    md.focal_length_mm,
+                    md.focal_35mm_mm,
+                    md.model.as_deref(),
+                )?;
+                if !opts.dewarp {
+                    return Ok((exif, source, None, None));
+                }
+                match dji_lens(md, &exif, source) {
+                    Ok(Some(lens)) => {
+                        Ok((lens.camera, IntrinsicsSource::DjiDewarpData, Some(lens), None))
+                    }
+                    Ok(None) => Ok((exif, source, None, None)),
+                    Err(why) => Ok((exif, source, None, Some(why))),
+                }
             }
         }
     }
@@ -770,7 +816,7 @@ impl Localizer {
     ) -> Result<LocateReport> {
         let md = &photo.metadata;
         let (w, h) = photo.image.dimensions();
-        let PhotoGeometry { camera, intrinsics, photo_gsd_m } = *geometry;
+        let PhotoGeometry { camera, intrinsics, lens, photo_gsd_m } = *geometry;
         let input = self.extractor.input_size();
         // One view set per scale level with a prior; without one the photo's short side
         // fills the input whatever the level, so every level shares one set.
@@ -792,7 +838,7 @@ impl Localizer {
                 let shrunk = ShrunkPhoto::new(&photo.image, scale);
                 for (i, &rot) in rotations.iter().enumerate().skip(set.len()) {
                     clock.report(Stage::Features, si * rotations.len() + i, total)?;
-                    let view = View::new((w, h), input, scale, rot)?;
+                    let view = View::new((w, h), input, scale, rot)?.with_lens(geometry.lens)?;
                     // Without a scale prior the photo's short side fills the input and
                     // its central square is seen, as in the paper (spec §6.2).
                     let f = if opts.cover_photo && photo_gsd_m.is_some() {
@@ -942,6 +988,7 @@ impl Localizer {
         let base_params = FixParams {
             prior: NadirPrior { height_range_m: height_range, heading_axis_deg: heading_axis },
             nadir: opts.nadir_prior && is_nadir(photo),
+            image_corners_px: lens.as_ref().and_then(Lens::ideal_corners),
             ..opts.fix.clone()
         };
         // A level's pixel thresholds and duplicate radius follow its own scale.
@@ -1085,6 +1132,8 @@ impl Localizer {
                 .collect(),
             camera,
             intrinsics,
+            distortion: lens.map(|l| l.distortion),
+            notes: Vec::new(),
             photo_gsd_m,
             timings_ms: StageTimings {
                 decode: 0.0,
@@ -1375,6 +1424,59 @@ fn better(a: &RankedCandidate, b: &RankedCandidate, score: RerankScore) -> bool 
 /// would ask for the most covering crops per view and veto every fix.
 pub const MAX_RELATIVE_ALTITUDE_M: f64 = 1000.0;
 
+/// Largest relative difference between a DJI `DewarpData` focal length and
+/// the EXIF estimate ([`Camera::from_exif`]) for the calibration to be used:
+/// the estimate is within 5 % for a known sensor (35 mm-equivalent reading),
+/// while a photo resized after capture is off by its resize factor.
+pub const DEWARP_FOCAL_TOLERANCE: f64 = 0.15;
+
+/// The lens of a photo (its metadata `md`, in the displayed orientation)
+/// whose DJI XMP carries a `DewarpData` calibration
+/// ([`crate::photo::DjiXmp::dewarp_data`]): its K (principal point from the
+/// photo centre) and OpenCV coefficients, checked by [`Lens::new`].
+///
+/// `Ok(None)` without such a calibration. `Err(note)` — a sentence saying
+/// why it was ignored — when `DewarpFlag` says the pixels are already
+/// dewarped, when the photo is stored turned (EXIF orientation ≠ 1), when
+/// its focal length is not within [`DEWARP_FOCAL_TOLERANCE`] of the EXIF
+/// estimate `exif` (unless that is only the default field of view), or when
+/// the model does not fit the photo.
+pub fn dji_lens(
+    md: &PhotoMetadata,
+    exif: &Camera,
+    source: IntrinsicsSource,
+) -> std::result::Result<Option<Lens>, String> {
+    let Some(dji) = md.dji.as_ref() else { return Ok(None) };
+    let Some(v) = dji.dewarp_data else { return Ok(None) };
+    if dji.dewarp_flag == Some(1.0) {
+        return Err(
+            "DewarpData ignored: DewarpFlag says the camera already dewarped the pixels".into()
+        );
+    }
+    if md.orientation != 1 {
+        return Err(format!(
+            "DewarpData ignored: the photo is stored turned (EXIF orientation {}), the calibration is of the sensor's rows and columns",
+            md.orientation
+        ));
+    }
+    let [fx, fy, dx, dy, k1, k2, p1, p2, k3] = v;
+    if source != IntrinsicsSource::DefaultFov {
+        let ratio = fx / exif.fx;
+        if !((1.0 - DEWARP_FOCAL_TOLERANCE)..=(1.0 + DEWARP_FOCAL_TOLERANCE)).contains(&ratio) {
+            return Err(format!(
+                "DewarpData ignored: its focal length {fx:.1} px is {ratio:.2}× the EXIF one ({:.1} px), so it is not of this image's size (a resized photo?)",
+                exif.fx
+            ));
+        }
+    }
+    let (w, h) = (exif.width, exif.height);
+    let camera =
+        Camera::new(w, h, fx, fy, (f64::from(w) - 1.0) / 2.0 + dx, (f64::from(h) - 1.0) / 2.0 + dy)
+            .map_err(|e| format!("DewarpData ignored: {e}"))?;
+    let distortion = Distortion { k1, k2, p1, p2, k3, ..Distortion::default() };
+    Lens::new(camera, distortion).map(Some).map_err(|e| format!("DewarpData ignored: {e}"))
+}
+
 /// The photo's DJI relative altitude, metres, when finite, positive and at
 /// most [`MAX_RELATIVE_ALTITUDE_M`].
 pub fn relative_altitude_m(photo: &Photo) -> Option<f64> {
@@ -1461,6 +1563,88 @@ pub fn horizontal_distance_m(a: LatLon, b: LatLon) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A 400 × 225 FC300S photo (EXIF focal length 3.61 mm: fx ≈ 234 px)
+    /// with the given DJI dewarp tags and EXIF orientation.
+    fn dji_photo(dewarp: Option<[f64; 9]>, flag: Option<f64>, orientation: u16) -> Photo {
+        Photo {
+            image: image::RgbImage::new(400, 225),
+            metadata: crate::photo::PhotoMetadata {
+                format: crate::photo::ImageFormat::Jpeg,
+                width: 400,
+                height: 225,
+                orientation,
+                gps: None,
+                focal_length_mm: Some(3.61),
+                focal_35mm_mm: Some(20.0),
+                make: Some("DJI".into()),
+                model: Some("FC300S".into()),
+                datetime_original: None,
+                dji: Some(crate::photo::DjiXmp {
+                    dewarp_data: dewarp,
+                    dewarp_flag: flag,
+                    ..Default::default()
+                }),
+                notes: Vec::new(),
+            },
+        }
+    }
+
+    #[test]
+    fn dji_dewarp_data_is_used_only_where_it_fits_the_image() {
+        let cal = [236.0, 235.0, 1.5, -2.0, -0.1, 0.02, 0.001, -0.001, 0.0];
+        let photo = dji_photo(Some(cal), Some(0.0), 1);
+        let opts = LocateOptions::default();
+        let (camera, source, lens, note) = Localizer::camera_of(&photo, &opts).unwrap();
+        assert_eq!(source, IntrinsicsSource::DjiDewarpData);
+        assert_eq!((camera.fx, camera.fy), (236.0, 235.0));
+        // The principal point is given from the photo centre.
+        assert_eq!((camera.cx, camera.cy), (199.5 + 1.5, 112.0 - 2.0));
+        assert_eq!(lens.unwrap().distortion.k1, -0.1);
+        assert_eq!(note, None);
+        // Switched off, or absent: the EXIF pinhole, no lens.
+        let off = LocateOptions { dewarp: false, ..LocateOptions::default() };
+        let (c, s, l, n) = Localizer::camera_of(&photo, &off).unwrap();
+        assert_eq!((s, l, n), (IntrinsicsSource::SensorWidth, None, None));
+        assert!((c.fx - 234.04).abs() < 0.01, "{}", c.fx);
+        assert_eq!(Localizer::camera_of(&dji_photo(None, None, 1), &opts).unwrap().2, None);
+        // Ignored, with the reason: already dewarped, stored turned, a resized photo,
+        // a model that folds within the photo.
+        let mut resized = cal;
+        resized[0] *= 2.0;
+        resized[1] *= 2.0;
+        let mut folding = cal;
+        folding[4] = -0.9;
+        for (photo, why) in [
+            (dji_photo(Some(cal), Some(1.0), 1), "already dewarped"),
+            (dji_photo(Some(cal), None, 6), "orientation 6"),
+            (dji_photo(Some(resized), None, 1), "2.02× the EXIF one"),
+            (dji_photo(Some(folding), None, 1), "folds"),
+        ] {
+            let (c, s, l, n) = Localizer::camera_of(&photo, &opts).unwrap();
+            assert_eq!((s, l), (IntrinsicsSource::SensorWidth, None));
+            assert!((c.fx - 234.04).abs() < 0.01);
+            let n = n.unwrap();
+            assert!(n.starts_with("DewarpData ignored") && n.contains(why), "{n}");
+        }
+    }
+
+    #[test]
+    fn given_distortion_needs_given_intrinsics() {
+        let photo = dji_photo(None, None, 1);
+        let d = Distortion { k1: -0.05, ..Distortion::default() };
+        let alone = LocateOptions { distortion: Some(d), ..LocateOptions::default() };
+        let e = Localizer::camera_of(&photo, &alone).unwrap_err();
+        assert!(e.to_string().contains("give the intrinsics too"), "{e}");
+        let both = LocateOptions {
+            intrinsics: Some([240.0, 240.0, 199.5, 112.0]),
+            distortion: Some(d),
+            ..LocateOptions::default()
+        };
+        let (c, s, l, _) = Localizer::camera_of(&photo, &both).unwrap();
+        assert_eq!((s, c.fx), (IntrinsicsSource::Given, 240.0));
+        assert_eq!(l.unwrap().distortion, d);
+    }
 
     #[test]
     fn tiles_group_into_scale_levels_by_network_gsd() {

@@ -54,6 +54,10 @@ pub const MAX_EXIF_BYTES: usize = 1024 * 1024;
 /// anything longer is not a number this module accepts.
 pub const MAX_XMP_VALUE_BYTES: usize = 64;
 
+/// Longest DJI XMP `DewarpData` value read, in bytes: a date and nine
+/// decimals (about 180 bytes as DJI writes them).
+pub const MAX_XMP_DEWARP_BYTES: usize = 512;
+
 /// Longest EXIF text value kept (make, model, date), in bytes.
 pub const MAX_EXIF_TEXT_BYTES: usize = 256;
 
@@ -163,6 +167,16 @@ pub struct DjiXmp {
     pub flight_pitch_deg: Option<f64>,
     /// `FlightRollDegree`.
     pub flight_roll_deg: Option<f64>,
+    /// `DewarpData`: the lens calibration DJI stores with the photo, without
+    /// its date prefix — `fx, fy, cx, cy, k1, k2, p1, p2, k3`: focal lengths
+    /// and principal point in pixels of the full-resolution photo, the
+    /// principal point measured from the photo centre, then OpenCV's
+    /// distortion coefficients. `None` unless all nine are finite numbers
+    /// with positive focal lengths.
+    pub dewarp_data: Option<[f64; 9]>,
+    /// `DewarpFlag`: 1 when the camera has already dewarped the pixels (the
+    /// `DewarpData` then describes the lens, not the image), 0 when not.
+    pub dewarp_flag: Option<f64>,
 }
 
 /// What a photo's header, EXIF and XMP say, read without decoding pixels.
@@ -857,6 +871,8 @@ pub fn parse_dji_xmp(xmp: &[u8]) -> Option<DjiXmp> {
         flight_yaw_deg: angle("FlightYawDegree"),
         flight_pitch_deg: angle("FlightPitchDegree"),
         flight_roll_deg: angle("FlightRollDegree"),
+        dewarp_data: dewarp_data(body),
+        dewarp_flag: dji_value(body, "DewarpFlag", 1.0).filter(|f| *f == 0.0 || *f == 1.0),
     };
     (dji != DjiXmp::default()).then_some(dji)
 }
@@ -881,9 +897,46 @@ fn dji_value(body: &[u8], name: &str, max_abs: f64) -> Option<f64> {
     None
 }
 
+/// The `DewarpData` calibration (see [`DjiXmp::dewarp_data`]): the first
+/// value of that name that is an optional `date;` and nine comma-separated
+/// decimals with positive focal lengths.
+fn dewarp_data(body: &[u8]) -> Option<[f64; 9]> {
+    let needle = b"drone-dji:DewarpData";
+    let mut from = 0;
+    while let Some(off) = body.get(from..).and_then(|b| find(b, needle)) {
+        let at = from + off;
+        from = at + needle.len();
+        let before = at.checked_sub(1).and_then(|i| body.get(i)).copied();
+        if !matches!(before, Some(b'<') | Some(b' ' | b'\t' | b'\r' | b'\n')) {
+            continue;
+        }
+        let Some(text) =
+            text_after_name(body.get(from..).unwrap_or_default(), MAX_XMP_DEWARP_BYTES)
+        else {
+            continue;
+        };
+        let numbers = text.rsplit(|&b| b == b';').next().unwrap_or(text);
+        let parsed: Vec<Option<f64>> =
+            numbers.split(|&b| b == b',').map(parse_signed_decimal).collect();
+        if parsed.len() == 9 && parsed.iter().all(Option::is_some) {
+            let v: [f64; 9] = std::array::from_fn(|i| parsed[i].unwrap_or(f64::NAN));
+            if v[0] > 0.0 && v[1] > 0.0 {
+                return Some(v);
+            }
+        }
+    }
+    None
+}
+
 /// The number after a property name: `="v"`, `='v'` or `>v<`, each with
 /// optional whitespace.
 fn value_after_name(rest: &[u8]) -> Option<f64> {
+    parse_signed_decimal(text_after_name(rest, MAX_XMP_VALUE_BYTES)?)
+}
+
+/// The text of a value after a property name (as [`value_after_name`]),
+/// at most `max_bytes` long.
+fn text_after_name(rest: &[u8], max_bytes: usize) -> Option<&[u8]> {
     let (&first, after) = rest.split_first()?;
     let (raw, terminator) = if first == b'>' {
         (after, b'<')
@@ -895,9 +948,9 @@ fn value_after_name(rest: &[u8]) -> Option<f64> {
         }
         (rest, quote)
     };
-    let window = raw.get(..MAX_XMP_VALUE_BYTES + 1).unwrap_or(raw);
+    let window = raw.get(..max_bytes + 1).unwrap_or(raw);
     let end = window.iter().position(|&b| b == terminator)?;
-    parse_signed_decimal(window.get(..end)?)
+    window.get(..end)
 }
 
 /// A decimal number with optional surrounding whitespace and one optional
@@ -1112,6 +1165,34 @@ mod tests {
         assert_eq!(parse_dji_xmp(xmp), None);
         assert_eq!(parse_dji_xmp(b""), None);
         assert_eq!(parse_dji_xmp(b"<drone-dji:FlightPitchDegree>"), None);
+    }
+
+    #[test]
+    fn dji_dewarp_data_and_flag() {
+        // As a Phantom 4 RTK writes them (attribute form, leading space, date prefix).
+        let xmp = br#"<x:xmpmeta> drone-dji:DewarpFlag="0"
+            drone-dji:DewarpData=" 2018-03-13;3659.780000000000,3653.170000000000,-7.710000000000,45.900000000000,-0.269478000000,0.115681000000,-0.000087561900,-0.000306177000,-0.035762800000"
+            </x:xmpmeta>"#;
+        let d = parse_dji_xmp(xmp).unwrap();
+        let v = d.dewarp_data.unwrap();
+        assert_eq!(v[0], 3659.78);
+        assert_eq!(v[3], 45.9);
+        assert_eq!(v[8], -0.0357628);
+        assert_eq!(d.dewarp_flag, Some(0.0));
+        // Element form without a date; the K6 variant is a different property.
+        let e = b"<drone-dji:DewarpDataK6>1,2,3</drone-dji:DewarpDataK6><drone-dji:DewarpData>3000,3000,0,0,-0.1,0,0,0,0</drone-dji:DewarpData>";
+        assert_eq!(parse_dji_xmp(e).unwrap().dewarp_data.unwrap()[4], -0.1);
+        // Eight numbers, a zero focal length, garbage or a flag of 2 are absent.
+        for bad in [
+            &br#"drone-dji:DewarpData="2020;1,1,0,0,0,0,0,0""#[..],
+            br#"drone-dji:DewarpData="0,1,0,0,0,0,0,0,0""#,
+            br#"drone-dji:DewarpData="3000,3000,0,0,x,0,0,0,0""#,
+            br#"drone-dji:DewarpFlag="2""#,
+        ] {
+            let mut xmp = b"<x:xmpmeta> ".to_vec();
+            xmp.extend_from_slice(bad);
+            assert_eq!(parse_dji_xmp(&xmp), None, "{}", String::from_utf8_lossy(bad));
+        }
     }
 
     #[test]

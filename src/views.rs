@@ -13,6 +13,11 @@
 //! yaw prior exists (the recorded yaw and yaw + 180°, since some DJI yaw tags
 //! are wrong by 180°).
 //!
+//! With a [`Lens`] ([`View::with_lens`]) the view's photo coordinates are the
+//! lens's *ideal* pixels: the input is sampled at the raw pixel each ray
+//! lands on, so the network sees the photo dewarped and every keypoint comes
+//! back in ideal pixels ([`crate::lens`] says why).
+//!
 //! Input pixels that fall outside the photo are black (0 before
 //! normalization), as the warped crops of training are. Where the scaled
 //! photo is larger than the input, a view is its centre crop, and
@@ -20,6 +25,7 @@
 
 use crate::error::{Error, Result};
 use crate::inference::{box_average_by, normalize_to_chw, Normalization};
+use crate::lens::Lens;
 use image::RgbImage;
 
 /// Photo pixels within this many network pixels of the photo's border (or
@@ -38,6 +44,10 @@ pub const MAX_COVERING_CROPS_PER_AXIS: u32 = 3;
 /// bounding box empty).
 pub const MIN_CROP_PHOTO_FRACTION: f64 = 0.15;
 
+/// Border samples per side of the photo's outline a lens-warped covering
+/// bounds ([`View::covering`]).
+const OUTLINE_SAMPLES_PER_SIDE: u32 = 16;
+
 /// A similarity from photo pixels to network-input pixels (see module docs).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct View {
@@ -52,6 +62,8 @@ pub struct View {
     /// The photo point (pixels) that lands on the input centre: the photo
     /// centre, or another point for the crops of a covering.
     pub centre_photo: [f64; 2],
+    /// The photo's lens, when its pixels are to be dewarped (module docs).
+    pub lens: Option<Lens>,
 }
 
 impl View {
@@ -73,7 +85,29 @@ impl View {
             ));
         }
         let centre_photo = centre_of(photo_size);
-        Ok(View { photo_size, input_size, scale, rotation_deg, centre_photo })
+        Ok(View { photo_size, input_size, scale, rotation_deg, centre_photo, lens: None })
+    }
+
+    /// This view seeing the photo through `lens` (module docs); `None`
+    /// keeps raw pixels. Errors ([`Error::BadInput`]) when the lens's camera
+    /// is not of the photo's size.
+    pub fn with_lens(self, lens: Option<Lens>) -> Result<View> {
+        if let Some(l) = &lens {
+            if (l.camera.width, l.camera.height) != self.photo_size {
+                return Err(Error::bad_input("view", "the lens is not of the photo's size"));
+            }
+        }
+        Ok(View { lens, ..self })
+    }
+
+    /// The raw photo pixel the network pixel `q` samples: [`View::to_photo`]
+    /// through the lens; `None` for a ray the lens maps nowhere.
+    pub fn to_raw(&self, q: [f64; 2]) -> Option<[f64; 2]> {
+        let p = self.to_photo(q);
+        match &self.lens {
+            Some(l) => l.distort_px(p),
+            None => Some(p),
+        }
     }
 
     fn centres(&self) -> ([f64; 2], [f64; 2]) {
@@ -84,8 +118,9 @@ impl View {
     /// inputs together show the whole photo: the turned, scaled photo's
     /// bounding box cut into `n × m` evenly overlapping inputs (at most
     /// [`MAX_COVERING_CROPS_PER_AXIS`] a side, crops seeing less than
-    /// [`MIN_CROP_PHOTO_FRACTION`] photo left out). A photo that fits the
-    /// input gives this view alone, unchanged. The network sees the photo at
+    /// [`MIN_CROP_PHOTO_FRACTION`] photo left out; with a lens, the box of
+    /// the photo's outline in ideal pixels, whose corners a barrel lens
+    /// pushes out). A photo that fits the input gives this view alone, unchanged. The network sees the photo at
     /// the tiles' scale, so where the photo is larger than the input a single
     /// view would drop its edges (a Brighton photo at 50 m tiles: 27 % of its
     /// width).
@@ -93,8 +128,18 @@ impl View {
         let (c, s) = self.cos_sin();
         let (w, h) = (f64::from(self.photo_size.0), f64::from(self.photo_size.1));
         let (iw, ih) = (f64::from(self.input_size.0), f64::from(self.input_size.1));
-        let bw = self.scale * (w * c.abs() + h * s.abs());
-        let bh = self.scale * (w * s.abs() + h * c.abs());
+        let cn = centre_of(self.input_size);
+        // The box's centre offset from the input centre, and its size, input pixels.
+        let (centre_offset, bw, bh) = match self.ideal_outline_box() {
+            Some([x0, y0, x1, y1]) => {
+                ([(x0 + x1) / 2.0 - cn[0], (y0 + y1) / 2.0 - cn[1]], x1 - x0, y1 - y0)
+            }
+            None => (
+                [0.0, 0.0],
+                self.scale * (w * c.abs() + h * s.abs()),
+                self.scale * (w * s.abs() + h * c.abs()),
+            ),
+        };
         let count = |b: f64, i: f64| {
             let n = (b / i).ceil();
             if n.is_finite() && n > 1.0 {
@@ -116,11 +161,11 @@ impl View {
             let span = (b - i).max(0.0);
             (0..n).map(|k| -span / 2.0 + span * f64::from(k) / f64::from(n - 1)).collect()
         };
-        let cn = centre_of(self.input_size);
         let mut crops = Vec::new();
         for &oy in &offsets(ny, bh, ih) {
             for &ox in &offsets(nx, bw, iw) {
-                let centre_photo = self.to_photo([cn[0] + ox, cn[1] + oy]);
+                let centre_photo =
+                    self.to_photo([cn[0] + centre_offset[0] + ox, cn[1] + centre_offset[1] + oy]);
                 let crop = View { centre_photo, ..*self };
                 if crop.photo_fraction() >= MIN_CROP_PHOTO_FRACTION {
                     crops.push(crop);
@@ -132,6 +177,26 @@ impl View {
         } else {
             crops
         }
+    }
+
+    /// With a lens: the input-pixel bounding box `[x0, y0, x1, y1]` of the
+    /// photo's outline in ideal pixels (its border sampled every
+    /// [`OUTLINE_SAMPLES_PER_SIDE`]th of a side); `None` without a lens or
+    /// where the outline cannot be undistorted.
+    fn ideal_outline_box(&self) -> Option<[f64; 4]> {
+        let lens = self.lens.as_ref()?;
+        let (w, h) = (f64::from(self.photo_size.0) - 0.5, f64::from(self.photo_size.1) - 0.5);
+        let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+        let n = OUTLINE_SAMPLES_PER_SIDE;
+        for i in 0..=n {
+            let t = f64::from(i) / f64::from(n);
+            let (x, y) = (-0.5 + t * (w + 0.5), -0.5 + t * (h + 0.5));
+            for raw in [[x, -0.5], [x, h], [-0.5, y], [w, y]] {
+                let q = self.to_input(lens.undistort_px(raw)?);
+                b = [b[0].min(q[0]), b[1].min(q[1]), b[2].max(q[0]), b[3].max(q[1])];
+            }
+        }
+        Some(b)
     }
 
     /// Fraction of the input's pixels that see the photo, sampled on a 16 × 16 grid.
@@ -146,9 +211,9 @@ impl View {
                     (f64::from(i) + 0.5) * iw / f64::from(N) - 0.5,
                     (f64::from(j) + 0.5) * ih / f64::from(N) - 0.5,
                 ];
-                let p = self.to_photo(q);
-                inside +=
-                    u32::from(p[0] >= -0.5 && p[1] >= -0.5 && p[0] <= w - 0.5 && p[1] <= h - 0.5);
+                inside += u32::from(self.to_raw(q).is_some_and(|p| {
+                    p[0] >= -0.5 && p[1] >= -0.5 && p[0] <= w - 0.5 && p[1] <= h - 0.5
+                }));
             }
         }
         f64::from(inside) / f64::from(N * N)
@@ -176,9 +241,10 @@ impl View {
     }
 
     /// True when the network pixel `q` sees the photo at least
-    /// [`VIEW_BORDER_MARGIN_NET_PX`] network pixels inside the photo's border.
+    /// [`VIEW_BORDER_MARGIN_NET_PX`] network pixels inside the photo's border
+    /// (raw pixels; the margin is not dewarped).
     pub fn sees_photo_interior(&self, q: [f64; 2]) -> bool {
-        let p = self.to_photo(q);
+        let Some(p) = self.to_raw(q) else { return false };
         let m = VIEW_BORDER_MARGIN_NET_PX / self.scale;
         let (w, h) = (f64::from(self.photo_size.0), f64::from(self.photo_size.1));
         p[0] >= m - 0.5 && p[1] >= m - 0.5 && p[0] <= w - 0.5 - m && p[1] <= h - 0.5 - m
@@ -250,7 +316,7 @@ pub fn render_view(photo: &ShrunkPhoto, view: &View, norm: &Normalization) -> Re
     let mut hwc = vec![0.0f32; w * h * 3];
     for v in 0..h {
         for u in 0..w {
-            let p = view.to_photo([u as f64, v as f64]);
+            let Some(p) = view.to_raw([u as f64, v as f64]) else { continue };
             let (x, y) = ((p[0] + 0.5) / f64::from(k) - 0.5, (p[1] + 0.5) / f64::from(k) - 0.5);
             if let Some(rgb) = bilinear(boxed, bw, bh, x, y) {
                 hwc[(v * w + u) * 3..(v * w + u) * 3 + 3].copy_from_slice(&rgb);
@@ -357,6 +423,43 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_dewarped_covering_shows_every_ray_of_the_photo() {
+        use crate::camera::Camera;
+        use crate::lens::{Distortion, Lens};
+        let cam = Camera::new(4000, 2250, 2340.0, 2340.0, 1999.5, 1124.5).unwrap();
+        let d = Distortion { k1: -0.25, k2: 0.1, ..Distortion::default() };
+        let lens = Lens::new(cam, d).unwrap();
+        for rot in [0.0, 42.9, 90.0] {
+            let v = View::new((4000, 2250), (224, 224), 0.0959, rot)
+                .unwrap()
+                .with_lens(Some(lens))
+                .unwrap();
+            let crops = v.covering();
+            let plain = View::new((4000, 2250), (224, 224), 0.0959, rot).unwrap().covering();
+            assert!(crops.len() >= plain.len(), "{rot}°: the barrel's corners reach farther");
+            for j in 0..=20 {
+                for i in 0..=20 {
+                    let raw = [f64::from(i) * 3999.0 / 20.0, f64::from(j) * 2249.0 / 20.0];
+                    let ideal = lens.undistort_px(raw).unwrap();
+                    let own = owning_crop(&crops, ideal).unwrap();
+                    let q = crops[own].to_input(ideal);
+                    assert!(
+                        (-0.5..=223.5).contains(&q[0]) && (-0.5..=223.5).contains(&q[1]),
+                        "{rot}°: raw {raw:?} at {q:?} in crop {own}"
+                    );
+                    // The input pixel samples that raw pixel.
+                    let back = crops[own].to_raw(q).unwrap();
+                    assert!((back[0] - raw[0]).abs() < 1e-6 && (back[1] - raw[1]).abs() < 1e-6);
+                }
+            }
+        }
+        let small = Camera::new(400, 225, 234.0, 234.0, 199.5, 112.0).unwrap();
+        let other = Lens::new(small, Distortion::default()).unwrap();
+        let v = View::new((4000, 2250), (224, 224), 0.0959, 0.0).unwrap();
+        assert!(v.with_lens(Some(other)).is_err(), "a lens of another size");
     }
 
     #[test]

@@ -192,6 +192,19 @@ fn bundle_then_locate_prints_the_documented_json_and_a_damaged_bundle_is_refused
         assert_eq!(json(&o)["kind"], "bad_input");
     }
 
+    // Distortion coefficients after the intrinsics: a model that folds inside the photo,
+    // and a list OpenCV does not define, are refused before any work.
+    for (bad, why) in [
+        ("--intrinsics=2340,2340,1999.5,1124.5,-0.9,0,0,0", "folds"),
+        ("--intrinsics=2340,2340,1999.5,1124.5,0.1,0.2,0.3", "give 4, 5 or 8"),
+    ] {
+        let o = locate(&[bad]);
+        assert_eq!(o.status.code(), Some(1), "{bad}");
+        let v = json(&o);
+        assert_eq!(v["kind"], "bad_input", "{v}");
+        assert!(v["error"].as_str().unwrap().contains(why), "{bad}: {v}");
+    }
+
     let bytes = std::fs::read(&bundle).unwrap();
     let cut = dir.join("cut.skyb");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();

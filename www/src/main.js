@@ -619,6 +619,8 @@ function show(job) {
         ...(Array.isArray(r.approximate) ? [el('dt', { text: 'Coarse hint' }), el('dd', { text: `${fmt(r.approximate[0], 6)}, ${fmt(r.approximate[1], 6)} (best tile's centre, not a fix)` })] : []), ...(r.photo_gps ? [el('dt', { text: "Photo's own GPS" }), el('dd', { text: `${fmt(r.photo_gps.lat, 7)}, ${fmt(r.photo_gps.lon, 7)}` })] : [])),
     );
   }
+  if (r.distortion) body.append(el('p', { class: 'lens', text: "The photo was dewarped by the lens calibration in its DJI metadata (DewarpData) before matching." }));
+  for (const n of Array.isArray(r.notes) ? r.notes : []) body.append(el('p', { class: 'lens', text: n }));
   const t = r.timings_ms || {};
   body.append(
     el('details', {}, el('summary', { text: `Timings: ${fmt(t.total, 0)} ms in the engine${job.wall_ms ? `, ${fmt(job.wall_ms, 0)} ms wall` : ''}` }), el('table', { class: 'timings' }, ...STAGES.map(([k, label]) => el('tr', {}, el('td', { text: label }), el('td', { class: 'mono', text: `${fmt(t[k], 1)} ms` }))))),

@@ -238,6 +238,10 @@ struct PhotoReport {
     metadata: PhotoMetadata,
     camera: Camera,
     intrinsics_source: skyloc::camera::IntrinsicsSource,
+    /// The DJI `DewarpData` lens `locate` would dewarp by, if any.
+    lens: Option<skyloc::lens::Lens>,
+    /// Why a `DewarpData` calibration would be ignored.
+    lens_note: Option<String>,
 }
 
 fn photo_report(path: &Path) -> Result<PhotoReport> {
@@ -251,7 +255,19 @@ fn photo_report(path: &Path) -> Result<PhotoReport> {
         metadata.model.as_deref(),
     )
     .with_context(|| path.display())?;
-    Ok(PhotoReport { path: path.display().to_string(), metadata, camera, intrinsics_source })
+    let (lens, lens_note) = match skyloc::localize::dji_lens(&metadata, &camera, intrinsics_source)
+    {
+        Ok(l) => (l, None),
+        Err(why) => (None, Some(why)),
+    };
+    Ok(PhotoReport {
+        path: path.display().to_string(),
+        metadata,
+        camera,
+        intrinsics_source,
+        lens,
+        lens_note,
+    })
 }
 
 fn cmd_photo(photos: &[PathBuf], json: bool) -> Result<()> {
@@ -285,7 +301,14 @@ fn cmd_photo(photos: &[PathBuf], json: bool) -> Result<()> {
             "  camera     fx {:.1} fy {:.1} cx {:.1} cy {:.1} px ({:?})",
             c.fx, c.fy, c.cx, c.cy, r.intrinsics_source
         );
-        for n in &m.notes {
+        if let Some(l) = &r.lens {
+            let (c, d) = (&l.camera, &l.distortion);
+            println!(
+                "  lens       DewarpData fx {:.1} fy {:.1} cx {:.1} cy {:.1} px, k1 {} k2 {} p1 {} p2 {} k3 {} (locate dewarps by it)",
+                c.fx, c.fy, c.cx, c.cy, d.k1, d.k2, d.p1, d.p2, d.k3
+            );
+        }
+        for n in m.notes.iter().chain(&r.lens_note) {
             println!("  note       {n}");
         }
     }

@@ -10,6 +10,7 @@ use skyloc::bundle::{write_bundle, Bundle, BundleLimits, TilingInfo};
 use skyloc::features::Extractor;
 use skyloc::geo::{from_utm, to_utm, LatLon, LocalFrame, Utm, UtmZone};
 use skyloc::georef::{load_region_folder_with, Crs, RegionOptions};
+use skyloc::lens::Distortion;
 use skyloc::localize::{
     horizontal_distance_m, Localizer, LocateOptions, LocateReport, Observer, Progress, RerankPrior,
     RotationSearch,
@@ -97,10 +98,15 @@ pub struct PipelineArgs {
     /// Query keypoints kept per view (per crop of a photo described whole).
     #[arg(long, default_value_t = skyloc::localize::DEFAULT_QUERY_KEYPOINTS)]
     pub query_keypoints: usize,
-    /// Calibrated intrinsics instead of the EXIF estimate: `fx,fy,cx,cy` (photo pixels) or a
-    /// JSON file with a 3×3 `"intrinsics"` (OpenCV K, as OrthoLoC's) or `fx`, `fy`, `cx`, `cy`.
+    /// Calibrated intrinsics instead of the EXIF estimate: `fx,fy,cx,cy` (photo pixels), optionally
+    /// followed by OpenCV's distortion coefficients `k1,k2,p1,p2[,k3[,k4,k5,k6]]`, or a JSON file
+    /// with a 3×3 `"intrinsics"` (OpenCV K, as OrthoLoC's) or `fx`, `fy`, `cx`, `cy`, and
+    /// optionally `"distortion"` (or `"dist_coeffs"`): a list of 4, 5 or 8 coefficients.
     #[arg(long)]
     pub intrinsics: Option<String>,
+    /// Do not dewarp photos by the lens calibration in their DJI XMP (`DewarpData`).
+    #[arg(long)]
+    pub no_dewarp: bool,
 }
 
 impl PipelineArgs {
@@ -138,6 +144,7 @@ impl PipelineArgs {
             }
             fix.merge_radius_m = Some(r);
         }
+        let calibration = self.intrinsics.as_deref().map(parse_intrinsics).transpose()?;
         let o = LocateOptions {
             fix,
             rerank: RerankParams {
@@ -172,7 +179,9 @@ impl PipelineArgs {
             query_keypoints: self.query_keypoints,
             min_candidate_inliers: self.min_tile_inliers,
             min_confirming_tiles: self.min_confirming_tiles,
-            intrinsics: self.intrinsics.as_deref().map(parse_intrinsics).transpose()?,
+            intrinsics: calibration.map(|c| c.0),
+            distortion: calibration.and_then(|c| c.1),
+            dewarp: !self.no_dewarp,
             ..LocateOptions::default()
         };
         Ok(o)
@@ -201,13 +210,22 @@ impl PipelineArgs {
     }
 }
 
-/// `fx,fy,cx,cy`, or a JSON file holding a 3×3 `"intrinsics"` (OpenCV K) or
-/// `fx`, `fy`, `cx`, `cy` numbers.
-fn parse_intrinsics(arg: &str) -> Result<[f64; 4]> {
+/// `fx,fy,cx,cy[,k1,k2,p1,p2[,k3[,k4,k5,k6]]]`, or a JSON file holding a 3×3
+/// `"intrinsics"` (OpenCV K) or `fx`, `fy`, `cx`, `cy` numbers, and optionally
+/// `"distortion"` / `"dist_coeffs"` (OpenCV's 4, 5 or 8 coefficients).
+fn parse_intrinsics(arg: &str) -> Result<([f64; 4], Option<Distortion>)> {
     let what = "--intrinsics";
     let numbers: Vec<Option<f64>> = arg.split(',').map(|t| t.trim().parse::<f64>().ok()).collect();
-    if numbers.len() == 4 && numbers.iter().all(Option::is_some) {
-        return Ok(std::array::from_fn(|i| numbers[i].unwrap_or(f64::NAN)));
+    if numbers.len() >= 4 && numbers.iter().all(Option::is_some) {
+        let v: Vec<f64> = numbers.into_iter().flatten().collect();
+        let k = [v[0], v[1], v[2], v[3]];
+        let distortion = match v.get(4..) {
+            Some(rest) if !rest.is_empty() => {
+                Some(Distortion::from_opencv(rest).with_context(|| what.to_string())?)
+            }
+            _ => None,
+        };
+        return Ok((k, distortion));
     }
     let path = Path::new(arg);
     let text = String::from_utf8(read_file(path)?)
@@ -232,12 +250,26 @@ fn parse_intrinsics(arg: &str) -> Result<[f64; 4]> {
             _ => None,
         }
     };
-    found.ok_or_else(|| {
+    let shown = format!("{what} {}", path.display());
+    let k = found.ok_or_else(|| {
         Error::bad_input(
-            format!("{what} {}", path.display()),
+            shown.clone(),
             "need a 3×3 \"intrinsics\" K without skew, or numbers fx, fy, cx, cy",
         )
-    })
+    })?;
+    let coefficients =
+        ["distortion", "dist_coeffs"].iter().map(|key| &v[*key]).find(|d| !d.is_null());
+    let distortion = match coefficients {
+        None => None,
+        Some(d) => {
+            let list: Option<Vec<f64>> = d.as_array().and_then(|a| a.iter().map(num).collect());
+            let list = list.ok_or_else(|| {
+                Error::bad_input(shown.clone(), "\"distortion\" must be a list of numbers")
+            })?;
+            Some(Distortion::from_opencv(&list).with_context(|| shown.clone())?)
+        }
+    };
+    Ok((k, distortion))
 }
 
 /// A world → camera pose `{"pose_w2c": [[R | t] rows]}` (OrthoLoC's
