@@ -127,9 +127,12 @@ pub struct Fix {
     /// RMS reprojection error of the inliers in photo pixels.
     pub rmse_px: Option<f64>,
     /// East/north covariance of the position, m² (localized only): the
-    /// PnP's first-order covariance under independent pixel noise plus, on
-    /// each axis, the variance of [`REFERENCE_PIXEL_STD`] ground pixels of
-    /// the coarsest pooled tile.
+    /// PnP's first-order covariance under independent pixel noise, or its
+    /// jackknife over photo regions where that is larger
+    /// ([`reported_covariance`]), plus, on each axis, the variance of
+    /// [`REFERENCE_PIXEL_STD`] ground pixels of the coarsest pooled tile.
+    /// The trust checks use the first-order one (`σ` in
+    /// [`PnpParams::max_position_std_m`]).
     pub covariance_en_m2: Option<[[f64; 2]; 2]>,
     /// Plain-language reason when not localized.
     pub reason: Option<String>,
@@ -496,6 +499,25 @@ pub fn position_fix(
     Ok(fix)
 }
 
+/// The covariance a solution reports: its first-order covariance, or its
+/// jackknife ([`crate::pnp::PnpSolution::jackknife_covariance_en_m2`]) when
+/// that has the larger largest eigenvalue. Measured on the OrthoLoC frame
+/// (`docs/results_notes.md`, session 12): the first-order σ of 2.2 m
+/// covered neither a candidate model's 8.65 m error nor the 25.4 m of the
+/// other date's orthophoto; the errors there are shared by whole parts of
+/// the view (buildings off the ground plane), which only a re-fit without
+/// them reveals.
+pub fn reported_covariance(s: &crate::pnp::PnpSolution) -> [[f64; 2]; 2] {
+    let largest = |[[a, b], [_, d]]: [[f64; 2]; 2]| {
+        let half = (a - d) / 2.0;
+        (a + d) / 2.0 + (half * half + b * b).sqrt()
+    };
+    match s.jackknife_covariance_en_m2 {
+        Some(j) if largest(j) > largest(s.covariance_en_m2) => j,
+        _ => s.covariance_en_m2,
+    }
+}
+
 /// `cov` with `variance` (m²) added on both axes.
 fn add_isotropic_variance(cov: &mut [[f64; 2]; 2], variance: f64) {
     cov[0][0] += variance;
@@ -599,7 +621,7 @@ fn solve_in_frame(
             fix.tilt_deg = Some(s.tilt_deg);
             fix.inliers = s.inliers.len();
             fix.rmse_px = Some(s.rmse_px);
-            fix.covariance_en_m2 = Some(s.covariance_en_m2);
+            fix.covariance_en_m2 = Some(reported_covariance(&s));
             fix.footprint_latlon =
                 ground_footprint(&s.pose, s.centre_m, camera, params.image_corners_px, frame);
             fix.reason = None;

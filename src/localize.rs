@@ -459,7 +459,8 @@ pub struct LocateReport {
     /// RMS reprojection error of the inliers, photo pixels.
     pub rmse_px: Option<f64>,
     /// East/north position covariance, m² ([`crate::fix::Fix::covariance_en_m2`]:
-    /// pixel noise plus a floor of one reference pixel per axis).
+    /// pixel noise, or its jackknife over photo regions where larger, plus a
+    /// floor of one reference pixel per axis).
     pub covariance_m2: Option<[[f64; 2]; 2]>,
     /// Ground footprint corners `[lat, lon]` (TL, TR, BR, BL of the photo).
     pub footprint: Option<Vec<[f64; 2]>>,

@@ -47,8 +47,9 @@ use nalgebra::{Matrix3, Matrix4, Vector4};
 
 use crate::camera::Camera;
 use crate::pnp::{
-    inlier_quality_check, ransac_iterations_needed, Correspondence, PnpOutcome, PnpParams,
-    PnpRejection, PnpSolution, Pose, MAX_CORRESPONDENCES, MAX_INLIER_REFINEMENTS,
+    inlier_quality_check, jackknife_covariance, leave_one_cell_out, ransac_iterations_needed,
+    Correspondence, PnpOutcome, PnpParams, PnpRejection, PnpSolution, Pose, MAX_CORRESPONDENCES,
+    MAX_INLIER_REFINEMENTS,
 };
 use crate::rng::SplitMix64;
 use crate::{Error, Result};
@@ -425,6 +426,12 @@ fn solution(
         ja[0][0], ja[0][1], jb[0][0], jb[0][1], ja[1][0], ja[1][1], jb[1][0], jb[1][1],
     );
     let cen = j * cov * j.transpose();
+    let centres: Vec<[f64; 2]> = leave_one_cell_out(inliers, |i| problem.px[i], problem.camera)
+        .iter()
+        .filter_map(|subset| fit(problem, subset))
+        .filter_map(|t| C64 { re: -t.beta.re, im: -t.beta.im }.div(t.alpha))
+        .map(|c| [c.re, c.im])
+        .collect();
     Some(PnpSolution {
         heading_deg: pose.heading_deg(),
         tilt_deg: 0.0,
@@ -433,6 +440,7 @@ fn solution(
         inliers: inliers.to_vec(),
         rmse_px: (ssr_px / n.max(1) as f64).sqrt(),
         covariance_en_m2: [[cen[(0, 0)], cen[(0, 1)]], [cen[(1, 0)], cen[(1, 1)]]],
+        jackknife_covariance_en_m2: jackknife_covariance(&centres),
         iterations,
     })
 }
@@ -568,6 +576,31 @@ mod tests {
         let rms = (errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64).sqrt();
         let mean_std = stds.iter().sum::<f64>() / stds.len() as f64;
         assert!((rms / mean_std - 1.0).abs() < 0.3, "scatter {rms} m vs predicted σ {mean_std} m");
+    }
+
+    #[test]
+    fn a_shared_error_in_part_of_the_photo_is_covered_by_the_jackknife_only() {
+        // The ground under the left third of the photo registered 0.5 m off (a
+        // misplaced tile), with 1 px noise: the pose moves, and only the region
+        // jackknife's covariance is as large as that move.
+        let (camera, truth, mut pts) = scene(0.0, 0.0, 40.0, 20.0);
+        let mut rng = SplitMix64::new(9);
+        for c in &mut pts {
+            c.image_px[0] += 3.46 * (rng.next_f64() - 0.5);
+            c.image_px[1] += 3.46 * (rng.next_f64() - 0.5);
+            if c.image_px[0] < 333.0 {
+                c.world_m[0] += 0.5;
+            }
+        }
+        let out =
+            solve_nadir_pnp(&pts, &camera, &PnpParams::default(), &NadirPrior::default()).unwrap();
+        let PnpOutcome::Solved(s) = out else { panic!("{out:?}") };
+        let err = (s.centre_m[0] - truth.centre()[0]).hypot(s.centre_m[1] - truth.centre()[1]);
+        let sigma = |c: [[f64; 2]; 2]| (c[0][0] + c[1][1]).sqrt();
+        let first = sigma(s.covariance_en_m2);
+        let jack = sigma(s.jackknife_covariance_en_m2.unwrap());
+        assert!(err > 2.45 * first, "error {err} m, first-order σ {first} m");
+        assert!(err < 2.45 * jack, "error {err} m, jackknife σ {jack} m");
     }
 
     #[test]

@@ -388,6 +388,69 @@ fn wrap_degrees(a: f64) -> f64 {
     }
 }
 
+/// Cells per side of the photo grid that groups a solution's inliers for the
+/// jackknife ([`PnpSolution::jackknife_covariance_en_m2`]): coarse enough
+/// that each cell holds a region's shared error, fine enough to have several
+/// groups when the map covers part of the photo (the Brighton edge photos'
+/// inliers fill 3–5 of the 9 cells).
+pub const JACKKNIFE_GRID: u32 = 3;
+
+/// Fewest groups (cells holding inliers) a jackknife needs.
+pub const JACKKNIFE_MIN_GROUPS: usize = 3;
+
+/// The inliers left when each [`JACKKNIFE_GRID`]² photo cell's are left
+/// out, one list per cell that holds any; `px(i)` is inlier `i`'s pixel in
+/// `camera`'s image (cells clamp pixels outside it).
+pub(crate) fn leave_one_cell_out(
+    inliers: &[usize],
+    px: impl Fn(usize) -> [f64; 2],
+    camera: &Camera,
+) -> Vec<Vec<usize>> {
+    let g = JACKKNIFE_GRID.max(1);
+    let cell_of = |p: [f64; 2]| {
+        let along = |v: f64, size: u32| {
+            let t = ((v + 0.5) / f64::from(size.max(1)) * f64::from(g)).floor();
+            if t.is_finite() {
+                t.clamp(0.0, f64::from(g - 1)) as u32
+            } else {
+                0
+            }
+        };
+        along(p[1], camera.height) * g + along(p[0], camera.width)
+    };
+    let cells: Vec<u32> = inliers.iter().map(|&i| cell_of(px(i))).collect();
+    let mut present: Vec<u32> = cells.clone();
+    present.sort_unstable();
+    present.dedup();
+    present
+        .iter()
+        .map(|&c| inliers.iter().zip(&cells).filter(|(_, &k)| k != c).map(|(&i, _)| i).collect())
+        .collect()
+}
+
+/// Delete-one-group jackknife covariance `(g − 1)/g · Σ (cᵢ − c̄)(cᵢ − c̄)ᵀ`
+/// of the `(east, north)` centres `centres` fitted without each of `g`
+/// groups; `None` for fewer than [`JACKKNIFE_MIN_GROUPS`] centres or a
+/// non-finite one.
+pub fn jackknife_covariance(centres: &[[f64; 2]]) -> Option<[[f64; 2]; 2]> {
+    let g = centres.len();
+    if g < JACKKNIFE_MIN_GROUPS || centres.iter().flatten().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let n = g as f64;
+    let mean = [0, 1].map(|k| centres.iter().map(|c| c[k]).sum::<f64>() / n);
+    let mut cov = [[0.0; 2]; 2];
+    for c in centres {
+        let d = [c[0] - mean[0], c[1] - mean[1]];
+        for (a, row) in cov.iter_mut().enumerate() {
+            for (b, v) in row.iter_mut().enumerate() {
+                *v += (n - 1.0) / n * d[a] * d[b];
+            }
+        }
+    }
+    Some(cov)
+}
+
 /// A refined camera pose with its quality figures.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct PnpSolution {
@@ -410,6 +473,16 @@ pub struct PnpSolution {
     /// Covariance (m²) of the centre's (east, north), `σ²(JᵀJ)⁻¹` with
     /// `σ² = SSR / (2n − 6)`; first order, assumes i.i.d. pixel noise.
     pub covariance_en_m2: [[f64; 2]; 2],
+    /// Delete-one-group jackknife covariance (m²) of the centre's (east,
+    /// north): the inliers grouped by the [`JACKKNIFE_GRID`]² photo cells
+    /// their keypoints lie in, the pose re-fitted without each group
+    /// ([`jackknife_covariance`]). Errors that are shared within a part of
+    /// the photo — matches on buildings off the ground plane, an
+    /// uncorrected lens, a tile registered a little off — move the pose
+    /// when that part is left out, which the first-order covariance, built
+    /// on independent pixel noise, does not see. `None` with fewer than
+    /// [`JACKKNIFE_MIN_GROUPS`] cells holding inliers.
+    pub jackknife_covariance_en_m2: Option<[[f64; 2]; 2]>,
     /// RANSAC samples drawn (degenerate ones included).
     pub iterations: u32,
 }
@@ -685,7 +758,7 @@ pub fn solve_planar_pnp(
         return untrusted(rejection);
     };
 
-    let solution = make_solution(&problem, &fit, ransac.iterations);
+    let solution = make_solution(&problem, &fit, ransac.iterations, params.lm_max_iterations);
     let rejection = trust_check(&problem, &fit, &solution, params, needed);
     Ok(match rejection {
         None => PnpOutcome::Solved(solution),
@@ -1181,7 +1254,14 @@ fn refine(problem: &Problem, start: LocalPose, thr2: f64, max_iter: u32) -> Opti
     Some(fit)
 }
 
-fn make_solution(problem: &Problem, fit: &LmFit, iterations: u32) -> PnpSolution {
+fn make_solution(problem: &Problem, fit: &LmFit, iterations: u32, max_iter: u32) -> PnpSolution {
+    let centres: Vec<[f64; 2]> =
+        leave_one_cell_out(&fit.inliers, |i| problem.px[i], problem.camera)
+            .iter()
+            .filter(|subset| subset.len() >= MIN_SAMPLE_SIZE)
+            .filter_map(|subset| levenberg_marquardt(problem, fit.pose, subset, max_iter))
+            .map(|f| [f.pose.c.x, f.pose.c.y])
+            .collect();
     let pose = problem.to_world_pose(&fit.pose);
     let n = fit.inliers.len();
     let dof = (2 * n).saturating_sub(6).max(1) as f64;
@@ -1199,6 +1279,7 @@ fn make_solution(problem: &Problem, fit: &LmFit, iterations: u32) -> PnpSolution
         inliers: fit.inliers.clone(),
         rmse_px: (fit.ssr / n.max(1) as f64).sqrt(),
         covariance_en_m2,
+        jackknife_covariance_en_m2: jackknife_covariance(&centres),
         iterations,
     }
 }
@@ -1397,6 +1478,56 @@ mod tests {
     fn rotation_angle(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
         let m = a.transpose() * b;
         (((m.trace() - 1.0) / 2.0).clamp(-1.0, 1.0)).acos()
+    }
+
+    #[test]
+    fn jackknife_covariance_is_the_scaled_scatter_of_the_group_fits() {
+        let cov = jackknife_covariance(&[[0.0, 0.0], [2.0, 0.0], [0.0, 2.0]]).unwrap();
+        let want = [[16.0 / 9.0, -8.0 / 9.0], [-8.0 / 9.0, 16.0 / 9.0]];
+        for a in 0..2 {
+            for b in 0..2 {
+                assert!((cov[a][b] - want[a][b]).abs() < 1e-12, "{cov:?}");
+            }
+        }
+        assert_eq!(jackknife_covariance(&[[0.0, 0.0], [1.0, 1.0]]), None);
+        assert_eq!(jackknife_covariance(&[[0.0, 0.0], [1.0, 1.0], [f64::NAN, 0.0]]), None);
+        // Groups are the photo cells that hold inliers; each list leaves one out.
+        let cam = cam1000();
+        let px = [[10.0, 10.0], [990.0, 10.0], [20.0, 20.0], [500.0, 740.0]];
+        let sets = leave_one_cell_out(&[0, 1, 2, 3], |i| px[i], &cam);
+        assert_eq!(sets, vec![vec![1, 3], vec![0, 2, 3], vec![0, 1, 2]]);
+    }
+
+    #[test]
+    fn a_shared_error_in_part_of_the_view_is_covered_by_the_jackknife_only() {
+        // A tilted view whose left third sees ground registered 3 m off (a tile
+        // misplaced, or matches on a roof): the pose moves by more than the
+        // first-order covariance of 1 px noise allows; the region jackknife sees it.
+        let cam = cam1000();
+        let truth = look_pose(30.0, 25.0, [0.0, 0.0, 80.0]);
+        let mut sc = scene(&cam, &truth, 240, 1.0, 0.0, 11);
+        for c in sc.corr.iter_mut().filter(|c| c.image_px[0] < 333.0) {
+            c.world_m[1] += 3.0;
+        }
+        let out = solve_planar_pnp(&sc.corr, &cam, &params_for(&cam)).unwrap();
+        let PnpOutcome::Solved(s) = out else { panic!("{out:?}") };
+        let err = (s.centre_m[0] - truth.centre()[0]).hypot(s.centre_m[1] - truth.centre()[1]);
+        let sigma = |c: [[f64; 2]; 2]| {
+            let half = (c[0][0] - c[1][1]) / 2.0;
+            ((c[0][0] + c[1][1]) / 2.0 + (half * half + c[0][1] * c[0][1]).sqrt()).sqrt()
+        };
+        let first = sigma(s.covariance_en_m2);
+        let jack = sigma(s.jackknife_covariance_en_m2.unwrap());
+        assert!(err > 2.45 * first, "error {err} m, first-order σ {first} m");
+        assert!(err < 2.45 * jack, "error {err} m, jackknife σ {jack} m");
+        // Without the shared error the two agree in size.
+        let clean = scene(&cam, &truth, 240, 1.0, 0.0, 11);
+        let PnpOutcome::Solved(c) = solve_planar_pnp(&clean.corr, &cam, &params_for(&cam)).unwrap()
+        else {
+            panic!("clean scene not solved")
+        };
+        let ratio = sigma(c.jackknife_covariance_en_m2.unwrap()) / sigma(c.covariance_en_m2);
+        assert!((0.3..3.0).contains(&ratio), "jackknife / first-order σ {ratio}");
     }
 
     #[test]
