@@ -7,7 +7,8 @@
 #   4. wasm-bindgen-test in headless Debian Chromium (native vs wasm parity)
 #   5. Python oracle tests: OpenCV / pyproj against our answers on the same inputs
 #   6. the browser demo end to end (scripts/web-test.sh): page build (WASM + default bundle),
-#      Playwright driving headless Chromium, real photo, bad files, no off-origin request
+#      Playwright driving headless Chromium, real photo, bad files, a photo to dewarp, no
+#      off-origin request
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -42,4 +43,9 @@ step "Python oracle tests (OpenCV, pyproj)"
 step "browser demo end to end (Playwright, headless Chromium)"
 # Real Brighton photos must be localized within 10 m of their EXIF GNSS in the page
 # (SKYLOC_E2E_REQUIRE_FIX=0 relaxes that to "a status is shown", e.g. while trying a weaker model).
-bash scripts/web-test.sh
+# One of them is also seen through a barrel lens whose coefficients are in its XMP (made by OpenCV
+# into a temporary folder, never the repository): the worker must dewarp it.
+LENS_DIR="$(mktemp -d)"
+trap 'rm -rf "$LENS_DIR"' EXIT
+"$VENV/bin/python" tests/oracle/lens_photo.py "$SKYLOC_DATA/brighton-beach/images/DJI_0033.JPG" "$LENS_DIR/DJI_0033-barrel.jpg"
+bash scripts/web-test.sh --lens-photo "$LENS_DIR/DJI_0033-barrel.jpg"

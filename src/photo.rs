@@ -878,6 +878,33 @@ pub fn parse_dji_xmp(xmp: &[u8]) -> Option<DjiXmp> {
 }
 
 fn dji_value(body: &[u8], name: &str, max_abs: f64) -> Option<f64> {
+    first_dji_property(body, name, MAX_XMP_VALUE_BYTES, |text| {
+        parse_signed_decimal(text).filter(|v| v.abs() <= max_abs)
+    })
+}
+
+/// The `DewarpData` calibration (see [`DjiXmp::dewarp_data`]): the first
+/// value of that name that is an optional `date;` and nine comma-separated
+/// decimals with positive focal lengths.
+fn dewarp_data(body: &[u8]) -> Option<[f64; 9]> {
+    first_dji_property(body, "DewarpData", MAX_XMP_DEWARP_BYTES, |text| {
+        let numbers = text.rsplit(|&b| b == b';').next().unwrap_or(text);
+        let parsed: Vec<f64> =
+            numbers.split(|&b| b == b',').map(parse_signed_decimal).collect::<Option<_>>()?;
+        let v: [f64; 9] = parsed.try_into().ok()?;
+        (v[0] > 0.0 && v[1] > 0.0).then_some(v)
+    })
+}
+
+/// The first `drone-dji:{name}` property (attribute or element, preceded by
+/// `<` or whitespace) whose value text, at most `max_bytes` long, `parse`
+/// accepts.
+fn first_dji_property<T>(
+    body: &[u8],
+    name: &str,
+    max_bytes: usize,
+    parse: impl Fn(&[u8]) -> Option<T>,
+) -> Option<T> {
     let needle = format!("drone-dji:{name}");
     let needle = needle.as_bytes();
     let mut from = 0;
@@ -888,54 +915,17 @@ fn dji_value(body: &[u8], name: &str, max_abs: f64) -> Option<f64> {
         if !matches!(before, Some(b'<') | Some(b' ' | b'\t' | b'\r' | b'\n')) {
             continue;
         }
-        if let Some(v) = value_after_name(body.get(from..).unwrap_or_default()) {
-            if v.is_finite() && v.abs() <= max_abs {
-                return Some(v);
-            }
+        if let Some(v) =
+            text_after_name(body.get(from..).unwrap_or_default(), max_bytes).and_then(&parse)
+        {
+            return Some(v);
         }
     }
     None
 }
 
-/// The `DewarpData` calibration (see [`DjiXmp::dewarp_data`]): the first
-/// value of that name that is an optional `date;` and nine comma-separated
-/// decimals with positive focal lengths.
-fn dewarp_data(body: &[u8]) -> Option<[f64; 9]> {
-    let needle = b"drone-dji:DewarpData";
-    let mut from = 0;
-    while let Some(off) = body.get(from..).and_then(|b| find(b, needle)) {
-        let at = from + off;
-        from = at + needle.len();
-        let before = at.checked_sub(1).and_then(|i| body.get(i)).copied();
-        if !matches!(before, Some(b'<') | Some(b' ' | b'\t' | b'\r' | b'\n')) {
-            continue;
-        }
-        let Some(text) =
-            text_after_name(body.get(from..).unwrap_or_default(), MAX_XMP_DEWARP_BYTES)
-        else {
-            continue;
-        };
-        let numbers = text.rsplit(|&b| b == b';').next().unwrap_or(text);
-        let parsed: Vec<Option<f64>> =
-            numbers.split(|&b| b == b',').map(parse_signed_decimal).collect();
-        if parsed.len() == 9 && parsed.iter().all(Option::is_some) {
-            let v: [f64; 9] = std::array::from_fn(|i| parsed[i].unwrap_or(f64::NAN));
-            if v[0] > 0.0 && v[1] > 0.0 {
-                return Some(v);
-            }
-        }
-    }
-    None
-}
-
-/// The number after a property name: `="v"`, `='v'` or `>v<`, each with
-/// optional whitespace.
-fn value_after_name(rest: &[u8]) -> Option<f64> {
-    parse_signed_decimal(text_after_name(rest, MAX_XMP_VALUE_BYTES)?)
-}
-
-/// The text of a value after a property name (as [`value_after_name`]),
-/// at most `max_bytes` long.
+/// The text of a value after a property name: `="v"`, `='v'` or `>v<`,
+/// each with optional whitespace, at most `max_bytes` long.
 fn text_after_name(rest: &[u8], max_bytes: usize) -> Option<&[u8]> {
     let (&first, after) = rest.split_first()?;
     let (raw, terminator) = if first == b'>' {

@@ -41,6 +41,7 @@ function parseArgs(argv) {
     else if (k === '--bench-ort') a.benchOrt = Number(argv[++i] || 10);
     else if (k === '--mock') a.mock = true;
     else if (k === '--photo') a.photo = argv[++i];
+    else if (k === '--lens-photo') a.lensPhoto = argv[++i];
     else if (k === '--headed') a.headed = true;
     else if (k === '--dist') a.dist = path.resolve(argv[++i]);
     else if (k === '--chromium') a.chromium = argv[++i];
@@ -465,6 +466,18 @@ async function e2eSteps(page, context, rec, origin) {
       await page.uncheck('#off-ground');
       checkFix(`${off.name} with the take-off switch`, freed, gt.get(p1.name));
     } else note('altitude switch', `${p1.name} has no XMP relative altitude of the expected form; step skipped`);
+  }
+
+  // 7b. (real engine, --lens-photo) DJI_0033 through a barrel lens, its coefficients in the XMP
+  // (tests/oracle/lens_photo.py): dewarped by them in the worker, localized, and said so
+  if (!args.mock && args.lensPhoto) {
+    const lens = photo(args.lensPhoto);
+    id = await nextJobId(page);
+    await dropFiles(page, [lens]);
+    const fl = await waitFix(page, id);
+    checkFix(`${lens.name} (barrel lens, DewarpData in its XMP)`, fl, gt.get('DJI_0033.JPG'));
+    const r = fl.report || {};
+    check(`${lens.name}: dewarped by its DJI calibration, and the panel says so`, r.intrinsics === 'dji_dewarp_data' && r.distortion && /dewarped/.test(fl.panel || ''), `intrinsics ${r.intrinsics}; k1 ${r.distortion?.k1}; ${r.inliers} inliers, height ${r.height_m?.toFixed(2)} m`);
   }
 
   const stall = await page.evaluate(() => window.__skyloc.maxStallMs);

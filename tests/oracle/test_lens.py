@@ -7,15 +7,13 @@ the whole pipeline on a real photo whose distortion OpenCV applied.
   against ``Lens::undistort_px`` over the whole photo.
 * A model that folds before the photo's corners is refused.
 * Real photo: Brighton's DJI_0033 warped by OpenCV as a barrel lens would
-  image it (``cv2.remap`` at ``undistortPoints`` of every pixel), with the
-  coefficients written into its DJI XMP as ``DewarpData``. ``skyloc locate``
+  image it (``lens_photo.py``: ``cv2.remap`` at ``undistortPoints`` of every
+  pixel), with the coefficients written into its DJI XMP as ``DewarpData``. ``skyloc locate``
   must dewarp it back to the pose it finds for the original photo; with
   ``--no-dewarp`` the pinhole is measurably off (printed and asserted worse).
   The warped copy lives in pytest's temporary folder only.
 """
 import json
-import re
-import struct
 import subprocess
 
 import cv2
@@ -23,16 +21,13 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, _target_dir
+from lens_photo import BARREL_D, BRIGHTON_K, barrel_photo, cv_undistort
 
 # DJI's Phantom 4 RTK DewarpData (k1 k2 p1 p2 k3), on its own sensor and K.
 P4RTK_K = np.array([[3659.78, 0, 2735.5 - 7.71], [0, 3653.17, 1823.5 + 45.9], [0, 0, 1]])
 P4RTK_SIZE = (5472, 3648)
 P4RTK_D = [-0.269478, 0.115681, -0.0000875619, -0.000306177, -0.0357628]
-# Brighton's FC300S nominal K with a strong, monotonic barrel lens (raw corner at
-# 0.98 focal lengths, 300 px of distortion there).
-BRIGHTON_K = np.array([[2340.4, 0, 1999.5], [0, 2340.4, 1124.5], [0, 0, 1]])
 BRIGHTON_SIZE = (4000, 2250)
-BARREL_D = [-0.25, 0.10, 0.0005, -0.0003, 0.0]
 RATIONAL_D = [0.12, -0.03, 0.0004, 0.0002, 0.002, 0.35, -0.02, 0.004]
 
 
@@ -50,12 +45,6 @@ def cv_distort(K, D, ideal_px):
     rays = np.c_[(ideal_px[:, 0] - K[0, 2]) / K[0, 0], (ideal_px[:, 1] - K[1, 2]) / K[1, 1], np.ones(len(ideal_px))]
     raw, _ = cv2.projectPoints(rays, np.zeros(3), np.zeros(3), K, np.array(D))
     return raw.reshape(-1, 2)
-
-
-def cv_undistort(K, D, raw_px):
-    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-15)
-    out = cv2.undistortPoints(raw_px.reshape(-1, 1, 2), K, np.array(D), None, None, K, crit)
-    return out.reshape(-1, 2)
 
 
 @pytest.mark.parametrize(
@@ -96,28 +85,6 @@ def test_a_model_that_folds_inside_the_photo_is_refused(run_oracle):
     assert out.get("kind") == "bad_input" and "folds" in out["error"], out
 
 
-def with_dewarp_xmp(jpeg_bytes, source_bytes, K, D):
-    """`jpeg_bytes` with the APP1 segments (EXIF, XMP) of `source_bytes`, the
-    XMP given a DJI DewarpData attribute for K (principal point from the photo
-    centre) and D."""
-    h, w = cv2.imdecode(np.frombuffer(jpeg_bytes, np.uint8), cv2.IMREAD_GRAYSCALE).shape
-    dx, dy = K[0, 2] - (w - 1) / 2, K[1, 2] - (h - 1) / 2
-    values = [K[0, 0], K[1, 1], dx, dy] + list(D[:5])
-    attr = ('drone-dji:DewarpData="2026-12-17;' + ",".join(f"{v:.12g}" for v in values) + '" drone-dji:DewarpFlag="0" ').encode()
-    segments, i = [], 2
-    while source_bytes[i] == 0xFF and source_bytes[i + 1] != 0xDA:
-        marker = source_bytes[i + 1]
-        (length,) = struct.unpack(">H", source_bytes[i + 2 : i + 4])
-        body = source_bytes[i + 4 : i + 2 + length]
-        if marker == 0xE1:
-            if body.startswith(b"http://ns.adobe.com/xap/1.0/\x00"):
-                body, n = re.subn(rb"(<rdf:Description\s)", rb"\1" + attr, body, count=1)
-                assert n == 1, "no rdf:Description in the XMP"
-            segments.append(b"\xff\xe1" + struct.pack(">H", len(body) + 2) + body)
-        i += 2 + length
-    return jpeg_bytes[:2] + b"".join(segments) + jpeg_bytes[2:]
-
-
 @pytest.fixture(scope="module")
 def skyloc_bin():
     subprocess.run(["cargo", "build", "--quiet", "--bin", "skyloc"], cwd=ROOT, check=True)
@@ -145,18 +112,8 @@ def locate(skyloc_bin, bundle, photo, *flags):
 
 def test_a_real_photo_through_a_barrel_lens_is_dewarped_back(skyloc_bin, brighton_bundle, data_dir, tmp_path):
     source = data_dir / "brighton-beach" / "images" / "DJI_0033.JPG"
-    src_bytes = source.read_bytes()
-    img = cv2.imdecode(np.frombuffer(src_bytes, np.uint8), cv2.IMREAD_COLOR)
-    h, w = img.shape[:2]
-    assert (w, h) == BRIGHTON_SIZE
-    # Each raw pixel shows what the original (taken as the ideal pinhole) shows at its undistorted position.
-    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
-    ideal = cv_undistort(BRIGHTON_K, BARREL_D, np.stack([u.ravel(), v.ravel()], 1)).reshape(h, w, 2)
-    raw = cv2.remap(img, ideal[..., 0].astype(np.float32), ideal[..., 1].astype(np.float32), cv2.INTER_LINEAR)
-    ok, enc = cv2.imencode(".jpg", raw, [cv2.IMWRITE_JPEG_QUALITY, 95])
-    assert ok
     warped = tmp_path / "DJI_0033_barrel.jpg"
-    warped.write_bytes(with_dewarp_xmp(enc.tobytes(), src_bytes, BRIGHTON_K, BARREL_D))
+    barrel_photo(source, warped)
 
     original = locate(skyloc_bin, brighton_bundle, source)
     dewarped = locate(skyloc_bin, brighton_bundle, warped)
