@@ -658,6 +658,28 @@ mod tests {
     use crate::rerank::InlierPair;
     use nalgebra::{Matrix3, Vector3};
 
+    #[test]
+    fn the_reported_covariance_is_the_larger_of_first_order_and_jackknife() {
+        let s = |first: [[f64; 2]; 2], jack: Option<[[f64; 2]; 2]>| crate::pnp::PnpSolution {
+            pose: crate::pnp::Pose::from_centre(Matrix3::identity(), [0.0; 3]),
+            centre_m: [0.0; 3],
+            heading_deg: 0.0,
+            tilt_deg: 0.0,
+            inliers: Vec::new(),
+            rmse_px: 0.0,
+            covariance_en_m2: first,
+            jackknife_covariance_en_m2: jack,
+            iterations: 0,
+        };
+        // By the largest eigenvalue, not the trace: a long thin ellipse (4 m² one way)
+        // beats a round one (3 m² both ways, trace 6).
+        let round = [[3.0, 0.0], [0.0, 3.0]];
+        let long = [[2.05, 1.95], [1.95, 2.05]];
+        assert_eq!(reported_covariance(&s(round, Some(long))), long);
+        assert_eq!(reported_covariance(&s(long, Some(round))), long);
+        assert_eq!(reported_covariance(&s(round, None)), round);
+    }
+
     /// A 0.5 m/px, 400 px north-up UTM tile whose top-left corner is at `(e0, n0)`.
     fn tile(name: &str, zone: UtmZone, e0: f64, n0: f64) -> TileGeoref {
         TileGeoref {
