@@ -508,10 +508,7 @@ pub fn position_fix(
 /// the view (buildings off the ground plane), which only a re-fit without
 /// them reveals.
 pub fn reported_covariance(s: &crate::pnp::PnpSolution) -> [[f64; 2]; 2] {
-    let largest = |[[a, b], [_, d]]: [[f64; 2]; 2]| {
-        let half = (a - d) / 2.0;
-        (a + d) / 2.0 + (half * half + b * b).sqrt()
-    };
+    let largest = |[[a, b], [_, d]]: [[f64; 2]; 2]| crate::pnp::sym2_eigen(a, b, d).0;
     match s.jackknife_covariance_en_m2 {
         Some(j) if largest(j) > largest(s.covariance_en_m2) => j,
         _ => s.covariance_en_m2,

@@ -208,7 +208,10 @@ impl Lens {
                 ),
             )
         };
-        let radial = radial_preimage(&distortion, raw_radius).ok_or_else(folds)?;
+        let radial = match radial_walk(&distortion, raw_radius, MAX_IDEAL_RADIUS) {
+            Ok(Some(r)) => r,
+            _ => return Err(folds()),
+        };
         let mut lens = Lens { camera, distortion, max_ideal_radius: MAX_IDEAL_RADIUS };
         // With tangential terms a corner's ray can lie beyond the radial preimage.
         let mut farthest = radial;
@@ -220,7 +223,7 @@ impl Lens {
             farthest = farthest.max(libm::hypot(x, y));
         }
         lens.max_ideal_radius = farthest * IDEAL_RADIUS_MARGIN;
-        if !radially_increasing_up_to(&distortion, lens.max_ideal_radius) {
+        if radial_walk(&distortion, f64::INFINITY, lens.max_ideal_radius).is_err() {
             return Err(folds());
         }
         Ok(lens)
@@ -276,44 +279,26 @@ impl Lens {
     }
 }
 
-/// True when the radial profile `r·k(r²)` increases strictly from 0 to `end`
-/// (sampled as in [`radial_preimage`]).
-fn radially_increasing_up_to(d: &Distortion, end: f64) -> bool {
-    let steps = (end * FOLD_SCAN_STEPS_PER_UNIT).ceil().min(1e7) as u32;
+/// Walks the radial profile `r·k(r²)` outward from 0 in steps of
+/// `1 / FOLD_SCAN_STEPS_PER_UNIT` up to `end`: `Ok(Some(r))` at the first
+/// radius whose image reaches `target`, `Ok(None)` if none does by `end`,
+/// `Err(())` if the profile stops increasing strictly (the model folds) or is
+/// undefined first.
+fn radial_walk(d: &Distortion, target: f64, end: f64) -> std::result::Result<Option<f64>, ()> {
+    let steps = (end.min(MAX_IDEAL_RADIUS * IDEAL_RADIUS_MARGIN) * FOLD_SCAN_STEPS_PER_UNIT).ceil();
     let mut previous = 0.0f64;
-    for i in 1..=steps.max(1) {
-        let r = end * f64::from(i) / f64::from(steps.max(1));
-        match d.radial(r * r) {
-            Some((k, _)) if r * k > previous => previous = r * k,
-            _ => return false,
-        }
-    }
-    true
-}
-
-/// The smallest ideal radius `r` whose radial image `r·k(r²)` reaches
-/// `raw_radius`, found by scanning with the profile strictly increasing on
-/// the way; `None` if it stops increasing (the model folds) or is undefined
-/// first, or if no radius up to [`MAX_IDEAL_RADIUS`] reaches it.
-fn radial_preimage(d: &Distortion, raw_radius: f64) -> Option<f64> {
-    if !(raw_radius.is_finite() && raw_radius >= 0.0) {
-        return None;
-    }
-    let steps = (MAX_IDEAL_RADIUS * FOLD_SCAN_STEPS_PER_UNIT) as u32;
-    let mut previous = 0.0f64;
-    for i in 1..=steps {
+    for i in 1..=(steps.max(1.0) as u32) {
         let r = f64::from(i) / FOLD_SCAN_STEPS_PER_UNIT;
-        let (k, _) = d.radial(r * r)?;
-        let image = r * k;
-        if image.is_nan() || image <= previous {
-            return None;
-        }
-        if image >= raw_radius {
-            return Some(r);
+        let image = match d.radial(r * r) {
+            Some((k, _)) if r * k > previous => r * k,
+            _ => return Err(()),
+        };
+        if image >= target {
+            return Ok(Some(r));
         }
         previous = image;
     }
-    None
+    Ok(None)
 }
 
 #[cfg(test)]

@@ -839,7 +839,7 @@ impl Localizer {
                 let shrunk = ShrunkPhoto::new(&photo.image, scale);
                 for (i, &rot) in rotations.iter().enumerate().skip(set.len()) {
                     clock.report(Stage::Features, si * rotations.len() + i, total)?;
-                    let view = View::new((w, h), input, scale, rot)?.with_lens(geometry.lens)?;
+                    let view = View::new((w, h), input, scale, rot)?.with_lens(lens)?;
                     // Without a scale prior the photo's short side fills the input and
                     // its central square is seen, as in the paper (spec §6.2).
                     let f = if opts.cover_photo && photo_gsd_m.is_some() {

@@ -1364,7 +1364,7 @@ fn principal_stds(p: &[[f64; 2]]) -> (f64, f64) {
 }
 
 /// Eigenvalues (larger, smaller) of the symmetric matrix [[a, b], [b, d]].
-fn sym2_eigen(a: f64, b: f64, d: f64) -> (f64, f64) {
+pub(crate) fn sym2_eigen(a: f64, b: f64, d: f64) -> (f64, f64) {
     let mean = 0.5 * (a + d);
     let r = (0.25 * (a - d) * (a - d) + b * b).sqrt();
     (mean + r, mean - r)
