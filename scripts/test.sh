@@ -3,12 +3,13 @@
 #   1. installs missing tools (scripts/setup-tests.sh, idempotent)
 #   2. native unit + integration tests (cargo test), including real-data tests on ../shared/data,
 #      and the API docs without broken intra-doc links (cargo doc, warnings are errors)
-#   3. the library for wasm32-unknown-unknown
-#   4. wasm-bindgen-test in headless Debian Chromium (native vs wasm parity)
-#   5. Python oracle tests: OpenCV / pyproj against our answers on the same inputs
-#   6. the browser demo end to end (scripts/web-test.sh): page build (WASM + default bundle),
+#   3. wasm-bindgen-test in headless Debian Chromium (native vs wasm parity)
+#   4. Python oracle tests: OpenCV / pyproj against our answers on the same inputs
+#   5. the browser demo end to end (scripts/web-test.sh): page build (WASM + default bundle),
 #      Playwright driving headless Chromium, real photo, bad files, a photo to dewarp, no
 #      off-origin request
+# Every wasm32 artifact comes from one compilation (profile `web`, flags in .cargo/config.toml):
+# the browser tests build the library, and the page reuses it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -20,6 +21,7 @@ VENV="${SKYLOC_TEST_VENV:-$HOME/.cache/skyloc/venv-tests}"
 step() { printf '\n==> %s\n' "$*"; }
 
 step "setup"
+SECONDS=0
 bash scripts/setup-tests.sh
 
 step "native tests (cargo test)"
@@ -28,14 +30,9 @@ cargo test --all-features
 step "API docs build without broken links (cargo doc)"
 RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --lib --quiet
 
-# The WebAssembly checks compile as the shipped module is (scripts/web-build.sh): with simd128,
-# so the browser test runs the SIMD matching kernel. One flag set for both steps shares one cache.
-export CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUSTFLAGS="-C target-feature=+simd128"
-step "wasm32 library build (+simd128)"
-cargo build --lib --target wasm32-unknown-unknown
-
-step "wasm-bindgen-test in headless Chromium"
-wasm-pack test --headless --chrome --chromedriver /usr/bin/chromedriver -- --test wasm_parity -- --nocapture
+step "wasm-bindgen-test in headless Chromium (profile web)"
+CHROMEDRIVER=/usr/bin/chromedriver cargo test --profile web --target wasm32-unknown-unknown \
+  --test wasm_parity -- --nocapture
 
 step "Python oracle tests (OpenCV, pyproj)"
 "$VENV/bin/python" -m pytest -q tests/oracle
@@ -49,3 +46,4 @@ LENS_DIR="$(mktemp -d)"
 trap 'rm -rf "$LENS_DIR"' EXIT
 "$VENV/bin/python" tests/oracle/lens_photo.py "$SKYLOC_DATA/brighton-beach/images/DJI_0033.JPG" "$LENS_DIR/DJI_0033-barrel.jpg"
 bash scripts/web-test.sh --lens-photo "$LENS_DIR/DJI_0033-barrel.jpg"
+step "all suites passed in $((SECONDS / 60)) min $((SECONDS % 60)) s"

@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
 # Builds the browser demo into www/dist (a self-contained static site):
-#   1. the WASM package (wasm-pack, --target web, +simd128, release) → www/pkg
+#   1. the WASM package → www/pkg: `cargo build --profile web --target wasm32-unknown-unknown`
+#      (+simd128 from .cargo/config.toml; the same compilation the browser tests use), then
+#      `wasm-bindgen --target web` for the JS glue
 #   2. the page (Vite) → www/dist
 #   3. copies next to it: pkg/skyloc.js + pkg/skyloc_bg.wasm, models/skyloc.onnx, bundle/default.skyb
 #
 # Environment:
 #   SKYLOC_WEB_MOCK=1       also build the mock engine (page URL ?mock=1); WASM/model/bundle optional
-#   SKYLOC_WEB_SKIP_WASM=1  reuse the existing www/pkg instead of running wasm-pack
+#   SKYLOC_WEB_SKIP_WASM=1  reuse the existing www/pkg instead of building it
 #   SKYLOC_MODEL=path       the ONNX model (default models/skyloc.onnx, else the first models/*.onnx)
 #   SKYLOC_BUNDLE=path      the region bundle (default ~/.cache/skyloc/bundle/default.skyb)
 #   CARGO_TARGET_DIR        default ~/.cache/skyloc/target (shared with the test suite)
@@ -26,10 +28,11 @@ bash scripts/web-setup.sh
 if [ "${SKYLOC_WEB_SKIP_WASM:-0}" = 1 ]; then
   say "reusing www/pkg (SKYLOC_WEB_SKIP_WASM=1)"
 elif [ -f src/wasm.rs ]; then
-  command -v wasm-pack >/dev/null || die "wasm-pack is missing: run bash scripts/setup-tests.sh"
-  say "wasm-pack build (release, +simd128) → www/pkg"
-  RUSTFLAGS="${RUSTFLAGS:-} -C target-feature=+simd128" nice wasm-pack build --release --target web \
-    --out-dir www/pkg --out-name skyloc -- --features wasm
+  command -v wasm-bindgen >/dev/null || die "wasm-bindgen is missing: run bash scripts/setup-tests.sh"
+  say "cargo build (profile web, wasm32, +simd128) + wasm-bindgen → www/pkg"
+  nice cargo build --quiet --lib --profile web --target wasm32-unknown-unknown
+  wasm-bindgen --target web --no-typescript --out-dir www/pkg --out-name skyloc \
+    "$CARGO_TARGET_DIR/wasm32-unknown-unknown/web/skyloc.wasm"
 elif [ "$MOCK" = 1 ]; then
   warn "src/wasm.rs does not exist yet: no WASM package; only the mock engine (?mock=1) will work"
 else

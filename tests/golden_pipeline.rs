@@ -19,8 +19,10 @@ fn golden_pipeline_matches_the_recorded_answer() {
     }
     let text = std::fs::read_to_string(GOLDEN).expect("golden file (run once with SKYLOC_BLESS=1)");
     let want: PipelineAnswer = serde_json::from_str(&text).unwrap();
-    let worst = compare(&a, &want).unwrap();
-    assert_eq!(worst, 0.0, "native network outputs drifted from the recording by {worst:e}");
+    // Within `NETWORK_TOLERANCE`, not bit for bit: tract picks its native kernels by CPU
+    // (AVX-512, AVX2 + FMA, …), and their summation orders differ.
+    let worst = compare(&a, &want).unwrap_or_else(|e| panic!("golden pipeline differs: {e}"));
+    println!("golden pipeline: network outputs within {worst:e} of the recording");
     // The yaw prior: the recorded yaw's view alone when it localizes, else both (yaw, yaw + 180°).
     let views = a.report["views"].as_array().unwrap().len();
     assert!(views == 2 || (views == 1 && a.report["status"] == "localized"), "{views} views");

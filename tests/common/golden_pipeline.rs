@@ -28,9 +28,28 @@ const PHOTO: &[u8] = include_bytes!(concat!(
     "/../shared/data/brighton-beach/images/DJI_0033.JPG"
 ));
 
-/// Network outputs are compared within this (absolute, per value): tract's
-/// kernels differ between x86-64 and wasm32 in summation order.
+/// Network outputs (global descriptor values, keypoint pixels) are compared
+/// within this, absolute per value. tract chooses its kernels by target and
+/// CPU (wasm32 SIMD, x86-64 AVX-512 or AVX2 + FMA), and their summation orders
+/// differ: the recording made with AVX-512 and a run with AVX2 + FMA differed
+/// by 2.8e-6, and this bound is 35 times that.
 pub const NETWORK_TOLERANCE: f64 = 1e-4;
+
+/// Inlier and correspondence counts may differ by this share (at least
+/// [`MIN_COUNT_SLACK`]): network outputs within [`NETWORK_TOLERANCE`] can move
+/// a match across a ratio or RANSAC threshold.
+pub const COUNT_TOLERANCE: f64 = 0.02;
+
+/// The smallest count difference allowed by [`COUNT_TOLERANCE`].
+pub const MIN_COUNT_SLACK: f64 = 2.0;
+
+/// A localized position agrees within this, metres on the ground: one match
+/// more or less among hundreds of PnP inliers moves the fix by millimetres.
+pub const POSITION_TOLERANCE_M: f64 = 0.05;
+
+/// Metres per degree of latitude, for [`POSITION_TOLERANCE_M`]; a degree of
+/// longitude is shorter away from the equator, so the check is stricter there.
+const METRES_PER_DEGREE: f64 = 111_320.0;
 
 /// What the problem produces.
 #[derive(Debug, serde::Serialize, serde::Deserialize)]
@@ -70,8 +89,9 @@ pub fn solve() -> PipelineAnswer {
 
 /// Differences that matter between two answers, or `Err` naming the first
 /// that is out of tolerance: network outputs within [`NETWORK_TOLERANCE`];
-/// the same status, reason, top-5 tiles and inlier count; a localized fix
-/// within 1e-7° (about 1 cm).
+/// the same status, reason and top-5 tiles; inlier and correspondence counts
+/// within [`COUNT_TOLERANCE`]; a localized fix within
+/// [`POSITION_TOLERANCE_M`]. Returns the largest network difference.
 pub fn compare(got: &PipelineAnswer, want: &PipelineAnswer) -> Result<f64, String> {
     let mut worst = 0.0f64;
     for (a, b) in got.tile0_global.iter().zip(&want.tile0_global) {
@@ -84,9 +104,16 @@ pub fn compare(got: &PipelineAnswer, want: &PipelineAnswer) -> Result<f64, Strin
         return Err(format!("network outputs differ by {worst:e}"));
     }
     let (g, w) = (&got.report, &want.report);
-    for key in ["status", "reason", "inliers", "correspondences"] {
+    for key in ["status", "reason"] {
         if g[key] != w[key] {
             return Err(format!("{key}: {} vs {}", g[key], w[key]));
+        }
+    }
+    for key in ["inliers", "correspondences"] {
+        match (g[key].as_f64(), w[key].as_f64()) {
+            (Some(a), Some(b)) if (a - b).abs() <= (COUNT_TOLERANCE * b).max(MIN_COUNT_SLACK) => {}
+            _ if g[key] == w[key] => {}
+            _ => return Err(format!("{key}: {} vs {}", g[key], w[key])),
         }
     }
     let ids = |v: &serde_json::Value| {
@@ -97,7 +124,7 @@ pub fn compare(got: &PipelineAnswer, want: &PipelineAnswer) -> Result<f64, Strin
     }
     for key in ["lat", "lon"] {
         if let (Some(a), Some(b)) = (g[key].as_f64(), w[key].as_f64()) {
-            if (a - b).abs() > 1e-7 {
+            if (a - b).abs() * METRES_PER_DEGREE > POSITION_TOLERANCE_M {
                 return Err(format!("{key}: {a} vs {b}"));
             }
         } else if g[key] != w[key] {

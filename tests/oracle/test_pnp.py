@@ -102,10 +102,15 @@ POSES = [
 ]
 
 
+# Noise-free IPPE: our rotation against the true one, and against OpenCV's.
+IPPE_EXACT_ROTATION_RAD = 1e-9
+IPPE_VS_OPENCV_ROTATION_RAD = 1e-7
+
+
 @pytest.mark.parametrize("noise", [0.0, 1.0])
 def test_ippe_matches_opencv(run_oracle, noise):
     rng = np.random.default_rng(1)
-    worst_c = worst_r = 0.0
+    worst_c = worst_r = worst_truth_r = 0.0
     for heading, tilt, centre in POSES:
         R, t = look_pose(heading, tilt, centre)
         world, image, _ = make_scene(K1000, SIZE1000, R, t, 80, noise, 0.0, rng)
@@ -120,9 +125,15 @@ def test_ippe_matches_opencv(run_oracle, noise):
         worst_r = max(worst_r, rot_angle(Ro, Rc))
         if noise == 0.0:
             assert np.linalg.norm(Co - np.asarray(centre)) < 1e-6
+            worst_truth_r = max(worst_truth_r, rot_angle(Ro, R))
     print(f"\nIPPE noise {noise} px: max centre diff {worst_c:.3e} m, max rotation diff {worst_r:.3e} rad")
     if noise == 0.0:
-        assert worst_c < 1e-6 and worst_r < 1e-8
+        # Exact data: ours recovers the true rotation to near machine precision, and agrees
+        # with OpenCV within OpenCV's own error (its homography and Rodrigues round trip:
+        # 1.5e-8 rad measured on an AVX2 machine, whose LAPACK kernels differ from AVX-512's).
+        print(f"IPPE exact data: max rotation error against the truth {worst_truth_r:.3e} rad")
+        assert worst_truth_r < IPPE_EXACT_ROTATION_RAD
+        assert worst_c < 1e-6 and worst_r < IPPE_VS_OPENCV_ROTATION_RAD
     else:
         # Different homography estimators (DLT here, Harker–O'Leary in OpenCV): close, not equal.
         assert worst_c < 0.5 and worst_r < 5e-3
