@@ -10,7 +10,7 @@
 //! saves for a photo its free RANSAC confirms, and pays for one it does not,
 //! e.g. `SKYLOC_BENCH_PHOTO=…/DJI_0019.JPG`), and — when the
 //! baseline bundle exists — the default against it (Brighton in 100 m
-//! tiles, the bundle before session 8). Not a test: it prints medians.
+//! tiles). Not a test: it prints medians.
 //!
 //! Run: `bash scripts/build-bundle.sh && cargo bench --bench locate`
 //! (baseline: `SKYLOC_BRIGHTON_TILE_SIDE_M=100

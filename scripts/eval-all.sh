@@ -41,7 +41,7 @@ done
 "$S" eval --queries "$BR" --bundle "$B" --no-height-veto --json > "$OUT/no_height_veto.json"
 "$S" eval --queries "$BR" --bundle "$B" --no-footprint-level-first --json > "$OUT/all_levels.json"
 "$S" eval --queries "$BR" --bundle "$B" --centre-crop-only --json > "$OUT/centre_crop_only.json"
-# The tile side: Brighton cut at 100 m like the other regions (the bundle before session 8).
+# The tile side: Brighton cut at 100 m like the other regions.
 B100="$HOME/.cache/skyloc/bundle/default-brighton-100m.skyb"
 SKYLOC_BRIGHTON_TILE_SIDE_M=100 SKYLOC_BUNDLE="$B100" bash scripts/build-bundle.sh
 "$S" eval --queries "$BR" --bundle "$B100" --json > "$OUT/brighton_100m.json"

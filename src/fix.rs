@@ -501,12 +501,10 @@ pub fn position_fix(
 
 /// The covariance a solution reports: its first-order covariance, or its
 /// jackknife ([`crate::pnp::PnpSolution::jackknife_covariance_en_m2`]) when
-/// that has the larger largest eigenvalue. Measured on the OrthoLoC frame
-/// (`docs/results_notes.md`, session 12): the first-order σ of 2.2 m
-/// covered neither a candidate model's 8.65 m error nor the 25.4 m of the
-/// other date's orthophoto; the errors there are shared by whole parts of
-/// the view (buildings off the ground plane), which only a re-fit without
-/// them reveals.
+/// that has the larger largest eigenvalue. Errors shared by a whole part of
+/// the view (buildings off the ground plane, a misregistered tile) do not
+/// show in the first-order covariance; only a re-fit without that part
+/// reveals them (`docs/design.md`, "The reported uncertainty").
 pub fn reported_covariance(s: &crate::pnp::PnpSolution) -> [[f64; 2]; 2] {
     let largest = |[[a, b], [_, d]]: [[f64; 2]; 2]| crate::pnp::sym2_eigen(a, b, d).0;
     match s.jackknife_covariance_en_m2 {

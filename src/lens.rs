@@ -27,11 +27,9 @@
 //! (a lens with `k1 = −0.27`, as DJI's Phantom 4 RTK, shrinks the image's
 //! edge by a fifth). The cost is one model evaluation per input pixel.
 //!
-//! Brighton's Phantom 3 photos carry no coefficients. Measured on them with
-//! the pinhole pose (session 12, `docs/results_notes.md`), the inliers'
-//! radial residuals turn from +5 px at mid radius to −9 px at 0.8 focal
-//! lengths, the sign of a mild barrel lens (about `k1 ≈ −0.02`) — far below
-//! the 50 px matching noise, so those photos are solved without a model.
+//! A photo without coefficients (Brighton's Phantom 3) is solved as a
+//! pinhole: a mild consumer lens leaves residuals well below the matching
+//! noise (`docs/design.md`, "Lens distortion: dewarped views, not keypoints").
 
 use crate::camera::Camera;
 use crate::{Error, Result};

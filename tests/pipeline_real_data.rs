@@ -277,7 +277,7 @@ fn a_photo_of_another_region_is_not_localized() {
 #[test]
 fn the_aero_vloc_query_is_not_placed_in_a_lookalike_street() {
     // Its own map, leaf-off satellite against a summer UAV frame: no method
-    // we measured registers the two (docs/results_notes.md), and the suburb
+    // we measured registers the two (models/README.md), and the suburb
     // repeats, so a tile 200 m away offers 20–30 consistent matches. The
     // honest answers are "not localized" or a fix near the true centre.
     let loc =

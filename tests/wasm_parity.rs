@@ -1,5 +1,6 @@
-//! Native ↔ WebAssembly parity, run by `wasm-pack test --headless --chrome` in
-//! Debian Chromium: the golden geometry problem (rerank + pooled PnP) gives
+//! Native ↔ WebAssembly parity, run in headless Debian Chromium by
+//! `cargo test --profile web --target wasm32-unknown-unknown --test wasm_parity`
+//! (the runner is set in `.cargo/config.toml`): the golden geometry problem (rerank + pooled PnP) gives
 //! the answer the native build recorded.
 #![cfg(target_arch = "wasm32")]
 

@@ -21,7 +21,7 @@ Why the smaller models: RANSAC needs an all-inlier minimal sample, so at an inli
 Baselines: ORB and SIFT with 2000 features, BF cross-check (Hamming / L2).
 Padding (--pad-margin, network pixels, default 6 as the runtime): no method keeps keypoints
   within that margin of black padding (srif image 2, a turned canvas's corners) or of the image
-  border. Without it (0, the protocol before session 7) our network's descriptors in flat black
+  border. Without it (0) our network's descriptors in flat black
   padding differ only by their position in the crop, so they match the same crop position in
   the other image and form a large, consistent, wrong set that RANSAC prefers: on srif with the
   rotation search 300-900 "inliers" with 0-14 correct. ORB and SIFT find no corners there.
@@ -260,7 +260,7 @@ def main():
                     help="also require Lowe's ratio test (nearest / second < RATIO, both ways); 0 = plain mutual NN / cross-check")
     ap.add_argument("--pad-margin", type=float, default=6.0,
                     help="no keypoints (any method) within this many network pixels of black padding or the "
-                         "image border, as the runtime; 0 = anywhere (results before session 7)")
+                         "image border, as the runtime; 0 = anywhere")
     ap.add_argument("--estimator", default="homography", choices=["homography", "affine", "similarity"],
                     help="transform fitted by RANSAC (5 px) for the success count, for every method")
     ap.add_argument("--ransac-iters", type=int, default=2000)
