@@ -27,6 +27,44 @@ def largest_sigma(c):
     return (mean + (half ** 2 + c[0][1] ** 2) ** 0.5) ** 0.5
 
 
+WRONG_FIX_M = 5.0
+"""A localized fix farther than this from the ground truth (metres) is wrong."""
+
+ELLIPSE_95_SIGMAS = 5.991464547107979 ** 0.5
+"""Mahalanobis radius of the 95 % ellipse of a 2-D normal error (√χ²₂(0.95))."""
+
+
+def fixes(r):
+    """(name, error m, error σ) of every localized fix in an eval (`queries`) or locate
+    (`pose_error`) JSON; σ is None where the fix reported no covariance."""
+    if "queries" in r:
+        return [(q["name"], q["error_m"], q.get("error_sigmas")) for q in r["queries"]
+                if q["status"] == "localized" and q.get("error_m") is not None]
+    e = r.get("pose_error")
+    if r.get("status") == "localized" and e:
+        return [(os.path.basename(r.get("photo") or "photo"), e["horizontal_m"], e.get("error_sigmas"))]
+    return []
+
+
+def wrong_fix_table():
+    """Every evaluation's wrong fixes (> WRONG_FIX_M) and whether its reported 95 % ellipse held
+    the truth: a wrong fix outside it is a wrong fix reported as right."""
+    rows = []
+    for name in sorted(n for n in os.listdir(d) if n.endswith(".json") and n != "brighton_along_track.json"):
+        r = load(name)
+        got = fixes(r)
+        wrong = [x for x in got if x[1] > WRONG_FIX_M]
+        covered = [x for x in wrong if x[2] is not None and x[2] <= ELLIPSE_95_SIGMAS]
+        missed = [f"{n} ({e:.1f} m, {'–' if s is None else f'{s:.1f} σ'})" for n, e, s in wrong if (n, e, s) not in covered]
+        rows.append(f"| {name[:-5]} | {len(got)} | {len(wrong)} | {len(covered)} | {', '.join(missed) or '–'} |")
+    return ["## Wrong fixes and their reported uncertainty", "",
+            f"Every evaluation above: localized fixes, those more than {WRONG_FIX_M:.0f} m from the ground truth, how many of "
+            f"those have a reported 95 % ellipse (Mahalanobis distance ≤ {ELLIPSE_95_SIGMAS:.2f} σ) that holds the truth, and "
+            "the wrong fixes whose ellipse does not (a wrong fix reported as right). The rule: there must be none.", "",
+            "| evaluation | localized | > 5 m | > 5 m inside the 95 % ellipse | wrong fixes reported as right |",
+            "|---|---|---|---|---|"] + rows + [""]
+
+
 def summary_row(label, r):
     e, rec = r["error"], r["recall"]
     return (f"| {label} | {e['localized']}/{e['queries']} | {f(e['median_m'])} | {f(e['mean_m'])} | {f(e['max_m'])} | "
@@ -68,7 +106,7 @@ if br:
         out += ["", f"The fix lies **ahead of the recorded position along the track for {at['ahead']} of {at['n']}** photos: "
                 f"median {at['along_median_m']:+.2f} m at a median {at['speed_median_mps']:.2f} m/s, as if the EXIF position were "
                 f"taken {at['delay_s']:.2f} s before the exposure. A consistent along-track component is the ground truth's "
-                f"error, not the localizer's (`docs/results_notes.md`, session 11, reads this table).", ""]
+                f"error, not the localizer's.", ""]
     out += ["![error per photo](results/errors.svg)", ""]
     rows = []
     for adf in ["paper", "legacy", "off"]:
@@ -95,14 +133,14 @@ if br:
                         ("no_merge", "no merge of a keypoint's pairs from overlapping tiles"),
                         ("no_pose_prior_no_merge", "neither"),
                         ("no_confirmation", "no tile confirmation (a fix needs 1 confirming tile, default 2)"),
-                        ("rerank_prior_off", "tiles confirm by their free RANSAC only (no priors in the confirmation; session 9's default)"),
+                        ("rerank_prior_off", "tiles confirm by their free RANSAC only (no priors in the confirmation)"),
                         ("rerank_prior_selection", "the priors restrict every tile's RANSAC (ranking and pose too)"),
                         ("rerank_prior_selection_no_confirmation", "the priors restrict every tile's RANSAC, no tile confirmation"),
                         ("no_height_veto", "no height veto (recorded relative altitude does not refuse a fix)"),
                         ("all_levels", "every tile side at once (no footprint level first)"),
-                        ("brighton_100m", "Brighton cut at 100 m like the other regions (258 tiles, the previous bundle)"),
+                        ("brighton_100m", "Brighton cut at 100 m like the other regions (258 tiles)"),
                         ("centre_crop_only", "the photo's centre crop only (not described whole)"),
-                        ("previous_defaults", "previous defaults: ADF paper, F_dist, no tile confirmation")]:
+                        ("previous_defaults", "the paper's ADF and F_dist, no tile confirmation")]:
         r = load(f"{name}.json")
         if r:
             rows.append(summary_row(label, r))
@@ -164,9 +202,7 @@ if rows:
             "| reference | status | PnP inliers | confirming tiles | horizontal error m | rotation error ° | largest reported σ m |",
             "|---|---|---|---|---|---|---|"]
     out += rows + [""]
-notes = os.path.join(os.path.dirname(d.rstrip("/")), "results_notes.md")
-if os.path.exists(notes):
-    out += [open(notes).read()]
+out += wrong_fix_table()
 print("\n".join(out))
 
 if br:

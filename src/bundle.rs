@@ -198,6 +198,9 @@ pub fn write_bundle(
     tiling: &TilingInfo,
     tiles: &[TileRecord],
 ) -> Result<Vec<u8>> {
+    check_no_repeated_tile(
+        tiles.iter().map(|t| (&t.georef, t.keypoints.as_slice(), t.descriptors.as_slice())),
+    )?;
     let mut payload: Vec<u8> = Vec::new();
     let mut entries = Vec::with_capacity(tiles.len());
     let mut regions: Vec<String> = Vec::new();
@@ -432,6 +435,7 @@ fn parse(bytes: &[u8], limits: &BundleLimits) -> Result<Bundle> {
     if header.tiles.len() as u64 > limits.max_tiles {
         return Err(Error::limit("tiles", limits.max_tiles, header.tiles.len() as u64));
     }
+    check_sections_fit(&header.tiles, d, g, payload.len())?;
     let mut tiles = Vec::with_capacity(header.tiles.len());
     let mut images = Vec::with_capacity(header.tiles.len());
     for (id, e) in header.tiles.iter().enumerate() {
@@ -440,7 +444,84 @@ fn parse(bytes: &[u8], limits: &BundleLimits) -> Result<Bundle> {
         tiles.push(tile);
         images.push(image);
     }
+    let features =
+        tiles.iter().map(|t| (&t.entry.georef, t.keypoints.as_slice(), t.descriptors.as_slice()));
+    check_no_repeated_tile(features)?;
     Ok(Bundle { header, tiles, images })
+}
+
+/// Refuses tile entries whose sections claim more bytes in all than the
+/// payload holds: sections of a written bundle never overlap, and entries
+/// that share sections would make a small file expand into gigabytes of
+/// decoded tiles.
+fn check_sections_fit(entries: &[TileEntry], d: usize, g: usize, payload: usize) -> Result<()> {
+    let mut claimed: u128 = 0;
+    for e in entries {
+        let n = e.keypoints as u128;
+        claimed += g as u128 * 4 + n * 12 + n * d as u128 + u128::from(e.image_bytes);
+    }
+    if claimed > payload as u128 {
+        return Err(Error::bad_input(
+            "tiles",
+            format!(
+                "their sections claim {claimed} bytes of a {payload}-byte payload: entries \
+                 overlap"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Refuses two tiles with the same georeference and the same features: the
+/// same imagery given twice (a folder named twice, or a copy of it). Such a
+/// twin would count as a second tile confirming every fix there
+/// (`localize::MIN_CONFIRMING_TILES`) and double the pose's correspondences.
+///
+/// `tiles` yields each tile's georeference, keypoints and descriptors; tiles
+/// without keypoints are not compared.
+///
+/// # Errors
+///
+/// [`Error::BadInput`] naming the first repeated pair.
+pub fn check_no_repeated_tile<'a>(
+    tiles: impl Iterator<Item = (&'a TileGeoref, &'a [[f64; 2]], &'a [f32])>,
+) -> Result<()> {
+    let key = |g: &TileGeoref| {
+        let t = &g.transform;
+        (
+            g.width,
+            g.height,
+            t.origin_x.to_bits(),
+            t.origin_y.to_bits(),
+            t.pixel_width.to_bits(),
+            t.pixel_height.to_bits(),
+        )
+    };
+    let mut seen: std::collections::HashMap<
+        _,
+        Vec<(usize, &'a TileGeoref, &'a [[f64; 2]], &'a [f32])>,
+    > = std::collections::HashMap::new();
+    for (id, (g, kp, desc)) in tiles.enumerate() {
+        if kp.is_empty() {
+            continue; // a tile without keypoints confirms nothing
+        }
+        let same_place = seen.entry(key(g)).or_default();
+        let twin = same_place
+            .iter()
+            .find(|(_, h, k, d)| h.transform.crs == g.transform.crs && *k == kp && *d == desc);
+        if let Some((first, h, _, _)) = twin {
+            return Err(Error::bad_input(
+                "tiles",
+                format!(
+                    "tile {first} ({}) and tile {id} ({}) are the same imagery at the same place: \
+                     was a folder given twice? Build the bundle with each folder once",
+                    h.name, g.name
+                ),
+            ));
+        }
+        same_place.push((id, g, kp, desc));
+    }
+    Ok(())
 }
 
 fn read_tile(

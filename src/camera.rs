@@ -47,6 +47,13 @@ pub const FULL_FRAME_WIDTH_MM: f64 = 36.0;
 /// wider; its focal length is derived from [`sensor_width_mm`] instead.
 pub const DEFAULT_HFOV_DEG: f64 = 73.739_795_291_688;
 
+/// Horizontal fields of view, degrees, that EXIF focal lengths may give
+/// ([`Camera::from_exif`]). Drone and phone cameras span about 8° (long zoom)
+/// to 120° (wide); outside 1°–150° the value is damaged metadata (a focal
+/// length of 1/4294967295 mm, a 35 mm-equivalent of 65535 mm), and a pose
+/// solved with it would be wrong without any sign of it.
+pub const PLAUSIBLE_HFOV_DEG: std::ops::RangeInclusive<f64> = 1.0..=150.0;
+
 /// Largest image side, in pixels, a [`Camera`] may have (2¹⁶): larger values
 /// are treated as corrupt metadata.
 pub const MAX_IMAGE_SIDE_PX: u32 = 65_536;
@@ -232,7 +239,9 @@ impl Camera {
     /// Intrinsics from what EXIF offers, with the precedence of the module
     /// docs: `focal_mm` with a model known to [`sensor_width_mm`], else
     /// `f35_mm`, else [`DEFAULT_HFOV_DEG`]. Missing, zero, negative or
-    /// non-finite EXIF values are skipped, not errors.
+    /// non-finite EXIF values are skipped, not errors, and so is a value whose
+    /// horizontal field of view lies outside [`PLAUSIBLE_HFOV_DEG`]
+    /// ([`Camera::implausible_exif_focal`] says which and why).
     ///
     /// Fails only for an unusable image size.
     pub fn from_exif(
@@ -244,19 +253,61 @@ impl Camera {
     ) -> Result<(Camera, IntrinsicsSource)> {
         check_size(width, height)?;
         let usable = |v: Option<f64>| v.filter(|v| v.is_finite() && *v > 0.0);
+        let plausible = |c: &Camera| PLAUSIBLE_HFOV_DEG.contains(&c.hfov_deg());
         if let (Some(f), Some(s)) = (usable(focal_mm), model.and_then(sensor_width_mm)) {
-            return Ok((
-                Camera::from_focal_mm(width, height, f, s)?,
-                IntrinsicsSource::SensorWidth,
-            ));
+            if let Some(c) = Camera::from_focal_mm(width, height, f, s).ok().filter(plausible) {
+                return Ok((c, IntrinsicsSource::SensorWidth));
+            }
         }
         if let Some(f35) = usable(f35_mm) {
-            return Ok((
-                Camera::from_35mm_equivalent(width, height, f35)?,
-                IntrinsicsSource::Equivalent35mm,
-            ));
+            if let Some(c) = Camera::from_35mm_equivalent(width, height, f35).ok().filter(plausible)
+            {
+                return Ok((c, IntrinsicsSource::Equivalent35mm));
+            }
         }
         Ok((Camera::from_hfov(width, height, DEFAULT_HFOV_DEG)?, IntrinsicsSource::DefaultFov))
+    }
+
+    /// What [`Camera::from_exif`] ignored of the same arguments because its
+    /// field of view is outside [`PLAUSIBLE_HFOV_DEG`], in words naming the
+    /// value (one sentence per value); empty when nothing was ignored.
+    pub fn implausible_exif_focal(
+        width: u32,
+        height: u32,
+        focal_mm: Option<f64>,
+        f35_mm: Option<f64>,
+        model: Option<&str>,
+    ) -> Vec<String> {
+        let usable = |v: Option<f64>| v.filter(|v| v.is_finite() && *v > 0.0);
+        let (lo, hi) = (PLAUSIBLE_HFOV_DEG.start(), PLAUSIBLE_HFOV_DEG.end());
+        let mut notes = Vec::new();
+        let mut check = |what: &str, value: f64, camera: Result<Camera>| {
+            let hfov = camera.map_or(f64::NAN, |c| c.hfov_deg());
+            if !PLAUSIBLE_HFOV_DEG.contains(&hfov) {
+                notes.push(format!(
+                    "the EXIF {what} of {value} mm gives a {hfov:.1}° field of view, outside \
+                     {lo}°–{hi}°: ignored as damaged metadata"
+                ));
+            }
+        };
+        if let (Some(f), Some(s)) = (usable(focal_mm), model.and_then(sensor_width_mm)) {
+            check("focal length", f, Camera::from_focal_mm(width, height, f, s));
+        }
+        if let Some(f35) = usable(f35_mm) {
+            check(
+                "35 mm-equivalent focal length",
+                f35,
+                Camera::from_35mm_equivalent(width, height, f35),
+            );
+        }
+        notes
+    }
+
+    /// Horizontal field of view, degrees, edge to edge of the image.
+    pub fn hfov_deg(&self) -> f64 {
+        let left = (self.cx + 0.5) / self.fx;
+        let right = (self.width as f64 - 0.5 - self.cx) / self.fx;
+        (libm::atan(left) + libm::atan(right)).to_degrees()
     }
 
     /// The same camera for the image resized (anisotropically if need be) to
@@ -358,6 +409,30 @@ mod tests {
         // 24 mm equivalent on a 36 mm width.
         assert!(close(cam.fx, 24.0 / 36.0 * 4000.0, 1e-6), "{}", cam.fx);
         assert!(Camera::from_exif(0, 3000, None, None, None).is_err());
+    }
+
+    #[test]
+    fn absurd_exif_focal_lengths_are_ignored_and_named() {
+        let tiny = 1.0 / 4_294_967_295.0;
+        let (cam, src) =
+            Camera::from_exif(4000, 2250, Some(tiny), Some(20.0), Some("FC300S")).unwrap();
+        assert_eq!(src, IntrinsicsSource::Equivalent35mm);
+        assert!(close(cam.fx, 20.0 / 36.0 * 4000.0, 1e-6), "{}", cam.fx);
+        let notes =
+            Camera::implausible_exif_focal(4000, 2250, Some(tiny), Some(20.0), Some("FC300S"));
+        assert_eq!(notes.len(), 1, "{notes:?}");
+        assert!(
+            notes[0].contains("focal length of 0.0000000002") && notes[0].contains("180.0°"),
+            "{}",
+            notes[0]
+        );
+        // A 65 535 mm equivalent (0.03° wide) falls back to the default field of view.
+        let (_, src) = Camera::from_exif(4000, 2250, None, Some(65_535.0), None).unwrap();
+        assert_eq!(src, IntrinsicsSource::DefaultFov);
+        assert_eq!(Camera::implausible_exif_focal(4000, 2250, None, Some(65_535.0), None).len(), 1);
+        // Brighton's own values are plausible and give no note.
+        assert!(Camera::implausible_exif_focal(4000, 2250, Some(3.61), Some(20.0), Some("FC300S"))
+            .is_empty());
     }
 
     #[test]

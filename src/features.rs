@@ -88,6 +88,9 @@ impl Extractor {
         &self.norm
     }
 
+    /// One network pass on a normalized input: the global descriptor and the
+    /// keypoints that see texture ([`sees_texture`]), at most
+    /// `max_keypoints` (0 = all), in input pixels.
     fn run(&self, input: &[f32], max_keypoints: usize) -> Result<ImageFeatures> {
         let out = self.network.run(input)?;
         let dense = find_output(&out, DENSE_OUTPUT)?;
@@ -97,9 +100,23 @@ impl Extractor {
         };
         let relu: Vec<f32> = dense.data.iter().map(|&v| v.max(0.0)).collect();
         let map = DenseMap::new(&relu, *c, *h, *w)?;
-        let params = DetectParams { max_keypoints, ..DetectParams::default() };
+        // Every detection first: the texture gate runs before the top-N cut, so the
+        // N kept are the N best textured ones (detect orders by score, ties by cell).
+        let params = DetectParams { max_keypoints: 0, ..DetectParams::default() };
         let size = self.input_size();
-        let keypoints = detect(&map, &params, size, size)?;
+        let all = detect(&map, &params, size, size)?;
+        let mut keypoints = Keypoints { dim: all.dim, ..Keypoints::default() };
+        for (i, &p) in all.positions.iter().enumerate() {
+            if max_keypoints > 0 && keypoints.len() >= max_keypoints {
+                break;
+            }
+            let (Some(d), Some(&score)) = (all.descriptor(i), all.scores.get(i)) else { continue };
+            if sees_texture(input, size, &self.norm, p) {
+                keypoints.positions.push(p);
+                keypoints.scores.push(score);
+                keypoints.descriptors.extend_from_slice(d);
+            }
+        }
         Ok(ImageFeatures { global, keypoints })
     }
 
@@ -207,5 +224,95 @@ impl Extractor {
             keypoints.descriptors.extend_from_slice(d);
         }
         Ok(ImageFeatures { global, keypoints })
+    }
+}
+
+/// Half side, input pixels, of the square window around a keypoint whose
+/// brightness must vary ([`sees_texture`]): 9 × 9 pixels, the input area of
+/// the 2 × 2 feature cells a sub-pixel keypoint interpolates between.
+pub const TEXTURE_RADIUS_PX: i64 = 4;
+
+/// Smallest standard deviation of brightness, in 8-bit grey levels, in the
+/// window around a keypoint ([`TEXTURE_RADIUS_PX`]). A uniform patch (a flat
+/// grey frame, the inside of a JPEG block, an upscaled one-pixel image) has 0;
+/// the network still detects "keypoints" there, from padding and window
+/// boundaries, whose descriptors match any other flat patch, so they would let
+/// featureless images match each other. Half a grey level is below the
+/// noise of any real photo or orthophoto.
+pub const MIN_KEYPOINT_TEXTURE_STD: f64 = 0.5;
+
+/// True when the brightness (mean of R, G, B, 8-bit scale) of the
+/// normalized network `input` (`3·H·W`, CHW, for `size = (W, H)`) around
+/// input pixel `p` has a standard deviation of at least
+/// [`MIN_KEYPOINT_TEXTURE_STD`] over the window of [`TEXTURE_RADIUS_PX`]
+/// (clipped to the input). Exact arithmetic order, so every platform
+/// decides alike.
+pub fn sees_texture(input: &[f32], size: (u32, u32), norm: &Normalization, p: [f64; 2]) -> bool {
+    let (w, h) = (i64::from(size.0), i64::from(size.1));
+    let plane = (w * h) as usize;
+    if input.len() < 3 * plane || !p[0].is_finite() || !p[1].is_finite() {
+        return false;
+    }
+    let (cx, cy) = (p[0].round() as i64, p[1].round() as i64);
+    let (mut n, mut sum, mut sum2) = (0.0f64, 0.0f64, 0.0f64);
+    for y in (cy - TEXTURE_RADIUS_PX).max(0)..=(cy + TEXTURE_RADIUS_PX).min(h - 1) {
+        for x in (cx - TEXTURE_RADIUS_PX).max(0)..=(cx + TEXTURE_RADIUS_PX).min(w - 1) {
+            let at = (y * w + x) as usize;
+            let grey: f64 = (0..3)
+                .map(|c| f64::from(input[c * plane + at] * norm.std[c] + norm.mean[c]))
+                .sum::<f64>()
+                * (255.0 / 3.0);
+            n += 1.0;
+            sum += grey;
+            sum2 += grey * grey;
+        }
+    }
+    if n < 2.0 {
+        return false;
+    }
+    let variance = (sum2 - sum * sum / n) / n;
+    variance >= MIN_KEYPOINT_TEXTURE_STD * MIN_KEYPOINT_TEXTURE_STD
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A normalized `w × h` input whose brightness is `grey(x, y)` (8-bit levels) in every channel.
+    fn input(w: u32, h: u32, grey: impl Fn(u32, u32) -> f32) -> Vec<f32> {
+        let norm = Normalization::default();
+        let mut v = vec![0.0f32; 3 * (w * h) as usize];
+        for c in 0..3 {
+            for y in 0..h {
+                for x in 0..w {
+                    let at = c * (w * h) as usize + (y * w + x) as usize;
+                    v[at] = (grey(x, y) / 255.0 - norm.mean[c]) / norm.std[c];
+                }
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn a_uniform_patch_has_no_texture_at_any_grey_level() {
+        let norm = Normalization::default();
+        for level in [0.0, 17.0, 128.0, 255.0] {
+            let v = input(32, 32, |_, _| level);
+            for p in [[0.0, 0.0], [15.5, 16.0], [31.0, 31.0]] {
+                assert!(!sees_texture(&v, (32, 32), &norm, p), "grey {level} at {p:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn one_grey_level_of_noise_is_texture_and_an_edge_is_seen_from_its_window() {
+        let norm = Normalization::default();
+        let noisy = input(32, 32, |x, y| 100.0 + ((x * 7 + y * 13) % 3) as f32);
+        assert!(sees_texture(&noisy, (32, 32), &norm, [16.0, 16.0]));
+        // A step at x = 16: seen within TEXTURE_RADIUS_PX of it, not beyond.
+        let step = input(32, 32, |x, _| if x < 16 { 50.0 } else { 200.0 });
+        assert!(sees_texture(&step, (32, 32), &norm, [12.0, 10.0]));
+        assert!(!sees_texture(&step, (32, 32), &norm, [10.0, 10.0]));
+        assert!(!sees_texture(&step, (32, 32), &norm, [f64::NAN, 10.0]));
     }
 }

@@ -128,18 +128,14 @@ pub enum RotationSearch {
 /// rotation search the recorded yaw as a turn within
 /// [`HEADING_PRIOR_TOLERANCE_DEG`] of the view's).
 ///
-/// Why the confirmation only (measured on the 12 Brighton photos, default
-/// bundle; `docs/results_notes.md`, session 10): a tile at the orthophoto's
-/// edge shares a strip with the photo, and its free RANSAC can settle on a
-/// distorted affine of chance matches that outnumbers its right consensus;
-/// it then does not confirm the right pose. Under the priors it does:
-/// DJI_0019 (0.14 m) and DJI_0021 (2.3 m) are localized, 11 of 12, with no
-/// other fix changed. Restricting the ranking and the pose too (`Selection`)
-/// localizes 10 of 12, but each tile then reports its best prior-consistent
-/// chance consensus, which the pose's own height and heading checks cannot
-/// tell from a right one: without the confirmation 4 photos were placed
-/// 30–83 m off (none with `Off`), e.g. DJI_0024, whose recorded yaw is 180°
-/// wrong, got a 13-inlier fix from the wrong view before the right view ran.
+/// Why the confirmation only: a tile at the orthophoto's edge shares a strip
+/// with the photo, and its free RANSAC can settle on a distorted affine of
+/// chance matches that outnumbers its right consensus; it then does not
+/// confirm the right pose, and under the priors it does. Restricting the
+/// ranking and the pose too (`Selection`) makes each tile report its best
+/// prior-consistent chance consensus, which the pose's own height and heading
+/// checks cannot tell from a right one (the ablation rows of
+/// `docs/results.md`; `docs/design.md`, "Trust checks").
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RerankPrior {
@@ -695,7 +691,7 @@ impl Localizer {
         } else {
             vec![all.len()]
         };
-        let (camera, intrinsics, lens, note) = Self::camera_of(photo, opts)?;
+        let (camera, intrinsics, lens, notes) = Self::camera_of(photo, opts)?;
         let photo_gsd_m = if opts.scale_prior { scale_prior_m(photo, &camera) } else { None };
         let geometry = PhotoGeometry { camera, intrinsics, lens, photo_gsd_m };
         let every: Vec<usize> = (0..self.levels.len()).collect();
@@ -727,7 +723,7 @@ impl Localizer {
             spent.pnp += t.pnp;
             (t.features, t.global, t.rerank, t.pnp) =
                 (spent.features, spent.global, spent.rerank, spent.pnp);
-            r.notes.extend(note.iter().cloned());
+            r.notes.extend(notes.iter().cloned());
             let done = r.status == LocateStatus::Localized;
             report = Some(r);
             if done {
@@ -739,11 +735,12 @@ impl Localizer {
 
     /// The photo's camera and lens: the given intrinsics (and distortion),
     /// else the DJI `DewarpData` calibration where [`dji_lens`] accepts it,
-    /// else the EXIF estimate; with a note when a calibration was ignored.
+    /// else the EXIF estimate; with a note for each calibration or EXIF focal
+    /// length that was ignored.
     fn camera_of(
         photo: &Photo,
         opts: &LocateOptions,
-    ) -> Result<(Camera, IntrinsicsSource, Option<Lens>, Option<String>)> {
+    ) -> Result<(Camera, IntrinsicsSource, Option<Lens>, Vec<String>)> {
         let md = &photo.metadata;
         let (w, h) = photo.image.dimensions();
         match (opts.intrinsics, opts.distortion) {
@@ -754,29 +751,29 @@ impl Localizer {
                     .map(|d| Lens::new(camera, d))
                     .transpose()
                     .context("given distortion")?;
-                Ok((camera, IntrinsicsSource::Given, lens, None))
+                Ok((camera, IntrinsicsSource::Given, lens, Vec::new()))
             }
             (None, Some(_)) => Err(Error::bad_input(
                 "given distortion",
                 "distortion coefficients belong to a calibrated K: give the intrinsics too",
             )),
             (None, None) => {
-                let (exif, source) = Camera::from_exif(
-                    w,
-                    h,
-                    md.focal_length_mm,
-                    md.focal_35mm_mm,
-                    md.model.as_deref(),
-                )?;
+                let (focal, f35, model) =
+                    (md.focal_length_mm, md.focal_35mm_mm, md.model.as_deref());
+                let (exif, source) = Camera::from_exif(w, h, focal, f35, model)?;
+                let mut notes = Camera::implausible_exif_focal(w, h, focal, f35, model);
                 if !opts.dewarp {
-                    return Ok((exif, source, None, None));
+                    return Ok((exif, source, None, notes));
                 }
                 match dji_lens(md, &exif, source) {
                     Ok(Some(lens)) => {
-                        Ok((lens.camera, IntrinsicsSource::DjiDewarpData, Some(lens), None))
+                        Ok((lens.camera, IntrinsicsSource::DjiDewarpData, Some(lens), notes))
                     }
-                    Ok(None) => Ok((exif, source, None, None)),
-                    Err(why) => Ok((exif, source, None, Some(why))),
+                    Ok(None) => Ok((exif, source, None, notes)),
+                    Err(why) => {
+                        notes.push(why);
+                        Ok((exif, source, None, notes))
+                    }
                 }
             }
         }
@@ -1602,11 +1599,11 @@ mod tests {
         // The principal point is given from the photo centre.
         assert_eq!((camera.cx, camera.cy), (199.5 + 1.5, 112.0 - 2.0));
         assert_eq!(lens.unwrap().distortion.k1, -0.1);
-        assert_eq!(note, None);
+        assert!(note.is_empty(), "{note:?}");
         // Switched off, or absent: the EXIF pinhole, no lens.
         let off = LocateOptions { dewarp: false, ..LocateOptions::default() };
         let (c, s, l, n) = Localizer::camera_of(&photo, &off).unwrap();
-        assert_eq!((s, l, n), (IntrinsicsSource::SensorWidth, None, None));
+        assert_eq!((s, l, n), (IntrinsicsSource::SensorWidth, None, Vec::new()));
         assert!((c.fx - 234.04).abs() < 0.01, "{}", c.fx);
         assert_eq!(Localizer::camera_of(&dji_photo(None, None, 1), &opts).unwrap().2, None);
         // Ignored, with the reason: already dewarped, stored turned, a resized photo,
@@ -1625,7 +1622,7 @@ mod tests {
             let (c, s, l, n) = Localizer::camera_of(&photo, &opts).unwrap();
             assert_eq!((s, l), (IntrinsicsSource::SensorWidth, None));
             assert!((c.fx - 234.04).abs() < 0.01);
-            let n = n.unwrap();
+            let [n] = n.as_slice() else { panic!("{n:?}") };
             assert!(n.starts_with("DewarpData ignored") && n.contains(why), "{n}");
         }
     }
