@@ -29,7 +29,7 @@
 //! ONNX bytes); [`Bundle::check_model`] rejects a bundle made with another
 //! model, since descriptors of different models are not comparable.
 
-use crate::error::{Error, Result, ResultExt};
+use crate::error::{excerpt, json_reason, Error, Result, ResultExt};
 use crate::georef::TileGeoref;
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
@@ -49,6 +49,28 @@ const PREFIX_BYTES: usize = 16;
 /// Bytes of the trailing SHA-256.
 const DIGEST_BYTES: usize = 32;
 
+/// Default [`BundleLimits::max_bytes`]: 1 GiB. A bundle is read whole into
+/// memory (native and in the browser); a tile of 1024 keypoints with its map
+/// image takes about 165 kB (Brighton's), so this holds some 6500 of them.
+pub const DEFAULT_MAX_BUNDLE_BYTES: u64 = 1 << 30;
+
+/// Default [`BundleLimits::max_header_bytes`]: 64 MiB of JSON header (names and
+/// georeferences of [`DEFAULT_MAX_TILES`] tiles need well under this).
+pub const DEFAULT_MAX_HEADER_BYTES: u64 = 64 << 20;
+
+/// Default [`BundleLimits::max_tiles`]: 100 000 tiles, a region of about
+/// 250 km² at 100 m tiles with half overlap.
+pub const DEFAULT_MAX_TILES: u64 = 100_000;
+
+/// Default [`BundleLimits::max_keypoints_per_tile`]: 16 384 keypoints, 16
+/// times the 1024 `skyloc bundle` keeps by default; more only slow matching.
+pub const DEFAULT_MAX_KEYPOINTS_PER_TILE: u64 = 16_384;
+
+/// Default [`BundleLimits::max_descriptor_dim`]: 4096 values, 16 times the
+/// shipped model's 256-D global descriptor (its local ones are 128-D) and
+/// the size of an unwhitened NetVLAD of 64 × 64-D clusters.
+pub const DEFAULT_MAX_DESCRIPTOR_DIM: u64 = 4096;
+
 /// Limits applied when reading an untrusted bundle.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct BundleLimits {
@@ -67,11 +89,11 @@ pub struct BundleLimits {
 impl Default for BundleLimits {
     fn default() -> Self {
         BundleLimits {
-            max_bytes: 1 << 30,
-            max_header_bytes: 64 << 20,
-            max_tiles: 100_000,
-            max_keypoints_per_tile: 16_384,
-            max_descriptor_dim: 4096,
+            max_bytes: DEFAULT_MAX_BUNDLE_BYTES,
+            max_header_bytes: DEFAULT_MAX_HEADER_BYTES,
+            max_tiles: DEFAULT_MAX_TILES,
+            max_keypoints_per_tile: DEFAULT_MAX_KEYPOINTS_PER_TILE,
+            max_descriptor_dim: DEFAULT_MAX_DESCRIPTOR_DIM,
         }
     }
 }
@@ -406,11 +428,11 @@ fn parse(bytes: &[u8], limits: &BundleLimits) -> Result<Bundle> {
         .get(PREFIX_BYTES..header_end)
         .ok_or_else(|| Error::bad_input("header", "runs past the end of the file"))?;
     let header: BundleHeader =
-        serde_json::from_slice(json).map_err(|e| Error::bad_input("header", e.to_string()))?;
+        serde_json::from_slice(json).map_err(|e| Error::bad_input("header", json_reason(&e)))?;
     if header.format != "skyloc-bundle" {
         return Err(Error::bad_input(
             "header",
-            format!("format {:?} is not \"skyloc-bundle\"", header.format),
+            format!("format {} is not \"skyloc-bundle\"", excerpt(&header.format)),
         ));
     }
     let payload = &body[header_end..];

@@ -136,6 +136,41 @@ impl fmt::Display for Error {
 
 impl std::error::Error for Error {}
 
+/// Most characters of input text an error message repeats (a file name, a
+/// CSV field, a header line, a JSON value): longer text is cut to this, so an
+/// error never echoes a whole line of a hostile file to the terminal.
+pub const MAX_ECHOED_CHARS: usize = 80;
+
+/// `text` as a quoted string for an error message, cut after
+/// [`MAX_ECHOED_CHARS`] characters with its full length noted:
+/// `"abc"`, or `"abcd…"… (1234567 characters)`.
+pub fn excerpt(text: &str) -> String {
+    let total = text.chars().count();
+    if total <= MAX_ECHOED_CHARS {
+        return format!("{text:?}");
+    }
+    let head: String = text.chars().take(MAX_ECHOED_CHARS).collect();
+    format!("{head:?}… ({total} characters)")
+}
+
+/// The reason of a `serde_json` error for an error message: its text (which
+/// may quote values from the input) cut after [`MAX_ECHOED_CHARS`] characters,
+/// then the line and column it gives.
+pub fn json_reason(e: &serde_json::Error) -> String {
+    let text = e.to_string();
+    let message = match text.rsplit_once(" at line ") {
+        Some((m, _)) if e.line() > 0 => m,
+        _ => text.as_str(),
+    };
+    let cut: String = message.chars().take(MAX_ECHOED_CHARS).collect();
+    let cut = if cut.len() < message.len() { format!("{cut}…") } else { cut };
+    if e.line() > 0 {
+        format!("{cut} at line {} column {}", e.line(), e.column())
+    } else {
+        cut
+    }
+}
+
 /// `Result` with [`Error`].
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
@@ -167,6 +202,18 @@ mod tests {
         assert_eq!(Error::limit("a", 1, 2).kind(), ErrorKind::Limits);
         assert_eq!(Error::internal("a", "b").kind(), ErrorKind::Internal);
         assert_eq!(Error::TooFewMatches { needed: 3, got: 1 }.kind(), ErrorKind::BadInput);
+    }
+
+    #[test]
+    fn echoed_input_is_cut() {
+        assert_eq!(excerpt("name"), "\"name\"");
+        let long = "x".repeat(10 * MAX_ECHOED_CHARS);
+        let e = excerpt(&long);
+        assert!(e.len() < 2 * MAX_ECHOED_CHARS && e.ends_with("(800 characters)"), "{e}");
+        let json = format!("{{\"format\": 1, \"k\": \"{long}\" 3}}");
+        let err = serde_json::from_str::<std::collections::BTreeMap<String, u32>>(&json);
+        let reason = json_reason(&err.unwrap_err());
+        assert!(reason.len() < 2 * MAX_ECHOED_CHARS && reason.contains("at line 1"), "{reason}");
     }
 
     #[test]

@@ -530,6 +530,7 @@ pub fn fix_from_correspondences(
     camera: &Camera,
     params: &FixParams,
 ) -> Result<Fix> {
+    params.pnp.validate()?;
     let Some(first) = points.first() else {
         return Ok(Fix::not_localized("no correspondences were given"));
     };

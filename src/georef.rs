@@ -37,7 +37,7 @@
 //! both pixel sizes are positive (north up); `width`/`height` are optional and,
 //! when present, must equal the image's size.
 
-use crate::error::{Error, Result, ResultExt};
+use crate::error::{excerpt, json_reason, Error, Result, ResultExt};
 use crate::geo::{self, LatLon, LocalFrame, UtmZone};
 
 /// Relative tolerance on pixel sizes, and (in pixels) on origins, under which two
@@ -106,14 +106,20 @@ impl Crs {
             .get(..5)
             .filter(|p| p.eq_ignore_ascii_case("epsg:"))
             .and_then(|_| t.get(5..))
-            .ok_or_else(|| Error::bad_input("CRS", format!("{t:?} is not EPSG:<code> or LOCAL")))?;
+            .ok_or_else(|| {
+                Error::bad_input("CRS", format!("{} is not EPSG:<code> or LOCAL", excerpt(t)))
+            })?;
         let digits: &str = rest.split(|c: char| !c.is_ascii_digit()).next().unwrap_or("");
         let tail = &rest[digits.len()..];
         if digits.is_empty() || !(tail.is_empty() || tail.starts_with(' ')) {
-            return Err(Error::bad_input("CRS", format!("{t:?} is not EPSG:<code> or LOCAL")));
+            return Err(Error::bad_input(
+                "CRS",
+                format!("{} is not EPSG:<code> or LOCAL", excerpt(t)),
+            ));
         }
-        let code: u32 =
-            digits.parse().map_err(|_| Error::bad_input("CRS", format!("{t:?}: bad EPSG code")))?;
+        let code: u32 = digits
+            .parse()
+            .map_err(|_| Error::bad_input("CRS", format!("{}: bad EPSG code", excerpt(t))))?;
         Crs::from_epsg(code)
     }
 
@@ -554,7 +560,7 @@ fn read_nodata<R: std::io::Read + std::io::Seek>(
     let trimmed = text.trim_matches(|c: char| c == '\0' || c.is_whitespace());
     let value = trimmed
         .parse::<f64>()
-        .map_err(|_| Error::bad_input(what, format!("{trimmed:?} is not a number")))?;
+        .map_err(|_| Error::bad_input(what, format!("{} is not a number", excerpt(trimmed))))?;
     let compression = dec.find_tag_unsigned::<u16>(Tag::Compression).map_err(tiff_err)?;
     let lossy = compression.is_some_and(|c| LOSSY_TIFF_COMPRESSIONS.contains(&c));
     Ok(Some(NoDataValue { value, lossy }))
@@ -880,7 +886,7 @@ pub fn parse_sidecar_json(text: &str) -> Result<GeoTransform> {
 pub fn parse_sidecar(text: &str) -> Result<Sidecar> {
     let what = "sidecar JSON";
     let v: serde_json::Value =
-        serde_json::from_str(text).map_err(|e| Error::bad_input(what, e.to_string()))?;
+        serde_json::from_str(text).map_err(|e| Error::bad_input(what, json_reason(&e)))?;
     let obj = v.as_object().ok_or_else(|| Error::bad_input(what, "not a JSON object"))?;
     let num = |k: &str| -> Result<f64> {
         obj.get(k)
@@ -959,7 +965,7 @@ pub fn parse_world_file(text: &str, crs: Crs) -> Result<GeoTransform> {
     let mut v = [0.0f64; 6];
     for (i, (slot, s)) in v.iter_mut().zip(&vals).enumerate() {
         *slot = s.parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(|| {
-            Error::bad_input(what, format!("line {}: {s:?} is not a finite number", i + 1))
+            Error::bad_input(what, format!("line {}: {} is not a finite number", i + 1, excerpt(s)))
         })?;
     }
     let [a, d, b, e, c, f] = v;
@@ -1120,7 +1126,10 @@ fn parse_corner_index(
     let mut at = [0usize; 5];
     for (slot, (c, name)) in at.iter_mut().zip(need) {
         *slot = idx(c).ok_or_else(|| {
-            Error::bad_input(format!("{file} header"), format!("no {name} column in {header:?}"))
+            Error::bad_input(
+                format!("{file} header"),
+                format!("no {name} column in {}", excerpt(&header.join(","))),
+            )
         })?;
     }
     let size_cols = match (idx(Col::Width), idx(Col::Height)) {
@@ -1148,11 +1157,11 @@ fn parse_corner_index(
             return Err(Error::bad_input(ctx(), "empty file name"));
         }
         if out.tiles.iter().any(|t| t.name == name) || out.missing.iter().any(|m| m == name) {
-            return Err(Error::bad_input(ctx(), format!("tile {name} is listed twice")));
+            return Err(Error::bad_input(ctx(), format!("tile {} is listed twice", excerpt(name))));
         }
         let num = |i: usize, col: &str| -> Result<f64> {
             f[i].parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
-                Error::bad_input(ctx(), format!("{col} {:?} is not a finite number", f[i]))
+                Error::bad_input(ctx(), format!("{col} {} is not a finite number", excerpt(&f[i])))
             })
         };
         let tl = LatLon::new(num(at[1], "top_left_lat")?, num(at[2], "top_left_lon")?)
@@ -1165,7 +1174,7 @@ fn parse_corner_index(
                     f[i].parse::<u32>().ok().filter(|&v| v > 0).ok_or_else(|| {
                         Error::bad_input(
                             ctx(),
-                            format!("{col} {:?} is not a positive integer", f[i]),
+                            format!("{col} {} is not a positive integer", excerpt(&f[i])),
                         )
                     })
                 };
@@ -1241,7 +1250,9 @@ pub fn load_region_folder_with(
     files.sort();
     let file_name = |p: &Path| p.file_name().and_then(|n| n.to_str()).unwrap_or("").to_owned();
     let ext = |p: &Path| p.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
-    let read_text = |p: &Path| std::fs::read_to_string(p).map_err(|e| Error::io(shown(p), &e));
+    let read_text = |p: &Path| {
+        crate::files::read_text_bounded(p, crate::files::MAX_TEXT_FILE_BYTES, "text file")
+    };
     let image_size = |p: &Path| -> Result<(u32, u32)> {
         image::ImageReader::open(p)
             .map_err(|e| Error::io(shown(p), &e))?
@@ -1601,6 +1612,21 @@ mod tests {
             sat_map_00.png,60.403962,22.460441,60.402409,22.464059,1469,1274\r\n";
         let tiles = parse_map_csv(clean, |_| None).unwrap();
         assert_eq!(tiles, vec![t.clone()]);
+        // A spreadsheet's UTF-8 byte-order mark before the header.
+        let tiles = parse_map_csv(&format!("\u{feff}{clean}"), |_| None).unwrap();
+        assert_eq!(tiles, vec![t.clone()]);
+    }
+
+    #[test]
+    fn index_errors_quote_at_most_the_start_of_a_long_field() {
+        let header = "filename,top_left_lat,top_left_lon,bottom_right_lat,bottom_right_lon";
+        let long = "9".repeat(100_000) + "x";
+        let e = parse_map_csv(&format!("{header}\na.png,{long},1,0,2\n"), |_| Some((10, 10)));
+        let e = e.unwrap_err().to_string();
+        assert!(e.contains("top_left_lat") && e.contains("100001 characters"), "{e}");
+        assert!(e.len() < 300, "{} characters", e.len());
+        let e = parse_map_csv(&format!("{}\n", "h".repeat(100_000)), |_| None).unwrap_err();
+        assert!(e.to_string().len() < 300, "{e}");
     }
 
     #[test]

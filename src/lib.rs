@@ -14,6 +14,7 @@
 //! | module | what it holds |
 //! |---|---|
 //! | [`error`] | the one error type, partitioned by who is at fault |
+//! | `files` | (native only) bounded reads of untrusted files: length checked first, streams stopped at the limit |
 //! | [`rng`] | the seeded, platform-independent RNG used by every RANSAC |
 //! | [`geo`] | WGS84 ↔ UTM and the local east/north/up frame solvers work in |
 //! | [`georef`] | north-up georeferences of tiles, their file formats, pixel ↔ world |
@@ -59,6 +60,8 @@ pub mod bundle;
 pub mod camera;
 pub mod error;
 pub mod features;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod files;
 pub mod fix;
 pub mod geo;
 pub mod georef;

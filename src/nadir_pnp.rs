@@ -237,6 +237,7 @@ pub fn solve_nadir_pnp(
     prior: &NadirPrior,
 ) -> Result<PnpOutcome> {
     camera.validate()?;
+    params.validate()?;
     let untrusted = |rejection| Ok(PnpOutcome::Untrusted { rejection, best: None });
     if correspondences.len() > MAX_CORRESPONDENCES {
         return Err(Error::limit(

@@ -275,8 +275,8 @@ fn describe_bytes(bytes: &[u8]) -> String {
     if is_text {
         return "looks like text".into();
     }
-    let hex: Vec<String> = bytes.iter().take(8).map(|b| format!("{b:02x}")).collect();
-    format!("unrecognised binary data starting with {}", hex.join(" "))
+    // The bytes themselves are not shown: an error message must not echo file contents.
+    format!("unrecognised binary data ({} bytes, no known image signature)", bytes.len())
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -423,44 +423,70 @@ fn unsupported_jpeg_process(sof_marker: u8) -> Option<&'static str> {
     }
 }
 
-/// Whether the entropy-coded data from the SOS at `sos` reaches an EOI
-/// marker. Linear in the bytes scanned; skips marker segments between
+/// How the entropy-coded data of a JPEG ends ([`jpeg_scan_end`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum ScanEnd {
+    /// An end-of-image (EOI) marker is reached.
+    Eoi,
+    /// The input ends first: the file is truncated.
+    Truncated,
+    /// Bytes that cannot occur there in a JPEG, at this offset: the file is
+    /// corrupt (not merely cut short).
+    Corrupt { at: usize, what: &'static str },
+}
+
+/// How the entropy-coded data from the SOS at `sos` ends: at an EOI marker,
+/// at the end of the input (truncated), or at bytes no JPEG has there
+/// (corrupt: a reserved marker code, or a marker segment not followed by a
+/// marker). Linear in the bytes scanned; skips marker segments between
 /// progressive scans by their length.
-fn jpeg_reaches_eoi(bytes: &[u8], sos: usize) -> bool {
+fn jpeg_scan_end(bytes: &[u8], sos: usize) -> ScanEnd {
     let mut pos = sos;
     loop {
         while bytes.get(pos) == Some(&0xFF) {
             pos += 1;
         }
         let Some(&marker) = bytes.get(pos) else {
-            return false;
+            return ScanEnd::Truncated;
         };
+        let marker_at = pos.saturating_sub(1);
         pos += 1;
         match marker {
-            0xD9 => return true,
+            0xD9 => return ScanEnd::Eoi,
             0x01 | 0xD0..=0xD7 => continue,
+            // 0x00 is stuffing (only inside scan data), 0x02..=0xBF are reserved
+            // codes, 0xD8 is a second start of image.
+            0x00 | 0x02..=0xBF | 0xD8 => {
+                return ScanEnd::Corrupt { at: marker_at, what: "an invalid JPEG marker code" }
+            }
             _ => {}
         }
         let Some(len) = be_u16(bytes, pos) else {
-            return false;
+            return ScanEnd::Truncated;
         };
         pos += usize::from(len);
         if marker != 0xDA {
-            if bytes.get(pos) != Some(&0xFF) {
-                return false;
+            match bytes.get(pos) {
+                None => return ScanEnd::Truncated,
+                Some(0xFF) => continue,
+                Some(_) => {
+                    return ScanEnd::Corrupt {
+                        at: pos,
+                        what: "a marker segment not followed by a marker",
+                    }
+                }
             }
-            continue;
         }
         loop {
             let Some(rest) = bytes.get(pos..) else {
-                return false;
+                return ScanEnd::Truncated;
             };
             let Some(off) = rest.iter().position(|&b| b == 0xFF) else {
-                return false;
+                return ScanEnd::Truncated;
             };
             pos += off;
             match bytes.get(pos + 1) {
-                None => return false,
+                None => return ScanEnd::Truncated,
                 Some(0x00 | 0xD0..=0xD7) => pos += 2,
                 Some(_) => break,
             }
@@ -734,19 +760,48 @@ fn rational(num: u32, denom: u32) -> Option<f64> {
 }
 
 /// One signed coordinate from EXIF degrees/minutes/seconds rationals
-/// `(num, denom)` and a hemisphere reference. Minutes and seconds must lie in
-/// [0, 60); missing minutes/seconds count as 0; the result must not exceed
-/// `max_deg` in magnitude. `Err` says why the value was refused.
+/// `(num, denom)` and a hemisphere reference, and a note when it is not in
+/// the standard form. Minutes and seconds must lie in [0, 60); the result
+/// must not exceed `max_deg` in magnitude. `Err` says why the value was
+/// refused.
+///
+/// EXIF requires three rationals (degrees, minutes, seconds). Fewer are read
+/// with the missing ones as 0 only when the last one given has a fraction
+/// (`4684260/100000` alone is 46.8426°, decimal degrees as some writers store
+/// them): its unit is certain and its precision is stated by the writer, so
+/// the value is kept, with a note that says how it was read. When the last
+/// one given is whole (`46/1` alone, or `46/1, 50/1`) the record cannot be
+/// told from one whose minutes or seconds were dropped, and the position
+/// could be up to 1° (111 km) or 1′ (1.85 km) off — far outside any photo's
+/// footprint — so it is refused rather than reported as a fix.
 fn dms_coordinate(
     dms: &[(u32, u32)],
     hemisphere: Option<u8>,
     positive: u8,
     negative: u8,
     max_deg: f64,
-) -> std::result::Result<f64, String> {
+) -> std::result::Result<(f64, Option<String>), String> {
     if dms.is_empty() || dms.len() > 3 {
         return Err(format!("has {} components, not 1 to 3", dms.len()));
     }
+    let note = match dms {
+        [.., (num, denom)] if dms.len() < 3 => {
+            let unit = if dms.len() == 1 { "degrees" } else { "minutes" };
+            if *denom != 0 && num % denom == 0 {
+                return Err(format!(
+                    "has {} of the 3 rationals (degrees, minutes, seconds) and whole {unit}: \
+                     the rest may have been dropped, up to 1 {} off",
+                    dms.len(),
+                    if dms.len() == 1 { "degree (111 km)" } else { "minute (1.85 km)" }
+                ));
+            }
+            Some(format!(
+                "has {} of the 3 rationals (degrees, minutes, seconds); read as decimal {unit}",
+                dms.len()
+            ))
+        }
+        _ => None,
+    };
     let mut parts = [0.0f64; 3];
     for (slot, &(num, denom)) in parts.iter_mut().zip(dms) {
         *slot =
@@ -761,8 +816,8 @@ fn dms_coordinate(
         return Err(format!("{value} degrees is more than {max_deg}"));
     }
     match hemisphere.map(|h| h.to_ascii_uppercase()) {
-        Some(h) if h == positive => Ok(value),
-        Some(h) if h == negative => Ok(-value),
+        Some(h) if h == positive => Ok((value, note)),
+        Some(h) if h == negative => Ok((-value, note)),
         Some(h) => Err(format!(
             "reference {:?} is not {} or {}",
             h as char, positive as char, negative as char
@@ -794,12 +849,14 @@ fn gps_fix(e: &exif::Exif, notes: &mut Vec<String>) -> Option<GpsFix> {
         notes.push("EXIF GPSStatus is V (measurement void); GPS ignored".into());
         return None;
     }
-    let lat = dms_coordinate(&lat, reference(Tag::GPSLatitudeRef), b'N', b'S', 90.0)
+    let (lat, lat_note) = dms_coordinate(&lat, reference(Tag::GPSLatitudeRef), b'N', b'S', 90.0)
         .map_err(|why| notes.push(format!("EXIF GPSLatitude {why}; GPS ignored")))
         .ok()?;
-    let lon = dms_coordinate(&lon, reference(Tag::GPSLongitudeRef), b'E', b'W', 180.0)
+    let (lon, lon_note) = dms_coordinate(&lon, reference(Tag::GPSLongitudeRef), b'E', b'W', 180.0)
         .map_err(|why| notes.push(format!("EXIF GPSLongitude {why}; GPS ignored")))
         .ok()?;
+    notes.extend(lat_note.map(|n| format!("EXIF GPSLatitude {n}")));
+    notes.extend(lon_note.map(|n| format!("EXIF GPSLongitude {n}")));
     if lat == 0.0 && lon == 0.0 {
         notes.push("EXIF GPS is exactly 0, 0 (the usual 'no fix' placeholder); ignored".into());
         return None;
@@ -983,11 +1040,20 @@ pub fn decode_photo(bytes: &[u8], limits: &Limits) -> Result<Photo> {
                 format!("{process} coding is not supported"),
             ));
         }
-        if !jpeg_reaches_eoi(bytes, frame.sos_offset) {
-            return Err(Error::bad_input(
-                data_what,
-                "truncated: the compressed data ends without an end-of-image (EOI) marker",
-            ));
+        match jpeg_scan_end(bytes, frame.sos_offset) {
+            ScanEnd::Eoi => {}
+            ScanEnd::Truncated => {
+                return Err(Error::bad_input(
+                    data_what,
+                    "truncated: the compressed data ends without an end-of-image (EOI) marker",
+                ))
+            }
+            ScanEnd::Corrupt { at, what } => {
+                return Err(Error::bad_input(
+                    data_what,
+                    format!("corrupt: {what} at byte {at} of the compressed data"),
+                ))
+            }
         }
     }
 
@@ -1061,7 +1127,9 @@ fn map_image_error(e: image::ImageError, format: ImageFormat, limits: &Limits) -
     use image::error::{ImageError as E, LimitErrorKind};
     let data_what = format!("{} image data", format.name());
     match e {
-        E::Decoding(d) => Error::bad_input(data_what, d.to_string()),
+        // The decoder found invalid data; an input that ended early is an
+        // `UnexpectedEof` I/O error below.
+        E::Decoding(d) => Error::bad_input(data_what, format!("corrupt: {d}")),
         E::Unsupported(u) => Error::unsupported(format!("{} image", format.name()), u.to_string()),
         E::Limits(l) => match l.kind() {
             LimitErrorKind::DimensionError => Error::limit(
@@ -1101,18 +1169,27 @@ mod tests {
         assert!(msg(cut_utf8.as_bytes()).contains("looks like text"));
         assert!(msg(b"abc\x01\x02def").contains("binary data"));
         assert!(msg(b"\x89PN").contains("truncated image signature"));
-        assert!(msg(&[0u8, 1, 2, 250, 251, 9]).contains("00 01 02 fa fb 09"));
+        let binary = msg(&[0u8, 1, 2, 250, 251, 9]);
+        assert!(binary.contains("unrecognised binary data (6 bytes"), "{binary}");
+        assert!(!binary.contains("fa fb"), "the bytes are not echoed: {binary}");
         assert!(msg(b"").starts_with("bad input: photo: not a JPEG or PNG image"));
     }
 
     #[test]
     fn dms_closed_form_and_hemispheres() {
         let v = dms_coordinate(&[(46, 1), (50, 1), (3375, 100)], Some(b'N'), b'N', b'S', 90.0);
-        assert!((v.unwrap() - (46.0 + 50.0 / 60.0 + 33.75 / 3600.0)).abs() < 1e-12);
+        let (v, note) = v.unwrap();
+        assert!((v - (46.0 + 50.0 / 60.0 + 33.75 / 3600.0)).abs() < 1e-12 && note.is_none());
         let v = dms_coordinate(&[(91, 1), (59, 1), (0, 1)], Some(b'W'), b'E', b'W', 180.0);
-        assert!((v.unwrap() + (91.0 + 59.0 / 60.0)).abs() < 1e-12);
+        assert!((v.unwrap().0 + (91.0 + 59.0 / 60.0)).abs() < 1e-12);
         let v = dms_coordinate(&[(4_684_260, 100_000)], Some(b's'), b'N', b'S', 90.0);
-        assert!((v.unwrap() + 46.8426).abs() < 1e-12);
+        let (v, note) = v.unwrap();
+        assert!((v + 46.8426).abs() < 1e-12);
+        assert!(note.unwrap().contains("read as decimal degrees"));
+        let v = dms_coordinate(&[(46, 1), (5055, 100)], Some(b'N'), b'N', b'S', 90.0);
+        let (v, note) = v.unwrap();
+        assert!((v - (46.0 + 50.55 / 60.0)).abs() < 1e-12);
+        assert!(note.unwrap().contains("read as decimal minutes"));
     }
 
     #[test]
@@ -1127,6 +1204,9 @@ mod tests {
         assert!(bad(&[(46, 1), (0, 1), (0, 1)], Some(b'E')).contains("not N or S"));
         assert!(bad(&[(46, 1), (0, 1), (0, 1)], None).contains("no hemisphere"));
         assert!(bad(&[], Some(b'N')).contains("components"));
+        assert!(bad(&[(46, 1)], Some(b'N')).contains("whole degrees"));
+        assert!(bad(&[(4_600_000, 100_000)], Some(b'N')).contains("111 km"));
+        assert!(bad(&[(46, 1), (50, 1)], Some(b'N')).contains("whole minutes"));
     }
 
     #[test]
@@ -1212,15 +1292,26 @@ mod tests {
         let sos = [0xFF, 0xDA, 0x00, 0x02];
         let mut data = sos.to_vec();
         data.extend_from_slice(&[0x12, 0xFF, 0x00, 0xFF, 0xD3, 0x34]);
-        assert!(!jpeg_reaches_eoi(&data, 0));
+        assert_eq!(jpeg_scan_end(&data, 0), ScanEnd::Truncated);
         data.extend_from_slice(&[0xFF, 0xD9]);
-        assert!(jpeg_reaches_eoi(&data, 0));
+        assert_eq!(jpeg_scan_end(&data, 0), ScanEnd::Eoi);
         let mut progressive = sos.to_vec();
         progressive.extend_from_slice(&[0x55, 0xFF, 0xC4, 0x00, 0x04, 0xFF, 0xD9]);
         progressive.extend_from_slice(&sos);
-        assert!(!jpeg_reaches_eoi(&progressive, 0), "FF D9 inside a DHT is not EOI");
+        assert_eq!(jpeg_scan_end(&progressive, 0), ScanEnd::Truncated, "FF D9 inside a DHT");
         progressive.extend_from_slice(&[0x01, 0xFF, 0xD9]);
-        assert!(jpeg_reaches_eoi(&progressive, 0));
+        assert_eq!(jpeg_scan_end(&progressive, 0), ScanEnd::Eoi);
+    }
+
+    #[test]
+    fn a_scan_with_bytes_no_jpeg_has_is_corrupt_not_truncated() {
+        let mut data = vec![0xFF, 0xDA, 0x00, 0x02, 0x12, 0xFF, 0x42, 0x00, 0x10];
+        data.extend_from_slice(&[0x34; 20]);
+        data.extend_from_slice(&[0xFF, 0xD9]);
+        assert!(matches!(jpeg_scan_end(&data, 0), ScanEnd::Corrupt { at: 5, .. }));
+        // A DHT segment whose length points into the middle of data.
+        let dht = [0xFF, 0xDA, 0x00, 0x02, 0x12, 0xFF, 0xC4, 0x00, 0x03, 0x00, 0x77, 0xFF, 0xD9];
+        assert!(matches!(jpeg_scan_end(&dht, 0), ScanEnd::Corrupt { at: 10, .. }));
     }
 
     #[test]

@@ -150,6 +150,18 @@ pub const MIN_IMAGE_SPREAD: f64 = 0.02;
 /// 5000 samples × 2 poses × 10⁵ projections.
 pub const MAX_CORRESPONDENCES: usize = 100_000;
 
+/// Largest accepted [`PnpParams::max_iterations`] and
+/// [`PnpParams::min_iterations`], RANSAC samples: 200 times the default
+/// 5000. Each sample scores every correspondence, so this bounds a solve of
+/// a thousand pooled pairs at about 10⁹ projections (seconds); a request of
+/// 2³² − 1 would run for days.
+pub const MAX_RANSAC_ITERATIONS: u32 = 1_000_000;
+
+/// Largest accepted [`PnpParams::lm_max_iterations`], Levenberg–Marquardt
+/// iterations per refinement: 100 times the default 100. LM converges in
+/// tens of iterations or not at all; each one is a pass over the inliers.
+pub const MAX_LM_ITERATIONS: u32 = 10_000;
+
 /// Most times inliers are recomputed after LM and LM re-run on the new set.
 pub const MAX_INLIER_REFINEMENTS: u32 = 3;
 
@@ -177,10 +189,11 @@ pub struct Correspondence {
 pub struct PnpParams {
     /// Inlier threshold on the reprojection error, pixels (> 0).
     pub threshold_px: f64,
-    /// Most RANSAC samples (≥ 1).
+    /// Most RANSAC samples (1 ..= [`MAX_RANSAC_ITERATIONS`]).
     pub max_iterations: u32,
     /// Samples drawn before the adaptive stop may apply
-    /// ([`DEFAULT_MIN_ITERATIONS`]); at most `max_iterations` are drawn.
+    /// ([`DEFAULT_MIN_ITERATIONS`], ≤ [`MAX_RANSAC_ITERATIONS`]); at most
+    /// `max_iterations` are drawn.
     pub min_iterations: u32,
     /// RANSAC confidence, strictly between 0 and 1.
     pub confidence: f64,
@@ -190,7 +203,8 @@ pub struct PnpParams {
     pub min_inliers: usize,
     /// Largest inlier RMS reprojection error for a trusted fix, pixels (> 0).
     pub max_rmse_px: f64,
-    /// Most LM iterations per refinement (0 keeps the RANSAC pose).
+    /// Most LM iterations per refinement (0 keeps the RANSAC pose;
+    /// ≤ [`MAX_LM_ITERATIONS`]).
     pub lm_max_iterations: u32,
     /// Largest horizontal standard deviation of the centre for a trusted fix,
     /// metres (> 0; `f64::INFINITY` disables the check).
@@ -260,7 +274,9 @@ impl PnpParams {
         }
     }
 
-    fn validate(&self) -> Result<()> {
+    /// Checks the ranges documented on each field ([`Error::BadInput`]
+    /// naming the field otherwise).
+    pub fn validate(&self) -> Result<()> {
         let positive = |what: &str, v: f64| {
             if v > 0.0 && !v.is_nan() {
                 Ok(())
@@ -279,6 +295,18 @@ impl PnpParams {
         positive("max_position_std_m", self.max_position_std_m)?;
         if self.max_iterations == 0 {
             return Err(Error::bad_input("PnP parameter max_iterations", "is zero"));
+        }
+        for (what, v, max) in [
+            ("max_iterations", self.max_iterations, MAX_RANSAC_ITERATIONS),
+            ("min_iterations", self.min_iterations, MAX_RANSAC_ITERATIONS),
+            ("lm_max_iterations", self.lm_max_iterations, MAX_LM_ITERATIONS),
+        ] {
+            if v > max {
+                return Err(Error::bad_input(
+                    format!("PnP parameter {what}"),
+                    format!("{v} is more than the largest accepted, {max}"),
+                ));
+            }
         }
         if !(self.confidence > 0.0 && self.confidence < 1.0) {
             return Err(Error::bad_input(
@@ -1858,6 +1886,9 @@ mod tests {
             PnpParams { threshold_px: f64::NAN, ..p },
             PnpParams { confidence: 1.0, ..p },
             PnpParams { max_iterations: 0, ..p },
+            PnpParams { max_iterations: MAX_RANSAC_ITERATIONS + 1, ..p },
+            PnpParams { min_iterations: u32::MAX, ..p },
+            PnpParams { lm_max_iterations: MAX_LM_ITERATIONS + 1, ..p },
             PnpParams { min_inliers: 3, ..p },
             PnpParams { max_rmse_px: -1.0, ..p },
         ] {

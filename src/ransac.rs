@@ -33,6 +33,10 @@ pub const DEFAULT_MAX_TRIALS: u32 = 5000;
 /// loop stops early (dimensionless; skyloc's choice, the reference uses 1).
 pub const DEFAULT_CONFIDENCE: f64 = 0.999;
 
+/// Largest accepted [`RansacParams::max_trials`]: 200 times the default
+/// 5000. Every trial scores all pairs, so 2³² − 1 trials would not finish.
+pub const MAX_TRIALS_LIMIT: u32 = 1_000_000;
+
 /// At most this many samples are drawn per allowed trial, bounding the work
 /// spent on degenerate samples (dimensionless).
 pub const MAX_ATTEMPTS_PER_TRIAL: u32 = 10;
@@ -48,7 +52,7 @@ pub struct RansacParams {
     pub model: TransformModel,
     /// Inlier threshold in destination pixels, strict (`residual < threshold`).
     pub threshold_px: f64,
-    /// Maximum number of counted trials (≥ 1).
+    /// Maximum number of counted trials (1 ..= [`MAX_TRIALS_LIMIT`]).
     pub max_trials: u32,
     /// Early-stop confidence `p` in `[0, 1]`; 1 runs all `max_trials`.
     pub confidence: f64,
@@ -79,6 +83,15 @@ impl RansacParams {
         }
         if self.max_trials == 0 {
             return Err(Error::bad_input("RANSAC max_trials", "must be at least 1"));
+        }
+        if self.max_trials > MAX_TRIALS_LIMIT {
+            return Err(Error::bad_input(
+                "RANSAC max_trials",
+                format!(
+                    "{} is more than the largest accepted, {MAX_TRIALS_LIMIT}",
+                    self.max_trials
+                ),
+            ));
         }
         if !(0.0..=1.0).contains(&self.confidence) {
             return Err(Error::bad_input(
@@ -515,6 +528,7 @@ mod tests {
             RansacParams { threshold_px: 0.0, ..p.clone() },
             RansacParams { threshold_px: f64::NAN, ..p.clone() },
             RansacParams { max_trials: 0, ..p.clone() },
+            RansacParams { max_trials: MAX_TRIALS_LIMIT + 1, ..p.clone() },
             RansacParams { confidence: 1.5, ..p.clone() },
         ] {
             assert!(matches!(ransac(&a, &a, &bad), Err(Error::BadInput { .. })));

@@ -25,6 +25,12 @@ use crate::keypoints::Keypoints;
 use crate::tiling::{crop_georef, plan_tiles, TileRect};
 use image::{DynamicImage, RgbImage};
 
+/// Largest reference image file read, bytes (1 GiB): twice the `image`
+/// crate's default decoder allocation cap (512 MiB), room for a GeoTIFF's
+/// overviews and metadata beside its full-resolution image; a larger file
+/// could not be decoded within that cap.
+pub const MAX_REFERENCE_IMAGE_BYTES: u64 = 1 << 30;
+
 /// Longest side of the map image stored per tile, pixels (the map shows a
 /// tile a few hundred pixels wide; features come from the full-resolution crop).
 pub const DISPLAY_IMAGE_SIDE_PX: u32 = 320;

@@ -13,6 +13,15 @@ pub const DEFAULT_TILE_SIDE_M: f64 = 100.0;
 /// is at least a quarter of a tile from some tile's border.
 pub const DEFAULT_TILE_OVERLAP: f64 = 0.5;
 
+/// Smallest accepted ground side of a tile, metres: a photo's footprint is
+/// tens of metres; below a metre a tile is a few pixels of any orthophoto
+/// and would be silently enlarged to [`MIN_TILE_SIDE_PX`].
+pub const MIN_TILE_SIDE_M: f64 = 1.0;
+
+/// Largest accepted ground side of a tile, metres: 10 km, the footprint of a
+/// photo from several kilometres up, far beyond a UAV's.
+pub const MAX_TILE_SIDE_M: f64 = 10_000.0;
+
 /// Smallest tile side, pixels: below the network input side a tile is upsampled.
 pub const MIN_TILE_SIDE_PX: u32 = 32;
 
@@ -45,7 +54,8 @@ fn starts(len: u32, size: u32, overlap: f64) -> Vec<u32> {
 /// Rectangles of square tiles of ground side `side_m` (clipped to the image)
 /// covering an image of `size` pixels with ground sample distance `gsd_m`.
 ///
-/// Errors ([`Error::BadInput`]) for non-positive sizes, or an overlap outside `[0, 0.9]`.
+/// Errors ([`Error::BadInput`]) for non-positive sizes, a side outside
+/// [`MIN_TILE_SIDE_M`] ..= [`MAX_TILE_SIDE_M`], or an overlap outside `[0, 0.9]`.
 pub fn plan_tiles(
     size: (u32, u32),
     gsd_m: f64,
@@ -60,6 +70,12 @@ pub fn plan_tiles(
         return Err(Error::bad_input(
             "tiling",
             format!("image {size:?}, GSD {gsd_m} m, side {side_m} m"),
+        ));
+    }
+    if !(MIN_TILE_SIDE_M..=MAX_TILE_SIDE_M).contains(&side_m) {
+        return Err(Error::bad_input(
+            "tiling",
+            format!("tile side {side_m} m is outside {MIN_TILE_SIDE_M} ..= {MAX_TILE_SIDE_M} m"),
         ));
     }
     if !(0.0..=0.9).contains(&overlap) {
@@ -111,6 +127,10 @@ mod tests {
             vec![TileRect { x0: 0, y0: 0, width: 50, height: 40 }]
         );
         assert!(plan_tiles((50, 40), 0.5, 100.0, 0.95).is_err());
+        for side in [0.001, 0.999, 10_001.0] {
+            let e = plan_tiles((50, 40), 0.5, side, 0.5).unwrap_err();
+            assert!(e.to_string().contains(&format!("tile side {side} m")), "{e}");
+        }
     }
 
     #[test]

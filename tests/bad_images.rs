@@ -231,8 +231,14 @@ fn random_bytes_are_not_an_image() {
     decode_err(
         &bytes,
         ErrorKind::BadInput,
-        &["not a JPEG or PNG image", "binary data starting with 00 01"],
+        &["not a JPEG or PNG image", "unrecognised binary data (4098 bytes"],
     );
+}
+
+#[test]
+fn an_unknown_file_is_described_without_its_bytes() {
+    let err = decode_err(b"\x00\x13\x37\xc0\xff\xee\x42", ErrorKind::BadInput, &["binary data"]);
+    assert!(!err.to_string().contains("13 37"), "the bytes are echoed: {err}");
 }
 
 #[test]
@@ -279,6 +285,21 @@ fn jpeg_truncated_anywhere_is_refused() {
         let err = decode_photo(&jpeg[..len], &Limits::default()).unwrap_err();
         assert_eq!(err.kind(), ErrorKind::BadInput, "length {len}: {err}");
     }
+}
+
+#[test]
+fn corrupt_jpeg_scan_data_is_called_corrupt_not_truncated() {
+    let jpeg = small_jpeg();
+    let sos = jpeg.windows(2).position(|w| w == [0xFF, 0xDA]).unwrap();
+    let scan = sos + 2 + usize::from(u16::from_be_bytes([jpeg[sos + 2], jpeg[sos + 3]]));
+    let mut bad = jpeg.clone();
+    // A reserved marker code inside the entropy-coded data: the file is whole but invalid.
+    bad[scan + 10] = 0xFF;
+    bad[scan + 11] = 0x42;
+    let err = decode_err(&bad, ErrorKind::BadInput, &["JPEG image data", "corrupt"]);
+    assert!(!err.to_string().contains("truncated"), "{err}");
+    // The same photo cut short is truncated.
+    decode_err(&jpeg[..scan + 40], ErrorKind::BadInput, &["JPEG image data", "truncated"]);
 }
 
 #[test]
@@ -482,6 +503,37 @@ fn gps_out_of_range_is_none_with_note() {
         read_metadata(&splice_jpeg_exif(&small_jpeg(), &tiff(&[], &gps)), &Limits::default())
             .unwrap();
     assert_eq!(meta.gps, None);
+}
+
+#[test]
+fn gps_as_one_fractional_rational_is_read_as_decimal_degrees_with_a_note() {
+    let gps = gps_entries(&[(4_684_286, 100_000)], b"N", &[(9_199_417, 100_000)], b"W");
+    let meta =
+        read_metadata(&splice_jpeg_exif(&small_jpeg(), &tiff(&[], &gps)), &Limits::default())
+            .unwrap();
+    let fix = meta.gps.unwrap();
+    assert!((fix.lat_deg - 46.84286).abs() < 1e-12 && (fix.lon_deg + 91.99417).abs() < 1e-12);
+    for tag in ["GPSLatitude", "GPSLongitude"] {
+        assert!(
+            meta.notes.iter().any(|n| n.contains(tag) && n.contains("read as decimal degrees")),
+            "{:?}",
+            meta.notes
+        );
+    }
+}
+
+#[test]
+fn gps_as_whole_degrees_alone_is_ignored_with_a_note() {
+    let gps = gps_entries(&[(46, 1)], b"N", &[(91, 1), (59, 1), (0, 1)], b"W");
+    let meta =
+        read_metadata(&splice_jpeg_exif(&small_jpeg(), &tiff(&[], &gps)), &Limits::default())
+            .unwrap();
+    assert_eq!(meta.gps, None);
+    assert!(
+        meta.notes.iter().any(|n| n.contains("GPSLatitude") && n.contains("whole degrees")),
+        "{:?}",
+        meta.notes
+    );
 }
 
 #[test]

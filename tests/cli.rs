@@ -449,3 +449,384 @@ fn tile_sides_are_set_per_folder_and_several_make_a_region_multi_scale() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+// ---- Hostile input: bounded reads, outputs that would replace inputs, query names,
+// ---- PnP iteration bounds, multi-photo `locate` past a bad photo.
+
+/// [`skyloc`] that fails the test instead of waiting past `secs` seconds
+/// (a hang, or a read that grows without bound).
+fn skyloc_within(secs: u64, args: &[&str], stdin: Option<&str>) -> Output {
+    use std::io::Write;
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_skyloc"));
+    cmd.args(args)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped());
+    let mut child = cmd.spawn().expect("run skyloc");
+    if let Some(text) = stdin {
+        child.stdin.take().expect("stdin").write_all(text.as_bytes()).expect("write stdin");
+    }
+    drop(child.stdin.take());
+    let start = std::time::Instant::now();
+    while child.try_wait().expect("wait").is_none() {
+        if start.elapsed() > std::time::Duration::from_secs(secs) {
+            child.kill().ok();
+            child.wait().ok();
+            panic!("skyloc {args:?} ran for more than {secs} s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.wait_with_output().expect("skyloc output")
+}
+
+/// `path` made a sparse file of `len` bytes: no disk and no memory used, and
+/// reading it whole would need `len` bytes of memory.
+fn sparse_file(path: &std::path::Path, len: u64) {
+    std::fs::File::create(path).unwrap().set_len(len).unwrap();
+}
+
+/// A terabyte: reading it whole fails to allocate; refused from its length it costs nothing.
+const TIB: u64 = 1 << 40;
+
+/// The JSON error object of a failed run: its exit status, kind and message.
+fn error_of(o: &Output) -> (Option<i32>, String, String) {
+    let v = json(o);
+    assert_eq!(v["status"], "error", "{v}");
+    (
+        o.status.code(),
+        v["kind"].as_str().unwrap().to_owned(),
+        v["error"].as_str().unwrap().to_owned(),
+    )
+}
+
+/// A folder holding one small georeferenced PNG (`tile.png` + `tile.json`,
+/// 0.5 m pixels in UTM 15N); returns the folder and the PNG.
+fn small_region(dir: &std::path::Path) -> (std::path::PathBuf, std::path::PathBuf) {
+    let refs = dir.join("refs");
+    std::fs::create_dir_all(&refs).unwrap();
+    let img =
+        image::RgbImage::from_fn(96, 96, |x, y| image::Rgb([(x * 2) as u8, (y * 2) as u8, 7]));
+    let png = refs.join("tile.png");
+    img.save(&png).unwrap();
+    std::fs::write(
+        refs.join("tile.json"),
+        r#"{"crs": "EPSG:32615", "origin_x": 576700.0, "origin_y": 5188200.0, "pixel_width": 0.5, "pixel_height": 0.5}"#,
+    )
+    .unwrap();
+    (refs, png)
+}
+
+#[test]
+fn a_photo_over_the_byte_limit_is_refused_from_its_length() {
+    let dir = temp_dir("huge-photo");
+    let huge = dir.join("huge.jpg");
+    sparse_file(&huge, TIB);
+    let o = skyloc_within(30, &["photo", huge.to_str().unwrap(), "--json"], None);
+    std::fs::remove_dir_all(&dir).ok();
+    let (code, kind, error) = error_of(&o);
+    assert_eq!((code, kind.as_str()), (Some(1), "limits"), "{error}");
+    assert!(error.contains(&format!("photo bytes: {TIB} is more than the limit")), "{error}");
+}
+
+#[test]
+fn a_photo_that_never_ends_is_refused_at_the_limit() {
+    let o = skyloc_within(60, &["photo", "/dev/zero", "--json"], None);
+    let (code, kind, error) = error_of(&o);
+    assert_eq!((code, kind.as_str()), (Some(1), "limits"), "{error}");
+    assert!(error.contains("/dev/zero: photo bytes"), "{error}");
+}
+
+#[test]
+fn a_bundle_over_the_byte_limit_is_refused_from_its_length() {
+    let dir = temp_dir("huge-bundle");
+    let huge = dir.join("huge.skyb");
+    sparse_file(&huge, TIB);
+    let photo = data_dir().join("brighton-beach/images/DJI_0033.JPG");
+    let o = skyloc_within(
+        60,
+        &[
+            "locate",
+            photo.to_str().unwrap(),
+            "--bundle",
+            huge.to_str().unwrap(),
+            "--model",
+            &model(),
+            "--json",
+        ],
+        None,
+    );
+    std::fs::remove_dir_all(&dir).ok();
+    let (code, kind, error) = error_of(&o);
+    assert_eq!((code, kind.as_str()), (Some(1), "limits"), "{error}");
+    assert!(error.contains(&format!("bundle bytes: {TIB} is more than the limit")), "{error}");
+}
+
+#[test]
+fn a_huge_index_file_is_refused_and_a_long_line_is_not_echoed() {
+    let dir = temp_dir("huge-index");
+    let (refs, _) = small_region(&dir);
+    let index = refs.join("map.csv");
+    sparse_file(&index, TIB);
+    let o = skyloc_within(30, &["region", refs.to_str().unwrap(), "--json"], None);
+    let (code, kind, error) = error_of(&o);
+    assert_eq!((code, kind.as_str()), (Some(1), "limits"), "{error}");
+    assert!(error.contains("map.csv"), "{error}");
+
+    // One 1 MB header line without the columns: the error names what is missing and
+    // quotes at most the start of the line.
+    let line = "x".repeat(1 << 20);
+    std::fs::write(&index, format!("{line}\n")).unwrap();
+    let o = skyloc_within(30, &["region", refs.to_str().unwrap(), "--json"], None);
+    std::fs::remove_dir_all(&dir).ok();
+    let (code, _, error) = error_of(&o);
+    assert_eq!(code, Some(1), "{error}");
+    assert!(error.contains("no filename column"), "{error}");
+    assert!(error.len() < 500, "{} characters of error", error.len());
+}
+
+#[test]
+fn pnp_iteration_counts_past_their_bounds_are_refused_by_name() {
+    let mut points = Vec::new();
+    for i in 0..20 {
+        let px = [100.0 + 50.0 * (i % 5) as f64, 100.0 + 60.0 * (i / 5) as f64];
+        let ll = [55.5423 + 1e-5 * (i / 5) as f64, 38.2462 + 1e-5 * (i % 5) as f64];
+        points.push(serde_json::json!({"px": px, "lat": ll[0], "lon": ll[1]}));
+    }
+    for field in ["lm_max_iterations", "max_iterations", "min_iterations"] {
+        let req = serde_json::json!({
+            "image_size": [1200, 900], "hfov_deg": 70.0, "points": points,
+            "params": {"pnp": {field: u32::MAX}},
+        })
+        .to_string();
+        let o = skyloc_within(30, &["pnp", "-", "--json"], Some(&req));
+        let (code, kind, error) = error_of(&o);
+        assert_eq!((code, kind.as_str()), (Some(1), "bad_input"), "{field}: {error}");
+        assert!(error.contains(&format!("PnP parameter {field}")), "{error}");
+    }
+}
+
+#[test]
+fn an_output_onto_an_input_is_refused() {
+    let dir = temp_dir("overwrite");
+    let (refs, png) = small_region(&dir);
+    let original = std::fs::read(&png).unwrap();
+    let m = model();
+    let bundle_to = |out: &std::path::Path| {
+        skyloc_within(
+            60,
+            &[
+                "bundle",
+                refs.to_str().unwrap(),
+                "--model",
+                &m,
+                "--out",
+                out.to_str().unwrap(),
+                "--json",
+            ],
+            None,
+        )
+    };
+    // The source image itself, a new file in the input folder, and a hard link to the image.
+    let link = dir.join("link.png");
+    std::fs::hard_link(&png, &link).unwrap();
+    for out in [png.clone(), refs.join("new.skyb"), link.clone()] {
+        let (code, kind, error) = error_of(&bundle_to(&out));
+        assert_eq!((code, kind.as_str()), (Some(1), "bad_input"), "{}: {error}", out.display());
+        assert!(error.contains("--out") && error.contains("would replace"), "{error}");
+    }
+    assert_eq!(std::fs::read(&png).unwrap(), original, "the image is untouched");
+
+    // `match --png` onto one of the images it matches.
+    let o = skyloc_within(
+        60,
+        &[
+            "match",
+            png.to_str().unwrap(),
+            link.to_str().unwrap(),
+            "--onnx",
+            &m,
+            "--png",
+            png.to_str().unwrap(),
+            "--json",
+        ],
+        None,
+    );
+    let (code, _, error) = error_of(&o);
+    assert_eq!(code, Some(1), "{error}");
+    assert!(error.contains("--png") && error.contains("would replace"), "{error}");
+    assert_eq!(std::fs::read(&png).unwrap(), original, "the image is untouched");
+
+    // `eval --csv` onto `--queries`: refused before the bundle is even opened.
+    let queries = dir.join("queries.csv");
+    let csv = "name,latitude,longitude\nDJI_0033.JPG,46.8428,-91.9941\n";
+    std::fs::write(&queries, csv).unwrap();
+    let images = data_dir().join("brighton-beach/images");
+    let o = skyloc_within(
+        60,
+        &[
+            "eval",
+            "--queries",
+            queries.to_str().unwrap(),
+            "--images",
+            images.to_str().unwrap(),
+            "--bundle",
+            dir.join("absent.skyb").to_str().unwrap(),
+            "--model",
+            &m,
+            "--csv",
+            queries.to_str().unwrap(),
+            "--json",
+        ],
+        None,
+    );
+    let (code, _, error) = error_of(&o);
+    assert_eq!(code, Some(1), "{error}");
+    assert!(error.contains("--csv") && error.contains("would replace"), "{error}");
+    assert_eq!(std::fs::read_to_string(&queries).unwrap(), csv);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `skyloc eval` of `csv` (written to `dir/queries.csv`) with photos in `images`.
+fn eval_csv(dir: &std::path::Path, csv: &str, images: &std::path::Path, bundle: &str) -> Output {
+    let queries = dir.join("queries.csv");
+    std::fs::write(&queries, csv).unwrap();
+    skyloc_within(
+        300,
+        &[
+            "eval",
+            "--queries",
+            queries.to_str().unwrap(),
+            "--images",
+            images.to_str().unwrap(),
+            "--bundle",
+            bundle,
+            "--model",
+            &model(),
+            "--json",
+        ],
+        None,
+    )
+}
+
+#[test]
+fn query_names_must_stay_inside_the_images_folder() {
+    let dir = temp_dir("query-names");
+    let images = dir.join("images");
+    std::fs::create_dir_all(&images).unwrap();
+    let absent = dir.join("absent.skyb");
+    let absent = absent.to_str().unwrap();
+    for name in ["../../etc/passwd", "/etc/passwd", "images/../../x.jpg"] {
+        let csv = format!("name,latitude,longitude\n{name},46.8428,-91.9941\n");
+        let (code, kind, error) = error_of(&eval_csv(&dir, &csv, &images, absent));
+        assert_eq!((code, kind.as_str()), (Some(1), "bad_input"), "{name}: {error}");
+        assert!(error.contains("not a plain relative path"), "{name}: {error}");
+    }
+    // A symbolic link out of the folder.
+    let outside = dir.join("outside.jpg");
+    std::fs::write(&outside, "a file beside the images folder").unwrap();
+    std::os::unix::fs::symlink(&outside, images.join("link.jpg")).unwrap();
+    let csv = "name,latitude,longitude\nlink.jpg,46.8428,-91.9941\n";
+    let (code, _, error) = error_of(&eval_csv(&dir, csv, &images, absent));
+    assert_eq!(code, Some(1), "{error}");
+    assert!(error.contains("resolves outside the images folder"), "{error}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_byte_order_mark_before_the_query_csv_header_is_ignored() {
+    let dir = temp_dir("bom");
+    let images = dir.join("images");
+    std::fs::create_dir_all(&images).unwrap();
+    // The header is read (its name column found) when the row's name is checked.
+    let csv = "\u{feff}name,latitude,longitude\n../x.jpg,46.8428,-91.9941\n";
+    let (_, _, error) = error_of(&eval_csv(&dir, csv, &images, "absent.skyb"));
+    std::fs::remove_dir_all(&dir).ok();
+    assert!(error.contains("not a plain relative path"), "{error}");
+}
+
+#[test]
+fn an_undecodable_query_is_reported_without_its_bytes() {
+    let dir = temp_dir("query-bytes");
+    let images = dir.join("images");
+    std::fs::create_dir_all(&images).unwrap();
+    std::fs::write(
+        images.join("junk.jpg"),
+        [0x00u8, 0x13, 0x37, 0xc0, 0xff, 0xee, 0x42, 0x99, 1, 2],
+    )
+    .unwrap();
+    let csv = "name,latitude,longitude\njunk.jpg,46.8428,-91.9941\n";
+    let (code, kind, error) = error_of(&eval_csv(&dir, csv, &images, &brighton_bundle(&dir)));
+    std::fs::remove_dir_all(&dir).ok();
+    assert_eq!((code, kind.as_str()), (Some(1), "bad_input"), "{error}");
+    assert!(error.contains("junk.jpg") && error.contains("not a JPEG or PNG"), "{error}");
+    for shown in ["13 37", "c0 ff ee", "13", "ee"] {
+        assert!(!error.contains(&format!(" {shown} ")), "echoes the bytes: {error}");
+    }
+}
+
+#[test]
+fn one_bad_photo_does_not_stop_a_multi_photo_locate() {
+    let dir = temp_dir("multi-locate");
+    let text = dir.join("notes.jpg");
+    std::fs::write(&text, "not a photo\n").unwrap();
+    let missing = dir.join("missing.jpg");
+    let good = data_dir().join("brighton-beach/images/DJI_0033.JPG");
+    let (bundle, m) = (brighton_bundle(&dir), model());
+    let o = skyloc_within(
+        300,
+        &[
+            "locate",
+            missing.to_str().unwrap(),
+            good.to_str().unwrap(),
+            text.to_str().unwrap(),
+            "--bundle",
+            &bundle,
+            "--model",
+            &m,
+            "--json",
+        ],
+        None,
+    );
+    std::fs::remove_dir_all(&dir).ok();
+    assert_eq!(o.status.code(), Some(1), "a photo failed");
+    let lines: Vec<serde_json::Value> = String::from_utf8(o.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 3, "one object per photo: {lines:?}");
+    for (v, path) in lines.iter().zip([&missing, &good, &text]) {
+        assert_eq!(v["photo"], path.to_str().unwrap(), "{v}");
+    }
+    assert_eq!(lines[0]["status"], "error");
+    assert!(lines[0]["error"].as_str().unwrap().contains("missing.jpg"), "{}", lines[0]);
+    assert!(["localized", "not_localized"].contains(&lines[1]["status"].as_str().unwrap()));
+    assert_eq!(lines[2]["status"], "error");
+    assert_eq!(lines[2]["kind"], "bad_input");
+    assert!(lines[2]["error"].as_str().unwrap().contains("not a JPEG or PNG"), "{}", lines[2]);
+}
+
+#[test]
+fn tile_sides_outside_the_accepted_range_and_zero_keypoints_are_refused() {
+    let dir = temp_dir("side-range");
+    let (refs, _) = small_region(&dir);
+    let out = dir.join("b.skyb");
+    let m = model();
+    let run = |extra: &[&str]| {
+        let mut args = vec!["bundle", refs.to_str().unwrap(), "--model", &m];
+        args.extend_from_slice(&["--out", out.to_str().unwrap(), "--json"]);
+        args.extend_from_slice(extra);
+        skyloc_within(60, &args, None)
+    };
+    for side in ["0.001", "0.5", "20000"] {
+        let (code, _, error) = error_of(&run(&["--tile-side-m", side]));
+        assert_eq!(code, Some(1), "{error}");
+        assert!(error.contains("--tile-side-m") && error.contains(side), "{side}: {error}");
+        assert!(error.contains("outside 1 ..= 10000 m"), "{error}");
+    }
+    // `--max-keypoints 0` would keep every keypoint: a usage error.
+    let o = run(&["--max-keypoints", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(!out.exists());
+    std::fs::remove_dir_all(&dir).ok();
+}

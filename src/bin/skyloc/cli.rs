@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 use skyloc::camera::Camera;
+use skyloc::files::{read_bounded, read_stdin_bounded, text_of, MAX_TEXT_FILE_BYTES};
 use skyloc::fix::{fix_from_correspondences, FixParams, GroundCorrespondence};
 use skyloc::geo::LatLon;
 use skyloc::georef::{load_region_folder_with, Crs, RegionOptions, TileGeoref};
@@ -69,9 +70,10 @@ enum Command {
         /// Overlap of neighbouring tiles, fraction of the side.
         #[arg(long, default_value_t = skyloc::tiling::DEFAULT_TILE_OVERLAP)]
         overlap: f64,
-        /// Keypoints kept per tile.
-        #[arg(long, default_value_t = 1024)]
-        max_keypoints: usize,
+        /// Keypoints kept per tile (1 to the 16384 a bundle may hold per tile).
+        #[arg(long, default_value_t = 1024,
+              value_parser = clap::value_parser!(u64).range(1..=skyloc::bundle::DEFAULT_MAX_KEYPOINTS_PER_TILE))]
+        max_keypoints: u64,
         /// CRS override for files without (or with wrong) CRS tags: `EPSG:n` or `LOCAL` for every
         /// folder, or `FOLDER=CRS` for one (repeatable; e.g. `--crs ortholoc-demo/reference=LOCAL`).
         #[arg(long)]
@@ -169,13 +171,18 @@ pub fn main() -> ExitCode {
                 &out,
                 &tile_side_m,
                 overlap,
-                max_keypoints,
+                usize::try_from(max_keypoints).unwrap_or(usize::MAX),
                 &crs,
                 json,
             )
         }
         Command::Locate { photos, pipeline, pose_gt, json } => {
-            crate::pipeline_cmds::cmd_locate(&photos, &pipeline, pose_gt.as_deref(), json)
+            // Each photo's error is reported with it; the exit status is that of the worst.
+            match crate::pipeline_cmds::cmd_locate(&photos, &pipeline, pose_gt.as_deref(), json) {
+                Ok(None) => Ok(()),
+                Ok(Some(worst)) => return exit_status(worst),
+                Err(e) => Err(e),
+            }
         }
         Command::Match { a, b, onnx, model, png, json } => crate::pipeline_cmds::cmd_match(
             &a,
@@ -207,12 +214,18 @@ pub fn main() -> ExitCode {
             } else {
                 eprintln!("skyloc: {e}");
             }
-            ExitCode::from(match e.kind() {
-                ErrorKind::Internal => 3,
-                _ => 1,
-            })
+            exit_status(e.kind())
         }
     }
+}
+
+/// The exit status of a failure of `kind`: 3 for an internal error, else 1
+/// (2, usage, is clap's own).
+pub fn exit_status(kind: ErrorKind) -> ExitCode {
+    ExitCode::from(match kind {
+        ErrorKind::Internal => 3,
+        _ => 1,
+    })
 }
 
 /// `model`, else `$SKYLOC_MODEL`, else `models/skyloc.onnx`.
@@ -222,14 +235,113 @@ pub fn model_or_default(model: Option<PathBuf>) -> PathBuf {
         .unwrap_or_else(|| PathBuf::from("models/skyloc.onnx"))
 }
 
-pub fn read_file(path: &Path) -> Result<Vec<u8>> {
+/// The bytes of `path` (`-`: standard input), at most `limit`; `what` names
+/// the kind of file in errors ([`skyloc::files::read_bounded`]).
+pub fn read_file(path: &Path, limit: u64, what: &str) -> Result<Vec<u8>> {
     if path.as_os_str() == "-" {
-        let mut buf = Vec::new();
-        std::io::Read::read_to_end(&mut std::io::stdin(), &mut buf)
-            .map_err(|e| Error::io("stdin", &e))?;
-        return Ok(buf);
+        return read_stdin_bounded(limit, what);
     }
-    std::fs::read(path).map_err(|e| Error::io(path.display().to_string(), &e))
+    read_bounded(path, limit, what)
+}
+
+/// The UTF-8 text of `path` (`-`: standard input), at most
+/// [`MAX_TEXT_FILE_BYTES`], a leading byte-order mark dropped.
+pub fn read_text(path: &Path, what: &str) -> Result<String> {
+    text_of(read_file(path, MAX_TEXT_FILE_BYTES, what)?, &path.display().to_string(), what)
+}
+
+/// The bytes of the photo `path` (`-`: standard input), at most the default
+/// [`Limits::max_bytes`].
+pub fn read_photo(path: &Path) -> Result<Vec<u8>> {
+    read_file(path, Limits::default().max_bytes, "photo")
+}
+
+/// An input of a command, for [`refuse_output_onto_inputs`].
+pub enum Input<'a> {
+    /// A file the command reads.
+    File(&'a Path),
+    /// A folder whose files the command reads (not its subfolders).
+    Folder(&'a Path),
+}
+
+/// `BadInput` naming `flag` when the output `out` would replace one of
+/// `inputs`: the same file (after resolving links, or the same inode), or a
+/// file directly inside an input folder (or the folder itself).
+pub fn refuse_output_onto_inputs(flag: &str, out: &Path, inputs: &[Input]) -> Result<()> {
+    let resolved = match out.canonicalize() {
+        Ok(p) => Some(p),
+        // Not there yet: its folder resolved, and its name.
+        Err(_) => {
+            let parent =
+                out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+            match (parent.canonicalize(), out.file_name()) {
+                (Ok(dir), Some(name)) => Some(dir.join(name)),
+                _ => None,
+            }
+        }
+    };
+    let refuse = |what: &str, input: &Path| {
+        Err(Error::bad_input(
+            flag,
+            format!(
+                "the output {} would replace {what} {}: write it elsewhere",
+                out.display(),
+                input.display()
+            ),
+        ))
+    };
+    for input in inputs {
+        match *input {
+            Input::File(f) => {
+                let same_path =
+                    matches!((&resolved, f.canonicalize()), (Some(o), Ok(i)) if *o == i);
+                if same_path || same_inode(out, f) {
+                    return refuse("the input", f);
+                }
+            }
+            Input::Folder(d) => {
+                if let (Some(o), Ok(dir)) = (&resolved, d.canonicalize()) {
+                    if *o == dir || o.parent() == Some(dir.as_path()) {
+                        return refuse("a file of the input folder", d);
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Whether `a` and `b` are the same file on disk (hard links included).
+#[cfg(unix)]
+fn same_inode(a: &Path, b: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (std::fs::metadata(a), std::fs::metadata(b)) {
+        (Ok(x), Ok(y)) => x.dev() == y.dev() && x.ino() == y.ino(),
+        _ => false,
+    }
+}
+
+#[cfg(not(unix))]
+fn same_inode(_: &Path, _: &Path) -> bool {
+    false
+}
+
+/// Writes `bytes` to `out` through a temporary file in the same folder,
+/// renamed over `out` once complete: a failed or interrupted write leaves
+/// any earlier `out` whole.
+pub fn write_atomically(out: &Path, bytes: &[u8]) -> Result<()> {
+    let shown = out.display().to_string();
+    let name = out
+        .file_name()
+        .ok_or_else(|| Error::bad_input(shown.clone(), "is not a file name"))?
+        .to_string_lossy();
+    let dir = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let written = std::fs::write(&tmp, bytes).and_then(|()| std::fs::rename(&tmp, out));
+    written.map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        Error::io(shown, &e)
+    })
 }
 
 #[derive(Serialize)]
@@ -245,7 +357,7 @@ struct PhotoReport {
 }
 
 fn photo_report(path: &Path) -> Result<PhotoReport> {
-    let bytes = read_file(path)?;
+    let bytes = read_photo(path)?;
     let metadata = read_metadata(&bytes, &Limits::default()).with_context(|| path.display())?;
     let (camera, intrinsics_source) = Camera::from_exif(
         metadata.width,
@@ -425,9 +537,10 @@ struct PnpPoint {
 }
 
 fn cmd_pnp(file: &Path, json: bool) -> Result<()> {
-    let bytes = read_file(file)?;
-    let req: PnpRequest = serde_json::from_slice(&bytes)
-        .map_err(|e| Error::bad_input(file.display().to_string(), e.to_string()))?;
+    let text = read_text(file, "pnp request")?;
+    let req: PnpRequest = serde_json::from_str(&text).map_err(|e| {
+        Error::bad_input(file.display().to_string(), skyloc::error::json_reason(&e))
+    })?;
     let camera = match (req.camera, req.image_size, req.hfov_deg) {
         (Some(c), _, _) => c,
         (None, Some((w, h)), Some(fov)) => Camera::from_hfov(w, h, fov)?,

@@ -7,6 +7,7 @@ use serde::Serialize;
 use serde_json::json;
 use skyloc::adf::AdfMode;
 use skyloc::bundle::{write_bundle, Bundle, BundleLimits, TilingInfo};
+use skyloc::error::{excerpt, json_reason};
 use skyloc::features::Extractor;
 use skyloc::geo::{from_utm, to_utm, LatLon, LocalFrame, Utm, UtmZone};
 use skyloc::georef::{load_region_folder_with, Crs, RegionOptions};
@@ -23,11 +24,13 @@ use skyloc::metrics::{
 use skyloc::photo::{decode_photo, Limits};
 use skyloc::reference::{decode_reference_image, describe_reference_image};
 use skyloc::rerank::{score_candidate, Features, RerankParams, RerankScore};
-use skyloc::tiling::DEFAULT_TILE_SIDE_M;
+use skyloc::tiling::{DEFAULT_TILE_SIDE_M, MAX_TILE_SIDE_M, MIN_TILE_SIDE_M};
 use skyloc::transform2d::TransformModel;
-use skyloc::{Error, Result, ResultExt};
+use skyloc::{Error, ErrorKind, Result, ResultExt};
 
-use crate::cli::read_file;
+use crate::cli::{
+    read_file, read_photo, read_text, refuse_output_onto_inputs, write_atomically, Input,
+};
 
 /// Shared pipeline switches (the paper's ablations).
 #[derive(clap::Args, Clone, Debug)]
@@ -203,9 +206,9 @@ impl PipelineArgs {
     pub fn localizer(&self) -> Result<Localizer> {
         let extractor = load_extractor(&self.model_path())?;
         let path = self.bundle_path()?;
-        let bytes = read_file(&path)?;
-        let bundle =
-            Bundle::from_bytes(&bytes, &BundleLimits::default()).with_context(|| path.display())?;
+        let limits = BundleLimits::default();
+        let bytes = read_file(&path, limits.max_bytes, "bundle")?;
+        let bundle = Bundle::from_bytes(&bytes, &limits).with_context(|| path.display())?;
         Localizer::new(extractor, bundle).with_context(|| path.display())
     }
 }
@@ -228,10 +231,9 @@ fn parse_intrinsics(arg: &str) -> Result<([f64; 4], Option<Distortion>)> {
         return Ok((k, distortion));
     }
     let path = Path::new(arg);
-    let text = String::from_utf8(read_file(path)?)
-        .map_err(|_| Error::bad_input(path.display().to_string(), "not UTF-8 text"))?;
+    let text = read_text(path, "intrinsics JSON")?;
     let v: serde_json::Value = serde_json::from_str(&text)
-        .map_err(|e| Error::bad_input(path.display().to_string(), e.to_string()))?;
+        .map_err(|e| Error::bad_input(path.display().to_string(), json_reason(&e)))?;
     let num = |v: &serde_json::Value| v.as_f64();
     let k = &v["intrinsics"];
     let found = if k.is_array() {
@@ -276,10 +278,9 @@ fn parse_intrinsics(arg: &str) -> Result<([f64; 4], Option<Distortion>)> {
 /// extrinsics file), metres in the bundle tiles' CRS, z up.
 pub fn read_pose_w2c(path: &Path) -> Result<([[f64; 3]; 3], [f64; 3])> {
     let shown = path.display().to_string();
-    let text = String::from_utf8(read_file(path)?)
-        .map_err(|_| Error::bad_input(shown.clone(), "not UTF-8 text"))?;
-    let v: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| Error::bad_input(shown.clone(), e.to_string()))?;
+    let text = read_text(path, "pose JSON")?;
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| Error::bad_input(shown.clone(), json_reason(&e)))?;
     let m: Option<Vec<Vec<f64>>> = v["pose_w2c"].as_array().and_then(|rows| {
         rows.iter()
             .map(|r| r.as_array().and_then(|r| r.iter().map(|x| x.as_f64()).collect()))
@@ -295,7 +296,7 @@ pub fn read_pose_w2c(path: &Path) -> Result<([[f64; 3]; 3], [f64; 3])> {
 }
 
 pub fn load_extractor(path: &Path) -> Result<Extractor> {
-    let bytes = read_file(path)?;
+    let bytes = read_file(path, skyloc::inference::MAX_MODEL_BYTES, "model")?;
     let name = path.file_stem().and_then(|s| s.to_str()).unwrap_or("model");
     Extractor::from_onnx_bytes(&bytes, name).with_context(|| path.display())
 }
@@ -342,6 +343,9 @@ pub fn cmd_bundle(
     let t0 = Instant::now();
     let overrides = per_folder("--crs", crs, dirs, |c| Crs::parse(c).context("--crs"))?;
     let sides = per_folder("--tile-side-m", tile_side_m, dirs, parse_sides)?;
+    let mut inputs: Vec<Input> = dirs.iter().map(|d| Input::Folder(d)).collect();
+    inputs.push(Input::File(model));
+    refuse_output_onto_inputs("--out", out, &inputs)?;
     let extractor = load_extractor(model)?;
     let mut records = Vec::new();
     let mut tiling = TilingInfo::new(DEFAULT_TILE_SIDE_M, overlap, max_keypoints);
@@ -352,8 +356,11 @@ pub fn cmd_bundle(
             tiling.region_sides_m.insert(region.clone(), sides.clone());
         }
         let folder = load_region_folder_with(dir, &RegionOptions { crs_override })?;
+        let tiles: Vec<Input> = folder.tiles.iter().map(|(p, _)| Input::File(p)).collect();
+        refuse_output_onto_inputs("--out", out, &tiles)?;
         for (path, georef) in &folder.tiles {
-            let bytes = read_file(path)?;
+            let bytes =
+                read_file(path, skyloc::reference::MAX_REFERENCE_IMAGE_BYTES, "reference image")?;
             let (img, nodata) = decode_reference_image(&bytes, &path.display().to_string())?;
             let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("tile");
             for &side in &sides {
@@ -380,7 +387,7 @@ pub fn cmd_bundle(
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).map_err(|e| Error::io(parent.display().to_string(), &e))?;
     }
-    std::fs::write(out, &bytes).map_err(|e| Error::io(out.display().to_string(), &e))?;
+    write_atomically(out, &bytes)?;
     let secs = t0.elapsed().as_secs_f64();
     if json {
         println!(
@@ -430,30 +437,41 @@ fn per_folder<T: Clone>(
         .collect())
 }
 
-/// Tile sides from `SIDE[,SIDE…]`: positive finite metres, no repeats.
+/// Tile sides from `SIDE[,SIDE…]`: metres within [`MIN_TILE_SIDE_M`] ..=
+/// [`MAX_TILE_SIDE_M`], no repeats.
 fn parse_sides(text: &str) -> Result<Vec<f64>> {
     let mut sides = Vec::new();
     for part in text.split(',') {
         let side: f64 = part.trim().parse().map_err(|_| {
             Error::bad_input("--tile-side-m", format!("{part:?} is not a number of metres"))
         })?;
-        if !(side.is_finite() && side > 0.0) || sides.contains(&side) {
+        if !(MIN_TILE_SIDE_M..=MAX_TILE_SIDE_M).contains(&side) {
             return Err(Error::bad_input(
                 "--tile-side-m",
-                format!("{part:?} is not a new positive side in metres"),
+                format!(
+                    "{part:?} is outside {MIN_TILE_SIDE_M} ..= {MAX_TILE_SIDE_M} m (a tile side in metres)"
+                ),
             ));
+        }
+        if sides.contains(&side) {
+            return Err(Error::bad_input("--tile-side-m", format!("{part:?} is given twice")));
         }
         sides.push(side);
     }
     Ok(sides)
 }
 
+/// Localizes each of `photos`, printing its report or its error; a photo
+/// that cannot be read or located does not stop the others. `Ok(None)` when
+/// every photo was located (localized or not), else the worst kind of the
+/// photos' errors (internal over any other); `Err` for what fails them all
+/// (options, the bundle, the model, the pose file).
 pub fn cmd_locate(
     photos: &[PathBuf],
     args: &PipelineArgs,
     pose_gt: Option<&Path>,
     json: bool,
-) -> Result<()> {
+) -> Result<Option<ErrorKind>> {
     let opts = args.options()?;
     let truth = match pose_gt {
         Some(_) if photos.len() != 1 => {
@@ -463,11 +481,29 @@ pub fn cmd_locate(
         None => None,
     };
     let loc = args.localizer()?;
+    let mut worst: Option<ErrorKind> = None;
     for p in photos {
-        let bytes = read_file(p)?;
-        let report = loc
-            .locate(&bytes, &Limits::default(), &opts, &mut WallClock::new())
-            .with_context(|| p.display())?;
+        let located = read_photo(p).and_then(|bytes| {
+            loc.locate(&bytes, &Limits::default(), &opts, &mut WallClock::new())
+                .with_context(|| p.display())
+        });
+        let report = match located {
+            Ok(r) => r,
+            Err(e) => {
+                if json {
+                    println!(
+                        "{}",
+                        json!({"photo": p.display().to_string(), "status": "error", "kind": e.kind(), "error": e.to_string()})
+                    );
+                } else {
+                    eprintln!("skyloc: {e}");
+                }
+                if worst != Some(ErrorKind::Internal) {
+                    worst = Some(e.kind());
+                }
+                continue;
+            }
+        };
         let pose_error = truth.as_ref().and_then(|(r, t)| pose_error_of(&report, r, t));
         if json {
             let mut v = serde_json::to_value(&report)
@@ -496,7 +532,7 @@ pub fn cmd_locate(
             }
         }
     }
-    Ok(())
+    Ok(worst)
 }
 
 /// The error of a localized report's pose against a true world → camera pose
@@ -560,9 +596,16 @@ pub fn cmd_match(
     png: Option<&Path>,
     json: bool,
 ) -> Result<()> {
+    if let Some(png) = png {
+        refuse_output_onto_inputs(
+            "--png",
+            png,
+            &[Input::File(a), Input::File(b), Input::File(model)],
+        )?;
+    }
     let ex = load_extractor(model)?;
     let load = |p: &Path| -> Result<image::RgbImage> {
-        Ok(decode_photo(&read_file(p)?, &Limits::default()).with_context(|| p.display())?.image)
+        Ok(decode_photo(&read_photo(p)?, &Limits::default()).with_context(|| p.display())?.image)
     };
     let (ia, ib) = (load(a)?, load(b)?);
     let (fa, fb) = (ex.describe_tile(&ia, 0)?, ex.describe_tile(&ib, 0)?);
@@ -656,7 +699,15 @@ fn draw_matches(
             }
         }
     }
-    canvas.save(out).map_err(|e| Error::bad_input(out.display().to_string(), e.to_string()))
+    let shown = out.display().to_string();
+    let format = image::ImageFormat::from_path(out).map_err(|e| {
+        Error::bad_input(shown.clone(), format!("no image format for its extension: {e}"))
+    })?;
+    let mut bytes = Vec::new();
+    canvas
+        .write_to(&mut std::io::Cursor::new(&mut bytes), format)
+        .map_err(|e| Error::bad_input(shown.clone(), e.to_string()))?;
+    write_atomically(out, &bytes)
 }
 
 /// One ground-truth query row.
@@ -668,8 +719,7 @@ struct Query {
 /// Reads `name,latitude,longitude[,...]` (header names `filename`/`name`,
 /// `latitude`/`lat`, `longitude`/`lon`) or `name,easting,northing` with `zone`.
 fn read_queries(csv: &Path, zone: Option<&str>) -> Result<Vec<Query>> {
-    let text = String::from_utf8(read_file(csv)?)
-        .map_err(|_| Error::bad_input(csv.display().to_string(), "not UTF-8"))?;
+    let text = read_text(csv, "query CSV")?;
     let mut lines = text.lines().filter(|l| !l.trim().is_empty());
     let header: Vec<String> =
         lines.next().unwrap_or("").split(',').map(|h| h.trim().to_ascii_lowercase()).collect();
@@ -690,6 +740,16 @@ fn read_queries(csv: &Path, zone: Option<&str>) -> Result<Vec<Query>> {
         };
         let name =
             f.get(name_c).ok_or_else(|| Error::bad_input(ctx(), "missing name"))?.to_string();
+        if !is_plain_relative(Path::new(&name)) {
+            return Err(Error::bad_input(
+                ctx(),
+                format!(
+                    "query name {} is not a plain relative path inside the images folder \
+                     (no \"..\", not absolute)",
+                    excerpt(&name)
+                ),
+            ));
+        }
         let truth = match (ll, en, zone) {
             ((Some(a), Some(b)), _, _) => LatLon::new(num(a)?, num(b)?).with_context(ctx)?,
             (_, (Some(e), Some(n)), Some(z)) => {
@@ -712,6 +772,28 @@ fn read_queries(csv: &Path, zone: Option<&str>) -> Result<Vec<Query>> {
         out.push(Query { name, truth });
     }
     Ok(out)
+}
+
+/// Whether `p` is a non-empty relative path of plain names (`.` allowed,
+/// no `..`, no root or drive prefix).
+fn is_plain_relative(p: &Path) -> bool {
+    use std::path::Component;
+    p.components().any(|c| matches!(c, Component::Normal(_)))
+        && p.components().all(|c| matches!(c, Component::Normal(_) | Component::CurDir))
+}
+
+/// The photo of query `name` inside `images` (canonical: `root`); `BadInput`
+/// when it resolves outside it (a symbolic link out of the folder).
+fn query_photo_path(images: &Path, root: &Path, name: &str) -> Result<PathBuf> {
+    let path = images.join(name);
+    match path.canonicalize() {
+        Ok(real) if !real.starts_with(root) => Err(Error::bad_input(
+            format!("query {}", excerpt(name)),
+            format!("resolves outside the images folder {}", images.display()),
+        )),
+        // A missing file is reported when it is read.
+        _ => Ok(path),
+    }
 }
 
 fn parse_zone(z: &str) -> Result<UtmZone> {
@@ -751,7 +833,6 @@ pub fn cmd_eval(
     csv_out: Option<&Path>,
     json: bool,
 ) -> Result<()> {
-    let loc = args.localizer()?;
     let opts = args.options()?;
     let queries = read_queries(queries_csv, zone)?;
     let base = csv_dir(queries_csv);
@@ -762,6 +843,20 @@ pub fn cmd_eval(
             base.clone()
         }
     });
+    let root = images.canonicalize().map_err(|e| Error::io(images.display().to_string(), &e))?;
+    let photo_paths = queries
+        .iter()
+        .map(|q| query_photo_path(&images, &root, &q.name))
+        .collect::<Result<Vec<_>>>()?;
+    if let Some(out) = csv_out {
+        let (bundle, model) = (args.bundle_path().ok(), args.model_path());
+        let mut inputs = vec![Input::File(queries_csv), Input::File(&model)];
+        inputs.extend(bundle.as_deref().map(Input::File));
+        inputs.extend(args.intrinsics.as_deref().map(|i| Input::File(Path::new(i))));
+        inputs.extend(photo_paths.iter().map(|p| Input::File(p)));
+        refuse_output_onto_inputs("--csv", out, &inputs)?;
+    }
+    let loc = args.localizer()?;
     // Tiles of a local metric frame have no latitude/longitude (None): never positives.
     let centres: Vec<Option<LatLon>> = loc
         .bundle()
@@ -785,9 +880,8 @@ pub fn cmd_eval(
         .collect();
     let mut rows = Vec::new();
     let (mut ranked_global, mut ranked_rerank, mut qpos) = (Vec::new(), Vec::new(), Vec::new());
-    for q in &queries {
-        let path = images.join(&q.name);
-        let bytes = read_file(&path)?;
+    for (q, path) in queries.iter().zip(&photo_paths) {
+        let bytes = read_photo(path)?;
         let r = loc
             .locate(&bytes, &Limits::default(), &opts, &mut WallClock::new())
             .with_context(|| path.display())?;
@@ -872,7 +966,7 @@ pub fn cmd_eval(
                 r.total_ms
             );
         }
-        std::fs::write(out, s).map_err(|e| Error::io(out.display().to_string(), &e))?;
+        write_atomically(out, s.as_bytes())?;
     }
     if json {
         println!(
