@@ -40,10 +40,20 @@ def fixes(r):
     if "queries" in r:
         return [(q["name"], q["error_m"], q.get("error_sigmas")) for q in r["queries"]
                 if q["status"] == "localized" and q.get("error_m") is not None]
-    e = r.get("pose_error")
+    e, c = r.get("pose_error"), r.get("covariance_m2")
     if r.get("status") == "localized" and e:
-        return [(os.path.basename(r.get("photo") or "photo"), e["horizontal_m"], e.get("error_sigmas"))]
+        sigmas = mahalanobis(e["horizontal_en_m"], c) if c and "horizontal_en_m" in e else None
+        return [(os.path.basename(r.get("photo") or "photo"), e["horizontal_m"], sigmas)]
     return []
+
+
+def mahalanobis(e, c):
+    """√(eᵀ C⁻¹ e) of a 2-D error `e` (m) under covariance `c` (m²); None for a singular `c`."""
+    a, b, d = c[0][0], 0.5 * (c[0][1] + c[1][0]), c[1][1]
+    det = a * d - b * b
+    if not det > 0:
+        return None
+    return ((d * e[0] ** 2 - 2 * b * e[0] * e[1] + a * e[1] ** 2) / det) ** 0.5
 
 
 def wrong_fix_table():

@@ -177,6 +177,10 @@ pub struct PoseError {
     pub centre_m: f64,
     /// Horizontal (x, y) distance between the centres, metres.
     pub horizontal_m: f64,
+    /// Estimated minus true centre, x and y (east and north), metres: with a
+    /// reported covariance, [`mahalanobis_2d`] of it says whether the
+    /// reported ellipse holds the truth.
+    pub horizontal_en_m: [f64; 2],
     /// Estimated minus true centre height, metres.
     pub height_m: f64,
     /// Angle of the relative rotation `R_est · R_trueᵀ`, degrees in `[0, 180]`.
@@ -207,6 +211,7 @@ pub fn pose_error(
     PoseError {
         centre_m: libm::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]),
         horizontal_m: libm::hypot(d[0], d[1]),
+        horizontal_en_m: [d[0], d[1]],
         height_m: d[2],
         rotation_deg: libm::acos(cos).to_degrees(),
     }
