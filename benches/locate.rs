@@ -78,10 +78,10 @@ fn main() {
         .unwrap_or_else(|e| panic!("{}: {e} (run scripts/build-bundle.sh)", bundle_path.display()));
     let bundle = Bundle::from_bytes(&bytes, &BundleLimits::default()).expect("bundle loads");
     let bundle_ms = t.elapsed().as_secs_f64() * 1e3;
-    let tiles = bundle.tiles().len();
+    let tiles = bundle.len();
     let baseline = std::fs::read(&baseline_path).ok().map(|b| {
         let bundle = Bundle::from_bytes(&b, &BundleLimits::default()).expect("baseline loads");
-        println!("baseline {} ({} tiles)", baseline_path.display(), bundle.tiles().len());
+        println!("baseline {} ({} tiles)", baseline_path.display(), bundle.len());
         Localizer::new(extractor.clone(), bundle).expect("baseline localizer")
     });
     let loc = Localizer::new(extractor, bundle).expect("localizer");

@@ -23,7 +23,7 @@
 //! | [`inference`] | ONNX models run by tract (one optimized plan per input size) and the exact preprocessing |
 //! | [`keypoints`] | hard detection, sub-pixel refinement and descriptors on a dense feature map; soft detection score |
 //! | [`views`] | query views: the photo brought to the tiles' scale and a trial rotation, and the crops that cover it |
-//! | [`bundle`] | the versioned region bundle file: tiles, georeferences, precomputed features, images |
+//! | [`bundle`] | the versioned region bundle file (format v2: indexed, read lazily, checked per block; v1 still opens): tiles, georeferences, precomputed features, images |
 //! | [`features`] | one network pass → global descriptor + keypoints of a tile or a query view |
 //! | [`matching`] | exact mutual nearest neighbours of L2-normalized descriptors |
 //! | [`adf`] | the adaptive distance filter (paper, legacy, off) |

@@ -8,7 +8,7 @@
 //! for the per-stage timings and receives progress (it can cancel by
 //! returning an error), so the same code runs natively and in a Web Worker.
 
-use crate::bundle::Bundle;
+use crate::bundle::{Bundle, TileFeatures};
 use crate::camera::{Camera, IntrinsicsSource};
 use crate::error::{Error, Result, ResultExt};
 use crate::features::{Extractor, ImageFeatures};
@@ -26,6 +26,7 @@ use crate::rerank::{
 };
 use crate::retrieval::{top_k, DEFAULT_GLOBAL_TOP_K};
 use crate::views::{ShrunkPhoto, View};
+use std::sync::Arc;
 
 /// Query keypoints kept per view (highest scores).
 pub const DEFAULT_QUERY_KEYPOINTS: usize = 1024;
@@ -588,12 +589,12 @@ impl Localizer {
     /// without tiles.
     pub fn new(extractor: Extractor, bundle: Bundle) -> Result<Localizer> {
         bundle.check_model(&extractor.model().sha256)?;
-        if bundle.tiles().is_empty() {
+        if bundle.is_empty() {
             return Err(Error::bad_input("region bundle", "it has no tiles"));
         }
         let m = extractor.model();
-        if bundle.header().model.descriptor_dim != m.descriptor_dim
-            || bundle.header().model.global_dim != m.global_dim
+        if bundle.model().descriptor_dim != m.descriptor_dim
+            || bundle.model().global_dim != m.global_dim
         {
             return Err(Error::bad_input(
                 "region bundle",
@@ -601,16 +602,18 @@ impl Localizer {
             ));
         }
         let georefs = bundle.georefs();
-        let gsd: Vec<f64> = bundle.tiles().iter().map(|t| t.entry.network_gsd_m).collect();
+        // Retrieval needs only the bundle's index: the GSDs and global descriptors.
+        let gsd: Vec<f64> = bundle.entries().iter().map(|e| e.network_gsd_m).collect();
         let (groups, tile_level) = scale_levels(&gsd);
         let mut levels: Vec<ScaleLevel> = groups
             .into_iter()
             .map(|(gsd_m, tiles)| ScaleLevel { gsd_m, tiles, globals: Vec::new() })
             .collect();
         // Tile ids ascend within a level, so rows land in the order of `tiles`.
-        for (t, &l) in bundle.tiles().iter().zip(&tile_level) {
+        let g = m.global_dim;
+        for (global, &l) in bundle.globals().chunks_exact(g).zip(&tile_level) {
             if let Some(level) = levels.get_mut(l) {
-                level.globals.extend_from_slice(&t.global);
+                level.globals.extend_from_slice(global);
             }
         }
         Ok(Localizer { extractor, bundle, georefs, levels, tile_level })
@@ -944,7 +947,8 @@ impl Localizer {
             clock.report(Stage::Rerank, rank, hits.len())?;
             let si = set_of(self.level_of(hit.tile)?);
             let set = queries.get(si).ok_or_else(|| Error::internal("rerank", "no view set"))?;
-            let tile_features = self.tile_features(hit.tile)?;
+            let held = self.tile_features(hit.tile)?;
+            let tile_features = self.rerank_view(&held, hit.tile)?;
             let view_scale = set_scales.get(si).copied().unwrap_or(0.0);
             let mut best: Option<(RankedCandidate, f64, usize)> = None;
             for (r, (rotation_deg, q)) in set.iter().enumerate() {
@@ -972,7 +976,8 @@ impl Localizer {
             let Some((rotation_deg, q)) = queries.get(si).and_then(|set| set.get(r)) else {
                 return Ok(None);
             };
-            let tile_features = self.tile_features(tile_id)?;
+            let held = self.tile_features(tile_id)?;
+            let tile_features = self.rerank_view(&held, tile_id)?;
             let view_scale = set_scales.get(si).copied().unwrap_or(0.0);
             match prior_for(view_scale, *rotation_deg, tile_features.image_size) {
                 Some(p) => score(q, &tile_features, tile_id, rank, Some(&p)).map(Some),
@@ -1146,11 +1151,19 @@ impl Localizer {
 }
 
 impl Localizer {
-    /// Tile `id`'s keypoints and descriptors for the rerank.
-    fn tile_features(&self, id: usize) -> Result<Features<'_>> {
-        let tile = self
-            .bundle
-            .tiles()
+    /// Tile `id`'s keypoints and descriptors for the rerank: the only place
+    /// the rerank reads a tile's local features, from the bundle's cache or
+    /// its features block ([`Bundle::features`]). The caller holds the `Arc`
+    /// while it reranks the tile and borrows [`Features`] from it
+    /// ([`Localizer::rerank_view`]).
+    fn tile_features(&self, id: usize) -> Result<Arc<TileFeatures>> {
+        self.bundle.features(id)
+    }
+
+    /// `tile`'s features (of tile `id`) as the rerank sees them.
+    fn rerank_view<'a>(&self, tile: &'a TileFeatures, id: usize) -> Result<Features<'a>> {
+        let g = self
+            .georefs
             .get(id)
             .ok_or_else(|| Error::internal("rerank", "tile id out of range"))?;
         Ok(Features {
@@ -1159,7 +1172,7 @@ impl Localizer {
                 &tile.descriptors,
                 self.extractor.model().descriptor_dim,
             )?,
-            image_size: (tile.entry.georef.width, tile.entry.georef.height),
+            image_size: (g.width, g.height),
         })
     }
 
@@ -1308,15 +1321,12 @@ impl Localizer {
     /// against anything outside its own region).
     fn tile_distance_m(&self, a: usize, b: usize) -> Result<Option<f64>> {
         let tile = |id: usize| {
-            self.bundle
-                .tiles()
-                .get(id)
-                .ok_or_else(|| Error::internal("pool", "tile id out of range"))
+            self.bundle.entry(id).ok_or_else(|| Error::internal("pool", "tile id out of range"))
         };
         let (ta, tb) = (tile(a)?, tile(b)?);
-        let (ga, gb) = (&ta.entry.georef, &tb.entry.georef);
+        let (ga, gb) = (&ta.georef, &tb.georef);
         match (ga.transform.crs, gb.transform.crs) {
-            (Crs::LocalMetric, Crs::LocalMetric) if ta.entry.region == tb.entry.region => {
+            (Crs::LocalMetric, Crs::LocalMetric) if ta.region == tb.region => {
                 let (pa, pb) = (
                     ga.transform.pixel_to_crs(ga.centre_pixel()),
                     gb.transform.pixel_to_crs(gb.centre_pixel()),

@@ -97,20 +97,21 @@ impl Observer for JsObserver<'_> {
 impl Localizer {
     /// The bundle's tiles (with their ids) that have latitude/longitude:
     /// tiles of a local metric frame have no place on the map.
-    fn mappable_tiles(&self) -> impl Iterator<Item = (usize, &crate::bundle::Tile)> {
+    fn mappable_tiles(&self) -> impl Iterator<Item = (usize, &crate::bundle::TileEntry)> {
         self.inner
             .bundle()
-            .tiles()
+            .entries()
             .iter()
             .enumerate()
-            .filter(|(_, t)| t.entry.georef.transform.crs != Crs::LocalMetric)
+            .filter(|(_, e)| e.georef.transform.crs != Crs::LocalMetric)
     }
 }
 
 #[wasm_bindgen]
 impl Localizer {
-    /// Loads the ONNX model and the region bundle (checked: format,
-    /// checksum, model identity).
+    /// Loads the ONNX model and the region bundle (version 1 or 2, checked:
+    /// format, checksums of the header and index, model identity; a
+    /// version-2 tile's blocks are checked when the tile is read).
     #[wasm_bindgen(constructor)]
     pub fn new(model: &[u8], bundle: &[u8]) -> Result<Localizer, JsError> {
         let extractor = Extractor::from_onnx_bytes(model, "skyloc").map_err(|e| js_error(&e))?;
@@ -126,28 +127,25 @@ impl Localizer {
     pub fn tiles(&self) -> Result<JsValue, JsError> {
         let mut out = Vec::new();
         for (id, t) in self.mappable_tiles() {
-            let g = &t.entry.georef;
+            let g = &t.georef;
             let corners = g.corners_latlon().map_err(|e| js_error(&e))?;
             let c = g.centre_latlon().map_err(|e| js_error(&e))?;
             out.push(TileInfo {
                 id,
                 name: g.name.clone(),
-                region: t.entry.region.clone(),
+                region: t.region.clone(),
                 corners: corners.iter().map(|p| [p.lat_deg, p.lon_deg]).collect(),
                 centre: [c.lat_deg, c.lon_deg],
-                image_mime: t.entry.image_mime.clone(),
+                image_mime: t.image_mime.clone(),
             });
         }
         to_js(&out)
     }
 
-    /// Image bytes of tile `id`.
+    /// Image bytes of tile `id`, read from the bundle and checked now (a
+    /// damaged image block is an error naming the tile; other tiles still load).
     pub fn tile_image(&self, id: usize) -> Result<Vec<u8>, JsError> {
-        self.inner
-            .bundle()
-            .image(id)
-            .map(<[u8]>::to_vec)
-            .ok_or_else(|| js_error(&Error::bad_input("tile_image", format!("no tile {id}"))))
+        self.inner.bundle().image(id).map_err(|e| js_error(&e))
     }
 
     /// The regions on the map: name, bounds `[[south, west], [north, east]]`,
@@ -155,12 +153,12 @@ impl Localizer {
     pub fn regions(&self) -> Result<JsValue, JsError> {
         let mut out: Vec<RegionInfo> = Vec::new();
         for (_, t) in self.mappable_tiles() {
-            let corners = t.entry.georef.corners_latlon().map_err(|e| js_error(&e))?;
-            let r = match out.iter_mut().position(|r| r.name == t.entry.region) {
+            let corners = t.georef.corners_latlon().map_err(|e| js_error(&e))?;
+            let r = match out.iter_mut().position(|r| r.name == t.region) {
                 Some(i) => &mut out[i],
                 None => {
                     out.push(RegionInfo {
-                        name: t.entry.region.clone(),
+                        name: t.region.clone(),
                         bounds: [[90.0, 180.0], [-90.0, -180.0]],
                         tiles: 0,
                     });

@@ -457,14 +457,19 @@ fn bad_photos_are_errors_and_the_localizer_stays_usable() {
 fn a_bundle_of_another_model_or_a_damaged_bundle_is_refused() {
     let bytes = bundle_bytes("brighton-beach/reference", "brighton-beach", DEFAULT_TILE_SIDE_M);
     let ok = Bundle::from_bytes(&bytes, &BundleLimits::default()).unwrap();
-    assert_eq!(ok.tiles().len(), 4);
+    assert_eq!(ok.len(), 4);
     assert!(ok.check_model(&skyloc::bundle::sha256_hex(b"another model")).is_err());
     let e = Bundle::from_bytes(&bytes[..bytes.len() - 100], &BundleLimits::default()).unwrap_err();
-    assert!(e.to_string().contains("checksum"), "{e}");
+    assert!(e.to_string().contains("truncated"), "{e}");
+    // A damaged byte in the middle lies in some tile's block: that tile is
+    // refused when it is read, naming it.
     let mut flipped = bytes.clone();
     let mid = flipped.len() / 2;
     flipped[mid] ^= 1;
-    assert!(Bundle::from_bytes(&flipped, &BundleLimits::default()).is_err());
+    let e = Bundle::from_bytes(&flipped, &BundleLimits::default())
+        .and_then(|b| b.verify())
+        .unwrap_err();
+    assert!(e.to_string().contains("block checksum mismatch"), "{e}");
 }
 
 /// Transparent (alpha 0, no data) pixels give a tile no keypoints within the
