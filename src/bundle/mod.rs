@@ -946,6 +946,26 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn an_opened_bundle_is_shared_between_threads() {
+        fn send_sync<T: Send + Sync>() {}
+        send_sync::<Bundle>();
+        let bytes = write_bundle(&model(), &tiling(), &grid(6)).unwrap();
+        let b = Bundle::from_bytes(&bytes, &BundleLimits::default()).unwrap();
+        let want: Vec<_> = (0..b.len()).map(|id| b.features(id).unwrap()).collect();
+        let copy = b.clone();
+        std::thread::scope(|s| {
+            for _ in 0..3 {
+                s.spawn(|| {
+                    for id in (0..copy.len()).rev() {
+                        assert_eq!(copy.features(id).unwrap(), want[id]);
+                    }
+                });
+            }
+        });
+        assert_eq!(b.cache_stats().entries, b.len(), "clones share one cache");
+    }
+
+    #[test]
     fn tile_ids_out_of_range_are_errors_not_panics() {
         let bytes = write_bundle(&model(), &tiling(), &grid(2)).unwrap();
         let b = Bundle::from_bytes(&bytes, &BundleLimits::default()).unwrap();

@@ -152,7 +152,8 @@ fn read_exact_at(file: &std::fs::File, mut offset: u64, mut buf: &mut [u8]) -> s
         match file.seek_read(buf, offset)? {
             0 => return Err(std::io::ErrorKind::UnexpectedEof.into()),
             n => {
-                buf = &mut buf[n..];
+                let rest = std::mem::take(&mut buf);
+                buf = &mut rest[n..];
                 offset += n as u64;
             }
         }

@@ -658,7 +658,9 @@ pub(crate) fn open(
     if h.index_len > limits.max_index_bytes {
         return Err(Error::limit("index bytes", limits.max_index_bytes, h.index_len));
     }
-    let mut index = vec![0u8; h.index_len as usize];
+    let index_len = usize::try_from(h.index_len)
+        .map_err(|_| Error::limit("index bytes", usize::MAX as u64, h.index_len))?;
+    let mut index = vec![0u8; index_len];
     source.read_at(h.index_offset, &mut index)?;
     if crc32fast::hash(&index) != h.index_crc32 {
         return Err(Error::bad_input("index", "checksum mismatch: the file is damaged"));
