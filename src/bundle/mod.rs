@@ -180,16 +180,45 @@ pub struct BundleLimits {
     pub cache_bytes: u64,
 }
 
+/// Default [`BundleLimits::max_bytes`]: 1 GiB. A version-1 bundle is read
+/// whole into memory; a tile of 1024 keypoints with its map image takes about
+/// 165 kB (Brighton's), so this holds some 6500 of them.
+pub const DEFAULT_MAX_BUNDLE_BYTES: u64 = 1 << 30;
+
+/// Default [`BundleLimits::max_header_bytes`]: 64 MiB of JSON.
+pub const DEFAULT_MAX_HEADER_BYTES: u64 = 64 << 20;
+
+/// Default [`BundleLimits::max_index_bytes`]: 512 MiB, the index of some two
+/// million tiles with 256-D f32 global descriptors (10⁵ tiles take ~110 MB).
+pub const DEFAULT_MAX_INDEX_BYTES: u64 = 512 << 20;
+
+/// Default [`BundleLimits::max_tiles`]: ten million tiles, a country at
+/// 100 m tiles; memory is bounded by the index, not by this.
+pub const DEFAULT_MAX_TILES: u64 = 10_000_000;
+
+/// Default [`BundleLimits::max_keypoints_per_tile`]: 16 384 keypoints, 16
+/// times the 1024 `skyloc bundle` keeps by default; more only slow matching.
+pub const DEFAULT_MAX_KEYPOINTS_PER_TILE: u64 = 16_384;
+
+/// Default [`BundleLimits::max_descriptor_dim`]: 4096 values, 16 times the
+/// shipped model's 256-D global descriptor (its local ones are 128-D).
+pub const DEFAULT_MAX_DESCRIPTOR_DIM: u64 = 4096;
+
+/// Default [`BundleLimits::cache_bytes`]: 256 MiB of decoded tile features,
+/// about 1600 tiles of 1024 keypoints, more than one photo's candidates at
+/// every scale level.
+pub const DEFAULT_CACHE_BYTES: u64 = 256 << 20;
+
 impl Default for BundleLimits {
     fn default() -> Self {
         BundleLimits {
-            max_bytes: 1 << 30,
-            max_header_bytes: 64 << 20,
-            max_index_bytes: 512 << 20,
-            max_tiles: 10_000_000,
-            max_keypoints_per_tile: 16_384,
-            max_descriptor_dim: 4096,
-            cache_bytes: 256 << 20,
+            max_bytes: DEFAULT_MAX_BUNDLE_BYTES,
+            max_header_bytes: DEFAULT_MAX_HEADER_BYTES,
+            max_index_bytes: DEFAULT_MAX_INDEX_BYTES,
+            max_tiles: DEFAULT_MAX_TILES,
+            max_keypoints_per_tile: DEFAULT_MAX_KEYPOINTS_PER_TILE,
+            max_descriptor_dim: DEFAULT_MAX_DESCRIPTOR_DIM,
+            cache_bytes: DEFAULT_CACHE_BYTES,
         }
     }
 }

@@ -22,7 +22,7 @@ use super::{
     check_repeated, decode_features, f32s, quantize, BundleLimits, ModelIdentity, TileEntry,
     TileFeatures, TileRecord, TilingInfo, FORMAT_NAME, MAGIC,
 };
-use crate::error::{Error, Result, ResultExt};
+use crate::error::{excerpt, json_reason, Error, Result, ResultExt};
 use crate::georef::TileGeoref;
 use sha2::{Digest, Sha256};
 use std::sync::Arc;
@@ -200,11 +200,11 @@ pub(crate) fn split<'a>(bytes: &'a [u8], limits: &BundleLimits) -> Result<(Heade
         .get(PREFIX_BYTES..header_end)
         .ok_or_else(|| Error::bad_input("header", "runs past the end of the file"))?;
     let header: Header =
-        serde_json::from_slice(json).map_err(|e| Error::bad_input("header", e.to_string()))?;
+        serde_json::from_slice(json).map_err(|e| Error::bad_input("header", json_reason(&e)))?;
     if header.format != FORMAT_NAME {
         return Err(Error::bad_input(
             "header",
-            format!("format {:?} is not \"{FORMAT_NAME}\"", header.format),
+            format!("format {} is not \"{FORMAT_NAME}\"", excerpt(&header.format)),
         ));
     }
     let payload = &body[header_end..];

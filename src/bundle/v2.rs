@@ -10,7 +10,7 @@ use super::{
     quantize, repeated, Bundle, BundleLimits, ByteSource, GeorefKey, GlobalCoding, ModelIdentity,
     Store, TileEntry, TileFeatures, TileRecord, TilingInfo, FORMAT_NAME, MAGIC,
 };
-use crate::error::{Error, Result, ResultExt};
+use crate::error::{excerpt, json_reason, Error, Result, ResultExt};
 use crate::georef::{Crs, GeoTransform, TileGeoref};
 use sha2::{Digest, Sha256};
 use std::collections::HashMap;
@@ -700,11 +700,11 @@ fn parse_index(index: &[u8], h: &Header, limits: &BundleLimits) -> Result<Parsed
         .get(4..json_end)
         .ok_or_else(|| Error::bad_input("index", "its JSON runs past the index"))?;
     let json: IndexJson =
-        serde_json::from_slice(json).map_err(|e| Error::bad_input("index JSON", e.to_string()))?;
+        serde_json::from_slice(json).map_err(|e| Error::bad_input("index JSON", json_reason(&e)))?;
     if json.format != FORMAT_NAME {
         return Err(Error::bad_input(
             "index JSON",
-            format!("format {:?} is not \"{FORMAT_NAME}\"", json.format),
+            format!("format {} is not \"{FORMAT_NAME}\"", excerpt(&json.format)),
         ));
     }
     let c = &json.codings;
