@@ -21,8 +21,9 @@ BRIGHTON_SIDE="${SKYLOC_BRIGHTON_TILE_SIDE_M:-40}"
 REGIONS=("$DATA/brighton-beach/reference" "$DATA/aero-vloc-sample/map" "$DATA/wildnav-turku/map"
          "$DATA/ortholoc-demo/reference")
 
-stamp=$( { sha256sum "$MODEL" src/bundle.rs src/features.rs src/reference.rs src/georef.rs src/tiling.rs src/inference.rs src/keypoints.rs \
-            src/bin/skyloc/pipeline_cmds.rs "$0"; echo "$BRIGHTON_SIDE"; ls -l "${REGIONS[@]}"; } | sha256sum | cut -c1-16)
+# The stamp covers every source file: a bundle is cheap to rebuild, a stale one is wrong.
+stamp=$( { sha256sum "$MODEL" Cargo.lock "$0"; find src -name '*.rs' | sort | xargs sha256sum; \
+           echo "$BRIGHTON_SIDE"; ls -l "${REGIONS[@]}"; } | sha256sum | cut -c1-16)
 if [[ -f "$OUT" && -f "$OUT.stamp" && "$(cat "$OUT.stamp")" == "$stamp" ]]; then
   echo "bundle up to date: $OUT"
   exit 0
