@@ -830,3 +830,94 @@ fn tile_sides_outside_the_accepted_range_and_zero_keypoints_are_refused() {
     assert!(!out.exists());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A version-1 bundle of `n` synthetic tiles (no model needed: `--upgrade` only rewrites).
+fn v1_bundle(n: usize) -> (Vec<u8>, skyloc::bundle::ModelIdentity) {
+    use skyloc::bundle::{ModelIdentity, TileRecord, TilingInfo};
+    use skyloc::geo::UtmZone;
+    use skyloc::georef::{Crs, GeoTransform, TileGeoref};
+    let model = ModelIdentity {
+        sha256: "0".repeat(64),
+        name: "synthetic".into(),
+        input_size: (224, 224),
+        descriptor_dim: 4,
+        global_dim: 3,
+    };
+    let records: Vec<TileRecord> = (0..n)
+        .map(|i| {
+            let x0 = 500_000.0 + 50.0 * i as f64;
+            let t = GeoTransform::new(
+                Crs::Utm(UtmZone::new(15, true).unwrap()),
+                x0,
+                5_188_000.0,
+                0.5,
+                0.5,
+            )
+            .unwrap();
+            let kp = 3 + i;
+            TileRecord {
+                region: "synthetic".into(),
+                georef: TileGeoref::new(format!("tile{i}"), 200, 200, t).unwrap(),
+                network_gsd_m: 100.0 / 224.0,
+                global: vec![0.6, 0.8, 0.0],
+                keypoints: (0..kp).map(|k| [k as f64 + 0.25, 2.0 * k as f64]).collect(),
+                scores: vec![1.0; kp],
+                descriptors: (0..kp)
+                    .flat_map(
+                        |k| if k % 2 == 0 { [1.0, 0.0, 0.0, 0.0] } else { [0.0, 0.6, 0.8, 0.0] },
+                    )
+                    .collect(),
+                image: vec![0xFF, 0xD8, 0xFF, 0xD9],
+                image_mime: "image/jpeg".into(),
+            }
+        })
+        .collect();
+    (
+        skyloc::bundle::v1::write(&model, &TilingInfo::new(100.0, 0.5, 1024), &records).unwrap(),
+        model,
+    )
+}
+
+#[test]
+fn a_version_1_bundle_is_upgraded_with_its_features_unchanged() {
+    use skyloc::bundle::{Bundle, BundleLimits};
+    let dir = temp_dir("upgrade");
+    let (old_bytes, _) = v1_bundle(3);
+    let old = dir.join("old.skyb");
+    std::fs::write(&old, &old_bytes).unwrap();
+    let new = dir.join("new.skyb");
+    let o = skyloc(
+        &["bundle", "--upgrade", old.to_str().unwrap(), "--out", new.to_str().unwrap(), "--json"],
+        None,
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    let v = json(&o);
+    assert_eq!((v["tiles"].as_u64(), v["version"].as_u64()), (Some(3), Some(2)), "{v}");
+    let (a, b) = (
+        Bundle::from_bytes(&old_bytes, &BundleLimits::default()).unwrap(),
+        Bundle::open_path(&new, &BundleLimits::default()).unwrap(),
+    );
+    assert_eq!((a.version(), b.version()), (1, 2));
+    for id in 0..3 {
+        let (fa, fb) = (a.features(id).unwrap(), b.features(id).unwrap());
+        assert_eq!(fa.keypoints, fb.keypoints);
+        assert_eq!(fa.descriptors, fb.descriptors);
+        assert_eq!(a.georef(id).unwrap(), b.georef(id).unwrap());
+        assert_eq!(a.image(id).unwrap(), b.image(id).unwrap());
+    }
+    // Never onto its input; a file that is not a bundle is a bad-input error.
+    let o = skyloc(
+        &["bundle", "--upgrade", old.to_str().unwrap(), "--out", old.to_str().unwrap()],
+        None,
+    );
+    assert_ne!(o.status.code(), Some(0));
+    assert_eq!(std::fs::read(&old).unwrap(), old_bytes, "the input was touched");
+    let junk = dir.join("junk.skyb");
+    std::fs::write(&junk, b"not a bundle").unwrap();
+    let o = skyloc(
+        &["bundle", "--upgrade", junk.to_str().unwrap(), "--out", new.to_str().unwrap()],
+        None,
+    );
+    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -53,8 +53,11 @@ enum Command {
     /// Build a region bundle: cut the georeferenced imagery of each folder into tiles and precompute their features.
     Bundle {
         /// Folders of georeferenced reference imagery (one region each).
-        #[arg(required = true)]
+        #[arg(required_unless_present = "upgrade")]
         dirs: Vec<PathBuf>,
+        /// Rewrite this version-1 bundle in the current format into `--out` (no folders).
+        #[arg(long, conflicts_with = "dirs")]
+        upgrade: Option<PathBuf>,
         /// ONNX model (default: $SKYLOC_MODEL or models/skyloc.onnx).
         #[arg(long)]
         model: Option<PathBuf>,
@@ -163,7 +166,20 @@ pub fn main() -> ExitCode {
             cmd_region(&dir, &photos, crs.as_deref(), json)
         }
         Command::Pnp { file, json } => cmd_pnp(&file, json),
-        Command::Bundle { dirs, model, out, tile_side_m, overlap, max_keypoints, crs, json } => {
+        Command::Bundle { upgrade: Some(old), out, json, .. } => {
+            crate::pipeline_cmds::cmd_upgrade(&old, &out, json)
+        }
+        Command::Bundle {
+            dirs,
+            model,
+            out,
+            tile_side_m,
+            overlap,
+            max_keypoints,
+            crs,
+            json,
+            ..
+        } => {
             let model = model_or_default(model);
             crate::pipeline_cmds::cmd_bundle(
                 &dirs,

@@ -206,9 +206,8 @@ impl PipelineArgs {
     pub fn localizer(&self) -> Result<Localizer> {
         let extractor = load_extractor(&self.model_path())?;
         let path = self.bundle_path()?;
-        let limits = BundleLimits::default();
-        let bytes = read_file(&path, limits.max_bytes, "bundle")?;
-        let bundle = Bundle::from_bytes(&bytes, &limits).with_context(|| path.display())?;
+        // Opened, not read: a version-2 bundle's tile features are read as candidates need them.
+        let bundle = Bundle::open_path(&path, &BundleLimits::default())?;
         Localizer::new(extractor, bundle).with_context(|| path.display())
     }
 }
@@ -402,6 +401,33 @@ pub fn cmd_bundle(
             bytes.len() as f64 / 1e6,
             extractor.model().name,
             secs
+        );
+    }
+    Ok(())
+}
+
+/// `skyloc bundle --upgrade OLD --out NEW`: a version-1 bundle rewritten in
+/// the current format, features and images unchanged.
+pub fn cmd_upgrade(old: &Path, out: &Path, json: bool) -> Result<()> {
+    refuse_output_onto_inputs("--out", out, &[Input::File(old)])?;
+    let bytes = read_file(old, skyloc::bundle::DEFAULT_MAX_BUNDLE_BYTES, "bundle")?;
+    let upgraded = skyloc::bundle::upgrade_v1(&bytes).with_context(|| old.display())?;
+    let opened = Bundle::from_bytes(&upgraded, &BundleLimits::default())
+        .with_context(|| format!("{} (upgraded)", old.display()))?;
+    write_atomically(out, &upgraded)?;
+    if json {
+        println!(
+            "{}",
+            json!({"bundle": out.display().to_string(), "upgraded_from": old.display().to_string(), "tiles": opened.len(), "bytes": upgraded.len(), "version": opened.version()})
+        );
+    } else {
+        println!(
+            "{}: {} tiles, {:.1} MB, format version {} (from {})",
+            out.display(),
+            opened.len(),
+            upgraded.len() as f64 / 1e6,
+            opened.version(),
+            old.display()
         );
     }
     Ok(())
