@@ -699,8 +699,8 @@ fn parse_index(index: &[u8], h: &Header, limits: &BundleLimits) -> Result<Parsed
     let json = index
         .get(4..json_end)
         .ok_or_else(|| Error::bad_input("index", "its JSON runs past the index"))?;
-    let json: IndexJson =
-        serde_json::from_slice(json).map_err(|e| Error::bad_input("index JSON", json_reason(&e)))?;
+    let json: IndexJson = serde_json::from_slice(json)
+        .map_err(|e| Error::bad_input("index JSON", json_reason(&e)))?;
     if json.format != FORMAT_NAME {
         return Err(Error::bad_input(
             "index JSON",
