@@ -9,7 +9,8 @@
 # localized against 8 with the old 100 m tiles; the sweep 30–100 m is in docs/results.md); the
 # other regions keep the 100 m default. The localizer gives each side its own scale level.
 # $SKYLOC_BRIGHTON_TILE_SIDE_M overrides Brighton's side.
-# Output: $SKYLOC_BUNDLE, default $HOME/.cache/skyloc/bundle/default.skyb. Rebuilt only when
+# Output: $SKYLOC_BUNDLE, default $HOME/.cache/skyloc/bundle/default.skyb. $SKYLOC_BIN: a skyloc
+# binary to use instead of building the dev one. Rebuilt only when
 # the model, the feature/bundle code, this script or the data listing changed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -28,9 +29,14 @@ if [[ -f "$OUT" && -f "$OUT.stamp" && "$(cat "$OUT.stamp")" == "$stamp" ]]; then
   echo "bundle up to date: $OUT"
   exit 0
 fi
-cargo build --quiet --bin skyloc
+if [ -n "${SKYLOC_BIN:-}" ]; then
+  S="$SKYLOC_BIN"
+else
+  cargo build --quiet --bin skyloc
+  S="$CARGO_TARGET_DIR/debug/skyloc"
+fi
 mkdir -p "$(dirname "$OUT")"
-"$CARGO_TARGET_DIR/debug/skyloc" bundle "${REGIONS[@]}" --crs "$DATA/ortholoc-demo/reference=LOCAL" \
+"$S" bundle "${REGIONS[@]}" --crs "$DATA/ortholoc-demo/reference=LOCAL" \
   --tile-side-m "$DATA/brighton-beach/reference=$BRIGHTON_SIDE" --model "$MODEL" --out "$OUT.tmp" --max-keypoints 512
 mv "$OUT.tmp" "$OUT"
 echo "$stamp" > "$OUT.stamp"

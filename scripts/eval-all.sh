@@ -11,7 +11,8 @@ OUT=docs/results
 mkdir -p "$OUT"
 bash scripts/build-bundle.sh
 B="${SKYLOC_BUNDLE:-$HOME/.cache/skyloc/bundle/default.skyb}"
-S="$CARGO_TARGET_DIR/debug/skyloc"
+# $SKYLOC_BIN: the skyloc binary to evaluate (default: the dev build that build-bundle.sh makes).
+S="${SKYLOC_BIN:-$CARGO_TARGET_DIR/debug/skyloc}"
 BR="$DATA/brighton-beach/ground_truth.csv"
 
 "$S" eval --queries "$BR" --bundle "$B" --csv "$OUT/brighton.csv" --json > "$OUT/brighton.json"
