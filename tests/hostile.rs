@@ -883,7 +883,11 @@ fn hostile_inputs_fail_clearly() {
     }
     let _ = std::fs::remove_dir_all(&tmp);
     if let Ok(path) = std::env::var("SKYLOC_HOSTILE_MARKDOWN") {
-        std::fs::write(&path, markdown(&cases, &results)).expect("write the markdown");
+        // Paths of this run read as `$TMP/…` and `./…` so the file only changes with the results.
+        let md = markdown(&cases, &results)
+            .replace(tmp.to_str().expect("utf-8 path"), "$TMP")
+            .replace(manifest().to_str().expect("utf-8 path"), ".");
+        std::fs::write(&path, md).expect("write the markdown");
     }
     let failed: Vec<String> = results
         .iter()
