@@ -1,8 +1,8 @@
 #!/usr/bin/env node
 // A tiny static file server for the built demo (www/dist): 127.0.0.1 only, no dependencies.
-// Any static server works for the demo (see www/README.md); this one also sends the page's
-// Content-Security-Policy as a header, so the Web Worker (which a <meta> CSP does not cover)
-// runs under the same policy.
+// Any static server that answers HTTP Range requests works for the demo (see www/README.md); this
+// one does, and also sends the page's Content-Security-Policy as a header, so the Web Worker
+// (which a <meta> CSP does not cover) runs under the same policy.
 //
 //   node scripts/web-serve.mjs [--root www/dist] [--port 8080] [--host 127.0.0.1]
 //
@@ -58,6 +58,30 @@ function resolveInside(root, urlPath) {
   return full;
 }
 
+/**
+ * The one byte range `[start, end]` (inclusive) a `Range: bytes=…` header asks of a `size`-byte
+ * file, `'unsatisfiable'` when it lies past the end, or `null` to send the whole file (another
+ * unit, several ranges or a malformed header: RFC 9110 lets a server ignore those).
+ */
+export function byteRange(header, size) {
+  const m = /^bytes=(\d*)-(\d*)$/.exec(String(header).trim());
+  if (!m || (m[1] === '' && m[2] === '')) return null;
+  let start;
+  let end;
+  if (m[1] === '') {
+    const suffix = Number(m[2]);
+    if (suffix === 0) return 'unsatisfiable';
+    start = Math.max(0, size - suffix);
+    end = size - 1;
+  } else {
+    start = Number(m[1]);
+    if (!Number.isSafeInteger(start) || start >= size) return 'unsatisfiable';
+    end = m[2] === '' ? size - 1 : Math.min(Number(m[2]), size - 1);
+    if (end < start) return null;
+  }
+  return [start, end];
+}
+
 /** Starts serving `root`; resolves once listening. `port: 0` picks a free port. */
 export function startServer({ root, port = 8080, host = '127.0.0.1', log = false } = {}) {
   const absRoot = path.resolve(root);
@@ -82,20 +106,31 @@ export function startServer({ root, port = 8080, host = '127.0.0.1', log = false
         return;
       }
       const type = MIME[path.extname(file).toLowerCase()] || 'application/octet-stream';
-      res.writeHead(200, {
+      const headers = {
         'Content-Type': type,
-        'Content-Length': st.size,
+        'Accept-Ranges': 'bytes',
         'Content-Security-Policy': CSP,
         'X-Content-Type-Options': 'nosniff',
         'Cross-Origin-Resource-Policy': 'same-origin',
         'Cache-Control': 'no-cache',
+      };
+      const range = req.headers.range === undefined ? null : byteRange(req.headers.range, st.size);
+      if (range === 'unsatisfiable') {
+        res.writeHead(416, { ...headers, 'Content-Range': `bytes */${st.size}` }).end();
+        return;
+      }
+      const [start, end] = range || [0, st.size - 1];
+      res.writeHead(range ? 206 : 200, {
+        ...headers,
+        'Content-Length': st.size === 0 ? 0 : end - start + 1,
+        ...(range ? { 'Content-Range': `bytes ${start}-${end}/${st.size}` } : {}),
       });
-      if (log) console.log(`200 ${req.url} ${st.size}`);
-      if (req.method === 'HEAD') {
+      if (log) console.log(`${range ? 206 : 200} ${req.url} ${range ? `${start}-${end}` : st.size}`);
+      if (req.method === 'HEAD' || st.size === 0) {
         res.end();
         return;
       }
-      fs.createReadStream(file).pipe(res);
+      fs.createReadStream(file, { start, end }).pipe(res);
     });
   });
   return new Promise((resolve, reject) => {

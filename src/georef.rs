@@ -720,6 +720,12 @@ fn raster_origin(
                 format!("{} values, need 16", m.len()),
             ));
         }
+        if a == 0.0 || f == 0.0 {
+            return Err(Error::bad_input(
+                "GeoTIFF ModelTransformationTag",
+                format!("pixel size ({a}, {f}): a pixel of no width or height is not a raster"),
+            ));
+        }
         let tol = NORTH_UP_ROTATION_TOLERANCE * libm::fmax(libm::fabs(a), libm::fabs(f));
         if libm::fabs(b) > tol || libm::fabs(e) > tol {
             return Err(Error::unsupported(
@@ -969,6 +975,12 @@ pub fn parse_world_file(text: &str, crs: Crs) -> Result<GeoTransform> {
         })?;
     }
     let [a, d, b, e, c, f] = v;
+    if a == 0.0 || e == 0.0 {
+        return Err(Error::bad_input(
+            what,
+            format!("pixel size ({a}, {e}): a pixel of no width or height is not a raster"),
+        ));
+    }
     let tol = NORTH_UP_ROTATION_TOLERANCE * libm::fmax(libm::fabs(a), libm::fabs(e));
     if libm::fabs(b) > tol || libm::fabs(d) > tol {
         return Err(Error::unsupported(what, "non-zero rotation terms (north-up rasters only)"));

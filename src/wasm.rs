@@ -10,7 +10,7 @@ use js_sys::{Function, Reflect};
 use serde::Serialize;
 use wasm_bindgen::prelude::*;
 
-use crate::bundle::{Bundle, BundleLimits};
+use crate::bundle::{Bundle, BundleLimits, ByteSource};
 use crate::error::{Error, ErrorKind};
 use crate::features::Extractor;
 use crate::georef::Crs;
@@ -107,6 +107,120 @@ impl Localizer {
     }
 }
 
+/// A bundle served by the page's own origin, read by HTTP `Range` requests:
+/// synchronous `XMLHttpRequest`s, which a Web Worker may make (the worker
+/// runs the pipeline synchronously, and the reads happen inside it).
+struct HttpRangeSource {
+    url: String,
+    len: u64,
+}
+
+impl HttpRangeSource {
+    fn fetch(&self, offset: u64, buf: &mut [u8]) -> std::result::Result<(), String> {
+        let last = offset + buf.len() as u64 - 1;
+        let xhr = web_sys::XmlHttpRequest::new().map_err(describe_js)?;
+        xhr.open_with_async("GET", &self.url, false).map_err(describe_js)?;
+        xhr.set_request_header("Range", &format!("bytes={offset}-{last}")).map_err(describe_js)?;
+        xhr.set_response_type(web_sys::XmlHttpRequestResponseType::Arraybuffer);
+        xhr.send().map_err(describe_js)?;
+        let status = xhr.status().map_err(describe_js)?;
+        let whole = status == 200 && offset == 0 && buf.len() as u64 == self.len;
+        if status != 206 && !whole {
+            return Err(format!(
+                "HTTP {status} for bytes {offset}–{last} (the server must answer Range requests)"
+            ));
+        }
+        let body = js_sys::Uint8Array::new(&xhr.response().map_err(describe_js)?);
+        if body.length() as usize != buf.len() {
+            return Err(format!("{} bytes came for the {} asked", body.length(), buf.len()));
+        }
+        body.copy_to(buf);
+        Ok(())
+    }
+}
+
+impl ByteSource for HttpRangeSource {
+    fn len(&self) -> u64 {
+        self.len
+    }
+
+    fn read_at(&self, offset: u64, buf: &mut [u8]) -> crate::Result<()> {
+        if buf.is_empty() {
+            return Ok(());
+        }
+        if offset.checked_add(buf.len() as u64).is_none_or(|end| end > self.len) {
+            return Err(Error::bad_input(
+                "bundle",
+                format!("bytes past its end ({}) asked", self.len),
+            ));
+        }
+        self.fetch(offset, buf).map_err(|why| Error::bad_input(format!("bundle {}", self.url), why))
+    }
+}
+
+/// A user's bundle file (a `File` is a `Blob`), read slice by slice with
+/// `FileReaderSync`: nothing but the slices a photo needs is copied.
+struct BlobSource {
+    blob: web_sys::Blob,
+}
+
+// A `Blob` handle is a JS object, usable only on the thread that made it. This
+// build has no WebAssembly threads (no `atomics` target feature), so nothing
+// here ever crosses a thread; with threads these impls would not compile.
+#[cfg(not(target_feature = "atomics"))]
+unsafe impl Send for BlobSource {}
+#[cfg(not(target_feature = "atomics"))]
+unsafe impl Sync for BlobSource {}
+
+impl ByteSource for BlobSource {
+    fn len(&self) -> u64 {
+        self.blob.size() as u64
+    }
+
+    fn read_at(&self, offset: u64, buf: &mut [u8]) -> crate::Result<()> {
+        if buf.is_empty() {
+            return Ok(());
+        }
+        let end = offset + buf.len() as u64;
+        if end > self.len() {
+            return Err(Error::bad_input(
+                "bundle file",
+                format!("bytes past its end ({}) asked", self.len()),
+            ));
+        }
+        let read = || -> std::result::Result<js_sys::Uint8Array, JsValue> {
+            let slice = self.blob.slice_with_f64_and_f64(offset as f64, end as f64)?;
+            let bytes = web_sys::FileReaderSync::new()?.read_as_array_buffer(&slice)?;
+            Ok(js_sys::Uint8Array::new(&bytes))
+        };
+        let body = read().map_err(|e| Error::bad_input("bundle file", describe_js(e)))?;
+        if body.length() as usize != buf.len() {
+            return Err(Error::bad_input(
+                "bundle file",
+                "a slice came back short: was the file changed?",
+            ));
+        }
+        body.copy_to(buf);
+        Ok(())
+    }
+}
+
+/// A JS exception in words.
+fn describe_js(e: JsValue) -> String {
+    e.as_string()
+        .or_else(|| js_sys::Error::try_from(e.clone()).ok().map(|e| String::from(e.message())))
+        .unwrap_or_else(|| format!("{e:?}"))
+}
+
+impl Localizer {
+    fn with_bundle(model: &[u8], bundle: Result<Bundle, Error>) -> Result<Localizer, JsError> {
+        let extractor = Extractor::from_onnx_bytes(model, "skyloc").map_err(|e| js_error(&e))?;
+        let bundle = bundle.map_err(|e| js_error(&e))?;
+        let inner = crate::localize::Localizer::new(extractor, bundle).map_err(|e| js_error(&e))?;
+        Ok(Localizer { inner })
+    }
+}
+
 #[wasm_bindgen]
 impl Localizer {
     /// Loads the ONNX model and the region bundle (version 1 or 2, checked:
@@ -114,11 +228,28 @@ impl Localizer {
     /// version-2 tile's blocks are checked when the tile is read).
     #[wasm_bindgen(constructor)]
     pub fn new(model: &[u8], bundle: &[u8]) -> Result<Localizer, JsError> {
-        let extractor = Extractor::from_onnx_bytes(model, "skyloc").map_err(|e| js_error(&e))?;
-        let bundle =
-            Bundle::from_bytes(bundle, &BundleLimits::default()).map_err(|e| js_error(&e))?;
-        let inner = crate::localize::Localizer::new(extractor, bundle).map_err(|e| js_error(&e))?;
-        Ok(Localizer { inner })
+        Self::with_bundle(model, Bundle::from_bytes(bundle, &BundleLimits::default()))
+    }
+
+    /// The model's bytes and a version-2 bundle of `len` bytes served at
+    /// `url` (the page's own origin) that answers HTTP `Range` requests:
+    /// opening reads its header and index, a photo the blocks of its
+    /// candidates. Worker only (synchronous requests).
+    #[wasm_bindgen(js_name = withBundleUrl)]
+    pub fn with_bundle_url(model: &[u8], url: String, len: f64) -> Result<Localizer, JsError> {
+        let source = HttpRangeSource { url, len: len as u64 };
+        Self::with_bundle(model, Bundle::open(Box::new(source), &BundleLimits::default()))
+    }
+
+    /// The model's bytes and a bundle file (a `File` or `Blob`, version 1 or
+    /// 2) read in slices: a version-2 file is never copied whole. Worker only
+    /// (`FileReaderSync`).
+    #[wasm_bindgen(js_name = withBundleFile)]
+    pub fn with_bundle_file(model: &[u8], file: web_sys::Blob) -> Result<Localizer, JsError> {
+        Self::with_bundle(
+            model,
+            Bundle::open(Box::new(BlobSource { blob: file }), &BundleLimits::default()),
+        )
     }
 
     /// The tiles that have a place on the map: id, name, region, corners

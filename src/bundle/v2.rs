@@ -672,7 +672,7 @@ pub(crate) fn open(
         descriptor_dim: json.model.descriptor_dim,
         cache: Lru::new(limits.cache_bytes),
     });
-    check_repeated_at_open(&blocks, &entries)?;
+    check_repeated_at_open(&blocks, &entries, &globals, json.model.global_dim)?;
     Ok(Bundle {
         version: VERSION,
         model: json.model,
@@ -887,13 +887,22 @@ fn check_no_overlap(spans: &[(Span, Span)]) -> Result<()> {
     Ok(())
 }
 
-/// [`check_repeated`] among tiles with identical georeferences and keypoint
-/// counts, the only ones that can repeat: their features blocks are read
-/// (a damaged one is left to fail when it is used).
-fn check_repeated_at_open(blocks: &Blocks, entries: &[TileEntry]) -> Result<()> {
-    let mut places: HashMap<(GeorefKey, usize), Vec<usize>> = HashMap::new();
+/// [`check_repeated`] among tiles with identical georeferences, keypoint
+/// counts and global descriptors (all in the index), the only ones that can
+/// repeat: only their features blocks are read (a damaged one is left to fail
+/// when it is used). Two images of one grid (two dates of an orthophoto)
+/// differ in their global descriptors, so opening reads no block for them.
+fn check_repeated_at_open(
+    blocks: &Blocks,
+    entries: &[TileEntry],
+    globals: &[f32],
+    global_dim: usize,
+) -> Result<()> {
+    let mut places: HashMap<(GeorefKey, usize, Vec<u32>), Vec<usize>> = HashMap::new();
     for (id, e) in entries.iter().enumerate().filter(|(_, e)| e.keypoints > 0) {
-        places.entry((georef_key(&e.georef), e.keypoints)).or_default().push(id);
+        let global = globals.get(id * global_dim..(id + 1) * global_dim).unwrap_or(&[]);
+        let bits = global.iter().map(|v| v.to_bits()).collect();
+        places.entry((georef_key(&e.georef), e.keypoints, bits)).or_default().push(id);
     }
     let mut shared: Vec<Vec<usize>> = places.into_values().filter(|ids| ids.len() > 1).collect();
     shared.sort_unstable();

@@ -107,7 +107,7 @@ async function launch() {
 /** A fresh context whose every request is recorded; requests off the origin are recorded and blocked. */
 async function openPage(browser, origin) {
   const context = await browser.newContext({ viewport: { width: 1400, height: 900 }, acceptDownloads: true });
-  const rec = { requests: [], offOrigin: [], console: [], pageErrors: [], workers: 0 };
+  const rec = { requests: [], responses: [], offOrigin: [], console: [], pageErrors: [], workers: 0 };
   const sameOrigin = (u) => {
     if (u.startsWith('blob:')) return u.startsWith(`blob:${origin}`);
     if (u.startsWith('data:')) return true;
@@ -123,6 +123,7 @@ async function openPage(browser, origin) {
     rec.offOrigin.push(u);
     return route.abort('blockedbyclient');
   });
+  context.on('response', (r) => rec.responses.push(r));
   context.on('request', (r) => {
     rec.requests.push(r.url());
     if (!sameOrigin(r.url()) && !rec.offOrigin.includes(r.url())) rec.offOrigin.push(r.url());
@@ -139,6 +140,27 @@ async function openPage(browser, origin) {
     document.addEventListener('securitypolicyviolation', (e) => window.__csp.push(`${e.violatedDirective} ${e.blockedURI}`));
   });
   return { context, page, rec };
+}
+
+/**
+ * Body bytes the server sent so far (its Content-Length of each GET response: a 206 counts its
+ * range), in all and for the bundle, in words. The server does not compress.
+ */
+async function bytesSoFar(rec) {
+  let all = 0;
+  let bundle = 0;
+  let bundleRequests = 0;
+  for (const r of rec.responses.slice()) {
+    if (r.request().method() !== 'GET') continue;
+    const n = Number(r.headers()['content-length'] || 0);
+    all += n;
+    if (/default\.skyb/.test(r.url())) {
+      bundle += n;
+      bundleRequests++;
+    }
+  }
+  const mib = (b) => (b / 1048576).toFixed(2);
+  return `${mib(all)} MiB in ${rec.responses.length} responses, of which the bundle ${mib(bundle)} MiB in ${bundleRequests}`;
 }
 
 async function waitReady(page) {
@@ -343,8 +365,14 @@ async function e2eSteps(page, context, rec, origin) {
   check(`engine is ${expectEngine}`, ready.engine === expectEngine, `engine ${ready.engine}`);
   note('cold start', `${(ready.info.cold_start_ms / 1000).toFixed(2)} s to worker-ready (wall ${((Date.now() - tNav) / 1000).toFixed(2)} s); worker timings ${JSON.stringify(roundAll(ready.info.timings))}; ${ready.tiles} tiles in ${ready.regions.length} region(s)`);
   check('the bundle has tiles', ready.tiles > 0, `${ready.tiles} tiles`);
+  note('bytes before ready', await bytesSoFar(rec));
+  // The map's tile images arrive after 'ready', in batches read from the bundle.
+  await page
+    .waitForFunction((n) => document.querySelectorAll('img.leaflet-image-layer').length >= n, ready.tiles, { timeout: TIMEOUT_MS })
+    .catch(() => {});
   const overlays = await page.evaluate(() => document.querySelectorAll('img.leaflet-image-layer').length);
-  check('tiles are drawn as image overlays (the basemap)', overlays > 0, `${overlays} overlays`);
+  check('every tile is drawn as an image overlay (the basemap)', overlays === ready.tiles, `${overlays} overlays of ${ready.tiles} tiles`);
+  note('bytes once the map is drawn', await bytesSoFar(rec));
 
   // 1. a real photo, dropped
   const p1 = photo(args.photo);

@@ -102,20 +102,15 @@ function drawBundle(tiles, regions, images) {
   regionLayer.clearLayers();
   for (const u of app.tileUrls || []) URL.revokeObjectURL(u);
   app.tileUrls = [];
-  const byId = new Map(images.map((i) => [i.id, i]));
+  app.tileOutlines = new Map();
   let all = null;
   for (const t of tiles) {
     const b = cornersBounds(t.corners);
     all = all ? all.extend(b) : L.latLngBounds(b.getSouthWest(), b.getNorthEast());
-    const img = byId.get(t.id);
-    if (img && img.bytes) {
-      const url = URL.createObjectURL(new Blob([img.bytes], { type: img.mime || t.image_mime }));
-      app.tileUrls.push(url);
-      L.imageOverlay(url, b, { interactive: false, className: 'tile-img' }).addTo(tileLayer);
-    } else {
-      L.polygon(t.corners, { color: '#888', weight: 1, fill: false, dashArray: '2 4', interactive: false }).addTo(tileLayer);
-    }
+    const outline = L.polygon(t.corners, { color: '#888', weight: 1, fill: false, dashArray: '2 4', interactive: false });
+    app.tileOutlines.set(t.id, outline.addTo(tileLayer));
   }
+  drawTileImages(images);
   for (const r of regions) {
     L.rectangle(r.bounds, { color: '#1d6fa5', weight: 2, fill: false, dashArray: '6 6' })
       .bindTooltip(`${r.name} — ${r.tiles} tiles`)
@@ -125,6 +120,20 @@ function drawBundle(tiles, regions, images) {
   if (all && all.isValid()) {
     app.bundleBounds = all;
     map.fitBounds(all, { padding: [20, 20] });
+  }
+}
+
+/** Replaces the outlines of the tiles in `images` ({id, mime, bytes}) by their images. */
+function drawTileImages(images) {
+  for (const img of images) {
+    const outline = app.tileOutlines && app.tileOutlines.get(img.id);
+    const t = app.tiles && app.tiles.get(img.id);
+    if (!outline || !t || !img.bytes) continue;
+    const url = URL.createObjectURL(new Blob([img.bytes], { type: img.mime || t.image_mime }));
+    app.tileUrls.push(url);
+    tileLayer.removeLayer(outline);
+    app.tileOutlines.delete(img.id);
+    L.imageOverlay(url, cornersBounds(t.corners), { interactive: false, className: 'tile-img' }).addTo(tileLayer);
   }
 }
 
@@ -295,6 +304,9 @@ function onWorkerMessage(w, m) {
       break;
     case 'assets':
       for (const k of ['wasm', 'model', 'bundle', 'wasm_module']) if (m[k]) app.cache[k] = m[k];
+      break;
+    case 'images':
+      drawTileImages(m.images);
       break;
     case 'ready': {
       app.workerReady = true;

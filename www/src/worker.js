@@ -7,7 +7,9 @@
 // Messages out:
 //   {type:'load', asset, loaded, total}                 download progress (bytes)
 //   {type:'assets', wasm, model, bundle}                the downloaded bytes, for a fast respawn
-//   {type:'ready', engine, tiles, regions, images, timings, sizes}
+//   {type:'ready', engine, tiles, regions, images: [], timings, sizes}   sizes.bundle_total: a
+//                                                        bundle read lazily by Range requests
+//   {type:'images', images: [{id, mime, bytes}], done, total}   map images, in batches after ready
 //   {type:'init-error', message}
 //   {type:'progress', job, ev}                          a pipeline stage reports
 //   {type:'result', job, report, wall_ms}
@@ -82,13 +84,30 @@ async function loadEngine(base, mock, wasmSource) {
   return { engine: 'wasm', Localizer: mod.Localizer, prepare: null };
 }
 
+/**
+ * The bundle's length when the server answers Range requests for it (`Accept-Ranges: bytes` on a
+ * HEAD): then the worker reads it lazily (its index at start, a photo's candidate tiles after),
+ * never whole. `null` otherwise: then it is downloaded whole, as any static server allows.
+ */
+async function rangeableLength(url) {
+  try {
+    const res = await fetch(url, { method: 'HEAD', cache: 'no-cache' });
+    const len = Number(res.headers.get('Content-Length'));
+    return res.ok && res.headers.get('Accept-Ranges') === 'bytes' && len > 0 ? len : null;
+  } catch {
+    return null;
+  }
+}
+
 async function init({ base, mock, cached, mockScale }) {
   self.__skylocMockScale = mockScale || 1;
   const t0 = performance.now();
   const timings = {};
   const sizes = {};
   const fetched = {};
-  const need = mock ? ['model', 'bundle'] : ['wasm', 'model', 'bundle'];
+  const bundleUrl = new URL(ASSETS.bundle, base).href;
+  const lazyBundle = mock || (cached && cached.bundle) ? null : await rangeableLength(bundleUrl);
+  const need = mock ? ['model', 'bundle'] : lazyBundle ? ['wasm', 'model'] : ['wasm', 'model', 'bundle'];
   const bytes = {};
   await Promise.all(
     need.map(async (asset) => {
@@ -131,7 +150,12 @@ async function init({ base, mock, cached, mockScale }) {
 
   const t2 = performance.now();
   try {
-    localizer = new eng.Localizer(new Uint8Array(bytes.model), new Uint8Array(bytes.bundle));
+    if (lazyBundle) {
+      localizer = eng.Localizer.withBundleUrl(new Uint8Array(bytes.model), bundleUrl, lazyBundle);
+      sizes.bundle_total = lazyBundle;
+    } else {
+      localizer = new eng.Localizer(new Uint8Array(bytes.model), new Uint8Array(bytes.bundle));
+    }
   } catch (e) {
     throw new Error(`loading the model and bundle failed: ${errMessage(e)}`);
   }
@@ -139,20 +163,35 @@ async function init({ base, mock, cached, mockScale }) {
 
   const tiles = plain(localizer.tiles());
   const regions = plain(localizer.regions());
-  const images = [];
-  const transfer = [];
-  for (const t of tiles) {
-    try {
-      const img = localizer.tile_image(t.id);
-      const copy = img.slice();
-      images.push({ id: t.id, mime: t.image_mime, bytes: copy.buffer });
-      transfer.push(copy.buffer);
-    } catch (e) {
-      images.push({ id: t.id, mime: t.image_mime, bytes: null, error: errMessage(e) });
-    }
-  }
   timings.worker_total = performance.now() - t0;
-  post({ type: 'ready', engine: eng.engine, tiles, regions, images, timings, sizes }, transfer);
+  post({ type: 'ready', engine: eng.engine, tiles, regions, images: [], timings, sizes });
+  streamImages(tiles);
+}
+
+/** Tile images read and posted per message after 'ready'; photos queued meanwhile run between. */
+const IMAGE_BATCH = 16;
+
+/** Posts the map images of `tiles` in batches ({type:'images'}), one batch per macrotask. */
+function streamImages(tiles) {
+  let next = 0;
+  const step = () => {
+    if (!localizer || broken) return;
+    const images = [];
+    const transfer = [];
+    for (const end = Math.min(next + IMAGE_BATCH, tiles.length); next < end; next++) {
+      const t = tiles[next];
+      try {
+        const copy = localizer.tile_image(t.id).slice();
+        images.push({ id: t.id, mime: t.image_mime, bytes: copy.buffer });
+        transfer.push(copy.buffer);
+      } catch (e) {
+        images.push({ id: t.id, mime: t.image_mime, bytes: null, error: errMessage(e) });
+      }
+    }
+    post({ type: 'images', images, done: next, total: tiles.length }, transfer);
+    if (next < tiles.length) setTimeout(step, 0);
+  };
+  setTimeout(step, 0);
 }
 
 function errMessage(e) {

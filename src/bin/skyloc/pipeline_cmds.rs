@@ -229,6 +229,17 @@ fn parse_intrinsics(arg: &str) -> Result<([f64; 4], Option<Distortion>)> {
         };
         return Ok((k, distortion));
     }
+    // Numbers only, but too few (or a comma list with a bad one): not a file name.
+    if arg.contains(',') && !Path::new(arg).exists() {
+        return Err(Error::bad_input(
+            what,
+            format!(
+                "{}: give fx,fy,cx,cy (4 numbers, then optionally 4, 5 or 8 distortion \
+                 coefficients) or a JSON file",
+                excerpt(arg)
+            ),
+        ));
+    }
     let path = Path::new(arg);
     let text = read_text(path, "intrinsics JSON")?;
     let v: serde_json::Value = serde_json::from_str(&text)
