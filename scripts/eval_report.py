@@ -65,7 +65,8 @@ def wrong_fix_table():
         got = fixes(r)
         wrong = [x for x in got if x[1] > WRONG_FIX_M]
         covered = [x for x in wrong if x[2] is not None and x[2] <= ELLIPSE_95_SIGMAS]
-        missed = [f"{n} ({e:.1f} m, {'–' if s is None else f'{s:.1f} σ'})" for n, e, s in wrong if (n, e, s) not in covered]
+        missed = [f"{n} ({e:.1f} m, {'no error vector recorded' if s is None else f'{s:.1f} σ'})"
+                  for n, e, s in wrong if (n, e, s) not in covered]
         rows.append(f"| {name[:-5]} | {len(got)} | {len(wrong)} | {len(covered)} | {', '.join(missed) or '–'} |")
     return ["## Wrong fixes and their reported uncertainty", "",
             f"Every evaluation above: localized fixes, those more than {WRONG_FIX_M:.0f} m from the ground truth, how many of "
