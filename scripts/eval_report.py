@@ -67,13 +67,14 @@ def wrong_fix_table():
         covered = [x for x in wrong if x[2] is not None and x[2] <= ELLIPSE_95_SIGMAS]
         missed = [f"{n} ({e:.1f} m, {'no error vector recorded' if s is None else f'{s:.1f} σ'})"
                   for n, e, s in wrong if (n, e, s) not in covered]
-        rows.append(f"| {name[:-5]} | {len(got)} | {len(wrong)} | {len(covered)} | {', '.join(missed) or '–'} |")
+        checks = "off: one tile suffices (ablation)" if "no_confirmation" in name else "on"
+        rows.append(f"| {name[:-5]} | {checks} | {len(got)} | {len(wrong)} | {len(covered)} | {', '.join(missed) or '–'} |")
     return ["## Wrong fixes and their reported uncertainty", "",
             f"Every evaluation above: localized fixes, those more than {WRONG_FIX_M:.0f} m from the ground truth, how many of "
             f"those have a reported 95 % ellipse (Mahalanobis distance ≤ {ELLIPSE_95_SIGMAS:.2f} σ) that holds the truth, and "
             "the wrong fixes whose ellipse does not (a wrong fix reported as right). The rule: there must be none.", "",
-            "| evaluation | localized | > 5 m | > 5 m inside the 95 % ellipse | wrong fixes reported as right |",
-            "|---|---|---|---|---|"] + rows + [""]
+            "| evaluation | trust checks | localized | > 5 m | > 5 m inside the 95 % ellipse | wrong fixes reported as right |",
+            "|---|---|---|---|---|---|"] + rows + [""]
 
 
 def summary_row(label, r):
