@@ -538,27 +538,31 @@ fn a_photo_that_never_ends_is_refused_at_the_limit() {
 
 #[test]
 fn a_bundle_over_the_byte_limit_is_refused_from_its_length() {
+    // A version-1 bundle is read whole, so its length is checked first; a file that is no
+    // bundle at all is refused by its first bytes. Neither is read (1 TiB, sparse).
+    use std::io::Write;
     let dir = temp_dir("huge-bundle");
-    let huge = dir.join("huge.skyb");
-    sparse_file(&huge, TIB);
     let photo = data_dir().join("brighton-beach/images/DJI_0033.JPG");
-    let o = skyloc_within(
-        60,
-        &[
-            "locate",
-            photo.to_str().unwrap(),
-            "--bundle",
-            huge.to_str().unwrap(),
-            "--model",
-            &model(),
-            "--json",
-        ],
-        None,
-    );
-    std::fs::remove_dir_all(&dir).ok();
-    let (code, kind, error) = error_of(&o);
+    let run = |bundle: &std::path::Path| {
+        let args = ["locate", photo.to_str().unwrap(), "--bundle", bundle.to_str().unwrap()];
+        let m = model();
+        let o = skyloc_within(60, &[&args[..], &["--model", &m, "--json"]].concat(), None);
+        error_of(&o)
+    };
+    let v1 = dir.join("huge-v1.skyb");
+    sparse_file(&v1, TIB);
+    let mut f = std::fs::OpenOptions::new().write(true).open(&v1).unwrap();
+    f.write_all(b"SKYLOCB\0\x01\0\0\0").unwrap();
+    drop(f);
+    let (code, kind, error) = run(&v1);
     assert_eq!((code, kind.as_str()), (Some(1), "limits"), "{error}");
-    assert!(error.contains(&format!("bundle bytes: {TIB} is more than the limit")), "{error}");
+    assert!(error.contains(&format!("{TIB} is more than the limit")), "{error}");
+    let zeros = dir.join("huge-zeros.skyb");
+    sparse_file(&zeros, TIB);
+    let (code, kind, error) = run(&zeros);
+    assert_eq!((code, kind.as_str()), (Some(1), "bad_input"), "{error}");
+    assert!(error.contains("not a skyloc region bundle"), "{error}");
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
