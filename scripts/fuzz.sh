@@ -1,0 +1,96 @@
+#!/usr/bin/env bash
+# One long libFuzzer run of one fuzz target (fuzz/targets.rs), on nightly Rust:
+#
+#   bash scripts/fuzz.sh TARGET SECONDS
+#
+# Needs `rustup toolchain install nightly` and `cargo install cargo-fuzz`.
+# New interesting inputs go to the git-ignored working corpus fuzz/work/TARGET;
+# afterwards the ones that add coverage are merged into the committed corpus
+# fuzz/corpus/TARGET while it stays small (each file <= 16 KiB, the folder
+# <= 128 KiB). Appends one line to fuzz/RUNS.md and copies crash, timeout and
+# out-of-memory inputs to tests/fuzz_regressions/TARGET/, which
+# tests/fuzz_short.rs replays.
+set -euo pipefail
+
+target=${1:?usage: bash scripts/fuzz.sh TARGET SECONDS}
+seconds=${2:?usage: bash scripts/fuzz.sh TARGET SECONDS}
+root=$(cd "$(dirname "$0")/.." && pwd)
+cd "$root"
+[ -f "fuzz/fuzz_targets/$target.rs" ] || { echo "no fuzz target $target" >&2; exit 2; }
+
+target_dir=${SKYLOC_FUZZ_TARGET_DIR:-$HOME/.cache/skyloc/fuzz-target}
+# The same build flags for the run and the merge, so the merge reuses the build.
+fuzz=(cargo +nightly fuzz run --codegen-units 16 --target-dir "$target_dir" "$target")
+corpus=$root/fuzz/corpus/$target
+work=$root/fuzz/work/$target
+artifacts=$root/fuzz/artifacts/$target
+regressions=$root/tests/fuzz_regressions/$target
+mkdir -p "$corpus" "$work" "$artifacts"
+stamp=$(date -u +%Y%m%dT%H%M%SZ)
+log=${TMPDIR:-/tmp}/skyloc-fuzz-$target-$stamp.log
+before=$(ls "$artifacts")
+
+echo "fuzzing $target for $seconds s; log: $log"
+start=$(date +%s)
+set +e
+"${fuzz[@]}" "$work" "$corpus" -- \
+    -max_total_time="$seconds" -rss_limit_mb=2048 -max_len=65536 -timeout=60 \
+    -print_final_stats=1 -artifact_prefix="$artifacts/" >"$log" 2>&1
+status=$?
+set -e
+elapsed=$(( $(date +%s) - start ))
+
+execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | tail -1 | grep -o '[0-9]*$' || true)
+execs=${execs:-$(grep -o '^Done [0-9]* runs' "$log" | tail -1 | grep -o '[0-9]*' || true)}
+execs=${execs:-0}
+
+crashes=0
+for f in "$artifacts"/*; do
+    [ -e "$f" ] || continue
+    name=$(basename "$f")
+    grep -qxF "$name" <<<"$before" && continue
+    case $name in
+        crash-* | timeout-* | oom-*)
+            mkdir -p "$regressions"
+            cp "$f" "$regressions/$name"
+            crashes=$((crashes + 1))
+            echo "found $name: copied to tests/fuzz_regressions/$target/"
+            ;;
+    esac
+done
+if [ "$status" -ne 0 ] && [ "$crashes" -eq 0 ]; then
+    echo "cargo fuzz exited $status without an artifact; see $log" >&2
+fi
+
+# Merge the inputs that add coverage into the committed corpus, if it stays small.
+if [ "$crashes" -eq 0 ] && [ -n "$(ls -A "$work")" ]; then
+    listed=$(ls "$corpus")
+    if "${fuzz[@]}" "$corpus" "$work" -- -merge=1 -rss_limit_mb=2048 -max_len=65536 -timeout=60 \
+        >>"$log" 2>&1; then
+        added=()
+        for f in "$corpus"/*; do
+            name=$(basename "$f")
+            grep -qxF "$name" <<<"$listed" && continue
+            if [ "$(stat -c %s "$f")" -gt 16384 ]; then rm "$f"; else added+=("$f"); fi
+        done
+        if [ "$(du -sb "$corpus" | cut -f1)" -gt 131072 ]; then
+            echo "corpus of $target would pass 128 KiB; merged inputs left out" >&2
+            rm -f "${added[@]}"
+        else
+            echo "${#added[@]} inputs merged into fuzz/corpus/$target"
+        fi
+    else
+        echo "merge failed; see $log" >&2
+    fi
+fi
+
+hours=$(awk -v s="$elapsed" 'BEGIN { printf "%.3f", s / 3600 }')
+commit=$(git rev-parse --short HEAD)
+git diff --quiet HEAD -- src fuzz/targets.rs || commit="$commit+changes"
+runs=$root/fuzz/RUNS.md
+[ -f "$runs" ] || printf '%s\n\n%s\n%s\n' "# Fuzz runs (scripts/fuzz.sh)" \
+    "| date (UTC) | target | hours | executions | crashes | commit |" \
+    "|---|---|---|---|---|---|" >"$runs"
+printf '| %s | %s | %s | %s | %s | %s |\n' "$(date -u '+%Y-%m-%d %H:%M')" "$target" "$hours" \
+    "$execs" "$crashes" "$commit" >>"$runs"
+echo "$target: $hours h, $execs executions, $crashes crashes (fuzz/RUNS.md)"
