@@ -2,18 +2,25 @@
 # One long libFuzzer run of one fuzz target (fuzz/targets.rs), on nightly Rust:
 #
 #   bash scripts/fuzz.sh TARGET SECONDS
+#   bash scripts/fuzz.sh --merge TARGET     (only the merge below)
 #
 # Needs `rustup toolchain install nightly` and `cargo install cargo-fuzz`.
 # New interesting inputs go to the git-ignored working corpus fuzz/work/TARGET;
-# afterwards the ones that add coverage are merged into the committed corpus
-# fuzz/corpus/TARGET while it stays small (each file <= 16 KiB, the folder
-# <= 128 KiB). Appends one line to fuzz/RUNS.md and copies crash, timeout and
-# out-of-memory inputs to tests/fuzz_regressions/TARGET/, which
-# tests/fuzz_short.rs replays.
+# afterwards the ones that add coverage to the committed corpus fuzz/corpus/TARGET
+# (libFuzzer's -merge=1) are added to it, smallest first, while it stays small:
+# each file <= 16 KiB, the folder <= 128 KiB and 256 files. Appends one line
+# to fuzz/RUNS.md and copies crash, timeout and out-of-memory inputs to
+# tests/fuzz_regressions/TARGET/, which tests/fuzz_short.rs replays.
 set -euo pipefail
 
-target=${1:?usage: bash scripts/fuzz.sh TARGET SECONDS}
-seconds=${2:?usage: bash scripts/fuzz.sh TARGET SECONDS}
+usage="usage: bash scripts/fuzz.sh TARGET SECONDS | --merge TARGET"
+if [ "${1:-}" = --merge ]; then
+    target=${2:?$usage}
+    seconds=
+else
+    target=${1:?$usage}
+    seconds=${2:?$usage}
+fi
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
 [ -f "fuzz/fuzz_targets/$target.rs" ] || { echo "no fuzz target $target" >&2; exit 2; }
@@ -26,6 +33,40 @@ work=$root/fuzz/work/$target
 artifacts=$root/fuzz/artifacts/$target
 regressions=$root/tests/fuzz_regressions/$target
 mkdir -p "$corpus" "$work" "$artifacts"
+# The working corpus's inputs that add coverage, smallest first, into the committed one.
+merge() {
+    [ -n "$(ls -A "$work")" ] || return 0
+    local tmp
+    tmp=$(mktemp -d)
+    cp "$corpus"/* "$tmp"/
+    if ! "${fuzz[@]}" "$tmp" "$work" -- -merge=1 -rss_limit_mb=2048 -max_len=65536 -timeout=60 \
+        >>"$log" 2>&1; then
+        echo "merge failed; see $log" >&2
+        rm -rf "$tmp"
+        return 0
+    fi
+    local total count added=0 size name
+    total=$(cat "$corpus"/* | wc -c)
+    count=$(ls "$corpus" | wc -l)
+    while read -r size name; do
+        [ -e "$corpus/$name" ] && continue
+        [ "$size" -le 16384 ] || continue
+        [ $((total + size)) -le 131072 ] && [ "$count" -lt 256 ] || break
+        cp "$tmp/$name" "$corpus/$name"
+        total=$((total + size))
+        count=$((count + 1))
+        added=$((added + 1))
+    done < <(cd "$tmp" && stat -c '%s %n' -- * | sort -n)
+    rm -rf "$tmp"
+    echo "$added inputs merged into fuzz/corpus/$target ($count files, $total bytes)"
+}
+
+if [ -z "$seconds" ]; then
+    log=${TMPDIR:-/tmp}/skyloc-fuzz-$target-merge.log
+    merge
+    exit 0
+fi
+
 stamp=$(date -u +%Y%m%dT%H%M%SZ)
 log=${TMPDIR:-/tmp}/skyloc-fuzz-$target-$stamp.log
 before=$(ls "$artifacts")
@@ -62,27 +103,7 @@ if [ "$status" -ne 0 ] && [ "$crashes" -eq 0 ]; then
     echo "cargo fuzz exited $status without an artifact; see $log" >&2
 fi
 
-# Merge the inputs that add coverage into the committed corpus, if it stays small.
-if [ "$crashes" -eq 0 ] && [ -n "$(ls -A "$work")" ]; then
-    listed=$(ls "$corpus")
-    if "${fuzz[@]}" "$corpus" "$work" -- -merge=1 -rss_limit_mb=2048 -max_len=65536 -timeout=60 \
-        >>"$log" 2>&1; then
-        added=()
-        for f in "$corpus"/*; do
-            name=$(basename "$f")
-            grep -qxF "$name" <<<"$listed" && continue
-            if [ "$(stat -c %s "$f")" -gt 16384 ]; then rm "$f"; else added+=("$f"); fi
-        done
-        if [ "$(du -sb "$corpus" | cut -f1)" -gt 131072 ]; then
-            echo "corpus of $target would pass 128 KiB; merged inputs left out" >&2
-            rm -f "${added[@]}"
-        else
-            echo "${#added[@]} inputs merged into fuzz/corpus/$target"
-        fi
-    else
-        echo "merge failed; see $log" >&2
-    fi
-fi
+if [ "$crashes" -eq 0 ]; then merge; fi
 
 hours=$(awk -v s="$elapsed" 'BEGIN { printf "%.3f", s / 3600 }')
 commit=$(git rev-parse --short HEAD)

@@ -290,10 +290,14 @@ fn text_mutation(rng: &mut SplitMix64, buf: &mut Vec<u8>, corpus: &[Vec<u8>]) {
 }
 
 /// The input of iteration `iter` of the pass seeded `seed`: a corpus file
-/// with one to four stacked mutations. Depends only on its arguments.
-fn input(seed: u64, iter: u64, corpus: &[Vec<u8>], text: bool) -> Vec<u8> {
+/// (half of the time one of the first `seeds`, the synthetic seeds that reach
+/// deepest) with one to four stacked mutations. Depends only on its arguments.
+fn input(seed: u64, iter: u64, corpus: &[Vec<u8>], seeds: usize, text: bool) -> Vec<u8> {
     let mut rng = SplitMix64::new(seed ^ iter.wrapping_mul(0xA24B_AED4_963E_E407));
-    let mut buf = pick(&mut rng, corpus).clone();
+    let mut buf = match rng.below(2) {
+        0 => corpus[rng.below(seeds)].clone(),
+        _ => pick(&mut rng, corpus).clone(),
+    };
     for _ in 0..1 + rng.below(4) {
         if text && rng.below(3) != 0 {
             text_mutation(&mut rng, &mut buf, corpus);
@@ -315,8 +319,12 @@ fn target_fn(name: &str) -> fn(&[u8]) {
 /// failing iteration.
 fn short_pass(target: &str, iters: u64, text: bool) {
     let f = target_fn(target);
-    let mut files = files_in(&corpus_dir(target));
-    assert!(!files.is_empty(), "no corpus for {target} in {}", corpus_dir(target).display());
+    let is_seed = |p: &PathBuf| p.file_name().unwrap().to_string_lossy().starts_with("seed_");
+    let (mut files, found): (Vec<_>, Vec<_>) =
+        files_in(&corpus_dir(target)).into_iter().partition(|(p, _)| is_seed(p));
+    let seeds = files.len();
+    assert!(seeds > 0, "no seed_* files for {target} in {}", corpus_dir(target).display());
+    files.extend(found);
     files.extend(files_in(&regressions_dir(target)));
     let corpus: Vec<Vec<u8>> = files.into_iter().map(|(_, b)| b).collect();
     let seed = env_u64("SKYLOC_FUZZ_SEED").unwrap_or(DEFAULT_SEED);
@@ -325,7 +333,7 @@ fn short_pass(target: &str, iters: u64, text: bool) {
     let start = Instant::now();
     let (mut slowest, mut slowest_iter) = (Duration::ZERO, 0);
     for iter in only.map_or(0..iters, |i| i..i + 1) {
-        let data = input(seed, iter, &corpus, text);
+        let data = input(seed, iter, &corpus, seeds, text);
         let t0 = Instant::now();
         if catch_unwind(AssertUnwindSafe(|| f(&data))).is_err() {
             let path =
@@ -351,37 +359,37 @@ fn short_pass(target: &str, iters: u64, text: bool) {
 
 #[test]
 fn photo() {
-    short_pass("photo", 1_500_000, false);
+    short_pass("photo", 2_200_000, false);
 }
 
 #[test]
 fn bundle() {
-    short_pass("bundle", 1_500_000, true);
+    short_pass("bundle", 2_700_000, true);
 }
 
 #[test]
 fn geotiff() {
-    short_pass("geotiff", 2_500_000, false);
+    short_pass("geotiff", 2_800_000, false);
 }
 
 #[test]
 fn world_file() {
-    short_pass("world_file", 4_000_000, true);
+    short_pass("world_file", 4_800_000, true);
 }
 
 #[test]
 fn sidecar_json() {
-    short_pass("sidecar_json", 6_000_000, true);
+    short_pass("sidecar_json", 9_800_000, true);
 }
 
 #[test]
 fn map_index() {
-    short_pass("map_index", 2_000_000, true);
+    short_pass("map_index", 3_900_000, true);
 }
 
 #[test]
 fn reference_image() {
-    short_pass("reference_image", 4_000_000, false);
+    short_pass("reference_image", 4_500_000, false);
 }
 
 /// Every kept crash input (tests/fuzz_regressions/<target>/) runs clean.
