@@ -7,8 +7,9 @@
 # Needs `rustup toolchain install nightly` and `cargo install cargo-fuzz`.
 # New interesting inputs go to the git-ignored working corpus fuzz/work/TARGET;
 # afterwards the ones that add coverage to the committed corpus fuzz/corpus/TARGET
-# (libFuzzer's -merge=1) are added to it, smallest first, while it stays small:
-# each file <= 16 KiB, the folder <= 128 KiB and 256 files. Appends one line
+# (libFuzzer's -merge=1) are added to it in the order of their names (SHA-1s of
+# their bytes: a sample, neither only the small shallow inputs nor only the big
+# ones) while it stays small: each file <= 16 KiB, the folder <= 128 KiB and 256 files. Appends one line
 # to fuzz/RUNS.md and copies crash, timeout and out-of-memory inputs to
 # tests/fuzz_regressions/TARGET/, which tests/fuzz_short.rs replays.
 set -euo pipefail
@@ -33,7 +34,7 @@ work=$root/fuzz/work/$target
 artifacts=$root/fuzz/artifacts/$target
 regressions=$root/tests/fuzz_regressions/$target
 mkdir -p "$corpus" "$work" "$artifacts"
-# The working corpus's inputs that add coverage, smallest first, into the committed one.
+# The working corpus's inputs that add coverage, by name, into the committed one.
 merge() {
     [ -n "$(ls -A "$work")" ] || return 0
     local tmp
@@ -51,12 +52,13 @@ merge() {
     while read -r size name; do
         [ -e "$corpus/$name" ] && continue
         [ "$size" -le 16384 ] || continue
-        [ $((total + size)) -le 131072 ] && [ "$count" -lt 256 ] || break
+        [ "$count" -lt 256 ] || break
+        [ $((total + size)) -le 131072 ] || continue
         cp "$tmp/$name" "$corpus/$name"
         total=$((total + size))
         count=$((count + 1))
         added=$((added + 1))
-    done < <(cd "$tmp" && stat -c '%s %n' -- * | sort -n)
+    done < <(cd "$tmp" && stat -c '%s %n' -- * | sort -k 2)
     rm -rf "$tmp"
     echo "$added inputs merged into fuzz/corpus/$target ($count files, $total bytes)"
 }
