@@ -402,6 +402,18 @@ mod tests {
         }
     }
 
+    /// An unsealed version-1 body: prefix, `header` as JSON, then `payload` parts.
+    fn body(header: &Header, payload: &[&[u8]]) -> Vec<u8> {
+        let json = serde_json::to_vec(header).unwrap();
+        let mut out = Vec::new();
+        out.extend_from_slice(&MAGIC);
+        out.extend_from_slice(&VERSION.to_le_bytes());
+        out.extend_from_slice(&(json.len() as u32).to_le_bytes());
+        out.extend_from_slice(&json);
+        payload.iter().for_each(|p| out.extend_from_slice(p));
+        out
+    }
+
     #[test]
     fn v1_a_consistent_but_lying_header_is_rejected_by_field() {
         let bytes = write(&model(), &tiling(), &[record("a", 3)]).unwrap();
@@ -410,14 +422,7 @@ mod tests {
         let with = |edit: &dyn Fn(&mut Entry)| {
             let mut header = header.clone();
             edit(&mut header.tiles[0]);
-            let json = serde_json::to_vec(&header).unwrap();
-            let mut out = Vec::new();
-            out.extend_from_slice(&MAGIC);
-            out.extend_from_slice(&VERSION.to_le_bytes());
-            out.extend_from_slice(&(json.len() as u32).to_le_bytes());
-            out.extend_from_slice(&json);
-            out.extend_from_slice(&bytes[16 + hl..bytes.len() - 32]);
-            seal(&out)
+            seal(&body(&header, &[&bytes[16 + hl..bytes.len() - 32]]))
         };
         let out = with(&|e| e.image_offset = 1_000);
         let e = Bundle::from_bytes(&out, &BundleLimits::default()).unwrap_err().to_string();
@@ -455,14 +460,7 @@ mod tests {
         }
         header.tiles.push(e);
         header.payload_bytes *= 2;
-        let json = serde_json::to_vec(&header).unwrap();
-        let mut out = Vec::new();
-        out.extend_from_slice(&MAGIC);
-        out.extend_from_slice(&VERSION.to_le_bytes());
-        out.extend_from_slice(&(json.len() as u32).to_le_bytes());
-        out.extend_from_slice(&json);
-        out.extend_from_slice(payload);
-        out.extend_from_slice(payload);
+        let out = body(&header, &[payload, payload]);
         let e = Bundle::from_bytes(&seal(&out), &BundleLimits::default()).unwrap_err();
         assert!(e.to_string().contains("same imagery"), "{e}");
         assert!(write(&model(), &tiling(), &[a, twin]).is_err());
