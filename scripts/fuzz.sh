@@ -75,13 +75,18 @@ before=$(ls "$artifacts")
 
 echo "fuzzing $target for $seconds s; log: $log"
 start=$(date +%s)
+cpu_file=$(mktemp)
 set +e
-"${fuzz[@]}" "$work" "$corpus" -- \
+# CPU time as well as wall time: a run that shares the cores with other work fuzzes for less
+# than its wall-clock hours.
+/usr/bin/time -f '%U %S' -o "$cpu_file" "${fuzz[@]}" "$work" "$corpus" -- \
     -max_total_time="$seconds" -rss_limit_mb=2048 -max_len=65536 -timeout=60 \
     -print_final_stats=1 -artifact_prefix="$artifacts/" >"$log" 2>&1
 status=$?
 set -e
 elapsed=$(( $(date +%s) - start ))
+cpu_hours=$(awk '{ printf "%.3f", ($1 + $2) / 3600 }' "$cpu_file" 2>/dev/null || echo "?")
+rm -f "$cpu_file"
 
 execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | tail -1 | grep -o '[0-9]*$' || true)
 execs=${execs:-$(grep -o '^Done [0-9]* runs' "$log" | tail -1 | grep -o '[0-9]*' || true)}
@@ -112,8 +117,8 @@ commit=$(git rev-parse --short HEAD)
 git diff --quiet HEAD -- src fuzz/targets.rs || commit="$commit+changes"
 runs=$root/fuzz/RUNS.md
 [ -f "$runs" ] || printf '%s\n\n%s\n%s\n' "# Fuzz runs (scripts/fuzz.sh)" \
-    "| date (UTC) | target | hours | executions | crashes | commit |" \
-    "|---|---|---|---|---|---|" >"$runs"
-printf '| %s | %s | %s | %s | %s | %s |\n' "$(date -u '+%Y-%m-%d %H:%M')" "$target" "$hours" \
-    "$execs" "$crashes" "$commit" >>"$runs"
-echo "$target: $hours h, $execs executions, $crashes crashes (fuzz/RUNS.md)"
+    "| date (UTC) | target | hours | CPU hours | executions | crashes | commit |" \
+    "|---|---|---|---|---|---|---|" >"$runs"
+printf '| %s | %s | %s | %s | %s | %s | %s |\n' "$(date -u '+%Y-%m-%d %H:%M')" "$target" "$hours" \
+    "$cpu_hours" "$execs" "$crashes" "$commit" >>"$runs"
+echo "$target: $hours h ($cpu_hours h CPU), $execs executions, $crashes crashes (fuzz/RUNS.md)"
