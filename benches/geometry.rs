@@ -11,12 +11,12 @@
 
 use std::time::{Duration, Instant};
 
-use skyloc::adf::{adaptive_distance_filter, AdfMode};
-use skyloc::camera::Camera;
-use skyloc::matching::{nearest_neighbours, DescriptorSet};
-use skyloc::pnp::{solve_planar_pnp, Correspondence, PnpParams};
-use skyloc::ransac::{ransac, RansacParams};
-use skyloc::rerank::to_frame;
+use skyloc::features::adf::{adaptive_distance_filter, AdfMode};
+use skyloc::features::matching::{nearest_neighbours, DescriptorSet};
+use skyloc::geometry::pnp::{solve_planar_pnp, Correspondence, PnpParams};
+use skyloc::geometry::ransac::{ransac, RansacParams};
+use skyloc::imagery::camera::Camera;
+use skyloc::pipeline::rerank::to_frame;
 use skyloc::rng::SplitMix64;
 
 const CANDIDATES: usize = 50;

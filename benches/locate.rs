@@ -22,12 +22,12 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use skyloc::bundle::{Bundle, BundleLimits};
-use skyloc::features::Extractor;
-use skyloc::localize::{
+use skyloc::features::extractor::Extractor;
+use skyloc::imagery::photo::Limits;
+use skyloc::pipeline::localize::{
     Localizer, LocateOptions, Observer, RerankPrior, RotationSearch, StageTimings,
 };
-use skyloc::photo::Limits;
+use skyloc::region::bundle::{Bundle, BundleLimits};
 
 struct Clock(Instant);
 
@@ -94,8 +94,8 @@ fn main() {
     let d = LocateOptions::default;
     let previous = {
         let mut o = d();
-        o.rerank.adf = skyloc::adf::AdfMode::Paper;
-        o.rerank.score = skyloc::rerank::RerankScore::FDist;
+        o.rerank.adf = skyloc::features::adf::AdfMode::Paper;
+        o.rerank.score = skyloc::pipeline::rerank::RerankScore::FDist;
         o.min_confirming_tiles = 1;
         o
     };

@@ -13,7 +13,7 @@
 use std::time::Instant;
 
 use serde_json::json;
-use skyloc::inference::Network;
+use skyloc::features::inference::Network;
 use tract_onnx::prelude::*;
 use tract_onnx::WithOnnx;
 

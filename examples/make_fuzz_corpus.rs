@@ -10,8 +10,8 @@
 
 use std::path::Path;
 
-use skyloc::bundle::{write_bundle, ModelIdentity, TileRecord, TilingInfo};
-use skyloc::georef::{Crs, GeoTransform, TileGeoref};
+use skyloc::geo::georef::{Crs, GeoTransform, TileGeoref};
+use skyloc::region::bundle::{write_bundle, ModelIdentity, TileRecord, TilingInfo};
 
 /// Named seed files of one target.
 type Seeds = Vec<(&'static str, Vec<u8>)>;

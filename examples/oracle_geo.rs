@@ -1,4 +1,4 @@
-//! Oracle driver for `skyloc::geo` (compared against pyproj by
+//! Oracle driver for `skyloc::geo::projection` (compared against pyproj by
 //! `tests/oracle/test_geo.py`).
 //!
 //! Reads one JSON object on stdin:
@@ -11,7 +11,7 @@
 //! kept only to document why skyloc does not use it.
 
 use serde_json::{json, Value};
-use skyloc::geo::{self, LatLon, Utm, UtmZone};
+use skyloc::geo::projection::{self, LatLon, Utm, UtmZone};
 use std::io::Read;
 
 fn nums(v: &Value) -> Vec<Vec<Option<f64>>> {
@@ -48,8 +48,8 @@ fn main() {
         );
         let zone = r.get(2).copied().flatten().map(|c| UtmZone::from_epsg(c as u32));
         let out = LatLon::new(lat, lon).and_then(|p| match zone {
-            Some(z) => geo::to_utm_in(p, z?),
-            None => geo::to_utm(p),
+            Some(z) => projection::to_utm_in(p, z?),
+            None => projection::to_utm(p),
         });
         match out {
             Ok(u) => {
@@ -72,7 +72,7 @@ fn main() {
     for r in nums(&req["inverse"]) {
         let code = r.first().copied().flatten().unwrap_or(0.0) as u32;
         let out = UtmZone::from_epsg(code).and_then(|zone| {
-            geo::from_utm(&Utm {
+            projection::from_utm(&Utm {
                 zone,
                 easting_m: r.get(1).copied().flatten().unwrap_or(f64::NAN),
                 northing_m: r.get(2).copied().flatten().unwrap_or(f64::NAN),
@@ -86,7 +86,7 @@ fn main() {
             r.first().copied().flatten().unwrap_or(f64::NAN),
             r.get(1).copied().flatten().unwrap_or(f64::NAN),
         );
-        merc.push(p.and_then(geo::to_web_mercator).map_or(Value::Null, |xy| json!(xy)));
+        merc.push(p.and_then(projection::to_web_mercator).map_or(Value::Null, |xy| json!(xy)));
     }
     let mut merc_inv = Vec::new();
     for r in nums(&req["mercator_inverse"]) {
@@ -95,7 +95,8 @@ fn main() {
             r.get(1).copied().flatten().unwrap_or(f64::NAN),
         ];
         merc_inv.push(
-            geo::from_web_mercator(xy).map_or(Value::Null, |p| json!([p.lat_deg, p.lon_deg])),
+            projection::from_web_mercator(xy)
+                .map_or(Value::Null, |p| json!([p.lat_deg, p.lon_deg])),
         );
     }
     println!(

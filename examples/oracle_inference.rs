@@ -10,7 +10,7 @@
 
 use serde::Deserialize;
 use serde_json::{json, Value};
-use skyloc::inference::{preprocess, Normalization, ResizePlan};
+use skyloc::features::inference::{preprocess, Normalization, ResizePlan};
 
 #[derive(Deserialize)]
 struct Request {

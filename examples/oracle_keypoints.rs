@@ -14,7 +14,9 @@
 
 use serde::Deserialize;
 use serde_json::{json, Value};
-use skyloc::keypoints::{detect, soft_detection_score, DenseMap, DetectParams, MapGeometry};
+use skyloc::features::keypoints::{
+    detect, soft_detection_score, DenseMap, DetectParams, MapGeometry,
+};
 
 #[derive(Deserialize)]
 struct Request {

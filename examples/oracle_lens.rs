@@ -10,8 +10,8 @@
 
 use std::io::Read;
 
-use skyloc::camera::Camera;
-use skyloc::lens::{Distortion, Lens};
+use skyloc::imagery::camera::Camera;
+use skyloc::imagery::lens::{Distortion, Lens};
 
 #[derive(serde::Deserialize)]
 struct Input {

@@ -10,8 +10,8 @@
 
 use std::io::Read;
 
-use skyloc::camera::Camera;
-use skyloc::pnp::{solve_planar_ippe, solve_planar_pnp, Correspondence, PnpParams};
+use skyloc::geometry::pnp::{solve_planar_ippe, solve_planar_pnp, Correspondence, PnpParams};
+use skyloc::imagery::camera::Camera;
 
 #[derive(serde::Deserialize)]
 struct Input {

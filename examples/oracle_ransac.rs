@@ -12,9 +12,9 @@
 
 use serde::Deserialize;
 use serde_json::{json, Value};
-use skyloc::matching::{nearest_neighbours, DescriptorSet};
-use skyloc::ransac::{ransac, RansacParams};
-use skyloc::transform2d::{fit, TransformModel};
+use skyloc::features::matching::{nearest_neighbours, DescriptorSet};
+use skyloc::geometry::ransac::{ransac, RansacParams};
+use skyloc::geometry::transform2d::{fit, TransformModel};
 
 #[derive(Deserialize)]
 struct Request {

@@ -9,16 +9,16 @@
 //! input is slow.
 #![allow(dead_code)]
 
-use skyloc::bundle::{seal, Bundle, BundleLimits};
-use skyloc::georef::{
+use skyloc::geo::georef::{
     geotiff_nodata, parse_geotiff_with, parse_map_csv, parse_map_csv_index, parse_map_metadata_txt,
     parse_prj, parse_sidecar, parse_sidecar_json, parse_world_file, Crs, TileGeoref, TileIndex,
 };
-use skyloc::photo::{
+use skyloc::imagery::photo::{
     decode_photo, parse_dji_xmp, read_metadata, sniff_format, DjiXmp, Limits, PhotoMetadata,
     MAX_ABS_ALTITUDE_M, MAX_ABS_ANGLE_DEG, MAX_EXIF_TEXT_BYTES, MAX_FOCAL_LENGTH_MM,
 };
-use skyloc::reference::decode_reference_image;
+use skyloc::region::bundle::{seal, Bundle, BundleLimits};
+use skyloc::region::reference::decode_reference_image;
 
 /// A target: runs one input, panics only on a bug.
 pub type Target = fn(&[u8]);
@@ -178,7 +178,7 @@ fn bundle_bytes(bytes: &[u8]) {
 /// mask images. Tags only; no pixels are decoded.
 pub fn geotiff(data: &[u8]) {
     let nodata = geotiff_nodata(data);
-    let _ = skyloc::georef::tiff_has_mask_image(data);
+    let _ = skyloc::geo::georef::tiff_has_mask_image(data);
     for crs in [None, Some(Crs::LocalMetric), Some(Crs::Wgs84)] {
         if let Ok(g) = parse_geotiff_with(data, crs) {
             if let Some(c) = crs {

@@ -8,7 +8,7 @@
 //! person can act on.
 //!
 //! "Not enough evidence to localize" is **not** an error: stages report it in
-//! their result types (for example [`crate::pnp::PnpOutcome`]). Errors are for
+//! their result types (for example [`crate::geometry::pnp::PnpOutcome`]). Errors are for
 //! inputs the pipeline cannot work with at all.
 
 use std::fmt;

@@ -14,8 +14,8 @@ use crate::error::{Error, Result};
 /// Largest text file read, bytes (16 MiB): index files (`map.csv`,
 /// `map_metadata.txt`), world files, `.prj` files, JSON sidecars, query CSVs,
 /// `skyloc pnp` requests, intrinsics and pose JSON. A `pnp` request at
-/// [`crate::pnp::MAX_CORRESPONDENCES`] points is about 7 MB; an index of the
-/// bundle's [`crate::bundle::BundleLimits`] 100 000 tiles at ~100 bytes a row
+/// [`crate::geometry::pnp::MAX_CORRESPONDENCES`] points is about 7 MB; an index of the
+/// bundle's [`crate::region::bundle::BundleLimits`] 100 000 tiles at ~100 bytes a row
 /// is about 10 MB.
 pub const MAX_TEXT_FILE_BYTES: u64 = 16 * 1024 * 1024;
 

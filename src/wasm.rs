@@ -10,13 +10,13 @@ use js_sys::{Function, Reflect};
 use serde::Serialize;
 use wasm_bindgen::prelude::*;
 
-use crate::bundle::{Bundle, BundleLimits, ByteSource};
 use crate::error::{Error, ErrorKind};
-use crate::features::Extractor;
-use crate::georef::Crs;
-use crate::inference::Network;
-use crate::localize::{LocateOptions, Observer, Progress};
-use crate::photo::Limits;
+use crate::features::extractor::Extractor;
+use crate::features::inference::Network;
+use crate::geo::georef::Crs;
+use crate::imagery::photo::Limits;
+use crate::pipeline::localize::{LocateOptions, Observer, Progress};
+use crate::region::bundle::{Bundle, BundleLimits, ByteSource};
 
 fn js_error(e: &Error) -> JsError {
     let (kind, shown) = match e.kind() {
@@ -37,7 +37,7 @@ fn to_js<T: Serialize>(v: &T) -> Result<JsValue, JsError> {
 /// The pipeline, loaded in the worker.
 #[wasm_bindgen]
 pub struct Localizer {
-    inner: crate::localize::Localizer,
+    inner: crate::pipeline::localize::Localizer,
 }
 
 #[derive(Serialize)]
@@ -97,7 +97,7 @@ impl Observer for JsObserver<'_> {
 impl Localizer {
     /// The bundle's tiles (with their ids) that have latitude/longitude:
     /// tiles of a local metric frame have no place on the map.
-    fn mappable_tiles(&self) -> impl Iterator<Item = (usize, &crate::bundle::TileEntry)> {
+    fn mappable_tiles(&self) -> impl Iterator<Item = (usize, &crate::region::bundle::TileEntry)> {
         self.inner
             .bundle()
             .entries()
@@ -216,7 +216,8 @@ impl Localizer {
     fn with_bundle(model: &[u8], bundle: Result<Bundle, Error>) -> Result<Localizer, JsError> {
         let extractor = Extractor::from_onnx_bytes(model, "skyloc").map_err(|e| js_error(&e))?;
         let bundle = bundle.map_err(|e| js_error(&e))?;
-        let inner = crate::localize::Localizer::new(extractor, bundle).map_err(|e| js_error(&e))?;
+        let inner = crate::pipeline::localize::Localizer::new(extractor, bundle)
+            .map_err(|e| js_error(&e))?;
         Ok(Localizer { inner })
     }
 }

@@ -11,7 +11,7 @@ mod png;
 use data::read;
 use png::png_chunk;
 
-use skyloc::photo::{decode_photo, read_metadata, sniff_format, Limits};
+use skyloc::imagery::photo::{decode_photo, read_metadata, sniff_format, Limits};
 use skyloc::rng::SplitMix64;
 use skyloc::{Error, ErrorKind};
 

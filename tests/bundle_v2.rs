@@ -9,15 +9,15 @@ mod data;
 
 use std::sync::{Arc, OnceLock};
 
-use skyloc::bundle::{
+use skyloc::features::extractor::Extractor;
+use skyloc::geo::georef::{parse_sidecar_json, TileGeoref};
+use skyloc::imagery::photo::Limits;
+use skyloc::pipeline::localize::{Localizer, LocateOptions, Silent};
+use skyloc::region::bundle::{
     upgrade_v1, v1, v2, write_bundle, Bundle, BundleLimits, BundleWriter, Counting, TileRecord,
     TilingInfo,
 };
-use skyloc::features::Extractor;
-use skyloc::georef::{parse_sidecar_json, TileGeoref};
-use skyloc::localize::{Localizer, LocateOptions, Silent};
-use skyloc::photo::Limits;
-use skyloc::reference::{decode_reference_image, describe_reference_image};
+use skyloc::region::reference::{decode_reference_image, describe_reference_image};
 
 fn extractor() -> Extractor {
     static M: OnceLock<Vec<u8>> = OnceLock::new();

@@ -8,9 +8,9 @@ use data::data_dir;
 
 use std::process::{Command, Output};
 
-use skyloc::camera::Camera;
-use skyloc::geo::{LatLon, LocalFrame};
-use skyloc::pnp::Pose;
+use skyloc::geo::projection::{LatLon, LocalFrame};
+use skyloc::geometry::pnp::Pose;
+use skyloc::imagery::camera::Camera;
 
 fn skyloc(args: &[&str], stdin: Option<&str>) -> Output {
     use std::io::Write;
@@ -836,10 +836,10 @@ fn tile_sides_outside_the_accepted_range_and_zero_keypoints_are_refused() {
 }
 
 /// A version-1 bundle of `n` synthetic tiles (no model needed: `--upgrade` only rewrites).
-fn v1_bundle(n: usize) -> (Vec<u8>, skyloc::bundle::ModelIdentity) {
-    use skyloc::bundle::{ModelIdentity, TileRecord, TilingInfo};
-    use skyloc::geo::UtmZone;
-    use skyloc::georef::{Crs, GeoTransform, TileGeoref};
+fn v1_bundle(n: usize) -> (Vec<u8>, skyloc::region::bundle::ModelIdentity) {
+    use skyloc::geo::georef::{Crs, GeoTransform, TileGeoref};
+    use skyloc::geo::projection::UtmZone;
+    use skyloc::region::bundle::{ModelIdentity, TileRecord, TilingInfo};
     let model = ModelIdentity {
         sha256: "0".repeat(64),
         name: "synthetic".into(),
@@ -877,14 +877,15 @@ fn v1_bundle(n: usize) -> (Vec<u8>, skyloc::bundle::ModelIdentity) {
         })
         .collect();
     (
-        skyloc::bundle::v1::write(&model, &TilingInfo::new(100.0, 0.5, 1024), &records).unwrap(),
+        skyloc::region::bundle::v1::write(&model, &TilingInfo::new(100.0, 0.5, 1024), &records)
+            .unwrap(),
         model,
     )
 }
 
 #[test]
 fn a_version_1_bundle_is_upgraded_with_its_features_unchanged() {
-    use skyloc::bundle::{Bundle, BundleLimits};
+    use skyloc::region::bundle::{Bundle, BundleLimits};
     let dir = temp_dir("upgrade");
     let (old_bytes, _) = v1_bundle(3);
     let old = dir.join("old.skyb");

@@ -426,8 +426,8 @@ fn corpus_is_small() {
 /// fields they were made to carry.
 #[test]
 fn seeds_reach_deep() {
-    use skyloc::georef::{self, Crs};
-    use skyloc::photo;
+    use skyloc::geo::georef::{self, Crs};
+    use skyloc::imagery::photo;
     let seed = |target: &str, name: &str| {
         std::fs::read(corpus_dir(target).join(format!("seed_{name}")))
             .unwrap_or_else(|e| panic!("{target}/seed_{name}: {e}"))
@@ -445,10 +445,10 @@ fn seeds_reach_deep() {
     assert!(photo::decode_photo(&seed("photo", "png_rgba16.png"), &limits).is_ok());
     assert!(photo::read_metadata(&seed("photo", "jpeg_sof2_header.jpg"), &limits).is_ok());
 
-    let limits = skyloc::bundle::BundleLimits::default();
+    let limits = skyloc::region::bundle::BundleLimits::default();
     for name in ["two_tiles.body", "multiscale.body", "empty.body"] {
-        let b = skyloc::bundle::Bundle::from_bytes(
-            &skyloc::bundle::seal(&seed("bundle", name)),
+        let b = skyloc::region::bundle::Bundle::from_bytes(
+            &skyloc::region::bundle::seal(&seed("bundle", name)),
             &limits,
         );
         assert!(b.is_ok(), "{name}: {:?}", b.err());
@@ -534,11 +534,12 @@ fn seeds_reach_deep() {
         ("gray16_nodata_be.tif", true),
         ("rgba_nodata255.tif", false),
     ] {
-        let r = skyloc::reference::decode_reference_image(&seed("reference_image", name), name);
+        let r =
+            skyloc::region::reference::decode_reference_image(&seed("reference_image", name), name);
         let (_, mask) = r.unwrap_or_else(|e| panic!("{name}: {e}"));
         assert_eq!(mask.is_some(), masked, "{name}");
     }
-    let e = skyloc::reference::decode_reference_image(
+    let e = skyloc::region::reference::decode_reference_image(
         &seed("reference_image", "rgb_with_mask.tif"),
         "m",
     );

@@ -6,8 +6,8 @@
 mod data;
 use data::data_dir;
 
-use skyloc::geo::{self, LatLon, LocalFrame};
-use skyloc::georef::{self, Crs, RegionOptions, TileGeoref};
+use skyloc::geo::georef::{self, Crs, RegionOptions, TileGeoref};
+use skyloc::geo::projection::{self, LatLon, LocalFrame};
 use skyloc::ErrorKind;
 use std::path::Path;
 
@@ -57,7 +57,7 @@ fn brighton_geotiff_equals_sidecar_json() {
     assert_eq!(s.transform, g.transform, "GeoTIFF and JSON georefs differ");
     assert_eq!(s.size, Some((212, 212)));
     assert_eq!(s.transform, georef::parse_sidecar_json(&text(&json_path)).unwrap());
-    assert_eq!(g.transform.crs, Crs::Utm(geo::UtmZone { number: 15, north: true }));
+    assert_eq!(g.transform.crs, Crs::Utm(projection::UtmZone { number: 15, north: true }));
     // The JSON's corner lon/lat (outer corners) against ours.
     let v: serde_json::Value = serde_json::from_str(&text(&json_path)).unwrap();
     let tile = g.into_tile("orthophoto.tif").unwrap();
@@ -83,7 +83,7 @@ fn brighton_ground_truth_utm_pixels_and_bounds() {
     let (mut worst_m, mut worst_px) = (0.0f64, 0.0f64);
     for r in &rows {
         let p = LatLon::new(f(r, "latitude"), f(r, "longitude")).unwrap();
-        let u = geo::to_utm(p).unwrap();
+        let u = projection::to_utm(p).unwrap();
         assert_eq!(u.zone.epsg(), 32615, "{}", r["filename"]);
         let de = (u.easting_m - f(r, "utm15n_easting")).abs();
         let dn = (u.northing_m - f(r, "utm15n_northing")).abs();
@@ -229,7 +229,7 @@ fn ortholoc_local_metric_geotiffs() {
         assert_eq!(g.nodata, Some(georef::NoDataValue { value: 0.0, lossy: true }), "{file}");
         // The DOPs have no region without data; their value is ignored (black shadow pixels
         // are ground), and they have no alpha channel.
-        let (_, mask) = skyloc::reference::decode_reference_image(
+        let (_, mask) = skyloc::region::reference::decode_reference_image(
             &read(&d.join("ortholoc-demo/reference").join(file)),
             file,
         )

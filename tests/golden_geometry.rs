@@ -15,13 +15,13 @@ fn golden_problem_is_solved_correctly() {
     let a = solve();
     assert_eq!(a.status, "Localized", "{a:?}");
     // The camera was 120 m above local (290, -110) of 46.8426, -91.9940, heading 30°.
-    let frame = skyloc::geo::LocalFrame::from_latlon(skyloc::geo::LatLon {
+    let frame = skyloc::geo::projection::LocalFrame::from_latlon(skyloc::geo::projection::LatLon {
         lat_deg: 46.8426,
         lon_deg: -91.9940,
     })
     .unwrap();
     let en = frame
-        .latlon_to_local(skyloc::geo::LatLon { lat_deg: a.lat_deg, lon_deg: a.lon_deg })
+        .latlon_to_local(skyloc::geo::projection::LatLon { lat_deg: a.lat_deg, lon_deg: a.lon_deg })
         .unwrap();
     let err = ((en[0] - 290.0).powi(2) + (en[1] + 110.0).powi(2)).sqrt();
     assert!(err < 0.5, "position error {err} m");

@@ -21,7 +21,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-use skyloc::geo::LatLon;
+use skyloc::geo::projection::LatLon;
 
 /// Wall-clock limit of one case unless it sets `max_seconds`.
 const CASE_TIMEOUT_S: u64 = 120;
@@ -617,9 +617,11 @@ fn short(s: &str, n: usize) -> String {
 
 /// GNSS of a base photo, from its EXIF.
 fn exif_gnss(stem: &str) -> LatLon {
-    let m =
-        skyloc::photo::read_metadata(&read(&base_photo(stem)), &skyloc::photo::Limits::default())
-            .expect("base photo metadata");
+    let m = skyloc::imagery::photo::read_metadata(
+        &read(&base_photo(stem)),
+        &skyloc::imagery::photo::Limits::default(),
+    )
+    .expect("base photo metadata");
     let g = m.gps.expect("base photo has GNSS");
     LatLon { lat_deg: g.lat_deg, lon_deg: g.lon_deg }
 }

@@ -13,7 +13,7 @@ mod data;
 use std::path::{Path, PathBuf};
 
 use serde_json::Value;
-use skyloc::inference::{find_output, preprocess, Network, Normalization};
+use skyloc::features::inference::{find_output, preprocess, Network, Normalization};
 
 fn f32s(path: &Path) -> Vec<f32> {
     let b = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));

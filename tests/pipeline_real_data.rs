@@ -16,20 +16,22 @@ mod data;
 
 use std::sync::OnceLock;
 
-use skyloc::bundle::{write_bundle, Bundle, BundleLimits, TileRecord, TilingInfo};
-use skyloc::features::Extractor;
-use skyloc::geo::LatLon;
-use skyloc::georef::Crs;
-use skyloc::georef::{load_region_folder_with, RegionOptions};
-use skyloc::localize::{
+use skyloc::features::extractor::Extractor;
+use skyloc::features::views::{ShrunkPhoto, View};
+use skyloc::geo::georef::Crs;
+use skyloc::geo::georef::{load_region_folder_with, RegionOptions};
+use skyloc::geo::projection::LatLon;
+use skyloc::imagery::photo::Limits;
+use skyloc::pipeline::localize::{
     horizontal_distance_m, Localizer, LocateOptions, LocateStatus, RerankPrior, Silent,
     DEFAULT_ROTATION_STEPS, MIN_CONFIRMING_TILES,
 };
-use skyloc::metrics::{camera_centre, pose_error};
-use skyloc::photo::Limits;
-use skyloc::reference::{decode_reference_image, describe_reference_image, NODATA_MARGIN_NET_PX};
-use skyloc::tiling::{DEFAULT_TILE_OVERLAP, DEFAULT_TILE_SIDE_M};
-use skyloc::views::{ShrunkPhoto, View};
+use skyloc::pipeline::metrics::{camera_centre, pose_error};
+use skyloc::region::bundle::{write_bundle, Bundle, BundleLimits, TileRecord, TilingInfo};
+use skyloc::region::reference::{
+    decode_reference_image, describe_reference_image, NODATA_MARGIN_NET_PX,
+};
+use skyloc::region::tiling::{DEFAULT_TILE_OVERLAP, DEFAULT_TILE_SIDE_M};
 
 /// A fix reported as localized must be at least this close to the photo's
 /// GNSS (metres): beyond it the trust checks have let a wrong pose through.
@@ -210,7 +212,7 @@ fn a_bundle_of_two_tile_sides_matches_each_side_at_its_own_scale() {
             assert!(level.is_some(), "view scale {} is no level's", v.scale);
         }
     }
-    let fine = |r: &skyloc::localize::LocateReport| {
+    let fine = |r: &skyloc::pipeline::localize::LocateReport| {
         r.views
             .iter()
             .filter(|v| (r.photo_gsd_m.unwrap() / levels[0] / v.scale - 1.0).abs() < 1e-9)
@@ -227,7 +229,7 @@ fn a_bundle_of_two_tile_sides_matches_each_side_at_its_own_scale() {
 #[test]
 fn a_photo_larger_than_the_input_is_described_whole() {
     let ex = extractor();
-    let photo = skyloc::photo::decode_photo(
+    let photo = skyloc::imagery::photo::decode_photo(
         &data::read("brighton-beach/images/DJI_0033.JPG"),
         &Limits::default(),
     )
@@ -237,7 +239,7 @@ fn a_photo_larger_than_the_input_is_described_whole() {
     let shrunk = ShrunkPhoto::new(&photo.image, wide.scale);
     let one = ex.describe_view(&shrunk, &wide, 1024).unwrap();
     let all = ex.describe_covering(&shrunk, &wide, 1024).unwrap();
-    let span = |f: &skyloc::features::ImageFeatures| {
+    let span = |f: &skyloc::features::extractor::ImageFeatures| {
         let xs = f.keypoints.positions.iter().map(|p| p[0]);
         (xs.clone().fold(f64::INFINITY, f64::min), xs.fold(f64::NEG_INFINITY, f64::max))
     };
@@ -343,7 +345,7 @@ fn the_ortholoc_oblique_frame_is_localized_near_its_true_pose() {
     // equally scored OrthoLoC tiles are broken) but not which tiles are pooled: the same pose.
     let both = localizer(&brighton_and_ortholoc_bundle());
     let q = both.locate(&photo, &Limits::default(), &opts, &mut Silent).unwrap();
-    let names = |r: &skyloc::localize::LocateReport| -> Vec<String> {
+    let names = |r: &skyloc::pipeline::localize::LocateReport| -> Vec<String> {
         let mut v: Vec<String> = r
             .top5
             .iter()
@@ -458,7 +460,7 @@ fn a_bundle_of_another_model_or_a_damaged_bundle_is_refused() {
     let bytes = bundle_bytes("brighton-beach/reference", "brighton-beach", DEFAULT_TILE_SIDE_M);
     let ok = Bundle::from_bytes(&bytes, &BundleLimits::default()).unwrap();
     assert_eq!(ok.len(), 4);
-    assert!(ok.check_model(&skyloc::bundle::sha256_hex(b"another model")).is_err());
+    assert!(ok.check_model(&skyloc::region::bundle::sha256_hex(b"another model")).is_err());
     let e = Bundle::from_bytes(&bytes[..bytes.len() - 100], &BundleLimits::default()).unwrap_err();
     assert!(e.to_string().contains("truncated"), "{e}");
     // A damaged byte in the middle lies in some tile's block: that tile is
@@ -495,7 +497,7 @@ fn transparent_reference_pixels_give_no_keypoints() {
     let (img, nodata) = decode_reference_image(png.get_ref(), "orthophoto").unwrap();
     assert!(nodata.is_some());
     let tiling = TilingInfo::new(DEFAULT_TILE_SIDE_M, DEFAULT_TILE_OVERLAP, 512);
-    let near_nodata = |records: &[skyloc::bundle::TileRecord]| {
+    let near_nodata = |records: &[skyloc::region::bundle::TileRecord]| {
         let mut near = 0;
         for r in records {
             let origin = r.georef.name.rsplit('@').next().unwrap();

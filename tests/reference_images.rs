@@ -15,7 +15,7 @@ use png::png_chunk;
 
 use std::time::Instant;
 
-use skyloc::photo::{decode_photo, read_metadata, ImageFormat, Limits};
+use skyloc::imagery::photo::{decode_photo, read_metadata, ImageFormat, Limits};
 
 struct GroundTruth {
     filename: String,

@@ -7,12 +7,12 @@
 //! cannot read files); a missing data folder fails the build of the test.
 #![allow(dead_code)]
 
-use skyloc::bundle::{write_bundle, Bundle, BundleLimits, TilingInfo};
-use skyloc::features::Extractor;
-use skyloc::georef::{parse_sidecar_json, TileGeoref};
-use skyloc::localize::{Localizer, LocateOptions, Silent};
-use skyloc::photo::Limits;
-use skyloc::reference::{decode_reference_image, describe_reference_image};
+use skyloc::features::extractor::Extractor;
+use skyloc::geo::georef::{parse_sidecar_json, TileGeoref};
+use skyloc::imagery::photo::Limits;
+use skyloc::pipeline::localize::{Localizer, LocateOptions, Silent};
+use skyloc::region::bundle::{write_bundle, Bundle, BundleLimits, TilingInfo};
+use skyloc::region::reference::{decode_reference_image, describe_reference_image};
 
 const MODEL: &[u8] = include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/models/skyloc.onnx"));
 const ORTHO: &[u8] = include_bytes!(concat!(

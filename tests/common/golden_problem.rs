@@ -8,13 +8,13 @@
 //! `tests/golden/geometry_fix.json`, which the native test writes when
 //! `SKYLOC_BLESS=1`.
 
-use skyloc::camera::Camera;
-use skyloc::fix::{position_fix, FixParams};
-use skyloc::geo::{to_utm, LatLon, LocalFrame};
-use skyloc::georef::{Crs, GeoTransform, TileGeoref};
-use skyloc::matching::DescriptorSet;
-use skyloc::pnp::Pose;
-use skyloc::rerank::{rerank, Features, RerankParams};
+use skyloc::features::matching::DescriptorSet;
+use skyloc::geo::georef::{Crs, GeoTransform, TileGeoref};
+use skyloc::geo::projection::{to_utm, LatLon, LocalFrame};
+use skyloc::geometry::pnp::Pose;
+use skyloc::imagery::camera::Camera;
+use skyloc::pipeline::position::{position_fix, FixParams};
+use skyloc::pipeline::rerank::{rerank, Features, RerankParams};
 use skyloc::rng::SplitMix64;
 
 pub const DIM: usize = 32;

@@ -1,6 +1,6 @@
-"""Oracle tests for skyloc's network-input preprocessing (src/inference.rs).
+"""Oracle tests for skyloc's network-input preprocessing (src/features/inference.rs).
 
-The contract (module docs of src/inference.rs): per axis a box factor
+The contract (module docs of src/features/inference.rs): per axis a box factor
 k = ceil(W0 / 2W) if W0 > 2W else 1; crop to k * (W0 // k); average k x k
 blocks; bilinear resize with half-pixel centres (align_corners=False, no
 antialias, edge clamping); x = (v / 255 - mean) / std, RGB, CHW.

@@ -1,4 +1,4 @@
-"""Oracle tests for skyloc's keypoint detection (src/keypoints.rs, spec §2.1–§2.5).
+"""Oracle tests for skyloc's keypoint detection (src/features/keypoints.rs, spec §2.1–§2.5).
 
 The oracle is a straightforward vectorized numpy port of the reference
 (D2-Net / CurriculumLoc) hard detection, written like the PyTorch code:

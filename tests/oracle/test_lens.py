@@ -1,4 +1,4 @@
-"""Oracle: skyloc's lens model (src/lens.rs) against OpenCV, and dewarping in
+"""Oracle: skyloc's lens model (src/imagery/lens.rs) against OpenCV, and dewarping in
 the whole pipeline on a real photo whose distortion OpenCV applied.
 
 * Distortion: ``cv2.projectPoints`` (rays at depth 1, no pose) of ideal pixels

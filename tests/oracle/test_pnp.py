@@ -1,4 +1,4 @@
-"""Oracle: skyloc's planar PnP (src/pnp.rs) against OpenCV.
+"""Oracle: skyloc's planar PnP (src/geometry/pnp/) against OpenCV.
 
 * IPPE: our closed-form planar pose (one homography over all points) against
   ``cv2.solvePnP(..., SOLVEPNP_IPPE)``; exact data must agree to round-off.

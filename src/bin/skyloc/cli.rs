@@ -6,12 +6,12 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
-use skyloc::camera::Camera;
 use skyloc::files::{read_bounded, read_stdin_bounded, text_of, MAX_TEXT_FILE_BYTES};
-use skyloc::fix::{fix_from_correspondences, FixParams, GroundCorrespondence};
-use skyloc::geo::LatLon;
-use skyloc::georef::{load_region_folder_with, Crs, RegionOptions, TileGeoref};
-use skyloc::photo::{read_metadata, Limits, PhotoMetadata};
+use skyloc::geo::georef::{load_region_folder_with, Crs, RegionOptions, TileGeoref};
+use skyloc::geo::projection::LatLon;
+use skyloc::imagery::camera::Camera;
+use skyloc::imagery::photo::{read_metadata, Limits, PhotoMetadata};
+use skyloc::pipeline::position::{fix_from_correspondences, FixParams, GroundCorrespondence};
 use skyloc::{Error, ErrorKind, Result, ResultExt};
 
 #[derive(Parser)]
@@ -71,11 +71,11 @@ enum Command {
         #[arg(long)]
         tile_side_m: Vec<String>,
         /// Overlap of neighbouring tiles, fraction of the side.
-        #[arg(long, default_value_t = skyloc::tiling::DEFAULT_TILE_OVERLAP)]
+        #[arg(long, default_value_t = skyloc::region::tiling::DEFAULT_TILE_OVERLAP)]
         overlap: f64,
         /// Keypoints kept per tile (1 to the 16384 a bundle may hold per tile).
         #[arg(long, default_value_t = 1024,
-              value_parser = clap::value_parser!(u64).range(1..=skyloc::bundle::DEFAULT_MAX_KEYPOINTS_PER_TILE))]
+              value_parser = clap::value_parser!(u64).range(1..=skyloc::region::bundle::DEFAULT_MAX_KEYPOINTS_PER_TILE))]
         max_keypoints: u64,
         /// CRS override for files without (or with wrong) CRS tags: `EPSG:n` or `LOCAL` for every
         /// folder, or `FOLDER=CRS` for one (repeatable; e.g. `--crs ortholoc-demo/reference=LOCAL`).
@@ -365,9 +365,9 @@ struct PhotoReport {
     path: String,
     metadata: PhotoMetadata,
     camera: Camera,
-    intrinsics_source: skyloc::camera::IntrinsicsSource,
+    intrinsics_source: skyloc::imagery::camera::IntrinsicsSource,
     /// The DJI `DewarpData` lens `locate` would dewarp by, if any.
-    lens: Option<skyloc::lens::Lens>,
+    lens: Option<skyloc::imagery::lens::Lens>,
     /// Why a `DewarpData` calibration would be ignored.
     lens_note: Option<String>,
 }
@@ -383,11 +383,11 @@ fn photo_report(path: &Path) -> Result<PhotoReport> {
         metadata.model.as_deref(),
     )
     .with_context(|| path.display())?;
-    let (lens, lens_note) = match skyloc::localize::dji_lens(&metadata, &camera, intrinsics_source)
-    {
-        Ok(l) => (l, None),
-        Err(why) => (None, Some(why)),
-    };
+    let (lens, lens_note) =
+        match skyloc::pipeline::localize::dji_lens(&metadata, &camera, intrinsics_source) {
+            Ok(l) => (l, None),
+            Err(why) => (None, Some(why)),
+        };
     Ok(PhotoReport {
         path: path.display().to_string(),
         metadata,

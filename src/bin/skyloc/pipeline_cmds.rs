@@ -5,27 +5,27 @@ use std::time::Instant;
 
 use serde::Serialize;
 use serde_json::json;
-use skyloc::adf::AdfMode;
-use skyloc::bundle::{write_bundle, Bundle, BundleLimits, TilingInfo};
 use skyloc::error::{excerpt, json_reason};
-use skyloc::features::Extractor;
-use skyloc::geo::{from_utm, to_utm, LatLon, LocalFrame, Utm, UtmZone};
-use skyloc::georef::{load_region_folder_with, Crs, RegionOptions};
-use skyloc::lens::Distortion;
-use skyloc::localize::{
+use skyloc::features::adf::AdfMode;
+use skyloc::features::extractor::Extractor;
+use skyloc::features::matching::DescriptorSet;
+use skyloc::geo::georef::{load_region_folder_with, Crs, RegionOptions};
+use skyloc::geo::projection::{from_utm, to_utm, LatLon, LocalFrame, Utm, UtmZone};
+use skyloc::geometry::transform2d::TransformModel;
+use skyloc::imagery::lens::Distortion;
+use skyloc::imagery::photo::{decode_photo, Limits};
+use skyloc::pipeline::localize::{
     horizontal_distance_m, Localizer, LocateOptions, LocateReport, Observer, Progress, RerankPrior,
     RotationSearch,
 };
-use skyloc::matching::DescriptorSet;
-use skyloc::metrics::{
+use skyloc::pipeline::metrics::{
     camera_centre, error_stats, mahalanobis_2d, pose_error, recall_at_n, PoseError, CHI2_2DOF_95,
     RECALL_N_VALUES, RECALL_RADII_M,
 };
-use skyloc::photo::{decode_photo, Limits};
-use skyloc::reference::{decode_reference_image, describe_reference_image};
-use skyloc::rerank::{score_candidate, Features, RerankParams, RerankScore};
-use skyloc::tiling::{DEFAULT_TILE_SIDE_M, MAX_TILE_SIDE_M, MIN_TILE_SIDE_M};
-use skyloc::transform2d::TransformModel;
+use skyloc::pipeline::rerank::{score_candidate, Features, RerankParams, RerankScore};
+use skyloc::region::bundle::{write_bundle, Bundle, BundleLimits, TilingInfo};
+use skyloc::region::reference::{decode_reference_image, describe_reference_image};
+use skyloc::region::tiling::{DEFAULT_TILE_SIDE_M, MAX_TILE_SIDE_M, MIN_TILE_SIDE_M};
 use skyloc::{Error, ErrorKind, Result, ResultExt};
 
 use crate::cli::{
@@ -84,22 +84,22 @@ pub struct PipelineArgs {
     #[arg(long)]
     pub merge_radius_m: Option<f64>,
     /// PnP inliers a fix needs to count as localized.
-    #[arg(long, default_value_t = skyloc::localize::MIN_POSE_INLIERS)]
+    #[arg(long, default_value_t = skyloc::pipeline::localize::MIN_POSE_INLIERS)]
     pub min_pose_inliers: usize,
     /// Reranked tiles that must each confirm a fix (1 for a bundle of non-overlapping tiles).
-    #[arg(long, default_value_t = skyloc::localize::MIN_CONFIRMING_TILES)]
+    #[arg(long, default_value_t = skyloc::pipeline::localize::MIN_CONFIRMING_TILES)]
     pub min_confirming_tiles: usize,
     /// RANSAC inliers a reranked tile needs to take part in the pose.
-    #[arg(long, default_value_t = skyloc::localize::MIN_CANDIDATE_INLIERS)]
+    #[arg(long, default_value_t = skyloc::pipeline::localize::MIN_CANDIDATE_INLIERS)]
     pub min_tile_inliers: usize,
     /// Reranked tiles whose inliers are pooled into the pose (paper: 5).
-    #[arg(long, default_value_t = skyloc::rerank::DEFAULT_TOP_N)]
+    #[arg(long, default_value_t = skyloc::pipeline::rerank::DEFAULT_TOP_N)]
     pub pose_candidates: usize,
     /// Tiles kept by global retrieval.
     #[arg(long, default_value_t = 50)]
     pub top_k: usize,
     /// Query keypoints kept per view (per crop of a photo described whole).
-    #[arg(long, default_value_t = skyloc::localize::DEFAULT_QUERY_KEYPOINTS)]
+    #[arg(long, default_value_t = skyloc::pipeline::localize::DEFAULT_QUERY_KEYPOINTS)]
     pub query_keypoints: usize,
     /// Calibrated intrinsics instead of the EXIF estimate: `fx,fy,cx,cy` (photo pixels), optionally
     /// followed by OpenCV's distortion coefficients `k1,k2,p1,p2[,k3[,k4,k5,k6]]`, or a JSON file
@@ -133,7 +133,7 @@ impl PipelineArgs {
             }
         };
         let mut fix = LocateOptions::default().fix;
-        fix.pnp.min_inliers = self.min_pose_inliers.max(skyloc::pnp::MIN_INLIERS);
+        fix.pnp.min_inliers = self.min_pose_inliers.max(skyloc::geometry::pnp::MIN_INLIERS);
         if self.pose_candidates == 0 {
             return Err(Error::bad_input("--pose-candidates", "needs at least one tile"));
         }
@@ -153,7 +153,7 @@ impl PipelineArgs {
             rerank: RerankParams {
                 adf: self.adf.parse::<AdfMode>()?,
                 score: self.score.parse::<RerankScore>()?,
-                ransac: skyloc::ransac::RansacParams {
+                ransac: skyloc::geometry::ransac::RansacParams {
                     model: self.ransac_model.parse::<TransformModel>()?,
                     ..Default::default()
                 },
@@ -306,7 +306,7 @@ pub fn read_pose_w2c(path: &Path) -> Result<([[f64; 3]; 3], [f64; 3])> {
 }
 
 pub fn load_extractor(path: &Path) -> Result<Extractor> {
-    let bytes = read_file(path, skyloc::inference::MAX_MODEL_BYTES, "model")?;
+    let bytes = read_file(path, skyloc::features::inference::MAX_MODEL_BYTES, "model")?;
     let name = path.file_stem().and_then(|s| s.to_str()).unwrap_or("model");
     Extractor::from_onnx_bytes(&bytes, name).with_context(|| path.display())
 }
@@ -369,8 +369,11 @@ pub fn cmd_bundle(
         let tiles: Vec<Input> = folder.tiles.iter().map(|(p, _)| Input::File(p)).collect();
         refuse_output_onto_inputs("--out", out, &tiles)?;
         for (path, georef) in &folder.tiles {
-            let bytes =
-                read_file(path, skyloc::reference::MAX_REFERENCE_IMAGE_BYTES, "reference image")?;
+            let bytes = read_file(
+                path,
+                skyloc::region::reference::MAX_REFERENCE_IMAGE_BYTES,
+                "reference image",
+            )?;
             let (img, nodata) = decode_reference_image(&bytes, &path.display().to_string())?;
             let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("tile");
             for &side in &sides {
@@ -421,8 +424,8 @@ pub fn cmd_bundle(
 /// the current format, features and images unchanged.
 pub fn cmd_upgrade(old: &Path, out: &Path, json: bool) -> Result<()> {
     refuse_output_onto_inputs("--out", out, &[Input::File(old)])?;
-    let bytes = read_file(old, skyloc::bundle::DEFAULT_MAX_BUNDLE_BYTES, "bundle")?;
-    let upgraded = skyloc::bundle::upgrade_v1(&bytes).with_context(|| old.display())?;
+    let bytes = read_file(old, skyloc::region::bundle::DEFAULT_MAX_BUNDLE_BYTES, "bundle")?;
+    let upgraded = skyloc::region::bundle::upgrade_v1(&bytes).with_context(|| old.display())?;
     let opened = Bundle::from_bytes(&upgraded, &BundleLimits::default())
         .with_context(|| format!("{} (upgraded)", old.display()))?;
     write_atomically(out, &upgraded)?;
@@ -587,14 +590,16 @@ fn print_report(p: &Path, r: &LocateReport) {
             r.height_m.unwrap_or(f64::NAN),
             r.heading_deg.unwrap_or(f64::NAN)
         ),
-        (_, _, Some(p)) if r.status == skyloc::localize::LocateStatus::Localized => println!(
-            "  localized   x {:.2}, y {:.2} ({})  height {:.1} m  heading {:.1}°",
-            p.x,
-            p.y,
-            p.crs,
-            r.height_m.unwrap_or(f64::NAN),
-            r.heading_deg.unwrap_or(f64::NAN)
-        ),
+        (_, _, Some(p)) if r.status == skyloc::pipeline::localize::LocateStatus::Localized => {
+            println!(
+                "  localized   x {:.2}, y {:.2} ({})  height {:.1} m  heading {:.1}°",
+                p.x,
+                p.y,
+                p.crs,
+                r.height_m.unwrap_or(f64::NAN),
+                r.heading_deg.unwrap_or(f64::NAN)
+            )
+        }
         _ => println!("  not localized: {}", r.reason.as_deref().unwrap_or("")),
     }
     if let Some(e) = r.gps_error_m {
@@ -647,7 +652,10 @@ pub fn cmd_match(
     let (ia, ib) = (load(a)?, load(b)?);
     let (fa, fb) = (ex.describe_tile(&ia, 0)?, ex.describe_tile(&ib, 0)?);
     let params = RerankParams {
-        ransac: skyloc::ransac::RansacParams { model: ransac_model.parse()?, ..Default::default() },
+        ransac: skyloc::geometry::ransac::RansacParams {
+            model: ransac_model.parse()?,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let qa = Features {
@@ -906,7 +914,7 @@ pub fn cmd_eval(
     )?
     .zone;
     let planar = |p: LatLon| -> Result<[f64; 2]> {
-        let u = skyloc::geo::to_utm_in(p, zone0)?;
+        let u = skyloc::geo::projection::to_utm_in(p, zone0)?;
         Ok([u.easting_m, u.northing_m])
     };
     // Tiles of other regions cannot be expressed in the queries' UTM zone; they are placed

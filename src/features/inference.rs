@@ -599,9 +599,9 @@ mod tests {
     use super::*;
     use crate::ErrorKind;
 
-    const TINY: &[u8] = include_bytes!("../tests/fixtures/tiny_conv_relu.onnx");
-    const TINY_12X16: &[u8] = include_bytes!("../tests/fixtures/tiny_conv_relu_12x16.onnx");
-    const UNKNOWN_OP: &[u8] = include_bytes!("../tests/fixtures/tiny_unknown_op.onnx");
+    const TINY: &[u8] = include_bytes!("../../tests/fixtures/tiny_conv_relu.onnx");
+    const TINY_12X16: &[u8] = include_bytes!("../../tests/fixtures/tiny_conv_relu_12x16.onnx");
+    const UNKNOWN_OP: &[u8] = include_bytes!("../../tests/fixtures/tiny_unknown_op.onnx");
 
     /// The fixture's weights (tests/fixtures/make_tiny_onnx.py).
     fn weight(o: usize, c: usize, ky: usize, kx: usize) -> f64 {

@@ -20,8 +20,8 @@
 //! at most [`MAX_ATTEMPTS_PER_TRIAL`]` · max_trials` samples are drawn in all.
 
 use crate::error::{Error, Result};
+use crate::geometry::transform2d::{fit, Transform2, TransformModel};
 use crate::rng::SplitMix64;
-use crate::transform2d::{fit, Transform2, TransformModel};
 
 /// Default inlier threshold: 20 px in the S = 500 px frame of both images (spec §5.3).
 pub const DEFAULT_THRESHOLD_PX: f64 = 20.0;
@@ -145,7 +145,7 @@ fn residual_sq(m: &[f64; 9], s: [f64; 2], d: [f64; 2]) -> f64 {
     let w = m[6] * s[0] + m[7] * s[1] + m[8];
     let (ex, ey) = if w == 1.0 {
         (x - d[0], y - d[1])
-    } else if w.abs() > crate::transform2d::MIN_HOMOGENEOUS_W {
+    } else if w.abs() > crate::geometry::transform2d::MIN_HOMOGENEOUS_W {
         (x / w - d[0], y / w - d[1])
     } else {
         return f64::INFINITY;
@@ -310,7 +310,7 @@ pub fn ransac_with(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::transform2d::apply_matrix;
+    use crate::geometry::transform2d::apply_matrix;
     use nalgebra::Matrix3;
 
     fn gauss(r: &mut SplitMix64) -> f64 {

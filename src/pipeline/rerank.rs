@@ -1,8 +1,8 @@
 //! F_dist / F_num reranking of the global candidates (spec §5.4, §9 rows 14–16).
 //!
 //! For each candidate tile: exact nearest neighbours of the descriptors
-//! ([`crate::matching`]), the adaptive distance filter ([`crate::adf`]), then
-//! RANSAC ([`crate::ransac`]) on the surviving keypoint pairs, and a score:
+//! ([`crate::features::matching`]), the adaptive distance filter ([`crate::features::adf`]), then
+//! RANSAC ([`crate::geometry::ransac`]) on the surviving keypoint pairs, and a score:
 //!
 //! * **F_dist** (the paper's): the mean displacement `‖q_k − r_k‖` of the inlier
 //!   pairs as if the two images were overlaid, in pixels of the S×S frame
@@ -38,12 +38,12 @@ use std::str::FromStr;
 
 use nalgebra::Matrix3;
 
-use crate::adf::{adaptive_distance_filter, AdfMode};
 use crate::error::{Error, Result, ResultExt};
-use crate::matching::{nearest_neighbours, DescriptorSet};
-use crate::ransac::{ransac_with, RansacParams};
+use crate::features::adf::{adaptive_distance_filter, AdfMode};
+use crate::features::matching::{nearest_neighbours, DescriptorSet};
+use crate::geometry::ransac::{ransac_with, RansacParams};
+use crate::geometry::transform2d::{linear_part, Transform2, TransformModel};
 use crate::rng::SplitMix64;
-use crate::transform2d::{linear_part, Transform2, TransformModel};
 
 /// Side S of the square frame both images are mapped to before RANSAC and
 /// F_dist, in pixels (spec §5, `--img_size 500`, the paper's size).
@@ -301,7 +301,7 @@ pub fn score_candidate(
 }
 
 /// [`score_candidate`] whose RANSAC only admits transforms that fit `prior`
-/// ([`crate::ransac::ransac_with`]; the prior is in own pixels, the check
+/// ([`crate::geometry::ransac::ransac_with`]; the prior is in own pixels, the check
 /// converts each S-frame hypothesis back to them). With the photo's
 /// recorded scale and yaw this is the rerank's share of the pose prior: the
 /// transform from a view brought to the tiles' scale and turned north-up is
@@ -310,7 +310,7 @@ pub fn score_candidate(
 /// photo DJI_0019: the free RANSAC of the neighbour tile of its right pose
 /// settles on a 24-inlier affine turned 24° from the view, so that tile does
 /// not confirm the pose; the localizer uses this function for the
-/// confirmation only ([`crate::localize::RerankPrior`] says why).
+/// confirmation only ([`crate::pipeline::localize::RerankPrior`] says why).
 pub fn score_candidate_with_prior(
     query: &Features,
     tile: &Features,
@@ -605,7 +605,8 @@ mod tests {
         };
         let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
         let own = Matrix3::new(0.2 * c, -0.2 * s, 40.0, 0.2 * s, 0.2 * c, 20.0, 0.0, 0.0, 1.0);
-        let kps = q.kps.iter().map(|p| crate::transform2d::apply_matrix(&own, *p).unwrap());
+        let kps =
+            q.kps.iter().map(|p| crate::geometry::transform2d::apply_matrix(&own, *p).unwrap());
         let t = Tile { kps: kps.collect(), desc: q.desc.clone(), size: (250, 250) };
         let params = RerankParams { score: RerankScore::FNum, ..Default::default() };
         let free = score_candidate(&q.features(), &t.features(), 0, 0, &params).unwrap();

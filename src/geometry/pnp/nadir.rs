@@ -2,7 +2,7 @@
 //!
 //! Gimbal-stabilized UAV cameras record their attitude (DJI XMP
 //! `GimbalPitchDegree` −90 = nadir). For such a photo of nearly flat ground
-//! the general 6-DoF planar PnP ([`crate::pnp::solve_planar_pnp`]) is poorly
+//! the general 6-DoF planar PnP ([`crate::geometry::pnp::solve_planar_pnp`]) is poorly
 //! conditioned: a small tilt and a horizontal shift of the camera move the
 //! image almost alike, so with the coarse keypoints of a 0.5 m/px reference
 //! the tilt absorbs noise and the centre moves by `height · tan(tilt)`
@@ -13,7 +13,7 @@
 //!
 //! # Model
 //!
-//! Frames as in [`crate::pnp`]. A nadir camera with heading ψ (azimuth of
+//! Frames as in [`crate::geometry::pnp`]. A nadir camera with heading ψ (azimuth of
 //! image-up, clockwise from north) has rows x = (cos ψ, −sin ψ, 0),
 //! y = (−sin ψ, −cos ψ, 0), z = (0, 0, −1) in world axes. A ground point
 //! `g = (E, N)` at height `z₀` seen from `C = (Cₑ, Cₙ, z₀ + H)` has normalized
@@ -31,10 +31,10 @@
 //! has reprojection error ≤ `threshold_px`) — every pair, in order, when
 //! there are no more pairs than `max_iterations` (up to about 100 pooled
 //! pairs at the default budget: the best consensus of all, whatever the
-//! pairs' order), else the sample budget as in [`crate::pnp`]
-//! ([`crate::pnp::DEFAULT_MIN_ITERATIONS`]) — least squares on the inliers,
+//! pairs' order), else the sample budget as in [`crate::geometry::pnp`]
+//! ([`crate::geometry::pnp::DEFAULT_MIN_ITERATIONS`]) — least squares on the inliers,
 //! inliers recomputed and refitted while they change (at most
-//! [`crate::pnp::MAX_INLIER_REFINEMENTS`] times). Covariance of `(Cₑ, Cₙ)`
+//! [`crate::geometry::pnp::MAX_INLIER_REFINEMENTS`] times). Covariance of `(Cₑ, Cₙ)`
 //! by first-order propagation of `σ²(AᵀA)⁻¹` through `C = −β/α`, with
 //! `σ² = SSR / (2n − 4)`. The trust checks are those of the general solver
 //! that apply: inlier count, collinear or tiny inlier sets, RMSE, position
@@ -45,12 +45,12 @@
 
 use nalgebra::{Matrix3, Matrix4, Vector4};
 
-use crate::camera::Camera;
-use crate::pnp::{
+use crate::geometry::pnp::{
     inlier_quality_check, jackknife_covariance, leave_one_cell_out, ransac_iterations_needed,
     Correspondence, PnpOutcome, PnpParams, PnpRejection, PnpSolution, Pose, MAX_CORRESPONDENCES,
     MAX_INLIER_REFINEMENTS,
 };
+use crate::imagery::camera::Camera;
 use crate::rng::SplitMix64;
 use crate::{Error, Result};
 
@@ -64,7 +64,7 @@ pub struct NadirPrior {
     /// `[lowest, highest]` camera height above the points' plane, metres.
     pub height_range_m: Option<[f64; 2]>,
     /// Heading axis `(axis_deg, tolerance_deg)`: the heading
-    /// ([`crate::pnp::Pose::heading_deg`]) must lie within `tolerance_deg`
+    /// ([`crate::geometry::pnp::Pose::heading_deg`]) must lie within `tolerance_deg`
     /// of `axis_deg` or of `axis_deg + 180°` (DJI yaw tags are sometimes
     /// 180° off).
     pub heading_axis_deg: Option<(f64, f64)>,
@@ -222,7 +222,7 @@ fn fit(problem: &Problem, idx: &[usize]) -> Option<Similarity> {
 
 /// Solves the pose of a nadir camera from 2-D ↔ ground correspondences.
 ///
-/// Same contract as [`crate::pnp::solve_planar_pnp`] (frames, pixel
+/// Same contract as [`crate::geometry::pnp::solve_planar_pnp`] (frames, pixel
 /// convention, thresholds in pixels of `camera`, `Err` only for invalid
 /// input, weak evidence as [`PnpOutcome::Untrusted`]); the solution's tilt is
 /// 0 by assumption, `lm_max_iterations` is not used, and the world points

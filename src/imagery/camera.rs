@@ -10,7 +10,7 @@
 //!   optical axis). A camera-frame point `(X, Y, Z)` with `Z > 0` projects to
 //!   `(fx·X/Z + cx, fy·Y/Z + cy)`.
 //! * **No lens distortion** is modelled here: a [`Camera`] is the pinhole of
-//!   *ideal* pixels. [`crate::lens`] maps a distorted photo's raw pixels to
+//!   *ideal* pixels. [`crate::imagery::lens`] maps a distorted photo's raw pixels to
 //!   them, from calibrated coefficients (given, or DJI's XMP `DewarpData`);
 //!   consumer EXIF carries none.
 //!
@@ -92,7 +92,7 @@ pub enum IntrinsicsSource {
     /// Given by the caller (a calibration), not read from the photo.
     Given,
     /// The factory calibration in the photo's DJI XMP `DewarpData`, with its
-    /// lens distortion ([`crate::localize::dji_lens`]).
+    /// lens distortion ([`crate::pipeline::localize::dji_lens`]).
     DjiDewarpData,
 }
 

@@ -22,7 +22,7 @@
 //! descriptor gaps are small and alike for right and wrong matches, so the
 //! mean-gap test removes about half of the right ones before RANSAC can
 //! sort them; RANSAC and the pose's tile confirmation
-//! ([`crate::localize::MIN_CONFIRMING_TILES`]) are the better filter.
+//! ([`crate::pipeline::localize::MIN_CONFIRMING_TILES`]) are the better filter.
 //! Measured with the inlier-count score on all three real regions: Brighton
 //! photos keep 40–80 % more PnP inliers and 8 of 12 are confirmed (paper
 //! formula: 7), the OrthoLoC frame has 76 inliers instead of 51.
@@ -35,7 +35,7 @@ use std::fmt;
 use std::str::FromStr;
 
 use crate::error::{Error, Result};
-use crate::matching::NnMatch;
+use crate::features::matching::NnMatch;
 
 /// Which adaptive distance filter to apply (see the module docs).
 #[derive(
@@ -125,7 +125,7 @@ pub fn legacy_tau(matches: &[NnMatch]) -> f64 {
 
 /// The matches of `matches` (in their given order) that pass the filter of
 /// `mode`; see the module docs. `matches` are the forward matches of one
-/// image pair, as returned by [`crate::matching::nearest_neighbours`].
+/// image pair, as returned by [`crate::features::matching::nearest_neighbours`].
 pub fn adaptive_distance_filter(matches: &[NnMatch], mode: AdfMode) -> Vec<NnMatch> {
     match mode {
         AdfMode::Paper => {

@@ -4,13 +4,13 @@
 //! # Frames
 //!
 //! * **World**: a local metric frame (east, north, up) in metres
-//!   ([`crate::geo::LocalFrame`]). The points must lie on or near a
+//!   ([`crate::geo::projection::LocalFrame`]). The points must lie on or near a
 //!   *horizontal* plane `z = const` (tile keypoints lifted to the ground,
 //!   normally `z = 0`). The solver subtracts the points' mean internally, so
 //!   raw UTM magnitudes are also accepted (spec §9 row 17).
 //! * **Camera**: OpenCV's (x right, y down, z forward). A [`Pose`] maps world
 //!   to camera, `x_cam = R·X + t`; the camera centre is `C = −Rᵀt`.
-//! * **Pixels**: the crate's pixel-centre convention ([`crate::camera`]).
+//! * **Pixels**: the crate's pixel-centre convention ([`crate::imagery::camera`]).
 //!
 //! # Method
 //!
@@ -62,9 +62,11 @@
 // reject NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod nadir;
+
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 
-use crate::camera::Camera;
+use crate::imagery::camera::Camera;
 use crate::rng::SplitMix64;
 use crate::{Error, Result};
 
@@ -541,7 +543,7 @@ pub enum PnpRejection {
     /// above the plane (for example mirrored world coordinates).
     BehindCamera,
     /// Every RANSAC hypothesis contradicted the recorded height or heading
-    /// ([`crate::nadir_pnp::NadirPrior`]).
+    /// ([`crate::geometry::pnp::nadir::NadirPrior`]).
     NoHypothesisFitsPrior,
     /// The best pose has fewer inliers than `min_inliers`.
     TooFewInliers { needed: usize, got: usize },

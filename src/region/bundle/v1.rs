@@ -23,7 +23,7 @@ use super::{
     TileFeatures, TileRecord, TilingInfo, FORMAT_NAME, MAGIC,
 };
 use crate::error::{excerpt, json_reason, Error, Result, ResultExt};
-use crate::georef::TileGeoref;
+use crate::geo::georef::TileGeoref;
 use sha2::{Digest, Sha256};
 use std::sync::Arc;
 

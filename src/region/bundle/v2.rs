@@ -11,7 +11,7 @@ use super::{
     Store, TileEntry, TileFeatures, TileRecord, TilingInfo, FORMAT_NAME, MAGIC,
 };
 use crate::error::{excerpt, json_reason, Error, Result, ResultExt};
-use crate::georef::{Crs, GeoTransform, TileGeoref};
+use crate::geo::georef::{Crs, GeoTransform, TileGeoref};
 use sha2::{Digest, Sha256};
 use std::collections::HashMap;
 use std::io::{Seek, SeekFrom, Write};
@@ -289,8 +289,8 @@ fn output_error(e: &std::io::Error) -> Error {
 /// in by seeking back. Memory holds the index only.
 ///
 /// ```
-/// # use skyloc::bundle::{BundleWriter, ModelIdentity, TilingInfo};
-/// # fn demo(model: &ModelIdentity, tiles: &[skyloc::bundle::TileRecord]) -> skyloc::Result<()> {
+/// # use skyloc::region::bundle::{BundleWriter, ModelIdentity, TilingInfo};
+/// # fn demo(model: &ModelIdentity, tiles: &[skyloc::region::bundle::TileRecord]) -> skyloc::Result<()> {
 /// let mut w = BundleWriter::new(std::io::Cursor::new(Vec::new()), model, &TilingInfo::new(100.0, 0.5, 512))?;
 /// for t in tiles {
 ///     w.add_tile(t)?;

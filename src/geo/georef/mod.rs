@@ -38,7 +38,7 @@
 //! when present, must equal the image's size.
 
 use crate::error::{excerpt, json_reason, Error, Result, ResultExt};
-use crate::geo::{self, LatLon, LocalFrame, UtmZone};
+use crate::geo::projection::{self, LatLon, LocalFrame, UtmZone};
 
 /// Relative tolerance on pixel sizes, and (in pixels) on origins, under which two
 /// georeferences of the same image are considered the same (e.g. a GeoTIFF and
@@ -129,14 +129,16 @@ impl Crs {
     }
 
     /// The WGS84 position of CRS coordinates `xy`; `Unsupported` for
-    /// [`Crs::LocalMetric`], errors of [`geo`] for out-of-range values.
+    /// [`Crs::LocalMetric`], errors of [`projection`](crate::geo::projection) for out-of-range values.
     pub fn to_latlon(&self, xy: [f64; 2]) -> Result<LatLon> {
         match self {
-            Crs::Utm(zone) => {
-                geo::from_utm(&geo::Utm { zone: *zone, easting_m: xy[0], northing_m: xy[1] })
-            }
+            Crs::Utm(zone) => projection::from_utm(&projection::Utm {
+                zone: *zone,
+                easting_m: xy[0],
+                northing_m: xy[1],
+            }),
             Crs::Wgs84 => LatLon::new(xy[1], xy[0]),
-            Crs::WebMercator => geo::from_web_mercator(xy),
+            Crs::WebMercator => projection::from_web_mercator(xy),
             Crs::LocalMetric => Err(no_anchor()),
         }
     }
@@ -144,9 +146,9 @@ impl Crs {
     /// The CRS coordinates of `p`; `Unsupported` for [`Crs::LocalMetric`].
     pub fn from_latlon(&self, p: LatLon) -> Result<[f64; 2]> {
         match self {
-            Crs::Utm(zone) => geo::to_utm_in(p, *zone).map(|u| [u.easting_m, u.northing_m]),
+            Crs::Utm(zone) => projection::to_utm_in(p, *zone).map(|u| [u.easting_m, u.northing_m]),
             Crs::Wgs84 => p.validate().map(|_| [p.lon_deg, p.lat_deg]),
-            Crs::WebMercator => geo::to_web_mercator(p),
+            Crs::WebMercator => projection::to_web_mercator(p),
             Crs::LocalMetric => Err(no_anchor()),
         }
     }
@@ -259,7 +261,7 @@ impl GeoTransform {
         let xy = self.pixel_to_crs(px);
         match self.crs {
             Crs::Utm(zone) => {
-                frame.utm_to_local(&geo::Utm { zone, easting_m: xy[0], northing_m: xy[1] })
+                frame.utm_to_local(&projection::Utm { zone, easting_m: xy[0], northing_m: xy[1] })
             }
             _ => frame.latlon_to_local(self.crs.to_latlon(xy)?),
         }
@@ -274,7 +276,7 @@ impl GeoTransform {
                 Ok(self.crs_to_pixel([u.easting_m, u.northing_m]))
             }
             Crs::LocalMetric => Err(no_anchor()),
-            _ => self.latlon_to_pixel(geo::from_utm(&u)?),
+            _ => self.latlon_to_pixel(projection::from_utm(&u)?),
         }
     }
 
@@ -1475,8 +1477,8 @@ mod tests {
         // The same ground as EPSG:4326 and Web Mercator tiles: pixel ↔ local round trips.
         let c = tile.corners_latlon().unwrap();
         let g = tile_from_corners("g", 212, 212, c[0], c[2]).unwrap();
-        let m_tl = geo::to_web_mercator(c[0]).unwrap();
-        let m_br = geo::to_web_mercator(c[2]).unwrap();
+        let m_tl = projection::to_web_mercator(c[0]).unwrap();
+        let m_br = projection::to_web_mercator(c[2]).unwrap();
         let m = GeoTransform::new(
             Crs::WebMercator,
             m_tl[0],
@@ -1495,8 +1497,11 @@ mod tests {
         }
         // A frame in a neighbouring zone still works.
         let f16 = LocalFrame::new(
-            geo::to_utm_in(tile.centre_latlon().unwrap(), UtmZone { number: 16, north: true })
-                .unwrap(),
+            projection::to_utm_in(
+                tile.centre_latlon().unwrap(),
+                UtmZone { number: 16, north: true },
+            )
+            .unwrap(),
         );
         let en = tile.transform.pixel_to_local(&f16, px).unwrap();
         let back = tile.transform.local_to_pixel(&f16, en).unwrap();

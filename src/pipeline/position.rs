@@ -18,13 +18,13 @@
 
 use std::fmt;
 
-use crate::camera::Camera;
 use crate::error::{Error, Result, ResultExt};
-use crate::geo::{LatLon, LocalFrame};
-use crate::georef::{Crs, TileGeoref};
-use crate::nadir_pnp::{solve_nadir_pnp, NadirPrior};
-use crate::pnp::{solve_planar_pnp, Correspondence, PnpOutcome, PnpParams};
-use crate::rerank::{RankedCandidate, DEFAULT_TOP_N};
+use crate::geo::georef::{Crs, TileGeoref};
+use crate::geo::projection::{LatLon, LocalFrame};
+use crate::geometry::pnp::nadir::{solve_nadir_pnp, NadirPrior};
+use crate::geometry::pnp::{solve_planar_pnp, Correspondence, PnpOutcome, PnpParams};
+use crate::imagery::camera::Camera;
+use crate::pipeline::rerank::{RankedCandidate, DEFAULT_TOP_N};
 
 /// Standard deviation, in ground pixels of the reference imagery, of the
 /// position error that the PnP covariance cannot see, added on each axis of
@@ -59,7 +59,7 @@ pub struct FixParams {
     pub photo_px_per_feature_px: Option<f64>,
     /// The camera is known to look straight down (a gimbal-stabilized nadir
     /// photo): the pose is solved with the vertical known
-    /// ([`crate::nadir_pnp::solve_nadir_pnp`], 4 DoF) instead of the general
+    /// ([`crate::geometry::pnp::nadir::solve_nadir_pnp`], 4 DoF) instead of the general
     /// 6-DoF planar PnP.
     pub nadir: bool,
     /// Ground distance, metres, within which two pooled correspondences of
@@ -74,7 +74,7 @@ pub struct FixParams {
     pub prior: NadirPrior,
     /// The photo's corners (TL, TR, BR, BL) in the camera's pixels, for the
     /// ground footprint; `None` is the image rectangle. A dewarped photo's
-    /// corners lie outside it ([`crate::lens::Lens::ideal_corners`]).
+    /// corners lie outside it ([`crate::imagery::lens::Lens::ideal_corners`]).
     pub image_corners_px: Option<[[f64; 2]; 4]>,
 }
 
@@ -116,7 +116,7 @@ pub struct Fix {
     /// Camera height above the ground plane, metres (localized only).
     pub height_m: Option<f64>,
     /// Azimuth of the image's up direction, degrees clockwise from grid
-    /// north of the local frame ([`crate::pnp::Pose::heading_deg`]).
+    /// north of the local frame ([`crate::geometry::pnp::Pose::heading_deg`]).
     pub heading_deg: Option<f64>,
     /// Optical axis angle from nadir, degrees.
     pub tilt_deg: Option<f64>,
@@ -164,7 +164,7 @@ pub struct SolvedPose {
     /// The ground frame of `pose`.
     pub frame: GroundFrame,
     /// World (frame metres) → camera.
-    pub pose: crate::pnp::Pose,
+    pub pose: crate::geometry::pnp::Pose,
     /// PnP inlier threshold, photo pixels.
     pub threshold_px: f64,
 }
@@ -405,7 +405,7 @@ fn lift_pairs(
 /// a bundle and shift the global ranks). Before this order the OrthoLoC
 /// frame's fix moved between 1.7 and 5.3 m with the other regions of the
 /// bundle; with it, and with the PnP spending its whole sample budget
-/// ([`crate::pnp::DEFAULT_MIN_ITERATIONS`]), it is the same pose for every
+/// ([`crate::geometry::pnp::DEFAULT_MIN_ITERATIONS`]), it is the same pose for every
 /// bundle we built.
 fn canonical_order<'a>(
     candidates: &'a [RankedCandidate],
@@ -458,7 +458,7 @@ pub fn merge_duplicates(correspondences: &[Correspondence], radius_m: f64) -> Ve
 }
 
 /// The position fix of a photo from its reranked candidates (best first, as
-/// [`crate::rerank::rerank`] returns them).
+/// [`crate::pipeline::rerank::rerank`] returns them).
 ///
 /// `camera` must describe the photo in the pixels its keypoints are given in.
 /// Errors only for inconsistent inputs; weak evidence gives
@@ -500,13 +500,13 @@ pub fn position_fix(
 }
 
 /// The covariance a solution reports: its first-order covariance, or its
-/// jackknife ([`crate::pnp::PnpSolution::jackknife_covariance_en_m2`]) when
+/// jackknife ([`crate::geometry::pnp::PnpSolution::jackknife_covariance_en_m2`]) when
 /// that has the larger largest eigenvalue. Errors shared by a whole part of
 /// the view (buildings off the ground plane, a misregistered tile) do not
 /// show in the first-order covariance; only a re-fit without that part
 /// reveals them (`docs/design.md`, "The reported uncertainty").
-pub fn reported_covariance(s: &crate::pnp::PnpSolution) -> [[f64; 2]; 2] {
-    let largest = |[[a, b], [_, d]]: [[f64; 2]; 2]| crate::pnp::sym2_eigen(a, b, d).0;
+pub fn reported_covariance(s: &crate::geometry::pnp::PnpSolution) -> [[f64; 2]; 2] {
+    let largest = |[[a, b], [_, d]]: [[f64; 2]; 2]| crate::geometry::pnp::sym2_eigen(a, b, d).0;
     match s.jackknife_covariance_en_m2 {
         Some(j) if largest(j) > largest(s.covariance_en_m2) => j,
         _ => s.covariance_en_m2,
@@ -559,7 +559,7 @@ pub fn fix_from_correspondences(
 /// with the ground plane `z = 0` of `frame`, as `[lat, lon]`; `None` when a
 /// ray does not point downwards or the frame has no latitude/longitude.
 fn ground_footprint(
-    pose: &crate::pnp::Pose,
+    pose: &crate::geometry::pnp::Pose,
     centre_m: [f64; 3],
     camera: &Camera,
     corners_px: Option<[[f64; 2]; 4]>,
@@ -649,24 +649,25 @@ fn solve_in_frame(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geo::{to_utm, UtmZone};
-    use crate::georef::{Crs, GeoTransform};
-    use crate::rerank::InlierPair;
+    use crate::geo::georef::{Crs, GeoTransform};
+    use crate::geo::projection::{to_utm, UtmZone};
+    use crate::pipeline::rerank::InlierPair;
     use nalgebra::{Matrix3, Vector3};
 
     #[test]
     fn the_reported_covariance_is_the_larger_of_first_order_and_jackknife() {
-        let s = |first: [[f64; 2]; 2], jack: Option<[[f64; 2]; 2]>| crate::pnp::PnpSolution {
-            pose: crate::pnp::Pose::from_centre(Matrix3::identity(), [0.0; 3]),
-            centre_m: [0.0; 3],
-            heading_deg: 0.0,
-            tilt_deg: 0.0,
-            inliers: Vec::new(),
-            rmse_px: 0.0,
-            covariance_en_m2: first,
-            jackknife_covariance_en_m2: jack,
-            iterations: 0,
-        };
+        let s =
+            |first: [[f64; 2]; 2], jack: Option<[[f64; 2]; 2]>| crate::geometry::pnp::PnpSolution {
+                pose: crate::geometry::pnp::Pose::from_centre(Matrix3::identity(), [0.0; 3]),
+                centre_m: [0.0; 3],
+                heading_deg: 0.0,
+                tilt_deg: 0.0,
+                inliers: Vec::new(),
+                rmse_px: 0.0,
+                covariance_en_m2: first,
+                jackknife_covariance_en_m2: jack,
+                iterations: 0,
+            };
         // By the largest eigenvalue, not the trace: a long thin ellipse (4 m² one way)
         // beats a round one (3 m² both ways, trace 6).
         let round = [[3.0, 0.0], [0.0, 3.0]];
@@ -696,7 +697,9 @@ mod tests {
     /// north of a point near Brighton Beach (returned as UTM), `a`'s 100 m
     /// west of it and `b`'s `b_east_m` east of it (−100: the same ground as
     /// `a`); a 1000 × 750 px, 70° camera; the frame centred on `a`.
-    fn two_tiles(b_east_m: f64) -> (crate::geo::Utm, Vec<TileGeoref>, Camera, GroundFrame) {
+    fn two_tiles(
+        b_east_m: f64,
+    ) -> (crate::geo::projection::Utm, Vec<TileGeoref>, Camera, GroundFrame) {
         let u = to_utm(LatLon { lat_deg: 46.8426, lon_deg: -91.9945 }).unwrap();
         let tiles = vec![
             tile("a", u.zone, u.easting_m - 100.0, u.northing_m + 100.0),
@@ -708,11 +711,11 @@ mod tests {
     }
 
     /// A nadir camera 60 m above `(east, north)` of the frame, image up = north.
-    fn nadir_pose(centre: [f64; 3]) -> crate::pnp::Pose {
+    fn nadir_pose(centre: [f64; 3]) -> crate::geometry::pnp::Pose {
         // Camera x = east, y = south, z = down.
         let r = Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0);
         let t = -(r * Vector3::new(centre[0], centre[1], centre[2]));
-        crate::pnp::Pose { rotation: r, translation: t }
+        crate::geometry::pnp::Pose { rotation: r, translation: t }
     }
 
     /// One candidate per tile whose inliers are the tile pixels `tile_px(k)`,
@@ -720,7 +723,7 @@ mod tests {
     fn seen_by(
         tiles: &[TileGeoref],
         frame: &GroundFrame,
-        pose: &crate::pnp::Pose,
+        pose: &crate::geometry::pnp::Pose,
         camera: &Camera,
         n: usize,
         tile_px: impl Fn(usize) -> [f64; 2],

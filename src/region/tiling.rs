@@ -2,7 +2,7 @@
 //! tiles whose ground size matches the expected photo footprint.
 
 use crate::error::{Error, Result};
-use crate::georef::{GeoTransform, TileGeoref};
+use crate::geo::georef::{GeoTransform, TileGeoref};
 
 /// Default ground side of a reference tile, metres: about the footprint of a
 /// nadir photo from 40–60 m with a 70–80° field of view (Brighton's photos
@@ -109,7 +109,7 @@ pub fn crop_georef(source: &TileGeoref, rect: &TileRect, name: String) -> Result
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::georef::Crs;
+    use crate::geo::georef::Crs;
 
     #[test]
     fn tiles_cover_the_image_with_the_overlap_and_touch_both_edges() {

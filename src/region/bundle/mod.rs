@@ -73,7 +73,7 @@
 //! | 4 | `u32` | width, pixels |
 //! | 8 | `u32` | height, pixels |
 //! | 12 | `u32` | region: index into the JSON's `regions` |
-//! | 16 | `f64 × 4` | origin x, origin y, pixel width, pixel height ([`GeoTransform`](crate::georef::GeoTransform)) |
+//! | 16 | `f64 × 4` | origin x, origin y, pixel width, pixel height ([`GeoTransform`](crate::geo::georef::GeoTransform)) |
 //! | 48 | `f64` | `network_gsd_m` |
 //! | 56 | `u32` | keypoint count `n` |
 //! | 60 | `u32` | image MIME code: 1 `image/jpeg`, 2 `image/png` |
@@ -142,7 +142,7 @@ pub use v1::seal;
 pub use v2::BundleWriter;
 
 use crate::error::{Error, Result, ResultExt};
-use crate::georef::TileGeoref;
+use crate::geo::georef::TileGeoref;
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -853,7 +853,7 @@ fn f32s(bytes: &[u8]) -> Vec<f32> {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::georef::{Crs, GeoTransform};
+    use crate::geo::georef::{Crs, GeoTransform};
     use crate::rng::SplitMix64;
 
     pub(crate) fn model() -> ModelIdentity {

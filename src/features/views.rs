@@ -16,7 +16,7 @@
 //! With a [`Lens`] ([`View::with_lens`]) the view's photo coordinates are the
 //! lens's *ideal* pixels: the input is sampled at the raw pixel each ray
 //! lands on, so the network sees the photo dewarped and every keypoint comes
-//! back in ideal pixels ([`crate::lens`] says why).
+//! back in ideal pixels ([`crate::imagery::lens`] says why).
 //!
 //! Input pixels that fall outside the photo are black (0 before
 //! normalization), as the warped crops of training are. Where the scaled
@@ -24,8 +24,8 @@
 //! [`View::covering`] gives the crops that together show all of it.
 
 use crate::error::{Error, Result};
-use crate::inference::{box_average_by, normalize_to_chw, Normalization};
-use crate::lens::Lens;
+use crate::features::inference::{box_average_by, normalize_to_chw, Normalization};
+use crate::imagery::lens::Lens;
 use image::RgbImage;
 
 /// Photo pixels within this many network pixels of the photo's border (or
@@ -427,8 +427,8 @@ mod tests {
 
     #[test]
     fn a_dewarped_covering_shows_every_ray_of_the_photo() {
-        use crate::camera::Camera;
-        use crate::lens::{Distortion, Lens};
+        use crate::imagery::camera::Camera;
+        use crate::imagery::lens::{Distortion, Lens};
         let cam = Camera::new(4000, 2250, 2340.0, 2340.0, 1999.5, 1124.5).unwrap();
         let d = Distortion { k1: -0.25, k2: 0.1, ..Distortion::default() };
         let lens = Lens::new(cam, d).unwrap();

@@ -19,7 +19,7 @@
 //!
 //! # Why the views are dewarped, not the keypoints
 //!
-//! [`crate::views`] samples the photo at `distort(ideal)` for every network
+//! [`crate::features::views`] samples the photo at `distort(ideal)` for every network
 //! input pixel, so the network sees an undistorted view and every keypoint
 //! it returns is already in ideal pixels: the tiles' RANSAC sees the true
 //! (near-affine) geometry, and the PnP the pinhole it models. Moving only the
@@ -31,7 +31,7 @@
 //! pinhole: a mild consumer lens leaves residuals well below the matching
 //! noise (`docs/design.md`, "Lens distortion: dewarped views, not keypoints").
 
-use crate::camera::Camera;
+use crate::imagery::camera::Camera;
 use crate::{Error, Result};
 
 /// Newton steps [`Lens::undistort_px`] takes at most.

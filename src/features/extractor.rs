@@ -8,11 +8,13 @@
 //! Detection and descriptors use `ReLU(dense)` (spec §2.2–§2.4, D2-Net's
 //! convention).
 
-use crate::bundle::ModelIdentity;
 use crate::error::{Error, Result, ResultExt};
-use crate::inference::{find_output, preprocess, Network, Normalization, SWIN_INPUT_SIDE_PX};
-use crate::keypoints::{detect, DenseMap, DetectParams, Keypoints};
-use crate::views::{owning_crop, render_view, ShrunkPhoto, View};
+use crate::features::inference::{
+    find_output, preprocess, Network, Normalization, SWIN_INPUT_SIDE_PX,
+};
+use crate::features::keypoints::{detect, DenseMap, DetectParams, Keypoints};
+use crate::features::views::{owning_crop, render_view, ShrunkPhoto, View};
+use crate::region::bundle::ModelIdentity;
 use image::RgbImage;
 
 /// Name of the dense local-feature output.
@@ -64,7 +66,7 @@ impl Extractor {
             }
         };
         let model = ModelIdentity {
-            sha256: crate::bundle::sha256_hex(bytes),
+            sha256: crate::region::bundle::sha256_hex(bytes),
             name: name.to_owned(),
             input_size: (side, side),
             descriptor_dim,
@@ -129,7 +131,7 @@ impl Extractor {
         let (iw, ih) = self.input_size();
         let (tw, th) = tile.dimensions();
         for p in &mut f.keypoints.positions {
-            *p = crate::keypoints::input_to_original(*p, (iw, ih), (tw, th));
+            *p = crate::features::keypoints::input_to_original(*p, (iw, ih), (tw, th));
         }
         Ok(f)
     }

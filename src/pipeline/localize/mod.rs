@@ -8,24 +8,24 @@
 //! for the per-stage timings and receives progress (it can cancel by
 //! returning an error), so the same code runs natively and in a Web Worker.
 
-use crate::bundle::{Bundle, TileFeatures};
-use crate::camera::{Camera, IntrinsicsSource};
 use crate::error::{Error, Result, ResultExt};
-use crate::features::{Extractor, ImageFeatures};
-use crate::fix::{position_fix, CrsPosition, Fix, FixParams, FixStatus};
-use crate::geo::{to_utm, LatLon};
-use crate::georef::{Crs, TileGeoref};
-use crate::keypoints::TEST_STRIDE;
-use crate::lens::{Distortion, Lens};
-use crate::matching::DescriptorSet;
-use crate::nadir_pnp::{axis_difference_deg, NadirPrior};
-use crate::photo::{decode_photo, Limits, Photo, PhotoMetadata};
-use crate::rerank::{
+use crate::features::extractor::{Extractor, ImageFeatures};
+use crate::features::keypoints::TEST_STRIDE;
+use crate::features::matching::DescriptorSet;
+use crate::features::views::{ShrunkPhoto, View};
+use crate::geo::georef::{Crs, TileGeoref};
+use crate::geo::projection::{to_utm, LatLon};
+use crate::geometry::pnp::nadir::{axis_difference_deg, NadirPrior};
+use crate::imagery::camera::{Camera, IntrinsicsSource};
+use crate::imagery::lens::{Distortion, Lens};
+use crate::imagery::photo::{decode_photo, Limits, Photo, PhotoMetadata};
+use crate::pipeline::position::{position_fix, CrsPosition, Fix, FixParams, FixStatus};
+use crate::pipeline::rerank::{
     score_candidate_with_prior, Features, RankedCandidate, RerankParams, RerankScore,
     TransformPrior,
 };
-use crate::retrieval::{top_k, DEFAULT_GLOBAL_TOP_K};
-use crate::views::{ShrunkPhoto, View};
+use crate::pipeline::retrieval::{top_k, DEFAULT_GLOBAL_TOP_K};
+use crate::region::bundle::{Bundle, TileFeatures};
 use std::sync::Arc;
 
 /// Query keypoints kept per view (highest scores).
@@ -57,7 +57,7 @@ pub const POOL_RADIUS_M: f64 = 1000.0;
 /// many tile feature cells (stride [`TEST_STRIDE`] network pixels at the
 /// pooled tiles' network GSD; 0.7 m for Brighton's 40 m tiles) are one observation:
 /// overlapping tiles detect the same ground feature to within about a cell
-/// ([`crate::fix::merge_duplicates`]).
+/// ([`crate::pipeline::position::merge_duplicates`]).
 pub const DUPLICATE_RADIUS_CELLS: f64 = 1.0;
 
 /// Largest angle (degrees) between a fix's heading and the axis of the
@@ -72,7 +72,7 @@ pub const HEADING_PRIOR_TOLERANCE_DEG: f64 = 15.0;
 /// on their own: the pose reprojects, within its PnP threshold, at least as
 /// many of the tile's RANSAC inliers as a tile needs to take part at all
 /// ([`MIN_CANDIDATE_INLIERS`]), and at least half of them. Bundles are cut
-/// with half overlap ([`crate::tiling::DEFAULT_TILE_OVERLAP`]), so the
+/// with half overlap ([`crate::region::tiling::DEFAULT_TILE_OVERLAP`]), so the
 /// ground a photo shows is in two or more tiles, each with its own keypoints
 /// and its own RANSAC; a consensus that only one tile produces is what
 /// chance matches or repeated structure give. Measured: every wrong fix our
@@ -107,7 +107,7 @@ pub const SCALE_LEVEL_TOLERANCE: f64 = 0.1;
 pub const NADIR_PITCH_TOLERANCE_DEG: f64 = 20.0;
 
 /// A DJI gimbal pitch within this of −90° (degrees) lets the pose be solved
-/// as a nadir camera ([`crate::nadir_pnp`]): the tilt it ignores moves the
+/// as a nadir camera ([`crate::geometry::pnp::nadir`]): the tilt it ignores moves the
 /// centre by at most height · tan(3°) ≈ 2 m at 40 m. Gimbals hold their
 /// commanded pitch to well under a degree.
 pub const NADIR_SOLVER_TOLERANCE_DEG: f64 = 3.0;
@@ -218,7 +218,7 @@ pub struct LocateOptions {
     /// With [`LocateOptions::pose_prior`]: where the recorded height (as a
     /// scale range) and yaw (as a turn within [`HEADING_PRIOR_TOLERANCE_DEG`])
     /// restrict each tile's RANSAC too
-    /// ([`crate::rerank::score_candidate_with_prior`]).
+    /// ([`crate::pipeline::rerank::score_candidate_with_prior`]).
     pub rerank_prior: RerankPrior,
     /// Calibrated intrinsics `[fx, fy, cx, cy]` of the photo in its decoded,
     /// orientation-applied pixels (crate pixel convention, as OpenCV's K),
@@ -226,7 +226,7 @@ pub struct LocateOptions {
     pub intrinsics: Option<[f64; 4]>,
     /// With [`LocateOptions::intrinsics`]: the same calibration's lens
     /// distortion (OpenCV's coefficients for that K); the views are then
-    /// dewarped ([`crate::lens`]). Without intrinsics it is refused.
+    /// dewarped ([`crate::imagery::lens`]). Without intrinsics it is refused.
     pub distortion: Option<Distortion>,
     /// Dewarp photos by the lens calibration DJI stores in their XMP
     /// (`DewarpData`, [`dji_lens`]) when no intrinsics are given.
@@ -247,7 +247,10 @@ impl Default for LocateOptions {
             min_candidate_inliers: MIN_CANDIDATE_INLIERS,
             min_confirming_tiles: MIN_CONFIRMING_TILES,
             fix: FixParams {
-                pnp: crate::pnp::PnpParams { min_inliers: MIN_POSE_INLIERS, ..Default::default() },
+                pnp: crate::geometry::pnp::PnpParams {
+                    min_inliers: MIN_POSE_INLIERS,
+                    ..Default::default()
+                },
                 ..FixParams::default()
             },
             yaw_first: true,
@@ -455,7 +458,7 @@ pub struct LocateReport {
     pub correspondences: usize,
     /// RMS reprojection error of the inliers, photo pixels.
     pub rmse_px: Option<f64>,
-    /// East/north position covariance, m² ([`crate::fix::Fix::covariance_en_m2`]:
+    /// East/north position covariance, m² ([`crate::pipeline::position::Fix::covariance_en_m2`]:
     /// pixel noise, or its jackknife over photo regions where larger, plus a
     /// floor of one reference pixel per axis).
     pub covariance_m2: Option<[[f64; 2]; 2]>,
@@ -642,7 +645,7 @@ impl Localizer {
 
     /// Localizes the photo in `bytes` (JPEG or PNG, checked against `limits`).
     ///
-    /// Errors: undecodable or over-limit photos ([`crate::photo::decode_photo`]),
+    /// Errors: undecodable or over-limit photos ([`crate::imagery::photo::decode_photo`]),
     /// a cancel from `observer`, internal failures. A photo that cannot be
     /// placed is `Ok` with [`LocateStatus::NotLocalized`].
     pub fn locate(
@@ -1440,7 +1443,7 @@ pub const DEWARP_FOCAL_TOLERANCE: f64 = 0.15;
 
 /// The lens of a photo (its metadata `md`, in the displayed orientation)
 /// whose DJI XMP carries a `DewarpData` calibration
-/// ([`crate::photo::DjiXmp::dewarp_data`]): its K (principal point from the
+/// ([`crate::imagery::photo::DjiXmp::dewarp_data`]): its K (principal point from the
 /// photo centre) and OpenCV coefficients, checked by [`Lens::new`].
 ///
 /// `Ok(None)` without such a calibration. `Err(note)` — a sentence saying
@@ -1559,11 +1562,11 @@ fn wrap(deg: f64) -> f64 {
 /// only for positions that are not valid latitude/longitude.
 pub fn horizontal_distance_m(a: LatLon, b: LatLon) -> Option<f64> {
     let ua = to_utm(a).ok()?;
-    match crate::geo::to_utm_in(b, ua.zone) {
+    match crate::geo::projection::to_utm_in(b, ua.zone) {
         Ok(ub) => Some(libm::hypot(ua.easting_m - ub.easting_m, ua.northing_m - ub.northing_m)),
         Err(_) => {
             b.validate().ok()?;
-            Some(crate::geo::great_circle_distance_m(a, b))
+            Some(crate::geo::projection::great_circle_distance_m(a, b))
         }
     }
 }
@@ -1577,8 +1580,8 @@ mod tests {
     fn dji_photo(dewarp: Option<[f64; 9]>, flag: Option<f64>, orientation: u16) -> Photo {
         Photo {
             image: image::RgbImage::new(400, 225),
-            metadata: crate::photo::PhotoMetadata {
-                format: crate::photo::ImageFormat::Jpeg,
+            metadata: crate::imagery::photo::PhotoMetadata {
+                format: crate::imagery::photo::ImageFormat::Jpeg,
                 width: 400,
                 height: 225,
                 orientation,
@@ -1588,7 +1591,7 @@ mod tests {
                 make: Some("DJI".into()),
                 model: Some("FC300S".into()),
                 datetime_original: None,
-                dji: Some(crate::photo::DjiXmp {
+                dji: Some(crate::imagery::photo::DjiXmp {
                     dewarp_data: dewarp,
                     dewarp_flag: flag,
                     ..Default::default()
@@ -1735,8 +1738,10 @@ mod tests {
         assert_eq!(rotations(&p, RotationSearch::Steps(4)), vec![0.0, 90.0, 180.0, 270.0]);
         assert_eq!(rotations(&p, RotationSearch::Auto).len(), DEFAULT_ROTATION_STEPS as usize);
         let mut q = p.clone();
-        q.metadata.dji =
-            Some(crate::photo::DjiXmp { gimbal_yaw_deg: Some(45.0), ..Default::default() });
+        q.metadata.dji = Some(crate::imagery::photo::DjiXmp {
+            gimbal_yaw_deg: Some(45.0),
+            ..Default::default()
+        });
         assert_eq!(rotations(&q, RotationSearch::Auto), vec![45.0, 225.0]);
     }
 
@@ -1750,7 +1755,7 @@ mod tests {
         let cam = Camera::new(4000, 2250, 2340.0, 2340.0, 1999.5, 1124.5).unwrap();
         assert_eq!(scale_prior_m(&p, &cam), None, "no XMP, no prior");
         let dji = |alt, pitch| {
-            Some(crate::photo::DjiXmp {
+            Some(crate::imagery::photo::DjiXmp {
                 relative_altitude_m: alt,
                 gimbal_pitch_deg: pitch,
                 ..Default::default()

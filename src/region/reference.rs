@@ -1,5 +1,5 @@
 //! Reference tiles for a bundle: a georeferenced image cut into tiles
-//! ([`crate::tiling`]), each described by the network ([`crate::features`])
+//! ([`crate::region::tiling`]), each described by the network ([`crate::features::extractor`])
 //! and rendered as a small JPEG for the map.
 //!
 //! Reference imagery often has pixels without data (an orthophoto's
@@ -10,19 +10,19 @@
 //! image pairs: `training/eval_pairs.py --pad-margin`). So no-data pixels are
 //! painted black, as the padding of the training crops is, and no keypoint is
 //! kept within [`NODATA_MARGIN_NET_PX`] network pixels of one — the rule a
-//! photo view's padding already follows ([`crate::views`]). A pixel has no
+//! photo view's padding already follows ([`crate::features::views`]). A pixel has no
 //! data when its alpha is 0, or, in a losslessly coded TIFF that declares a
-//! no-data value (GDAL's `GDAL_NODATA`, [`crate::georef::geotiff_nodata`]),
+//! no-data value (GDAL's `GDAL_NODATA`, [`crate::geo::georef::geotiff_nodata`]),
 //! when every colour band holds that value. A TIFF holding an internal mask
 //! image (GDAL's mask band) is refused: the mask is not read, and ignoring it
 //! would describe its fill as ground.
 
-use crate::bundle::{TileRecord, TilingInfo};
 use crate::error::{Error, Result, ResultExt};
-use crate::features::Extractor;
-use crate::georef::TileGeoref;
-use crate::keypoints::Keypoints;
-use crate::tiling::{crop_georef, plan_tiles, TileRect};
+use crate::features::extractor::Extractor;
+use crate::features::keypoints::Keypoints;
+use crate::geo::georef::TileGeoref;
+use crate::region::bundle::{TileRecord, TilingInfo};
+use crate::region::tiling::{crop_georef, plan_tiles, TileRect};
 use image::{DynamicImage, RgbImage};
 
 /// Largest reference image file read, bytes (1 GiB): twice the `image`
@@ -40,7 +40,7 @@ pub const DISPLAY_JPEG_QUALITY: u8 = 80;
 
 /// No keypoint of a tile lies within this many network pixels of a no-data
 /// pixel (the same margin as a photo view's padding).
-pub const NODATA_MARGIN_NET_PX: f64 = crate::views::VIEW_BORDER_MARGIN_NET_PX;
+pub const NODATA_MARGIN_NET_PX: f64 = crate::features::views::VIEW_BORDER_MARGIN_NET_PX;
 
 /// A tile with a larger share of no-data pixels is left out of the bundle:
 /// its global descriptor would mostly describe the fill.
@@ -166,27 +166,28 @@ fn mask_of<T: Copy + Into<f64>>(
 /// Decodes a reference image (PNG, JPEG, TIFF, ... as the `image` crate
 /// reads them) into RGB pixels and its no-data mask (alpha 0, and for a
 /// losslessly coded TIFF its declared no-data value; a lossy one's is
-/// ignored, see [`crate::georef::NoDataValue::lossy`]). `what` names it in errors.
+/// ignored, see [`crate::geo::georef::NoDataValue::lossy`]). `what` names it in errors.
 ///
 /// Errors: undecodable bytes or a malformed no-data tag ([`Error::BadInput`]);
-/// a TIFF holding an internal mask image ([`crate::georef::tiff_has_mask_image`],
+/// a TIFF holding an internal mask image ([`crate::geo::georef::tiff_has_mask_image`],
 /// [`Error::Unsupported`]: the mask is not read, and its pixels without data
 /// would be described as ground).
 pub fn decode_reference_image(bytes: &[u8], what: &str) -> Result<(RgbImage, Option<NoDataMask>)> {
     let dynamic = image::load_from_memory(bytes)
         .map_err(|e| Error::bad_input(what, format!("cannot decode: {e}")))?;
     let is_tiff = [b"II*\0", b"MM\0*", b"II+\0", b"MM\0+"].iter().any(|m| bytes.starts_with(*m));
-    if is_tiff && crate::georef::tiff_has_mask_image(bytes).context(what)? {
+    if is_tiff && crate::geo::georef::tiff_has_mask_image(bytes).context(what)? {
         return Err(Error::unsupported(
             what,
             format!(
                 "it holds an internal no-data mask (a TIFF mask image, as GDAL writes), which is \
                  not read: its pixels without data would be described as ground. {}",
-                crate::georef::MASK_TO_ALPHA_HINT
+                crate::geo::georef::MASK_TO_ALPHA_HINT
             ),
         ));
     }
-    let declared = if is_tiff { crate::georef::geotiff_nodata(bytes).context(what)? } else { None };
+    let declared =
+        if is_tiff { crate::geo::georef::geotiff_nodata(bytes).context(what)? } else { None };
     let nodata_value = declared.filter(|n| !n.lossy).map(|n| n.value);
     let mask = NoDataMask::of_image(&dynamic, nodata_value);
     Ok((dynamic.to_rgb8(), mask))
@@ -374,10 +375,10 @@ mod tests {
         let entry = [3u8, 1, 3, 0, 1, 0, 0, 0];
         let at = jpeg.windows(8).position(|x| x == entry).expect("Compression entry") + 8;
         jpeg[at] = 7;
-        let declared = crate::georef::geotiff_nodata(&jpeg).unwrap();
-        assert_eq!(declared, Some(crate::georef::NoDataValue { value: 0.0, lossy: true }));
-        let plain = crate::georef::geotiff_nodata(&rgb_tiff(w, h, &px, Some(" 0 "))).unwrap();
-        assert_eq!(plain, Some(crate::georef::NoDataValue { value: 0.0, lossy: false }));
+        let declared = crate::geo::georef::geotiff_nodata(&jpeg).unwrap();
+        assert_eq!(declared, Some(crate::geo::georef::NoDataValue { value: 0.0, lossy: true }));
+        let plain = crate::geo::georef::geotiff_nodata(&rgb_tiff(w, h, &px, Some(" 0 "))).unwrap();
+        assert_eq!(plain, Some(crate::geo::georef::NoDataValue { value: 0.0, lossy: false }));
         // A PNG of the same pixels has no tag to read.
         let mut png = std::io::Cursor::new(Vec::new());
         RgbImage::from_raw(w, h, px).unwrap().write_to(&mut png, image::ImageFormat::Png).unwrap();
@@ -399,19 +400,21 @@ mod tests {
 
     #[test]
     fn a_tiff_with_an_internal_mask_is_refused_as_unsupported_and_one_with_an_overview_is_not() {
-        let masked = tiff_with_second_image(crate::georef::TIFF_SUBFILE_MASK);
-        assert!(crate::georef::tiff_has_mask_image(&masked).unwrap());
+        let masked = tiff_with_second_image(crate::geo::georef::TIFF_SUBFILE_MASK);
+        assert!(crate::geo::georef::tiff_has_mask_image(&masked).unwrap());
         let e = decode_reference_image(&masked, "ortho.tif").unwrap_err();
         assert_eq!(e.kind(), crate::error::ErrorKind::Unsupported, "{e}");
         assert!(e.to_string().contains("ortho.tif") && e.to_string().contains("alpha"), "{e}");
         let overview = tiff_with_second_image(1);
-        assert!(!crate::georef::tiff_has_mask_image(&overview).unwrap());
+        assert!(!crate::geo::georef::tiff_has_mask_image(&overview).unwrap());
         let (img, mask) = decode_reference_image(&overview, "ortho.tif").unwrap();
         assert_eq!((img.dimensions(), mask.is_none()), ((8, 6), true));
-        assert!(!crate::georef::tiff_has_mask_image(&rgb_tiff(8, 6, &[1u8; 144], None)).unwrap());
+        assert!(
+            !crate::geo::georef::tiff_has_mask_image(&rgb_tiff(8, 6, &[1u8; 144], None)).unwrap()
+        );
         // Cut short anywhere, the scan answers or errs; it never panics.
         for n in 0..masked.len() {
-            let _ = crate::georef::tiff_has_mask_image(&masked[..n]);
+            let _ = crate::geo::georef::tiff_has_mask_image(&masked[..n]);
         }
     }
 

@@ -1,0 +1,12 @@
+//! A region: reference imagery cut into tiles, described by the network, and
+//! stored as a bundle.
+//!
+//! * [`tiling`]: cutting large orthophotos into overlapping reference tiles.
+//! * [`reference`](mod@reference): reference tiles for a bundle — cut, described
+//!   by the network, map JPEG.
+//! * [`bundle`]: the versioned region bundle file (format v2: indexed, read
+//!   lazily, checked per block; v1 still opens).
+
+pub mod bundle;
+pub mod reference;
+pub mod tiling;
