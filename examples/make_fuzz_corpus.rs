@@ -11,7 +11,7 @@
 use std::path::Path;
 
 use skyloc::geo::georef::{Crs, GeoTransform, TileGeoref};
-use skyloc::region::bundle::{write_bundle, ModelIdentity, TileRecord, TilingInfo};
+use skyloc::region::bundle::{write_bundle, ModelIdentity, TileInput, TilingInfo};
 
 /// Named seed files of one target.
 type Seeds = Vec<(&'static str, Vec<u8>)>;
@@ -570,7 +570,7 @@ fn bundle_seeds() -> Seeds {
         .unwrap();
         let descriptors: Vec<f32> =
             (0..n * 4).map(|k| if k % 4 == (k / 4) % 4 { 1.0 } else { 0.0 }).collect();
-        TileRecord {
+        TileInput {
             region: region.into(),
             georef,
             network_gsd_m: 0.7,

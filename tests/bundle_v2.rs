@@ -14,7 +14,7 @@ use skyloc::geo::georef::{parse_sidecar_json, TileGeoref};
 use skyloc::imagery::photo::Limits;
 use skyloc::pipeline::localize::{Localizer, LocateOptions, Silent};
 use skyloc::region::bundle::{
-    upgrade_v1, v1, v2, write_bundle, Bundle, BundleLimits, BundleWriter, Counting, TileRecord,
+    upgrade_v1, v1, v2, write_bundle, Bundle, BundleLimits, BundleWriter, Counting, TileInput,
     TilingInfo,
 };
 use skyloc::region::reference::{decode_reference_image, describe_reference_image};
@@ -33,8 +33,8 @@ fn tiling() -> TilingInfo {
 }
 
 /// The Brighton orthophoto's tiles, described once.
-fn records() -> &'static [TileRecord] {
-    static R: OnceLock<Vec<TileRecord>> = OnceLock::new();
+fn records() -> &'static [TileInput] {
+    static R: OnceLock<Vec<TileInput>> = OnceLock::new();
     R.get_or_init(|| {
         let ortho = data::read("brighton-beach/reference/orthophoto.png");
         let sidecar = data::read("brighton-beach/reference/orthophoto_georef.json");
@@ -93,7 +93,7 @@ fn opening_a_real_bundle_reads_its_index_and_a_locate_reads_only_reranked_tiles(
     let src = Arc::new(Counting::new(new.clone()));
     let bundle = Bundle::open(Box::new(src.clone()), &BundleLimits::default()).unwrap();
     let at_open = src.bytes_read();
-    let header = v2::Header::decode(new[..64].try_into().unwrap()).unwrap();
+    let header = v2::OnDiskHeader::decode(new[..64].try_into().unwrap()).unwrap();
     assert_eq!(at_open, v2::HEADER_BYTES + header.index_len, "the header and the index, once");
     let loc = Localizer::new(extractor(), bundle).unwrap();
     assert_eq!(src.bytes_read(), at_open, "the localizer needs only the index");

@@ -839,7 +839,7 @@ fn tile_sides_outside_the_accepted_range_and_zero_keypoints_are_refused() {
 fn v1_bundle(n: usize) -> (Vec<u8>, skyloc::region::bundle::ModelIdentity) {
     use skyloc::geo::georef::{Crs, GeoTransform, TileGeoref};
     use skyloc::geo::projection::UtmZone;
-    use skyloc::region::bundle::{ModelIdentity, TileRecord, TilingInfo};
+    use skyloc::region::bundle::{ModelIdentity, TileInput, TilingInfo};
     let model = ModelIdentity {
         sha256: "0".repeat(64),
         name: "synthetic".into(),
@@ -847,7 +847,7 @@ fn v1_bundle(n: usize) -> (Vec<u8>, skyloc::region::bundle::ModelIdentity) {
         descriptor_dim: 4,
         global_dim: 3,
     };
-    let records: Vec<TileRecord> = (0..n)
+    let records: Vec<TileInput> = (0..n)
         .map(|i| {
             let x0 = 500_000.0 + 50.0 * i as f64;
             let t = GeoTransform::new(
@@ -859,7 +859,7 @@ fn v1_bundle(n: usize) -> (Vec<u8>, skyloc::region::bundle::ModelIdentity) {
             )
             .unwrap();
             let kp = 3 + i;
-            TileRecord {
+            TileInput {
                 region: "synthetic".into(),
                 georef: TileGeoref::new(format!("tile{i}"), 200, 200, t).unwrap(),
                 network_gsd_m: 100.0 / 224.0,

@@ -27,7 +27,7 @@ use skyloc::pipeline::localize::{
     DEFAULT_ROTATION_STEPS, MIN_CONFIRMING_TILES,
 };
 use skyloc::pipeline::metrics::{camera_centre, pose_error};
-use skyloc::region::bundle::{write_bundle, Bundle, BundleLimits, TileRecord, TilingInfo};
+use skyloc::region::bundle::{write_bundle, Bundle, BundleLimits, TileInput, TilingInfo};
 use skyloc::region::reference::{
     decode_reference_image, describe_reference_image, NODATA_MARGIN_NET_PX,
 };
@@ -91,7 +91,7 @@ fn tile_records(
     region: &str,
     side_m: f64,
     options: &RegionOptions,
-) -> Vec<TileRecord> {
+) -> Vec<TileInput> {
     let ex = extractor();
     let dir = data::data_dir().join(rel_dir);
     let folder = load_region_folder_with(&dir, options).unwrap();
@@ -497,7 +497,7 @@ fn transparent_reference_pixels_give_no_keypoints() {
     let (img, nodata) = decode_reference_image(png.get_ref(), "orthophoto").unwrap();
     assert!(nodata.is_some());
     let tiling = TilingInfo::new(DEFAULT_TILE_SIDE_M, DEFAULT_TILE_OVERLAP, 512);
-    let near_nodata = |records: &[skyloc::region::bundle::TileRecord]| {
+    let near_nodata = |records: &[skyloc::region::bundle::TileInput]| {
         let mut near = 0;
         for r in records {
             let origin = r.georef.name.rsplit('@').next().unwrap();

@@ -21,7 +21,7 @@ use crate::error::{Error, Result, ResultExt};
 use crate::features::extractor::Extractor;
 use crate::features::keypoints::Keypoints;
 use crate::geo::georef::TileGeoref;
-use crate::region::bundle::{TileRecord, TilingInfo};
+use crate::region::bundle::{TileInput, TilingInfo};
 use crate::region::tiling::{crop_georef, plan_tiles, TileRect};
 use image::{DynamicImage, RgbImage};
 
@@ -249,7 +249,7 @@ pub fn describe_reference_image(
     region: &str,
     stem: &str,
     tiling: &TilingInfo,
-) -> Result<Vec<TileRecord>> {
+) -> Result<Vec<TileInput>> {
     let sizes_agree = image.dimensions() == (georef.width, georef.height)
         && nodata.is_none_or(|m| (m.width, m.height) == image.dimensions());
     if !sizes_agree {
@@ -272,7 +272,7 @@ pub fn describe_reference_image(
         f.keypoints =
             keep_away_from_nodata(f.keypoints, nodata, &rect, radius, tiling.max_keypoints);
         let side_m = f64::from(rect.width.max(rect.height)) * gsd;
-        out.push(TileRecord {
+        out.push(TileInput {
             region: region.to_owned(),
             georef: crop_georef(georef, &rect, name.clone())?,
             network_gsd_m: side_m / f64::from(extractor.input_size().0),

@@ -51,9 +51,11 @@ fn read_segment(bytes: &[u8], mut pos: usize) -> Result<(usize, Option<Segment<'
     pos += 1;
     match marker {
         0x01 | 0xD0..=0xD7 => return Ok((pos, None)),
-        0x00 | 0xD8 | 0xD9 => return Err(jpeg_bad(format!(
+        0x00 | 0xD8 | 0xD9 => {
+            return Err(jpeg_bad(format!(
             "corrupt: unexpected marker 0xFF{marker:02X} at byte {marker_at} before the image data"
-        ))),
+        )))
+        }
         _ => {}
     }
     let Some(len) = be_u16(bytes, pos) else {

@@ -265,9 +265,11 @@ impl TilingInfo {
     }
 }
 
-/// Everything about one tile that goes into a bundle.
+/// Everything about one tile handed to the writer ([`write_bundle`],
+/// [`BundleWriter::add_tile`]), in memory; its on-disk form is a
+/// [`v2::OnDiskRecord`] and its blocks, and an opened bundle's is a [`TileEntry`].
 #[derive(Clone, Debug, PartialEq)]
-pub struct TileRecord {
+pub struct TileInput {
     /// Region name.
     pub region: String,
     /// Georeference of the tile image.
@@ -288,7 +290,7 @@ pub struct TileRecord {
     pub image_mime: String,
 }
 
-/// What an opened bundle knows about one tile without reading its blocks.
+/// A loaded tile: what an opened bundle knows about it without reading its blocks.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TileEntry {
     /// Region the tile belongs to (the source folder's name).
@@ -368,7 +370,7 @@ impl GlobalCoding {
 pub fn write_bundle(
     model: &ModelIdentity,
     tiling: &TilingInfo,
-    tiles: &[TileRecord],
+    tiles: &[TileInput],
 ) -> Result<Vec<u8>> {
     let mut w = BundleWriter::new(std::io::Cursor::new(Vec::new()), model, tiling)?;
     for t in tiles {
@@ -764,7 +766,7 @@ fn repeated(first: usize, first_name: &str, id: usize, name: &str) -> Error {
 
 /// The writer's checks of one record against the model: counts, finite
 /// values, a positive GSD, a valid georeference. `what` names the tile.
-fn check_record(t: &TileRecord, model: &ModelIdentity, what: &str) -> Result<()> {
+fn check_record(t: &TileInput, model: &ModelIdentity, what: &str) -> Result<()> {
     let n = t.keypoints.len();
     if t.global.len() != model.global_dim {
         return Err(Error::bad_input(
@@ -877,8 +879,8 @@ pub(crate) mod tests {
     }
 
     /// A tile at the same place for every name (features differ by `n`).
-    pub(crate) fn record(name: &str, n: usize) -> TileRecord {
-        TileRecord {
+    pub(crate) fn record(name: &str, n: usize) -> TileInput {
+        TileInput {
             region: "r".into(),
             georef: TileGeoref {
                 name: name.into(),
@@ -904,7 +906,7 @@ pub(crate) mod tests {
 
     /// `count` tiles side by side in two regions, each with its own
     /// features, global descriptor and image.
-    pub(crate) fn grid(count: usize) -> Vec<TileRecord> {
+    pub(crate) fn grid(count: usize) -> Vec<TileInput> {
         (0..count)
             .map(|i| {
                 let mut r = record(&format!("t@{i}"), 3 + i % 5);

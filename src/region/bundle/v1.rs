@@ -11,7 +11,7 @@
 //! | 8 | magic [`MAGIC`] |
 //! | 4 | `u32` format version, 1 |
 //! | 4 | `u32` header length `H` |
-//! | `H` | header, UTF-8 JSON ([`Header`]) |
+//! | `H` | header, UTF-8 JSON ([`OnDiskHeader`]) |
 //! | `P` | payload, `P = header.payload_bytes`; per tile at its offsets: global descriptor `f32 × G`, keypoints `f32 × 2n` (x, y in the tile image's pixels, crate convention), scores `f32 × n`, descriptors `i8 × n·D`, image bytes |
 //! | 32 | SHA-256 of every preceding byte |
 //!
@@ -20,7 +20,7 @@
 
 use super::{
     check_repeated, decode_features, f32s, quantize, BundleLimits, ModelIdentity, TileEntry,
-    TileFeatures, TileRecord, TilingInfo, FORMAT_NAME, MAGIC,
+    TileFeatures, TileInput, TilingInfo, FORMAT_NAME, MAGIC,
 };
 use crate::error::{excerpt, json_reason, Error, Result, ResultExt};
 use crate::geo::georef::TileGeoref;
@@ -36,9 +36,9 @@ const PREFIX_BYTES: usize = 16;
 /// Bytes of the trailing SHA-256.
 const DIGEST_BYTES: usize = 32;
 
-/// One tile's header entry.
+/// One tile's entry in the on-disk JSON header.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Entry {
+pub struct OnDiskEntry {
     /// Region the tile belongs to (the source folder's name).
     pub region: String,
     /// The tile's georeference; keypoints are in its `width × height` pixels.
@@ -63,9 +63,9 @@ pub struct Entry {
     pub image_bytes: u64,
 }
 
-/// The JSON header.
+/// The on-disk JSON header.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Header {
+pub struct OnDiskHeader {
     /// Always `"skyloc-bundle"`.
     pub format: String,
     /// The model the features were computed with.
@@ -75,7 +75,7 @@ pub struct Header {
     /// How the tiles were cut.
     pub tiling: TilingInfo,
     /// One entry per tile; tile ids are indices into this list.
-    pub tiles: Vec<Entry>,
+    pub tiles: Vec<OnDiskEntry>,
     /// Payload length in bytes.
     pub payload_bytes: u64,
 }
@@ -86,7 +86,7 @@ pub struct Header {
 /// Errors ([`Error::BadInput`]): a tile whose descriptor counts disagree with
 /// its keypoints or with `model`'s dimensions, non-finite values, or the same
 /// imagery twice.
-pub fn write(model: &ModelIdentity, tiling: &TilingInfo, tiles: &[TileRecord]) -> Result<Vec<u8>> {
+pub fn write(model: &ModelIdentity, tiling: &TilingInfo, tiles: &[TileInput]) -> Result<Vec<u8>> {
     super::check_no_repeated_tile(
         tiles.iter().map(|t| (&t.georef, t.keypoints.as_slice(), t.descriptors.as_slice())),
     )?;
@@ -112,7 +112,7 @@ pub fn write(model: &ModelIdentity, tiling: &TilingInfo, tiles: &[TileRecord]) -
         payload.extend(t.descriptors.iter().map(|&v| quantize(v) as u8));
         let image_offset = payload.len() as u64;
         payload.extend_from_slice(&t.image);
-        entries.push(Entry {
+        entries.push(OnDiskEntry {
             region: t.region.clone(),
             georef: t.georef.clone(),
             network_gsd_m: t.network_gsd_m,
@@ -126,7 +126,7 @@ pub fn write(model: &ModelIdentity, tiling: &TilingInfo, tiles: &[TileRecord]) -
             image_bytes: t.image.len() as u64,
         });
     }
-    let header = Header {
+    let header = OnDiskHeader {
         format: FORMAT_NAME.into(),
         model: model.clone(),
         regions,
@@ -159,7 +159,7 @@ pub fn seal(body: &[u8]) -> Vec<u8> {
 /// A version-1 bundle, decoded whole.
 #[derive(Clone, Debug)]
 pub(crate) struct Loaded {
-    pub header: Header,
+    pub header: OnDiskHeader,
     pub entries: Vec<TileEntry>,
     pub globals: Vec<f32>,
     pub features: Vec<Arc<TileFeatures>>,
@@ -169,7 +169,10 @@ pub(crate) struct Loaded {
 /// The header and payload of version-1 `bytes`, after the checks of the
 /// whole file: size, magic, version, digest, header JSON, payload length,
 /// dimensions and tile count against `limits`, sections against the payload.
-pub(crate) fn split<'a>(bytes: &'a [u8], limits: &BundleLimits) -> Result<(Header, &'a [u8])> {
+pub(crate) fn split<'a>(
+    bytes: &'a [u8],
+    limits: &BundleLimits,
+) -> Result<(OnDiskHeader, &'a [u8])> {
     let len = bytes.len() as u64;
     if len > limits.max_bytes {
         return Err(Error::limit("bytes", limits.max_bytes, len));
@@ -199,7 +202,7 @@ pub(crate) fn split<'a>(bytes: &'a [u8], limits: &BundleLimits) -> Result<(Heade
     let json = body
         .get(PREFIX_BYTES..header_end)
         .ok_or_else(|| Error::bad_input("header", "runs past the end of the file"))?;
-    let header: Header =
+    let header: OnDiskHeader =
         serde_json::from_slice(json).map_err(|e| Error::bad_input("header", json_reason(&e)))?;
     if header.format != FORMAT_NAME {
         return Err(Error::bad_input(
@@ -234,7 +237,7 @@ pub(crate) fn split<'a>(bytes: &'a [u8], limits: &BundleLimits) -> Result<(Heade
 }
 
 /// Decodes every tile of a [`split`] bundle and refuses repeated imagery.
-pub(crate) fn load(header: Header, payload: &[u8], limits: &BundleLimits) -> Result<Loaded> {
+pub(crate) fn load(header: OnDiskHeader, payload: &[u8], limits: &BundleLimits) -> Result<Loaded> {
     let (d, g) = (header.model.descriptor_dim, header.model.global_dim);
     let n_tiles = header.tiles.len();
     let mut entries = Vec::with_capacity(n_tiles);
@@ -270,7 +273,7 @@ pub(crate) fn load(header: Header, payload: &[u8], limits: &BundleLimits) -> Res
 /// (keypoints, scores, descriptors, as stored) and the image bytes.
 pub(crate) fn raw_sections<'a>(
     payload: &'a [u8],
-    e: &Entry,
+    e: &OnDiskEntry,
     d: usize,
     g: usize,
 ) -> Result<(&'a [u8], Vec<u8>, &'a [u8])> {
@@ -288,7 +291,7 @@ pub(crate) fn raw_sections<'a>(
 /// payload holds: sections of a written bundle never overlap, and entries
 /// that share sections would make a small file expand into gigabytes of
 /// decoded tiles.
-fn check_sections_fit(entries: &[Entry], d: usize, g: usize, payload: usize) -> Result<()> {
+fn check_sections_fit(entries: &[OnDiskEntry], d: usize, g: usize, payload: usize) -> Result<()> {
     let mut claimed: u128 = 0;
     for e in entries {
         let n = e.keypoints as u128;
@@ -308,7 +311,7 @@ fn check_sections_fit(entries: &[Entry], d: usize, g: usize, payload: usize) -> 
 
 fn read_tile<'a>(
     payload: &'a [u8],
-    e: &Entry,
+    e: &OnDiskEntry,
     d: usize,
     g: usize,
     limits: &BundleLimits,
@@ -403,7 +406,7 @@ mod tests {
     }
 
     /// An unsealed version-1 body: prefix, `header` as JSON, then `payload` parts.
-    fn body(header: &Header, payload: &[&[u8]]) -> Vec<u8> {
+    fn body(header: &OnDiskHeader, payload: &[&[u8]]) -> Vec<u8> {
         let json = serde_json::to_vec(header).unwrap();
         let mut out = Vec::new();
         out.extend_from_slice(&MAGIC);
@@ -418,8 +421,8 @@ mod tests {
     fn v1_a_consistent_but_lying_header_is_rejected_by_field() {
         let bytes = write(&model(), &tiling(), &[record("a", 3)]).unwrap();
         let hl = u32::from_le_bytes([bytes[12], bytes[13], bytes[14], bytes[15]]) as usize;
-        let header: Header = serde_json::from_slice(&bytes[16..16 + hl]).unwrap();
-        let with = |edit: &dyn Fn(&mut Entry)| {
+        let header: OnDiskHeader = serde_json::from_slice(&bytes[16..16 + hl]).unwrap();
+        let with = |edit: &dyn Fn(&mut OnDiskEntry)| {
             let mut header = header.clone();
             edit(&mut header.tiles[0]);
             seal(&body(&header, &[&bytes[16 + hl..bytes.len() - 32]]))
@@ -444,7 +447,7 @@ mod tests {
         let bytes = write(&model(), &tiling(), std::slice::from_ref(&a)).unwrap();
         // Write a twin past the writer's own refusal: splice a second entry in.
         let hl = u32::from_le_bytes([bytes[12], bytes[13], bytes[14], bytes[15]]) as usize;
-        let mut header: Header = serde_json::from_slice(&bytes[16..16 + hl]).unwrap();
+        let mut header: OnDiskHeader = serde_json::from_slice(&bytes[16..16 + hl]).unwrap();
         let payload = &bytes[16 + hl..bytes.len() - 32];
         let mut e = header.tiles[0].clone();
         e.georef.name = "a-copy".into();

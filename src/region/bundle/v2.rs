@@ -1,14 +1,14 @@
 //! Format version 2: blocks then an index, read lazily, checked per block.
 //! The layout and the reasons for it are in the [parent module's
-//! docs](super); this module holds its codec: the [`Header`], the index's
-//! [`IndexJson`] and tile [`Record`]s, the streaming [`BundleWriter`] and the
+//! docs](super); this module holds its codec: the [`OnDiskHeader`], the index's
+//! [`IndexJson`] and tile [`OnDiskRecord`]s, the streaming [`BundleWriter`] and the
 //! reader behind [`Bundle::open`].
 
 use super::cache::{CacheStats, Lru};
 use super::{
     check_dims, check_gsd, check_record, check_repeated, decode_features, f32s, georef_key,
     quantize, repeated, Bundle, BundleLimits, ByteSource, GeorefKey, GlobalCoding, ModelIdentity,
-    Store, TileEntry, TileFeatures, TileRecord, TilingInfo, FORMAT_NAME, MAGIC,
+    Store, TileEntry, TileFeatures, TileInput, TilingInfo, FORMAT_NAME, MAGIC,
 };
 use crate::error::{excerpt, json_reason, Error, Result, ResultExt};
 use crate::geo::georef::{Crs, GeoTransform, TileGeoref};
@@ -26,7 +26,7 @@ pub const HEADER_BYTES: u64 = 64;
 /// Bytes of one tile record in the index's tile table.
 pub const RECORD_BYTES: usize = 128;
 
-/// Image MIME types and their codes in a [`Record`].
+/// Image MIME types and their codes in an [`OnDiskRecord`].
 const MIMES: [(u32, &str); 2] = [(1, "image/jpeg"), (2, "image/png")];
 
 /// The record code of an image MIME type.
@@ -61,9 +61,9 @@ fn put(b: &mut [u8], at: usize, v: &[u8]) {
     b[at..at + v.len()].copy_from_slice(v);
 }
 
-/// The fixed 64-byte header.
+/// The fixed 64-byte on-disk header.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct Header {
+pub struct OnDiskHeader {
     /// Feature flags; 0 (none is defined).
     pub flags: u32,
     /// Where the index starts.
@@ -78,7 +78,7 @@ pub struct Header {
     pub blocks_len: u64,
 }
 
-impl Header {
+impl OnDiskHeader {
     /// The header's 64 bytes, its CRC-32 in the last four.
     pub fn encode(&self) -> [u8; HEADER_BYTES as usize] {
         let mut b = [0u8; HEADER_BYTES as usize];
@@ -99,7 +99,7 @@ impl Header {
     ///
     /// Errors: [`Error::BadInput`] for another file or a damaged header,
     /// [`Error::Unsupported`] for another version or unknown flags.
-    pub fn decode(b: &[u8; HEADER_BYTES as usize]) -> Result<Header> {
+    pub fn decode(b: &[u8; HEADER_BYTES as usize]) -> Result<OnDiskHeader> {
         if b[..8] != MAGIC {
             return Err(Error::bad_input("magic", "this is not a skyloc region bundle"));
         }
@@ -117,7 +117,7 @@ impl Header {
                 format!("{flags:#x}: this build knows no flags"),
             ));
         }
-        Ok(Header {
+        Ok(OnDiskHeader {
             flags,
             index_offset: u64_at(b, 16),
             index_len: u64_at(b, 24),
@@ -179,9 +179,9 @@ impl Span {
     }
 }
 
-/// One tile's fixed-size record in the tile table.
+/// One tile's fixed-size on-disk record in the tile table.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Record {
+pub struct OnDiskRecord {
     /// EPSG code of the CRS, 0 for a local metric frame.
     pub epsg: u32,
     /// Width, pixels.
@@ -214,7 +214,7 @@ pub struct Record {
     pub image: Span,
 }
 
-impl Record {
+impl OnDiskRecord {
     /// The record's bytes (reserved bytes 0).
     pub fn encode(&self) -> [u8; RECORD_BYTES] {
         let mut b = [0u8; RECORD_BYTES];
@@ -242,8 +242,8 @@ impl Record {
 
     /// Parses a record's bytes (the fields are checked by the reader, which
     /// knows the file).
-    pub fn decode(b: &[u8; RECORD_BYTES]) -> Record {
-        Record {
+    pub fn decode(b: &[u8; RECORD_BYTES]) -> OnDiskRecord {
+        OnDiskRecord {
             epsg: u32_at(b, 0),
             width: u32_at(b, 4),
             height: u32_at(b, 8),
@@ -280,6 +280,17 @@ pub(crate) struct Encoded<'a> {
     pub image_mime: &'a str,
 }
 
+impl Encoded<'_> {
+    /// The features block's keypoints, scores and descriptors (its length
+    /// already checked against the keypoint count).
+    fn sections(&self) -> (&[u8], &[u8], &[u8]) {
+        let n = self.keypoints;
+        let (xy, rest) = self.block.split_at(8 * n);
+        let (scores, q) = rest.split_at(4 * n);
+        (xy, scores, q)
+    }
+}
+
 fn output_error(e: &std::io::Error) -> Error {
     Error::io("region bundle output", e)
 }
@@ -290,7 +301,7 @@ fn output_error(e: &std::io::Error) -> Error {
 ///
 /// ```
 /// # use skyloc::region::bundle::{BundleWriter, ModelIdentity, TilingInfo};
-/// # fn demo(model: &ModelIdentity, tiles: &[skyloc::region::bundle::TileRecord]) -> skyloc::Result<()> {
+/// # fn demo(model: &ModelIdentity, tiles: &[skyloc::region::bundle::TileInput]) -> skyloc::Result<()> {
 /// let mut w = BundleWriter::new(std::io::Cursor::new(Vec::new()), model, &TilingInfo::new(100.0, 0.5, 512))?;
 /// for t in tiles {
 ///     w.add_tile(t)?;
@@ -308,7 +319,7 @@ pub struct BundleWriter<W: Write + Seek> {
     tiling: TilingInfo,
     coding: GlobalCoding,
     regions: Vec<String>,
-    records: Vec<Record>,
+    records: Vec<OnDiskRecord>,
     names: Vec<u8>,
     globals: Vec<f32>,
     /// Per place, the tiles there and the SHA-256 of their keypoints and
@@ -355,7 +366,7 @@ impl<W: Write + Seek> BundleWriter<W> {
     /// Writes tile `t`'s blocks; returns its tile id.
     ///
     /// Errors: as [`super::write_bundle`]; the bundle is unusable after one.
-    pub fn add_tile(&mut self, t: &TileRecord) -> Result<usize> {
+    pub fn add_tile(&mut self, t: &TileInput) -> Result<usize> {
         let what = format!("bundle tile {} ({})", self.records.len(), t.georef.name);
         check_record(t, &self.model, &what)?;
         let n = t.keypoints.len();
@@ -383,70 +394,9 @@ impl<W: Write + Seek> BundleWriter<W> {
     pub(crate) fn add_encoded(&mut self, t: Encoded<'_>) -> Result<usize> {
         let id = self.records.len();
         let what = format!("bundle tile {id} ({})", t.georef.name);
-        let (d, g) = (self.model.descriptor_dim, self.model.global_dim);
-        if t.global.len() != g {
-            return Err(Error::bad_input(
-                &what,
-                format!("global descriptor has {} values, the model {g}", t.global.len()),
-            ));
-        }
-        if !t.global.iter().all(|v| v.is_finite()) {
-            return Err(Error::bad_input(&what, "a value is not finite"));
-        }
-        if self.coding == GlobalCoding::F16 {
-            if let Some(v) = t.global.iter().find(|v| v.abs() > f32::from(half::f16::MAX)) {
-                return Err(Error::bad_input(
-                    &what,
-                    format!("global descriptor value {v} does not fit f16"),
-                ));
-            }
-        }
-        check_gsd(t.network_gsd_m).context(&what)?;
-        t.georef.validate().context(&what)?;
-        let n = t.keypoints;
-        let n32 =
-            u32::try_from(n).map_err(|_| Error::limit(&what, u64::from(u32::MAX), n as u64))?;
-        if t.block.len() as u128 != features_len(n as u64, d) {
-            return Err(Error::internal(
-                &what,
-                format!("a features block of {} bytes for {n} keypoints", t.block.len()),
-            ));
-        }
-        let (xy, rest) = t.block.split_at(8 * n);
-        let (scores, q) = rest.split_at(4 * n);
-        // What the reader will refuse is refused now: keypoints that are not
-        // finite as f32, all-zero descriptors.
-        decode_features(xy, scores, q, d).context(&what)?;
-        let mime = mime_code(t.image_mime).ok_or_else(|| {
-            Error::unsupported(
-                &what,
-                format!("image type {:?}: a bundle stores image/jpeg or image/png", t.image_mime),
-            )
-        })?;
-        if n > 0 {
-            let mut h = Sha256::new();
-            h.update(xy);
-            h.update(q);
-            let digest: [u8; 32] = h.finalize().into();
-            let same_place = self.seen.entry(georef_key(t.georef)).or_default();
-            if let Some(&(first, _)) = same_place.iter().find(|(_, s)| *s == digest) {
-                let r = self.records[first];
-                let name = self
-                    .names
-                    .get(r.name_offset as usize..(r.name_offset + u64::from(r.name_len)) as usize)
-                    .map(String::from_utf8_lossy)
-                    .unwrap_or_default();
-                return Err(repeated(first, &name, id, &t.georef.name));
-            }
-            same_place.push((id, digest));
-        }
-        let region = match self.regions.iter().position(|r| r == t.region) {
-            Some(i) => i,
-            None => {
-                self.regions.push(t.region.to_owned());
-                self.regions.len() - 1
-            }
-        };
+        let (keypoints, image_mime) = self.check_encoded(&t, &what)?;
+        self.check_not_repeated(&t, id)?;
+        let region = self.region_index(t.region);
         let name = t.georef.name.as_bytes();
         let name_len = u32::try_from(name.len())
             .map_err(|_| Error::bad_input(&what, "the tile's name is longer than 4 GiB"))?;
@@ -457,7 +407,7 @@ impl<W: Write + Seek> BundleWriter<W> {
             Span { offset: self.at, len: t.image.len() as u64, crc32: crc32fast::hash(t.image) };
         self.write(t.image)?;
         let tr = &t.georef.transform;
-        self.records.push(Record {
+        self.records.push(OnDiskRecord {
             epsg: tr.crs.epsg().unwrap_or(0),
             width: t.georef.width,
             height: t.georef.height,
@@ -467,8 +417,8 @@ impl<W: Write + Seek> BundleWriter<W> {
             pixel_width: tr.pixel_width,
             pixel_height: tr.pixel_height,
             network_gsd_m: t.network_gsd_m,
-            keypoints: n32,
-            image_mime: mime,
+            keypoints,
+            image_mime,
             name_offset: self.names.len() as u64,
             name_len,
             features,
@@ -477,6 +427,87 @@ impl<W: Write + Seek> BundleWriter<W> {
         self.names.extend_from_slice(name);
         self.globals.extend_from_slice(&t.global);
         Ok(id)
+    }
+
+    /// Refuses what the reader would refuse; returns the keypoint count and
+    /// the image MIME code of the tile's record.
+    fn check_encoded(&self, t: &Encoded<'_>, what: &str) -> Result<(u32, u32)> {
+        let (d, g) = (self.model.descriptor_dim, self.model.global_dim);
+        if t.global.len() != g {
+            return Err(Error::bad_input(
+                what,
+                format!("global descriptor has {} values, the model {g}", t.global.len()),
+            ));
+        }
+        if !t.global.iter().all(|v| v.is_finite()) {
+            return Err(Error::bad_input(what, "a value is not finite"));
+        }
+        if self.coding == GlobalCoding::F16 {
+            if let Some(v) = t.global.iter().find(|v| v.abs() > f32::from(half::f16::MAX)) {
+                return Err(Error::bad_input(
+                    what,
+                    format!("global descriptor value {v} does not fit f16"),
+                ));
+            }
+        }
+        check_gsd(t.network_gsd_m).context(what)?;
+        t.georef.validate().context(what)?;
+        let n = t.keypoints;
+        let n32 =
+            u32::try_from(n).map_err(|_| Error::limit(what, u64::from(u32::MAX), n as u64))?;
+        if t.block.len() as u128 != features_len(n as u64, d) {
+            return Err(Error::internal(
+                what,
+                format!("a features block of {} bytes for {n} keypoints", t.block.len()),
+            ));
+        }
+        let (xy, scores, q) = t.sections();
+        // What the reader will refuse is refused now: keypoints that are not
+        // finite as f32, all-zero descriptors.
+        decode_features(xy, scores, q, d).context(what)?;
+        let mime = mime_code(t.image_mime).ok_or_else(|| {
+            Error::unsupported(
+                what,
+                format!("image type {:?}: a bundle stores image/jpeg or image/png", t.image_mime),
+            )
+        })?;
+        Ok((n32, mime))
+    }
+
+    /// Refuses a tile whose place, keypoints and descriptors equal an earlier
+    /// tile's (the same imagery twice), and remembers this one's.
+    fn check_not_repeated(&mut self, t: &Encoded<'_>, id: usize) -> Result<()> {
+        if t.keypoints == 0 {
+            return Ok(());
+        }
+        let (xy, _, q) = t.sections();
+        let mut h = Sha256::new();
+        h.update(xy);
+        h.update(q);
+        let digest: [u8; 32] = h.finalize().into();
+        let same_place = self.seen.entry(georef_key(t.georef)).or_default();
+        if let Some(&(first, _)) = same_place.iter().find(|(_, s)| *s == digest) {
+            let r = self.records[first];
+            let name = self
+                .names
+                .get(r.name_offset as usize..(r.name_offset + u64::from(r.name_len)) as usize)
+                .map(String::from_utf8_lossy)
+                .unwrap_or_default();
+            return Err(repeated(first, &name, id, &t.georef.name));
+        }
+        same_place.push((id, digest));
+        Ok(())
+    }
+
+    /// The index of `region` in the regions list, added when new.
+    fn region_index(&mut self, region: &str) -> usize {
+        match self.regions.iter().position(|r| r == region) {
+            Some(i) => i,
+            None => {
+                self.regions.push(region.to_owned());
+                self.regions.len() - 1
+            }
+        }
     }
 
     fn write(&mut self, bytes: &[u8]) -> Result<()> {
@@ -529,7 +560,7 @@ impl<W: Write + Seek> BundleWriter<W> {
                 .for_each(|v| index.extend_from_slice(&half::f16::from_f32(*v).to_le_bytes())),
         }
         let index_offset = self.at;
-        let header = Header {
+        let header = OnDiskHeader {
             flags: 0,
             index_offset,
             index_len: index.len() as u64,
@@ -628,7 +659,7 @@ pub(crate) fn open(
             format!("{len} bytes is truncated: a bundle's header alone is {HEADER_BYTES} bytes"),
         )
     })?;
-    let h = Header::decode(head)?;
+    let h = OnDiskHeader::decode(head)?;
     let blocks_end = h.blocks_offset.checked_add(h.blocks_len);
     if h.blocks_offset < HEADER_BYTES || blocks_end != Some(h.index_offset) {
         return Err(Error::bad_input(
@@ -687,7 +718,36 @@ pub(crate) fn open(
 
 type ParsedIndex = (IndexJson, GlobalCoding, Vec<TileEntry>, Vec<(Span, Span)>, Vec<f32>);
 
-fn parse_index(index: &[u8], h: &Header, limits: &BundleLimits) -> Result<ParsedIndex> {
+/// The tile table read: per tile, its entry and its features and image blocks.
+type TileTable = (Vec<TileEntry>, Vec<(Span, Span)>);
+
+/// The index's sections, each checked: its JSON, the global coding the JSON
+/// names, the tile table as entries and block spans, and the global matrix.
+fn parse_index(index: &[u8], h: &OnDiskHeader, limits: &BundleLimits) -> Result<ParsedIndex> {
+    let (json, json_end) = read_index_json(index, limits)?;
+    let coding = check_codings(&json.codings)?;
+    check_dims(&json.model, limits)?;
+    if json.tiles > limits.max_tiles {
+        return Err(Error::limit("tiles", limits.max_tiles, json.tiles));
+    }
+    if json.record_bytes != RECORD_BYTES as u64 {
+        return Err(Error::unsupported(
+            "tile table",
+            format!(
+                "{}-byte records; this build reads {RECORD_BYTES}-byte records",
+                json.record_bytes
+            ),
+        ));
+    }
+    let (table, names, global_bytes) = index_sections(index, &json, json_end, coding)?;
+    let (entries, spans) = read_tile_table(table, names, &json, h, limits)?;
+    check_no_overlap(&spans)?;
+    let globals = decode_globals(global_bytes, coding, json.model.global_dim, &entries)?;
+    Ok((json, coding, entries, spans, globals))
+}
+
+/// The index's JSON and the offset where it ends.
+fn read_index_json(index: &[u8], limits: &BundleLimits) -> Result<(IndexJson, usize)> {
     let json_len = index
         .get(..4)
         .map(|b| u64::from(u32_at(b, 0)))
@@ -707,7 +767,11 @@ fn parse_index(index: &[u8], h: &Header, limits: &BundleLimits) -> Result<Parsed
             format!("format {} is not \"{FORMAT_NAME}\"", excerpt(&json.format)),
         ));
     }
-    let c = &json.codings;
+    Ok((json, json_end))
+}
+
+/// The global coding of an index whose other codings this build reads.
+fn check_codings(c: &Codings) -> Result<GlobalCoding> {
     for (what, got, want) in [
         ("keypoints", &c.keypoints, "f32"),
         ("scores", &c.scores, "f32"),
@@ -720,26 +784,24 @@ fn parse_index(index: &[u8], h: &Header, limits: &BundleLimits) -> Result<Parsed
             ));
         }
     }
-    let coding = GlobalCoding::from_name(&c.global).ok_or_else(|| {
+    GlobalCoding::from_name(&c.global).ok_or_else(|| {
         Error::unsupported("global coding", format!("{:?}; this build reads f32 and f16", c.global))
-    })?;
-    check_dims(&json.model, limits)?;
-    if json.tiles > limits.max_tiles {
-        return Err(Error::limit("tiles", limits.max_tiles, json.tiles));
-    }
-    if json.record_bytes != RECORD_BYTES as u64 {
-        return Err(Error::unsupported(
-            "tile table",
-            format!(
-                "{}-byte records; this build reads {RECORD_BYTES}-byte records",
-                json.record_bytes
-            ),
-        ));
-    }
-    let (d, g) = (json.model.descriptor_dim, json.model.global_dim);
+    })
+}
+
+/// The tile table, names table and global matrix after the JSON ending at
+/// `json_end`, once their lengths are checked to add up to the index's.
+fn index_sections<'a>(
+    index: &'a [u8],
+    json: &IndexJson,
+    json_end: usize,
+    coding: GlobalCoding,
+) -> Result<(&'a [u8], &'a [u8], &'a [u8])> {
+    let g = json.model.global_dim;
     let tiles = json.tiles as u128;
     let table_len = tiles * RECORD_BYTES as u128;
     let globals_len = tiles * g as u128 * coding.value_bytes() as u128;
+    let json_len = (json_end - 4) as u64;
     let want = 4 + u128::from(json_len) + table_len + u128::from(json.names_bytes) + globals_len;
     if want != index.len() as u128 {
         return Err(Error::bad_input(
@@ -751,15 +813,26 @@ fn parse_index(index: &[u8], h: &Header, limits: &BundleLimits) -> Result<Parsed
     let table = &index[json_end..json_end + table_len as usize];
     let names_end = json_end + table_len as usize + json.names_bytes as usize;
     let names = &index[json_end + table_len as usize..names_end];
-    let global_bytes = &index[names_end..];
+    Ok((table, names, &index[names_end..]))
+}
 
+/// The tile table's records as entries and block spans, each record checked
+/// ([`entry_of`], block lengths, blocks inside the blocks area).
+fn read_tile_table(
+    table: &[u8],
+    names: &[u8],
+    json: &IndexJson,
+    h: &OnDiskHeader,
+    limits: &BundleLimits,
+) -> Result<TileTable> {
+    let d = json.model.descriptor_dim;
     let blocks_end = h.blocks_offset + h.blocks_len;
     let inside = |s: &Span| s.offset >= h.blocks_offset && s.end().is_some_and(|e| e <= blocks_end);
     let mut entries = Vec::with_capacity(json.tiles as usize);
     let mut spans = Vec::with_capacity(json.tiles as usize);
     for (id, b) in table.chunks_exact(RECORD_BYTES).enumerate() {
-        let r = Record::decode(&le(b, 0));
-        let entry = entry_of(&r, id, &json, names, limits)?;
+        let r = OnDiskRecord::decode(&le(b, 0));
+        let entry = entry_of(&r, id, json, names, limits)?;
         let what = label(id, &entry);
         let want = features_len(u64::from(r.keypoints), d);
         if u128::from(r.features.len) != want {
@@ -785,7 +858,16 @@ fn parse_index(index: &[u8], h: &Header, limits: &BundleLimits) -> Result<Parsed
         entries.push(entry);
         spans.push((r.features, r.image));
     }
-    check_no_overlap(&spans)?;
+    Ok((entries, spans))
+}
+
+/// The global matrix as `f32`; `BadInput` naming the tile of a non-finite value.
+fn decode_globals(
+    global_bytes: &[u8],
+    coding: GlobalCoding,
+    g: usize,
+    entries: &[TileEntry],
+) -> Result<Vec<f32>> {
     let globals: Vec<f32> = match coding {
         GlobalCoding::F32 => f32s(global_bytes),
         GlobalCoding::F16 => global_bytes
@@ -800,12 +882,12 @@ fn parse_index(index: &[u8], h: &Header, limits: &BundleLimits) -> Result<Parsed
             "its global descriptor has a value that is not finite",
         ));
     }
-    Ok((json, coding, entries, spans, globals))
+    Ok(globals)
 }
 
-/// Record `r` of tile `id` as an entry, its fields checked.
+/// The on-disk record `r` of tile `id` as a loaded entry, its fields checked.
 fn entry_of(
-    r: &Record,
+    r: &OnDiskRecord,
     id: usize,
     json: &IndexJson,
     names: &[u8],
@@ -933,8 +1015,8 @@ mod tests {
         Bundle::from_bytes(bytes, &limits())
     }
 
-    fn header_of(bytes: &[u8]) -> Header {
-        Header::decode(&le(bytes, 0)).unwrap()
+    fn header_of(bytes: &[u8]) -> OnDiskHeader {
+        OnDiskHeader::decode(&le(bytes, 0)).unwrap()
     }
 
     /// Offset in `bytes` of tile `id`'s record.
@@ -950,10 +1032,10 @@ mod tests {
         put(bytes, 0, &h.encode());
     }
 
-    fn edit_record(bytes: &[u8], id: usize, edit: impl FnOnce(&mut Record)) -> Vec<u8> {
+    fn edit_record(bytes: &[u8], id: usize, edit: impl FnOnce(&mut OnDiskRecord)) -> Vec<u8> {
         let mut out = bytes.to_vec();
         let at = record_at(&out, id);
-        let mut r = Record::decode(&le(&out, at));
+        let mut r = OnDiskRecord::decode(&le(&out, at));
         edit(&mut r);
         put(&mut out, at, &r.encode());
         reseal(&mut out);
@@ -990,7 +1072,7 @@ mod tests {
         assert_eq!(src.reads(), 2);
         src.reset();
         b.features(5).unwrap();
-        let r = Record::decode(&le(&bytes, record_at(&bytes, 5)));
+        let r = OnDiskRecord::decode(&le(&bytes, record_at(&bytes, 5)));
         assert_eq!((src.bytes_read(), src.reads()), (r.features.len, 1));
         b.features(5).unwrap();
         assert_eq!(src.reads(), 1, "a cached tile is not read again");
@@ -1002,7 +1084,7 @@ mod tests {
         let bytes = write_bundle(&model(), &tiling(), &recs).unwrap();
         let good = open_bytes(&bytes).unwrap();
         for id in 0..recs.len() {
-            let r = Record::decode(&le(&bytes, record_at(&bytes, id)));
+            let r = OnDiskRecord::decode(&le(&bytes, record_at(&bytes, id)));
             for (kind, span) in [("features", r.features), ("image", r.image)] {
                 let mut bad = bytes.clone();
                 bad[(span.offset + span.len / 2) as usize] ^= 0x10;
@@ -1182,7 +1264,7 @@ mod tests {
             "tile 2 (t@2): its image block",
         );
         check(edit_record(&bytes, 2, |r| r.image.offset = 0), "outside the blocks");
-        let f0 = Record::decode(&le(&bytes, record_at(&bytes, 0))).features;
+        let f0 = OnDiskRecord::decode(&le(&bytes, record_at(&bytes, 0))).features;
         check(edit_record(&bytes, 1, |r| r.features.offset = f0.offset), "overlap");
         check(edit_record(&bytes, 0, |r| r.region = 7), "region 7 of 2");
         check(edit_record(&bytes, 0, |r| r.name_len = 1 << 20), "names table");
