@@ -8,14 +8,9 @@
 //! eqs. 7–11, 19–21, 35–36), with every transcendental function from `libm`
 //! so native and `wasm32` builds give bit-identical results.
 //!
-//! This was chosen over the `utm` crate by measurement against pyproj 3.7 /
-//! PROJ 9.5 (the oracle, `tests/oracle/test_geo.py`, 2 750 points): the `utm`
-//! crate's truncated Snyder (USGS) series is off by up to 0.84 mm inside
-//! standard zones and 5 mm in a forced zone 6° from its meridian, does not
-//! wrap longitudes across the antimeridian (forced zones 1/60 fail outright),
-//! and uses `std` trigonometry. This implementation agrees with PROJ to 7 nm in
-//! easting/northing (standard, edge, Norway/Svalbard, forced-neighbour and
-//! forced-hemisphere points) and to 6e-14° in the inverse.
+//! Accuracy: within 7 nm of PROJ in easting/northing and 6e-14° in the
+//! inverse (oracle `tests/oracle/test_geo.py`); why this and not the `utm`
+//! crate is in `docs/design.md` ("UTM: our own transverse Mercator").
 //!
 //! # Frames
 //!
@@ -209,6 +204,20 @@ fn check_utm_lat(lat_deg: f64) -> Result<()> {
 }
 
 /// `p` in its standard zone ([`utm_zone_for`]).
+///
+/// ```
+/// use skyloc::geo::projection::{from_utm, to_utm, LatLon};
+///
+/// let p = LatLon::new(46.84269067, -91.99442728)?;
+/// let u = to_utm(p)?;
+/// assert_eq!(u.zone.epsg(), 32615);
+/// assert!((u.easting_m - 576_673.090).abs() < 1e-3);
+/// assert!((u.northing_m - 5_188_173.974).abs() < 1e-3);
+/// let back = from_utm(&u)?;
+/// assert!((back.lat_deg - p.lat_deg).abs() < 1e-12);
+/// assert!((back.lon_deg - p.lon_deg).abs() < 1e-12);
+/// # Ok::<(), skyloc::Error>(())
+/// ```
 pub fn to_utm(p: LatLon) -> Result<Utm> {
     to_utm_in(p, utm_zone_for(p)?)
 }

@@ -3,7 +3,7 @@
 use crate::error::{excerpt, Error, Result};
 use crate::geo::projection::{self, LatLon, UtmZone};
 
-/// The coordinate reference system of a [`GeoTransform`].
+/// The coordinate reference system of a [`GeoTransform`](super::GeoTransform).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Crs {
     /// WGS 84 / UTM (EPSG:326xx, 327xx): x = easting, y = northing, metres.

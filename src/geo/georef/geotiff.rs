@@ -49,11 +49,8 @@ pub struct NoDataValue {
     pub value: f64,
     /// The pixels are lossy-coded ([`LOSSY_TIFF_COMPRESSIONS`]): decoded
     /// values move, so an exact value both misses pixels without data and
-    /// hits dark valid ones. GDAL's own advice is an internal mask for lossy
-    /// TIFFs; rio-cogeo warns about JPEG with a no-data value. Measured on
-    /// the OrthoLoC DOPs (JPEG, GDAL_NODATA 0, no region without data): 46
-    /// black shadow pixels, whose masking moved the frame's fix from 1.9 to
-    /// 5.0 m; so the reference decoder ignores a lossy file's value.
+    /// hits dark valid ones; the reference decoder ignores a lossy file's
+    /// value (reasons in `docs/design.md`, "Reference pixels without data").
     pub lossy: bool,
 }
 

@@ -161,6 +161,22 @@ impl GeoTransform {
 
 /// One reference tile: a named image of `width` × `height` pixels and its
 /// north-up georeference.
+///
+/// ```
+/// use skyloc::geo::georef::{Crs, GeoTransform, TileGeoref};
+///
+/// // Half-metre pixels in UTM zone 15N; the origin is the top-left pixel's outer corner.
+/// let transform = GeoTransform::new(Crs::from_epsg(32615)?, 576_667.0, 5_188_223.0, 0.5, 0.5)?;
+/// let tile = TileGeoref::new("tile.png", 212, 212, transform)?;
+/// // Pixel (0, 0) is the centre of the top-left pixel.
+/// let xy = tile.transform.pixel_to_crs([0.0, 0.0]);
+/// assert_eq!(xy, [576_667.25, 5_188_222.75]);
+/// assert_eq!(tile.transform.crs_to_pixel(xy), [0.0, 0.0]);
+/// let centre = tile.centre_latlon()?;
+/// assert!(tile.contains_latlon(centre));
+/// assert_eq!(tile.footprint_m()?, [106.0, 106.0]);
+/// # Ok::<(), skyloc::Error>(())
+/// ```
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TileGeoref {
     /// The tile's file name (as in its index, or the file's name).

@@ -59,6 +59,20 @@ pub struct Photo {
 /// non-image or a corrupt/truncated header, [`Error::Unsupported`] for a JPEG
 /// whose height is deferred to a DNL marker. Corrupt metadata is never an
 /// error (see [`PhotoMetadata::notes`]).
+///
+/// ```
+/// use skyloc::imagery::photo::{read_metadata, ImageFormat, Limits};
+///
+/// let mut png = Vec::new();
+/// image::RgbImage::new(4, 3)
+///     .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+///     .unwrap();
+/// let meta = read_metadata(&png, &Limits::default())?;
+/// assert_eq!((meta.format, meta.width, meta.height), (ImageFormat::Png, 4, 3));
+/// assert_eq!(meta.orientation, 1);
+/// assert!(meta.gps.is_none() && meta.dji.is_none());
+/// # Ok::<(), skyloc::Error>(())
+/// ```
 pub fn read_metadata(bytes: &[u8], limits: &Limits) -> Result<PhotoMetadata> {
     let container = scan(bytes, limits)?;
     Ok(metadata_from(&container))
@@ -115,6 +129,22 @@ fn metadata_from(container: &Container<'_>) -> PhotoMetadata {
 /// allocation"; [`Error::BadInput`] with the decoder's reason for corrupt or
 /// truncated pixel data; [`Error::Unsupported`] for coding features the
 /// decoder does not implement.
+///
+/// ```
+/// use skyloc::imagery::photo::{decode_photo, Limits};
+///
+/// let mut png = Vec::new();
+/// image::RgbImage::from_pixel(4, 3, image::Rgb([10, 20, 30]))
+///     .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+///     .unwrap();
+/// let photo = decode_photo(&png, &Limits::default())?;
+/// assert_eq!(photo.image.dimensions(), (4, 3));
+/// assert_eq!(photo.image.get_pixel(0, 0).0, [10, 20, 30]);
+/// // A file over the limits is refused before any pixel is decoded.
+/// let small = Limits { max_pixels: 11, ..Limits::default() };
+/// assert!(decode_photo(&png, &small).is_err());
+/// # Ok::<(), skyloc::Error>(())
+/// ```
 pub fn decode_photo(bytes: &[u8], limits: &Limits) -> Result<Photo> {
     let container = scan(bytes, limits)?;
     let metadata = metadata_from(&container);

@@ -85,43 +85,7 @@
 //! | 112 | `u32` | CRC-32 of the image block |
 //! | 116 | `[u8; 12]` | reserved, 0 |
 //!
-//! **Why this shape.**
-//!
-//! - *Indexed, read lazily.* Retrieval compares a photo with every tile's
-//!   global descriptor, so those (with the georeferences) are one contiguous
-//!   matrix in the index, read at open; the local features of one tile are one
-//!   block read by one positioned read when the rerank needs them. A file, a
-//!   browser `Blob` or an HTTP server answering `Range` requests serves them
-//!   alike ([`ByteSource`]). Fixed-size binary records keep the index small and
-//!   quick to check at 10⁵–10⁷ tiles; the JSON keeps the format self-describing
-//!   where it is small (model, regions, tiling, codings).
-//! - *Checked where read.* Version 1's whole-file SHA-256 needed every byte
-//!   before the first could be trusted. Here the header and the index carry
-//!   CRC-32s checked at open, with every record: offsets inside the blocks
-//!   area, lengths equal to what the keypoint count and `D` imply, no two
-//!   blocks overlapping (a small file cannot decode into gigabytes), valid
-//!   georeferences, counts within [`BundleLimits`]. Each block carries its own
-//!   CRC-32, checked when it is read: a damaged block refuses that tile, naming
-//!   it ("tile 17 (orthophoto@3,4): features block checksum mismatch"), and
-//!   every other tile stays usable. CRC-32 is a check against damage, not
-//!   tampering: the files come from the user's own `skyloc bundle`.
-//! - *Streaming writer.* Blocks go out as tiles are described, so writing a
-//!   region holds its index in memory, not its features.
-//! - *Stored values.* Local descriptors are `i8` (`round(127·d)`), a 4× saving
-//!   over `f32`: unit descriptors have components in `[−1, 1]`, so the
-//!   quantization step is 1/127 and a dot product changes by at most
-//!   `√D / 127 · |d|∞`, in practice ~1e-3 (measured in the tests), far below
-//!   the gaps the matcher decides on. They are renormalized to unit length on
-//!   load. Global descriptors are `f32` by default; `f16`
-//!   ([`GlobalCoding::F16`]) halves the index and changes a unit descriptor's
-//!   components by at most 2⁻¹¹ (4.9e-4), but stays opt-in until its effect on
-//!   retrieval is measured. The coding names in the JSON let compact codings be
-//!   added without a new layout. The values version 2 stores are exactly those
-//!   of version 1.
-//! - *Limits are a design.* Memory at open is O(index) and a version-2 file is
-//!   never read whole, so [`BundleLimits::max_bytes`] caps only version-1
-//!   files; version 2 is bounded by [`BundleLimits::max_index_bytes`] and
-//!   [`BundleLimits::max_tiles`].
+//! The reasons for this layout are in `docs/design.md` ("The region bundle file").
 //!
 //! The bundle names the model its features were computed with (SHA-256 of the
 //! ONNX bytes); [`Bundle::check_model`] rejects a bundle made with another
@@ -473,14 +437,47 @@ fn unsupported_version(version: u32) -> Error {
 impl Bundle {
     /// Opens bundle bytes held in memory (version 1 or 2).
     ///
-    /// Version 1 is checked and decoded whole, as before (digest, header,
-    /// every section). Version 2 bytes are copied into an in-memory source
+    /// Version 1 is checked and decoded whole (digest, header, every
+    /// section). Version 2 bytes are copied into an in-memory source
     /// and opened as by [`Bundle::open`]: the index is checked now, each
     /// block when it is read.
     ///
     /// Errors: [`Error::BadInput`] for a file that is not a bundle, truncated,
     /// corrupt or inconsistent (naming what), [`Error::Unsupported`] for
     /// another format version, [`Error::LimitExceeded`] above `limits`.
+    ///
+    /// ```
+    /// use skyloc::geo::georef::{Crs, GeoTransform, TileGeoref};
+    /// use skyloc::region::bundle::{
+    ///     write_bundle, Bundle, BundleLimits, ModelIdentity, TileInput, TilingInfo,
+    /// };
+    ///
+    /// let model = ModelIdentity {
+    ///     sha256: "0".repeat(64),
+    ///     name: "demo".into(),
+    ///     input_size: (256, 256),
+    ///     descriptor_dim: 2,
+    ///     global_dim: 2,
+    /// };
+    /// let transform = GeoTransform::new(Crs::LocalMetric, 0.0, 64.0, 1.0, 1.0)?;
+    /// let tile = TileInput {
+    ///     region: "demo".into(),
+    ///     georef: TileGeoref::new("t.png", 64, 64, transform)?,
+    ///     network_gsd_m: 0.25,
+    ///     global: vec![1.0, 0.0],
+    ///     keypoints: vec![[10.0, 20.0]],
+    ///     scores: vec![0.9],
+    ///     descriptors: vec![0.6, 0.8],
+    ///     image: Vec::new(),
+    ///     image_mime: "image/png".into(),
+    /// };
+    /// let bytes = write_bundle(&model, &TilingInfo::new(64.0, 0.5, 512), &[tile])?;
+    /// let bundle = Bundle::from_bytes(&bytes, &BundleLimits::default())?;
+    /// assert_eq!(bundle.len(), 1);
+    /// assert_eq!(bundle.georef(0).unwrap().name, "t.png");
+    /// assert_eq!(bundle.features(0)?.keypoints, vec![[10.0, 20.0]]);
+    /// # Ok::<(), skyloc::Error>(())
+    /// ```
     pub fn from_bytes(bytes: &[u8], limits: &BundleLimits) -> Result<Bundle> {
         let head = &bytes[..bytes.len().min(12)];
         match sniff_version(head, bytes.len() as u64).context("region bundle")? {
@@ -502,6 +499,15 @@ impl Bundle {
     /// Opens the bundle file at `path` (positioned reads, [`FileSource`]).
     ///
     /// Errors: as [`Bundle::open`]; the path names the file in every error.
+    ///
+    /// ```no_run
+    /// use skyloc::region::bundle::{Bundle, BundleLimits};
+    ///
+    /// let bundle = Bundle::open_path("region.skyb".as_ref(), &BundleLimits::default())?;
+    /// bundle.check_model(&skyloc::region::bundle::sha256_hex(&std::fs::read("skyloc.onnx")?))?;
+    /// println!("{} tiles of {:?}", bundle.len(), bundle.regions());
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     #[cfg(not(target_arch = "wasm32"))]
     pub fn open_path(path: &std::path::Path, limits: &BundleLimits) -> Result<Bundle> {
         let source = FileSource::open(path)?;
