@@ -5,7 +5,14 @@
 //! * [`ransac`]: seeded RANSAC over the 2-D transform models.
 //! * [`pnp`]: planar perspective-n-point (general 6-DoF and nadir 4-DoF),
 //!   refinement, covariance and trust checks.
+//! * [`consensus`]: the sample-consensus engine both RANSACs run on.
+//! * [`angle`]: wrapping and differences of angles in degrees.
+//! * `linalg`: the small eigen problems, Hartley normalization and SO(3)
+//!   exponential the solvers share (crate-internal).
 
+pub mod angle;
+pub mod consensus;
+pub(crate) mod linalg;
 pub mod pnp;
 pub mod ransac;
 pub mod transform2d;

@@ -3,7 +3,7 @@
 //! Follows scikit-image 0.19.3 `measure.ransac` as used by the reference code,
 //! with three documented departures:
 //!
-//! * the RNG is [`SplitMix64`] with a caller-given seed (the reference is unseeded);
+//! * the RNG is [`SplitMix64`](crate::rng::SplitMix64) with a caller-given seed (the reference is unseeded);
 //! * trials stop early once `N = log(1 − p) / log(1 − wˢ)` trials have run
 //!   (`p` = [`RansacParams::confidence`], `w` = best inlier ratio so far,
 //!   `s` = minimal sample size); the reference's stop probability is 1, so it
@@ -20,7 +20,12 @@
 //! at most [`MAX_ATTEMPTS_PER_TRIAL`]` · max_trials` samples are drawn in all.
 
 use crate::error::{Error, Result};
+use crate::geometry::consensus::{
+    consensus, Estimator, RandomSampler, Support, TrialBudget, MAX_SAMPLE_SIZE,
+};
+pub use crate::geometry::consensus::{required_trials, TrialFormula};
 use crate::geometry::transform2d::{fit, Transform2, TransformModel};
+#[cfg(test)]
 use crate::rng::SplitMix64;
 
 /// Default inlier threshold: 20 px in the S = 500 px frame of both images (spec §5.3).
@@ -56,7 +61,7 @@ pub struct RansacParams {
     pub max_trials: u32,
     /// Early-stop confidence `p` in `[0, 1]`; 1 runs all `max_trials`.
     pub confidence: f64,
-    /// Seed of the [`SplitMix64`] sample stream.
+    /// Seed of the [`SplitMix64`](crate::rng::SplitMix64) sample stream.
     pub seed: u64,
 }
 
@@ -114,28 +119,6 @@ pub struct RansacFit {
     pub trials: u32,
 }
 
-/// The number of trials `log(1 − p) / log(1 − wˢ)` after which an
-/// outlier-free sample has been drawn with probability `p`, for inlier
-/// ratio `w` and sample size `s`. `+∞` when `p ≥ 1`, `w = 0` or either is NaN,
-/// 0 when `w ≥ 1` or `p ≤ 0`.
-pub fn required_trials(inlier_ratio: f64, sample_size: usize, confidence: f64) -> f64 {
-    if confidence.is_nan() || inlier_ratio.is_nan() || confidence >= 1.0 {
-        return f64::INFINITY;
-    }
-    if confidence <= 0.0 || inlier_ratio >= 1.0 {
-        return 0.0;
-    }
-    if inlier_ratio <= 0.0 {
-        return f64::INFINITY;
-    }
-    let ws = libm::pow(inlier_ratio, sample_size as f64);
-    let den = libm::log1p(-ws);
-    if den.is_nan() || den >= 0.0 {
-        return f64::INFINITY;
-    }
-    libm::log1p(-confidence) / den
-}
-
 /// Squared residual of pair `(s, d)` under the row-major matrix `m`;
 /// `+∞` when `s` maps to infinity.
 #[inline]
@@ -191,11 +174,32 @@ fn gather(pts: &[[f64; 2]], idx: &[usize]) -> Vec<[f64; 2]> {
 /// Returns `Ok(None)` — not enough evidence — when there are fewer pairs
 /// than the model's minimal sample, when every sample drawn was degenerate,
 /// or when the best hypothesis has no inlier beyond a minimal sample
-/// (`≤ min_samples` inliers). Errors ([`Error::BadInput`]): invalid
-/// `params`, `src.len() != dst.len()`, or a non-finite coordinate.
+/// (`≤ min_samples` inliers).
 ///
 /// Deterministic: the same inputs and `params.seed` give the same result on
 /// every platform.
+///
+/// # Errors
+///
+/// [`Error::BadInput`]: invalid `params`, `src.len() != dst.len()`, or a
+/// non-finite coordinate.
+///
+/// # Example
+///
+/// ```
+/// use skyloc::geometry::ransac::{ransac, RansacParams};
+///
+/// // A shift by (12, −5) px on a grid, with one pair far off.
+/// let src: Vec<[f64; 2]> = (0..25).map(|i| [(i % 5) as f64 * 40.0, (i / 5) as f64 * 30.0]).collect();
+/// let mut dst: Vec<[f64; 2]> = src.iter().map(|p| [p[0] + 12.0, p[1] - 5.0]).collect();
+/// dst[7] = [400.0, 400.0];
+/// let fit = ransac(&src, &dst, &RansacParams::default())?.expect("a consensus");
+/// assert_eq!(fit.inliers.len(), 24);
+/// assert!(!fit.inliers.contains(&7));
+/// let p = fit.transform.apply([100.0, 100.0]).unwrap();
+/// assert!((p[0] - 112.0).abs() < 1e-9 && (p[1] - 95.0).abs() < 1e-9);
+/// # Ok::<(), skyloc::Error>(())
+/// ```
 pub fn ransac(
     src: &[[f64; 2]],
     dst: &[[f64; 2]],
@@ -209,12 +213,39 @@ pub fn ransac(
 /// scored, and a least-squares refit it rejects is not taken, so the result
 /// is the best-supported admissible transform (`None` when no admissible
 /// hypothesis has more than the minimal sample's support).
+///
+/// # Errors
+///
+/// As [`ransac`].
 pub fn ransac_with(
     src: &[[f64; 2]],
     dst: &[[f64; 2]],
     params: &RansacParams,
     admit: &dyn Fn(&Transform2) -> bool,
 ) -> Result<Option<RansacFit>> {
+    check_input(src, dst, params)?;
+    let model = params.model;
+    let s = model.min_samples();
+    if src.len() < s || s > MAX_SAMPLE_SIZE {
+        return Ok(None);
+    }
+    let estimator =
+        TransformEstimator { src, dst, model, threshold_px: params.threshold_px, admit };
+    let max_draws = params.max_trials.saturating_mul(MAX_ATTEMPTS_PER_TRIAL);
+    let mut budget = TrialBudget::new(params.max_trials, max_draws, s, params.confidence);
+    let found = consensus(&estimator, &mut RandomSampler::new(params.seed), &mut budget);
+    let Some((hypothesis, support)) = found.best else {
+        return Ok(None);
+    };
+    if support.count <= s {
+        return Ok(None);
+    }
+    let (transform, inliers) = estimator.refit(hypothesis);
+    Ok(Some(RansacFit { transform, inliers, trials: budget.trials }))
+}
+
+/// [`RansacParams::validate`], equal lengths and finite coordinates.
+fn check_input(src: &[[f64; 2]], dst: &[[f64; 2]], params: &RansacParams) -> Result<()> {
     params.validate()?;
     if src.len() != dst.len() {
         return Err(Error::bad_input(
@@ -225,86 +256,87 @@ pub fn ransac_with(
     if !src.iter().chain(dst).all(|p| p[0].is_finite() && p[1].is_finite()) {
         return Err(Error::bad_input("RANSAC", "a point coordinate is not finite"));
     }
-    let model = params.model;
-    let s = model.min_samples();
-    let n = src.len();
-    if n < s {
-        return Ok(None);
-    }
-    let thr = params.threshold_px;
-    let mut rng = SplitMix64::new(params.seed);
-    let mut idx = [0usize; 4];
-    let sample =
-        idx.get_mut(..s).ok_or_else(|| Error::internal("RANSAC", "sample size above 4"))?;
-    let (mut ss, mut sd) = ([[0.0f64; 2]; 4], [[0.0f64; 2]; 4]);
+    Ok(())
+}
 
-    let mut best: Option<(usize, f64, Transform2)> = None;
-    let mut trials = 0u32;
-    let mut needed = params.max_trials as f64;
-    let max_attempts = params.max_trials.saturating_mul(MAX_ATTEMPTS_PER_TRIAL);
-    let mut attempts = 0u32;
-    while (trials as f64) < needed && trials < params.max_trials && attempts < max_attempts {
-        attempts += 1;
-        if !rng.distinct_indices(n, sample) {
-            return Ok(None);
-        }
+/// The 2-D transform model of `model` fitted to pairs `src[i] → dst[i]`.
+struct TransformEstimator<'a> {
+    src: &'a [[f64; 2]],
+    dst: &'a [[f64; 2]],
+    model: TransformModel,
+    threshold_px: f64,
+    admit: &'a dyn Fn(&Transform2) -> bool,
+}
+
+impl Estimator for TransformEstimator<'_> {
+    type Model = Transform2;
+    type Hypotheses = Option<Transform2>;
+
+    fn len(&self) -> usize {
+        self.src.len()
+    }
+
+    fn sample_size(&self) -> usize {
+        self.model.min_samples()
+    }
+
+    /// The exact fit of the sample; `None` when it is degenerate.
+    fn hypotheses(&self, sample: &[usize]) -> Option<Transform2> {
+        let (mut ss, mut sd) = ([[0.0f64; 2]; MAX_SAMPLE_SIZE], [[0.0f64; 2]; MAX_SAMPLE_SIZE]);
         for (k, &i) in sample.iter().enumerate() {
             if let (Some(a), Some(b), Some(ps), Some(pd)) =
-                (src.get(i), dst.get(i), ss.get_mut(k), sd.get_mut(k))
+                (self.src.get(i), self.dst.get(i), ss.get_mut(k), sd.get_mut(k))
             {
                 *ps = *a;
                 *pd = *b;
             }
         }
-        let Ok(t) = fit(model, &ss[..s], &sd[..s]) else {
-            continue;
-        };
-        trials += 1;
-        if !admit(&t) {
-            continue;
-        }
-        let (count, cost) = score(&t.to_row_major(), src, dst, thr);
-        let better = match &best {
-            None => true,
-            Some((bc, bcost, _)) => count > *bc || (count == *bc && cost < *bcost),
-        };
-        if better {
-            best = Some((count, cost, t));
-            needed = needed.min(required_trials(count as f64 / n as f64, s, params.confidence));
-        }
+        let k = sample.len();
+        fit(self.model, &ss[..k], &sd[..k]).ok()
     }
 
-    let Some((count, _, hypothesis)) = best else {
-        return Ok(None);
-    };
-    if count <= s {
-        return Ok(None);
+    fn admits(&self, t: &Transform2) -> bool {
+        (self.admit)(t)
     }
-    let mut transform = hypothesis;
-    let mut inliers = inlier_set(&transform.to_row_major(), src, dst, thr);
-    for refit in 0..MAX_REFITS {
-        let Ok(t) = fit(model, &gather(src, &inliers), &gather(dst, &inliers)) else {
-            break;
-        };
-        if !admit(&t) {
-            break;
-        }
-        let new_inliers = inlier_set(&t.to_row_major(), src, dst, thr);
-        // The first refit replaces the hypothesis unless it loses all support;
-        // later refits are kept only while the inlier count grows.
-        let accept =
-            if refit == 0 { new_inliers.len() > s } else { new_inliers.len() > inliers.len() };
-        if !accept {
-            break;
-        }
-        let grew = new_inliers.len() > inliers.len();
-        transform = t;
-        inliers = new_inliers;
-        if !grew {
-            break;
-        }
+
+    fn support(&self, t: &Transform2) -> Support {
+        let (count, cost) = score(&t.to_row_major(), self.src, self.dst, self.threshold_px);
+        Support { count, cost }
     }
-    Ok(Some(RansacFit { transform, inliers, trials }))
+}
+
+impl TransformEstimator<'_> {
+    /// Least-squares refits of `hypothesis` on its inliers, LO-RANSAC style
+    /// (module docs): the final transform and its inliers.
+    fn refit(&self, hypothesis: Transform2) -> (Transform2, Vec<usize>) {
+        let (src, dst, thr) = (self.src, self.dst, self.threshold_px);
+        let s = self.model.min_samples();
+        let mut transform = hypothesis;
+        let mut inliers = inlier_set(&transform.to_row_major(), src, dst, thr);
+        for refit in 0..MAX_REFITS {
+            let Ok(t) = fit(self.model, &gather(src, &inliers), &gather(dst, &inliers)) else {
+                break;
+            };
+            if !(self.admit)(&t) {
+                break;
+            }
+            let new_inliers = inlier_set(&t.to_row_major(), src, dst, thr);
+            // The first refit replaces the hypothesis unless it loses all support;
+            // later refits are kept only while the inlier count grows.
+            let accept =
+                if refit == 0 { new_inliers.len() > s } else { new_inliers.len() > inliers.len() };
+            if !accept {
+                break;
+            }
+            let grew = new_inliers.len() > inliers.len();
+            transform = t;
+            inliers = new_inliers;
+            if !grew {
+                break;
+            }
+        }
+        (transform, inliers)
+    }
 }
 
 #[cfg(test)]
@@ -438,16 +470,6 @@ mod tests {
         assert_eq!(ransac(&src, &dst, &all).unwrap().unwrap().trials, 300);
         let early = ransac(&src, &dst, &RansacParams::default()).unwrap().unwrap();
         assert!(early.trials < 50, "{}", early.trials);
-    }
-
-    #[test]
-    fn required_trials_formula() {
-        // w = 0.5, s = 3, p = 0.99: log(0.01) / log(0.875) ≈ 34.4875.
-        assert!((required_trials(0.5, 3, 0.99) - 34.487547).abs() < 1e-5);
-        assert_eq!(required_trials(1.0, 3, 0.99), 0.0);
-        assert_eq!(required_trials(0.0, 3, 0.99), f64::INFINITY);
-        assert_eq!(required_trials(0.5, 3, 1.0), f64::INFINITY);
-        assert_eq!(required_trials(1e-200, 4, 0.99), f64::INFINITY);
     }
 
     #[test]

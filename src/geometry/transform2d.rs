@@ -27,6 +27,7 @@ use std::str::FromStr;
 use nalgebra::{Matrix2, Matrix3, SMatrix};
 
 use crate::error::{Error, Result};
+use crate::geometry::linalg::{centred_moments as moments, Hartley};
 
 /// Relative tolerance below which a point configuration counts as degenerate
 /// (coincident points: spread / mean square magnitude; collinear points:
@@ -276,26 +277,6 @@ fn degenerate(what: &str) -> Error {
     Error::bad_input("transform fit", format!("degenerate configuration: {what}"))
 }
 
-/// Centroid and centred second moments `(Σxx, Σxy, Σyy) / n` of `pts`.
-fn moments(pts: &[[f64; 2]]) -> ([f64; 2], [f64; 3]) {
-    let n = pts.len() as f64;
-    let (mut mx, mut my) = (0.0, 0.0);
-    for p in pts {
-        mx += p[0];
-        my += p[1];
-    }
-    mx /= n;
-    my /= n;
-    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
-    for p in pts {
-        let (dx, dy) = (p[0] - mx, p[1] - my);
-        sxx += dx * dx;
-        sxy += dx * dy;
-        syy += dy * dy;
-    }
-    ([mx, my], [sxx / n, sxy / n, syy / n])
-}
-
 /// True when the points coincide numerically: spread ≤ tol · (spread + |mean|²).
 fn coincident(mean: [f64; 2], second: [f64; 3]) -> bool {
     let spread = second[0] + second[2];
@@ -374,18 +355,6 @@ fn fit_affine(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Result<Matrix3<f64>> {
     Ok(Matrix3::new(a[(0, 0)], a[(0, 1)], tx, a[(1, 0)], a[(1, 1)], ty, 0.0, 0.0, 1.0))
 }
 
-/// Hartley's normalization: centroid to the origin, mean distance √2.
-fn hartley(pts: &[[f64; 2]]) -> Result<Matrix3<f64>> {
-    let (m, _) = moments(pts);
-    let mean_dist = pts.iter().map(|p| (sq(p[0] - m[0]) + sq(p[1] - m[1])).sqrt()).sum::<f64>()
-        / pts.len() as f64;
-    if !above(mean_dist, 0.0) {
-        return Err(degenerate("points coincide"));
-    }
-    let k = std::f64::consts::SQRT_2 / mean_dist;
-    Ok(Matrix3::new(k, 0.0, -k * m[0], 0.0, k, -k * m[1], 0.0, 0.0, 1.0))
-}
-
 /// True when some three of the four points are (numerically) collinear: the
 /// triangle's doubled area is tiny relative to its squared longest side.
 fn any_three_collinear(p: &[[f64; 2]]) -> bool {
@@ -401,6 +370,11 @@ fn any_three_collinear(p: &[[f64; 2]]) -> bool {
         }
         _ => true,
     })
+}
+
+/// Hartley's normalization matrix of `pts` ([`Hartley`]).
+fn hartley(pts: &[[f64; 2]]) -> Result<Matrix3<f64>> {
+    Hartley::of(pts).map(|h| h.matrix()).ok_or_else(|| degenerate("points coincide"))
 }
 
 fn fit_projective(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Result<Matrix3<f64>> {

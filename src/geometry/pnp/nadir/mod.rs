@@ -43,186 +43,27 @@
 // Negated comparisons (`!(x > 0.0)`) are deliberate, as in `pnp`: they also reject NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-use nalgebra::{Matrix3, Matrix4, Vector4};
+mod prior;
+mod search;
+mod similarity;
+mod solution;
+
+pub use prior::{axis_difference_deg, NadirPrior};
 
 use crate::geometry::pnp::{
-    inlier_quality_check, jackknife_covariance, leave_one_cell_out, ransac_iterations_needed,
-    Correspondence, PnpOutcome, PnpParams, PnpRejection, PnpSolution, Pose, MAX_CORRESPONDENCES,
+    check_correspondence_count, Correspondence, PnpOutcome, PnpParams, PnpRejection,
     MAX_INLIER_REFINEMENTS,
 };
 use crate::imagery::camera::Camera;
-use crate::rng::SplitMix64;
 use crate::{Error, Result};
 
-/// What the photo's metadata says about the pose, used to restrict the
-/// nadir solver's RANSAC hypotheses. Recorded attitude and altitude then
-/// steer the search instead of only vetoing its winner: a consensus that
-/// contradicts them (often a handful of chance inliers) cannot hide a
-/// consistent one with fewer inliers, and is never the answer.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct NadirPrior {
-    /// `[lowest, highest]` camera height above the points' plane, metres.
-    pub height_range_m: Option<[f64; 2]>,
-    /// Heading axis `(axis_deg, tolerance_deg)`: the heading
-    /// ([`crate::geometry::pnp::Pose::heading_deg`]) must lie within `tolerance_deg`
-    /// of `axis_deg` or of `axis_deg + 180°` (DJI yaw tags are sometimes
-    /// 180° off).
-    pub heading_axis_deg: Option<(f64, f64)>,
-}
-
-impl NadirPrior {
-    fn check(&self) -> Result<()> {
-        if let Some([lo, hi]) = self.height_range_m {
-            if !(lo >= 0.0 && lo <= hi && hi.is_finite()) {
-                return Err(Error::bad_input(
-                    "PnP height range",
-                    format!("[{lo}, {hi}] m must be finite with 0 ≤ lowest ≤ highest"),
-                ));
-            }
-        }
-        if let Some((axis, tol)) = self.heading_axis_deg {
-            if !(axis.is_finite() && (0.0..=90.0).contains(&tol)) {
-                return Err(Error::bad_input(
-                    "PnP heading prior",
-                    format!("axis {axis}° must be finite and tolerance {tol}° within [0, 90]"),
-                ));
-            }
-        }
-        Ok(())
-    }
-
-    /// Whether a camera `height_m` above the plane with `heading_deg` agrees.
-    pub fn admits(&self, height_m: f64, heading_deg: f64) -> bool {
-        let height_ok = self.height_range_m.is_none_or(|[lo, hi]| (lo..=hi).contains(&height_m));
-        let heading_ok = self
-            .heading_axis_deg
-            .is_none_or(|(axis, tol)| axis_difference_deg(heading_deg, axis) <= tol);
-        height_ok && heading_ok
-    }
-}
-
-/// Smallest angle in degrees between direction `a` and the axis through
-/// `b` (both `b` and `b + 180°`), in `[0, 90]`.
-pub fn axis_difference_deg(a: f64, b: f64) -> f64 {
-    let d = (a - b).rem_euclid(180.0);
-    d.min(180.0 - d)
-}
+use search::search;
+use similarity::{fit, prepare, Problem, Similarity};
+use solution::{solution, trust_check};
 
 /// Correspondences in a minimal sample of the nadir solver.
 pub const NADIR_SAMPLE_SIZE: usize = 2;
 
-/// Smallest distance in metres between the two ground points of a sample.
-const MIN_SAMPLE_SEPARATION_M: f64 = 1e-3;
-
-/// A complex number `re + i·im`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct C64 {
-    re: f64,
-    im: f64,
-}
-
-impl C64 {
-    fn mul(self, o: C64) -> C64 {
-        C64 { re: self.re * o.re - self.im * o.im, im: self.re * o.im + self.im * o.re }
-    }
-    fn sub(self, o: C64) -> C64 {
-        C64 { re: self.re - o.re, im: self.im - o.im }
-    }
-    fn add(self, o: C64) -> C64 {
-        C64 { re: self.re + o.re, im: self.im + o.im }
-    }
-    fn norm2(self) -> f64 {
-        self.re * self.re + self.im * self.im
-    }
-    /// `self / o`, `None` when `o` is 0.
-    fn div(self, o: C64) -> Option<C64> {
-        let d = o.norm2();
-        (d > 0.0).then(|| C64 {
-            re: (self.re * o.re + self.im * o.im) / d,
-            im: (self.im * o.re - self.re * o.im) / d,
-        })
-    }
-}
-
-/// The similarity `u = α·g + β` (ground metres, relative to the points' mean,
-/// → normalized image coordinates).
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct Similarity {
-    alpha: C64,
-    beta: C64,
-}
-
-impl Similarity {
-    /// Camera height above the points' plane, metres: `1 / |α|`.
-    fn height_m(&self) -> f64 {
-        1.0 / self.alpha.norm2().sqrt()
-    }
-
-    /// Heading ψ = arg α in degrees, as [`Pose::heading_deg`] of the pose.
-    fn heading_deg(&self) -> f64 {
-        libm::atan2(self.alpha.im, self.alpha.re).to_degrees()
-    }
-}
-
-struct Problem<'a> {
-    camera: &'a Camera,
-    /// Ground points minus their mean, metres.
-    ground: Vec<C64>,
-    /// `xₙ − i·yₙ` of each image point.
-    image: Vec<C64>,
-    /// Pixels, for the spread check.
-    px: Vec<[f64; 2]>,
-    origin: [f64; 3],
-}
-
-impl Problem<'_> {
-    /// Squared pixel error of correspondence `i` under `s`.
-    fn error2(&self, s: &Similarity, i: usize) -> f64 {
-        let (Some(g), Some(u)) = (self.ground.get(i), self.image.get(i)) else {
-            return f64::INFINITY;
-        };
-        let r = u.sub(s.alpha.mul(*g).add(s.beta));
-        let (ex, ey) = (r.re * self.camera.fx, r.im * self.camera.fy);
-        ex * ex + ey * ey
-    }
-
-    fn inliers(&self, s: &Similarity, thr2: f64) -> Vec<usize> {
-        (0..self.ground.len()).filter(|&i| self.error2(s, i) <= thr2).collect()
-    }
-}
-
-/// Least-squares similarity on `idx` (≥ 2 distinct ground points).
-fn fit(problem: &Problem, idx: &[usize]) -> Option<Similarity> {
-    let n = idx.len() as f64;
-    if idx.len() < NADIR_SAMPLE_SIZE {
-        return None;
-    }
-    let mean = |v: &[C64]| {
-        let (re, im) = idx.iter().fold((0.0, 0.0), |(a, b), &i| (a + v[i].re, b + v[i].im));
-        C64 { re: re / n, im: im / n }
-    };
-    let (gm, um) = (mean(&problem.ground), mean(&problem.image));
-    // α = Σ conj(g − ḡ)(u − ū) / Σ |g − ḡ|².
-    let (mut num, mut den) = (C64 { re: 0.0, im: 0.0 }, 0.0);
-    for &i in idx {
-        let g = problem.ground[i].sub(gm);
-        let u = problem.image[i].sub(um);
-        num = num.add(C64 { re: g.re, im: -g.im }.mul(u));
-        den += g.norm2();
-    }
-    if !(den > MIN_SAMPLE_SEPARATION_M * MIN_SAMPLE_SEPARATION_M) {
-        return None;
-    }
-    let alpha = C64 { re: num.re / den, im: num.im / den };
-    if !(alpha.norm2() > 0.0) {
-        return None;
-    }
-    Some(Similarity { alpha, beta: um.sub(alpha.mul(gm)) })
-}
-
-/// Solves the pose of a nadir camera from 2-D ↔ ground correspondences.
-///
-/// Same contract as [`crate::geometry::pnp::solve_planar_pnp`] (frames, pixel
 /// convention, thresholds in pixels of `camera`, `Err` only for invalid
 /// input, weak evidence as [`PnpOutcome::Untrusted`]); the solution's tilt is
 /// 0 by assumption, `lm_max_iterations` is not used, and the world points
@@ -230,26 +71,21 @@ fn fit(problem: &Problem, idx: &[usize]) -> Option<Similarity> {
 ///
 /// RANSAC samples whose similarity contradicts `prior` are not scored
 /// ([`NadirPrior`]); the final least-squares pose is not clamped to it.
+///
+/// # Errors
+///
+/// [`Error::BadInput`] for an invalid `camera`, `params` or `prior` or a
+/// non-finite coordinate; [`Error::LimitExceeded`](crate::Error) for more
+/// than [`MAX_CORRESPONDENCES`](crate::geometry::pnp::MAX_CORRESPONDENCES)
+/// correspondences.
 pub fn solve_nadir_pnp(
     correspondences: &[Correspondence],
     camera: &Camera,
     params: &PnpParams,
     prior: &NadirPrior,
 ) -> Result<PnpOutcome> {
-    camera.validate()?;
-    params.validate()?;
+    check_input(correspondences, camera, params, prior)?;
     let untrusted = |rejection| Ok(PnpOutcome::Untrusted { rejection, best: None });
-    if correspondences.len() > MAX_CORRESPONDENCES {
-        return Err(Error::limit(
-            "PnP correspondences",
-            MAX_CORRESPONDENCES as u64,
-            correspondences.len() as u64,
-        ));
-    }
-    if !(params.threshold_px > 0.0 && params.threshold_px.is_finite() && params.max_rmse_px > 0.0) {
-        return Err(Error::bad_input("PnP parameters", "thresholds must be positive and finite"));
-    }
-    prior.check()?;
     let needed = params.min_inliers.max(NADIR_SAMPLE_SIZE + 1);
     let n = correspondences.len();
     if n < needed {
@@ -258,92 +94,21 @@ pub fn solve_nadir_pnp(
     let problem = prepare(correspondences, camera)?;
 
     let thr2 = params.threshold_px * params.threshold_px;
-    let mut rng = SplitMix64::new(params.seed);
-    let mut best: Option<(Vec<usize>, f64)> = None;
-    let max_iter = params.max_iterations.max(1);
-    let mut iterations = 0u32;
-    let mut out_of_range = 0u32; // samples the prior rejected
-    let mut needed_iter = u64::from(max_iter);
-    // Every pair, in order, when they fit in the budget: no sampling at all.
-    let all_pairs = n.saturating_mul(n - 1) / 2;
-    let exhaustive = all_pairs <= max_iter as usize;
-    let (mut next_i, mut next_j) = (0usize, 1usize);
-    // Samples outside the height range do not count towards the adaptive
-    // stopping rule (it assumes every sample is scored); `max_iterations`
-    // still bounds all samples drawn.
-    while iterations < max_iter
-        && if exhaustive {
-            next_i + 1 < n
-        } else {
-            u64::from(iterations - out_of_range) < needed_iter
-        }
-    {
-        iterations += 1;
-        let mut sample = [0usize; NADIR_SAMPLE_SIZE];
-        if exhaustive {
-            sample = [next_i, next_j];
-            next_j += 1;
-            if next_j == n {
-                next_i += 1;
-                next_j = next_i + 1;
-            }
-        } else if !rng.distinct_indices(n, &mut sample) {
-            continue;
-        }
-        let Some(s) = fit(&problem, &sample) else { continue };
-        if !prior.admits(s.height_m(), s.heading_deg()) {
-            out_of_range += 1;
-            continue;
-        }
-        let inl = problem.inliers(&s, thr2);
-        let cost: f64 = inl.iter().map(|&i| problem.error2(&s, i)).sum();
-        let better = match &best {
-            None => true,
-            Some((bi, bc)) => inl.len() > bi.len() || (inl.len() == bi.len() && cost < *bc),
-        };
-        if better {
-            let ratio = inl.len() as f64 / n as f64;
-            needed_iter = needed_iter.min(
-                ransac_iterations_needed(
-                    params.confidence,
-                    ratio,
-                    NADIR_SAMPLE_SIZE,
-                    u64::from(max_iter),
-                )
-                .max(u64::from(params.min_iterations)),
-            );
-            best = Some((inl, cost));
-        }
-    }
-    let Some((mut inliers, _)) = best else {
-        if out_of_range > 0 {
+    let found = search(&problem, params, prior, thr2);
+    let Some(best) = found.best else {
+        if found.out_of_range > 0 {
             return untrusted(PnpRejection::NoHypothesisFitsPrior);
         }
         return untrusted(PnpRejection::Degenerate {
             reason: "no sample had two distinct ground points".into(),
         });
     };
-    let mut s = match fit(&problem, &inliers) {
-        Some(s) => s,
-        None => {
-            return untrusted(PnpRejection::TooFewInliers { needed, got: inliers.len() });
-        }
+    let inliers = problem.inliers(&best, thr2);
+    let Some(s) = refit(&problem, &inliers, thr2) else {
+        return untrusted(PnpRejection::TooFewInliers { needed, got: inliers.len() });
     };
-    for _ in 0..MAX_INLIER_REFINEMENTS {
-        let next = problem.inliers(&s, thr2);
-        if next == inliers {
-            break;
-        }
-        match fit(&problem, &next) {
-            Some(t) => {
-                s = t;
-                inliers = next;
-            }
-            None => break,
-        }
-    }
     let inliers = problem.inliers(&s, thr2);
-    let Some(solution) = solution(&problem, &s, &inliers, iterations) else {
+    let Some(solution) = solution(&problem, &s, &inliers, found.iterations) else {
         return untrusted(PnpRejection::Degenerate {
             reason: "the normal matrix of the fit is singular".into(),
         });
@@ -355,111 +120,42 @@ pub fn solve_nadir_pnp(
     })
 }
 
-fn prepare<'a>(correspondences: &[Correspondence], camera: &'a Camera) -> Result<Problem<'a>> {
-    let n = correspondences.len() as f64;
-    let mut origin = [0.0f64; 3];
-    for (i, c) in correspondences.iter().enumerate() {
-        if !c.image_px.iter().chain(c.world_m.iter()).all(|v| v.is_finite()) {
-            return Err(Error::bad_input(
-                format!("PnP correspondence {i}"),
-                "has a non-finite coordinate",
-            ));
-        }
-        for (o, w) in origin.iter_mut().zip(c.world_m) {
-            *o += w / n;
-        }
-    }
-    let mut p = Problem {
-        camera,
-        ground: Vec::with_capacity(correspondences.len()),
-        image: Vec::with_capacity(correspondences.len()),
-        px: Vec::with_capacity(correspondences.len()),
-        origin,
-    };
-    for c in correspondences {
-        p.ground.push(C64 { re: c.world_m[0] - origin[0], im: c.world_m[1] - origin[1] });
-        let [xn, yn] = camera.normalize(c.image_px);
-        p.image.push(C64 { re: xn, im: -yn });
-        p.px.push(c.image_px);
-    }
-    Ok(p)
-}
-
-/// The pose, centre and covariance of similarity `s` fitted on `inliers`.
-fn solution(
-    problem: &Problem,
-    s: &Similarity,
-    inliers: &[usize],
-    iterations: u32,
-) -> Option<PnpSolution> {
-    let h = s.height_m();
-    let psi = s.heading_deg().to_radians();
-    let c = C64 { re: -s.beta.re, im: -s.beta.im }.div(s.alpha)?;
-    let centre = [c.re + problem.origin[0], c.im + problem.origin[1], h + problem.origin[2]];
-    let (cp, sp) = (libm::cos(psi), libm::sin(psi));
-    let rotation = Matrix3::new(cp, -sp, 0.0, -sp, -cp, 0.0, 0.0, 0.0, -1.0);
-    let pose = Pose::from_centre(rotation, centre);
-
-    // Normal matrix of the linear model u = α g + β in (α_re, α_im, β_re, β_im).
-    let mut ata = Matrix4::<f64>::zeros();
-    let mut ssr_norm = 0.0;
-    let mut ssr_px = 0.0;
-    for &i in inliers {
-        let g = problem.ground[i];
-        let rows = [Vector4::new(g.re, -g.im, 1.0, 0.0), Vector4::new(g.im, g.re, 0.0, 1.0)];
-        for r in rows {
-            ata += r * r.transpose();
-        }
-        let r = problem.image[i].sub(s.alpha.mul(g).add(s.beta));
-        ssr_norm += r.norm2();
-        ssr_px += problem.error2(s, i);
-    }
-    let n = inliers.len();
-    let dof = (2 * n).saturating_sub(4).max(1) as f64;
-    let cov = ata.try_inverse()? * (ssr_norm / dof);
-    // C = −β/α: dC/dβ = −1/α, dC/dα = β/α² (complex derivatives as 2×2 real blocks).
-    let inv_a = C64 { re: 1.0, im: 0.0 }.div(s.alpha)?;
-    let d_beta = C64 { re: -inv_a.re, im: -inv_a.im };
-    let d_alpha = s.beta.mul(inv_a).mul(inv_a);
-    let block = |z: C64| [[z.re, -z.im], [z.im, z.re]];
-    let (ja, jb) = (block(d_alpha), block(d_beta));
-    let j = nalgebra::Matrix2x4::new(
-        ja[0][0], ja[0][1], jb[0][0], jb[0][1], ja[1][0], ja[1][1], jb[1][0], jb[1][1],
-    );
-    let cen = j * cov * j.transpose();
-    let centres: Vec<[f64; 2]> = leave_one_cell_out(inliers, |i| problem.px[i], problem.camera)
-        .iter()
-        .filter_map(|subset| fit(problem, subset))
-        .filter_map(|t| C64 { re: -t.beta.re, im: -t.beta.im }.div(t.alpha))
-        .map(|c| [c.re, c.im])
-        .collect();
-    Some(PnpSolution {
-        heading_deg: pose.heading_deg(),
-        tilt_deg: 0.0,
-        pose,
-        centre_m: centre,
-        inliers: inliers.to_vec(),
-        rmse_px: (ssr_px / n.max(1) as f64).sqrt(),
-        covariance_en_m2: [[cen[(0, 0)], cen[(0, 1)]], [cen[(1, 0)], cen[(1, 1)]]],
-        jackknife_covariance_en_m2: jackknife_covariance(&centres),
-        iterations,
-    })
-}
-
-fn trust_check(
-    problem: &Problem,
-    solution: &PnpSolution,
+/// The input checks of [`solve_nadir_pnp`] that are errors.
+fn check_input(
+    correspondences: &[Correspondence],
+    camera: &Camera,
     params: &PnpParams,
-    needed: usize,
-) -> Option<PnpRejection> {
-    let got = solution.inliers.len();
-    if got < needed {
-        return Some(PnpRejection::TooFewInliers { needed, got });
+    prior: &NadirPrior,
+) -> Result<()> {
+    camera.validate()?;
+    params.validate()?;
+    check_correspondence_count(correspondences)?;
+    if !(params.threshold_px > 0.0 && params.threshold_px.is_finite() && params.max_rmse_px > 0.0) {
+        return Err(Error::bad_input("PnP parameters", "thresholds must be positive and finite"));
     }
-    let en: Vec<[f64; 2]> =
-        solution.inliers.iter().map(|&i| [problem.ground[i].re, problem.ground[i].im]).collect();
-    let px: Vec<[f64; 2]> = solution.inliers.iter().map(|&i| problem.px[i]).collect();
-    inlier_quality_check(&en, &px, problem.camera, solution, params, true)
+    prior.check()
+}
+
+/// Least squares on the best hypothesis' `inliers`, then inliers recomputed
+/// and refitted while they change (at most [`MAX_INLIER_REFINEMENTS`]
+/// times); `None` when the first fit fails.
+fn refit(problem: &Problem, inliers: &[usize], thr2: f64) -> Option<Similarity> {
+    let mut inliers = inliers.to_vec();
+    let mut s = fit(problem, &inliers)?;
+    for _ in 0..MAX_INLIER_REFINEMENTS {
+        let next = problem.inliers(&s, thr2);
+        if next == inliers {
+            break;
+        }
+        match fit(problem, &next) {
+            Some(t) => {
+                s = t;
+                inliers = next;
+            }
+            None => break,
+        }
+    }
+    Some(s)
 }
 
 #[cfg(test)]
@@ -688,20 +384,6 @@ mod tests {
             let err = solve_nadir_pnp(&pts, &camera, &params, &bad).unwrap_err();
             assert_eq!(err.kind(), crate::ErrorKind::BadInput, "{bad:?}");
         }
-    }
-
-    #[test]
-    fn axis_difference_folds_the_180_degree_flip() {
-        assert_eq!(axis_difference_deg(40.0, 40.0), 0.0);
-        assert!((axis_difference_deg(42.3, -140.0) - 2.3).abs() < 1e-9);
-        assert!((axis_difference_deg(10.0, 350.0) - 20.0).abs() < 1e-9);
-        assert!((axis_difference_deg(100.0, 10.0) - 90.0).abs() < 1e-9);
-        assert!((axis_difference_deg(-170.0, 20.0) - 10.0).abs() < 1e-9);
-        let p =
-            NadirPrior { height_range_m: Some([30.0, 50.0]), heading_axis_deg: Some((45.0, 15.0)) };
-        assert!(
-            p.admits(40.0, 225.0 + 14.0) && !p.admits(40.0, 45.0 + 16.0) && !p.admits(51.0, 45.0)
-        );
     }
 
     impl PnpSolution {
