@@ -105,3 +105,96 @@ pub(super) fn make_solution(
         iterations,
     }
 }
+
+#[cfg(test)]
+#[allow(clippy::needless_range_loop)]
+mod tests {
+    use super::*;
+    use crate::geometry::pnp::test_support::*;
+    use crate::geometry::pnp::*;
+
+    #[test]
+    fn jackknife_covariance_is_the_scaled_scatter_of_the_group_fits() {
+        let cov = jackknife_covariance(&[[0.0, 0.0], [2.0, 0.0], [0.0, 2.0]]).unwrap();
+        let want = [[16.0 / 9.0, -8.0 / 9.0], [-8.0 / 9.0, 16.0 / 9.0]];
+        for a in 0..2 {
+            for b in 0..2 {
+                assert!((cov[a][b] - want[a][b]).abs() < 1e-12, "{cov:?}");
+            }
+        }
+        assert_eq!(jackknife_covariance(&[[0.0, 0.0], [1.0, 1.0]]), None);
+        assert_eq!(jackknife_covariance(&[[0.0, 0.0], [1.0, 1.0], [f64::NAN, 0.0]]), None);
+        // Groups are the photo cells that hold inliers; each list leaves one out.
+        let cam = cam1000();
+        let px = [[10.0, 10.0], [990.0, 10.0], [20.0, 20.0], [500.0, 740.0]];
+        let sets = leave_one_cell_out(&[0, 1, 2, 3], |i| px[i], &cam);
+        assert_eq!(sets, vec![vec![1, 3], vec![0, 2, 3], vec![0, 1, 2]]);
+    }
+
+    #[test]
+    fn a_shared_error_in_part_of_the_view_is_covered_by_the_jackknife_only() {
+        // A tilted view whose left third sees ground registered 3 m off (a tile
+        // misplaced, or matches on a roof): the pose moves by more than the
+        // first-order covariance of 1 px noise allows; the region jackknife sees it.
+        let cam = cam1000();
+        let truth = look_pose(30.0, 25.0, [0.0, 0.0, 80.0]);
+        let mut sc = scene(&cam, &truth, 240, 1.0, 0.0, 11);
+        for c in sc.corr.iter_mut().filter(|c| c.image_px[0] < 333.0) {
+            c.world_m[1] += 3.0;
+        }
+        let out = solve_planar_pnp(&sc.corr, &cam, &params_for(&cam)).unwrap();
+        let PnpOutcome::Solved(s) = out else { panic!("{out:?}") };
+        let err = (s.centre_m[0] - truth.centre()[0]).hypot(s.centre_m[1] - truth.centre()[1]);
+        let sigma = |c: [[f64; 2]; 2]| {
+            let half = (c[0][0] - c[1][1]) / 2.0;
+            ((c[0][0] + c[1][1]) / 2.0 + (half * half + c[0][1] * c[0][1]).sqrt()).sqrt()
+        };
+        let first = sigma(s.covariance_en_m2);
+        let jack = sigma(s.jackknife_covariance_en_m2.unwrap());
+        assert!(err > 2.45 * first, "error {err} m, first-order σ {first} m");
+        assert!(err < 2.45 * jack, "error {err} m, jackknife σ {jack} m");
+        // Without the shared error the two agree in size.
+        let clean = scene(&cam, &truth, 240, 1.0, 0.0, 11);
+        let PnpOutcome::Solved(c) = solve_planar_pnp(&clean.corr, &cam, &params_for(&cam)).unwrap()
+        else {
+            panic!("clean scene not solved")
+        };
+        let ratio = sigma(c.jackknife_covariance_en_m2.unwrap()) / sigma(c.covariance_en_m2);
+        assert!((0.3..3.0).contains(&ratio), "jackknife / first-order σ {ratio}");
+    }
+
+    #[test]
+    fn covariance_matches_the_spread_over_noise_draws() {
+        let cam = cam1000();
+        let truth = look_pose(60.0, 25.0, [0.0, 0.0, 40.0]);
+        let draws = 80;
+        let mut errs = Vec::new();
+        let mut predicted = [[0.0; 2]; 2];
+        for seed in 0..draws {
+            let s = scene(&cam, &truth, 60, 2.0, 0.0, 1000 + seed);
+            let out = solve_planar_pnp(&s.corr, &cam, &params_for(&cam)).unwrap();
+            let sol = out.solved().unwrap_or_else(|| panic!("{out:?}"));
+            let c = truth.centre();
+            errs.push([sol.centre_m[0] - c[0], sol.centre_m[1] - c[1]]);
+            for a in 0..2 {
+                for b in 0..2 {
+                    predicted[a][b] += sol.covariance_en_m2[a][b] / draws as f64;
+                }
+            }
+        }
+        let mut observed = [[0.0; 2]; 2];
+        for e in &errs {
+            for a in 0..2 {
+                for b in 0..2 {
+                    observed[a][b] += e[a] * e[b] / draws as f64;
+                }
+            }
+        }
+        let ratio = (observed[0][0] + observed[1][1]) / (predicted[0][0] + predicted[1][1]);
+        assert!((0.6..1.6).contains(&ratio), "observed {observed:?} predicted {predicted:?}");
+        for a in 0..2 {
+            let r = observed[a][a] / predicted[a][a];
+            assert!((0.5..2.0).contains(&r), "axis {a}: {r}");
+        }
+    }
+}

@@ -203,3 +203,24 @@ pub(super) fn ippe_translation(
     let t = ata.cholesky()?.solve(&atb);
     t.iter().all(|v| v.is_finite()).then_some(t)
 }
+
+#[cfg(test)]
+#[allow(clippy::needless_range_loop)]
+mod tests {
+    use super::*;
+    use crate::geometry::pnp::test_support::*;
+
+    #[test]
+    fn ippe_recovers_an_exact_pose_from_four_points() {
+        let cam = cam1000();
+        for (h, t) in [(0.0, 0.0), (33.0, 25.0), (180.0, 45.0), (300.0, 10.0)] {
+            let truth = look_pose(h, t, [5.0, -3.0, 40.0]);
+            let s = scene(&cam, &truth, 4, 0.0, 0.0, 11);
+            let poses = solve_planar_ippe(&s.corr, &cam).unwrap();
+            assert!(!poses.is_empty());
+            let best = &poses[0];
+            assert!(dist(best.centre(), truth.centre()) < 1e-6, "{:?}", best.centre());
+            assert!(rotation_angle(&best.rotation, &truth.rotation) < 1e-8);
+        }
+    }
+}

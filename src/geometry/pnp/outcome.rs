@@ -145,3 +145,34 @@ impl PnpOutcome {
         }
     }
 }
+
+#[cfg(test)]
+#[allow(clippy::needless_range_loop)]
+mod tests {
+    use super::*;
+    use crate::geometry::pnp::test_support::*;
+    use crate::geometry::pnp::*;
+
+    #[test]
+    fn a_rejection_never_reads_as_a_value_exceeding_itself() {
+        let r = PnpRejection::HighRmse { rmse_px: 20.5712, max_px: 20.5699 };
+        assert_eq!(r.to_string(), "inlier RMSE 20.571 px exceeds 20.570 px");
+        let r = PnpRejection::Uncertain { std_m: 30.0, max_m: 25.0 };
+        assert_eq!(r.to_string(), "position standard deviation 30.00 m exceeds 25.00 m");
+    }
+
+    #[test]
+    fn outcome_serializes_with_tags() {
+        let r = PnpOutcome::Untrusted { rejection: PnpRejection::BehindCamera, best: None };
+        let j = serde_json::to_value(&r).unwrap();
+        assert_eq!(j["status"], "untrusted");
+        assert_eq!(j["rejection"]["kind"], "behind_camera");
+        let cam = cam1000();
+        let truth = look_pose(0.0, 0.0, [0.0, 0.0, 40.0]);
+        let s = scene(&cam, &truth, 20, 0.0, 0.0, 17);
+        let out = solve_planar_pnp(&s.corr, &cam, &params_for(&cam)).unwrap();
+        let j = serde_json::to_value(&out).unwrap();
+        assert_eq!(j["status"], "solved");
+        assert_eq!(j["pose"]["rotation"].as_array().map(|a| a.len()), Some(3));
+    }
+}

@@ -240,3 +240,24 @@ impl PnpParams {
         Ok(())
     }
 }
+
+#[cfg(test)]
+#[allow(clippy::needless_range_loop)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn thresholds_follow_the_coarser_of_photo_size_and_feature_resolution() {
+        let p = PnpParams::default();
+        let by_size = p.scaled_for_image(4000, 2250);
+        assert!((by_size.threshold_px - p.threshold_px * 4.5).abs() < 1e-9);
+        // Seen at 1/26 of its size (coarser than 500 px): 26× the thresholds.
+        let coarse = p.scaled_for_features(4000, 2250, 26.0);
+        assert!((coarse.threshold_px - p.threshold_px * 26.0).abs() < 1e-9);
+        assert!((coarse.max_rmse_px - p.max_rmse_px * 26.0).abs() < 1e-9);
+        // Seen finer than the paper's 500 px query: never below the size scaling.
+        assert_eq!(p.scaled_for_features(4000, 2250, 2.0), by_size);
+        assert_eq!(p.scaled_for_features(4000, 2250, f64::NAN), by_size);
+        assert_eq!(p.scaled_for_features(4000, 2250, 0.0), by_size);
+    }
+}

@@ -86,3 +86,37 @@ impl Pose {
         libm::acos(down.clamp(-1.0, 1.0)).to_degrees()
     }
 }
+
+#[cfg(test)]
+#[allow(clippy::needless_range_loop)]
+mod tests {
+    use super::*;
+    use crate::geometry::pnp::test_support::*;
+
+    #[test]
+    fn look_pose_matches_heading_and_tilt_definitions() {
+        for (h, t) in
+            [(0.0, 0.0), (90.0, 0.0), (180.0, 30.0), (250.0, 45.0), (359.0, 89.0), (10.0, 90.0)]
+        {
+            let p = look_pose(h, t, [0.0, 0.0, 40.0]);
+            assert!((p.rotation.determinant() - 1.0).abs() < 1e-12);
+            assert!(angle_diff(p.heading_deg(), h) < 1e-9, "{h} {t}: {}", p.heading_deg());
+            assert!((p.tilt_deg() - t).abs() < 1e-9);
+        }
+        // Nadir, image top towards north: camera x = east, y = south, z = down.
+        let p = look_pose(0.0, 0.0, [0.0, 0.0, 1.0]);
+        assert!(
+            (p.rotation - Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0)).norm()
+                < 1e-12
+        );
+        // The fallback branch: z − y vertical (upside-down camera looking 45° down).
+        let r = Matrix3::from_rows(&[
+            Vector3::new(-1.0, 0.0, 0.0).transpose(),
+            Vector3::new(0.0, (0.5f64).sqrt(), (0.5f64).sqrt()).transpose(),
+            Vector3::new(0.0, (0.5f64).sqrt(), -(0.5f64).sqrt()).transpose(),
+        ]);
+        assert!((r.determinant() - 1.0).abs() < 1e-12);
+        let p = Pose { rotation: r, translation: Vector3::zeros() };
+        assert!(angle_diff(p.heading_deg(), 180.0) < 1e-9, "{}", p.heading_deg());
+    }
+}

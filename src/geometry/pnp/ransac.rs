@@ -120,3 +120,40 @@ pub(super) fn sample_is_degenerate(p: &[[f64; 2]; 4]) -> bool {
         !(longest > 0.0) || cross.abs() < MIN_SAMPLE_SHAPE * longest
     })
 }
+
+#[cfg(test)]
+#[allow(clippy::needless_range_loop)]
+mod tests {
+    use crate::geometry::pnp::test_support::*;
+    use crate::geometry::pnp::*;
+
+    #[test]
+    fn same_seed_same_result() {
+        let cam = cam1000();
+        let truth = look_pose(10.0, 30.0, [3.0, 4.0, 50.0]);
+        let s = scene(&cam, &truth, 200, 1.0, 0.5, 9);
+        let p = PnpParams { seed: 42, ..params_for(&cam) };
+        let a = solve_planar_pnp(&s.corr, &cam, &p).unwrap();
+        let b = solve_planar_pnp(&s.corr, &cam, &p).unwrap();
+        assert_eq!(a, b);
+        let c = solve_planar_pnp(&s.corr, &cam, &PnpParams { seed: 43, ..p }).unwrap();
+        let (sa, sc) = (a.solved().unwrap(), c.solved().unwrap());
+        assert!(dist(sa.centre_m, sc.centre_m) < 0.05);
+    }
+
+    #[test]
+    fn the_whole_sample_budget_is_spent_unless_the_adaptive_stop_is_allowed() {
+        let cam = cam1000();
+        let truth = look_pose(30.0, 20.0, [5.0, -3.0, 80.0]);
+        let s = scene(&cam, &truth, 120, 0.5, 0.3, 7);
+        let solve = |p: &PnpParams| match solve_planar_pnp(&s.corr, &cam, p).unwrap() {
+            PnpOutcome::Solved(sol) => sol,
+            other => panic!("{other:?}"),
+        };
+        let whole = solve(&params_for(&cam));
+        assert_eq!(whole.iterations, DEFAULT_MAX_ITERATIONS);
+        let adaptive = solve(&PnpParams { min_iterations: 0, ..params_for(&cam) });
+        assert!(adaptive.iterations < 200, "{} samples", adaptive.iterations);
+        assert!(whole.inliers.len() >= adaptive.inliers.len());
+    }
+}

@@ -94,3 +94,106 @@ pub(crate) fn inlier_quality_check(
     }
     None
 }
+
+#[cfg(test)]
+#[allow(clippy::needless_range_loop)]
+mod tests {
+    use super::*;
+    use crate::geometry::pnp::test_support::*;
+    use crate::geometry::pnp::*;
+
+    #[test]
+    fn collinear_points_are_untrusted() {
+        let cam = cam1000();
+        let truth = look_pose(0.0, 0.0, [0.0, 0.0, 40.0]);
+        let corr: Vec<Correspondence> = (0..50)
+            .map(|i| {
+                let w = [-20.0 + i as f64 * 0.8, 3.0, 0.0];
+                Correspondence { image_px: truth.project(&cam, w).unwrap(), world_m: w }
+            })
+            .collect();
+        let out = solve_planar_pnp(&corr, &cam, &params_for(&cam)).unwrap();
+        assert!(
+            matches!(out, PnpOutcome::Untrusted { rejection: PnpRejection::Degenerate { .. }, .. }),
+            "{out:?}"
+        );
+    }
+
+    #[test]
+    fn too_few_points_or_inliers_are_untrusted() {
+        let cam = cam1000();
+        let truth = look_pose(45.0, 20.0, [0.0, 0.0, 40.0]);
+        let s = scene(&cam, &truth, 4, 0.5, 0.0, 2);
+        let out = solve_planar_pnp(&s.corr, &cam, &params_for(&cam)).unwrap();
+        assert_eq!(
+            out,
+            PnpOutcome::Untrusted {
+                rejection: PnpRejection::TooFewCorrespondences { needed: 6, got: 4 },
+                best: None
+            }
+        );
+        // Five good points and fifteen outliers: at most five inliers.
+        let mut s = scene(&cam, &truth, 5, 0.5, 0.0, 3);
+        s.corr.extend(scene(&cam, &truth, 15, 0.0, 1.0, 4).corr);
+        let out = solve_planar_pnp(&s.corr, &cam, &params_for(&cam)).unwrap();
+        assert!(out.solved().is_none(), "{out:?}");
+    }
+
+    #[test]
+    fn a_tiny_image_patch_is_untrusted() {
+        let cam = cam1000();
+        let truth = look_pose(0.0, 30.0, [0.0, 0.0, 40.0]);
+        let s = scene_in(&cam, &truth, 100, 1.0, 0.0, 8, [0.5, 0.53, 0.5, 0.53]);
+        let out = solve_planar_pnp(&s.corr, &cam, &params_for(&cam)).unwrap();
+        match &out {
+            PnpOutcome::Untrusted { .. } => {}
+            PnpOutcome::Solved(sol) => panic!("tiny patch trusted: {sol:?}"),
+        }
+    }
+
+    #[test]
+    fn mirrored_world_is_not_solved() {
+        let cam = cam1000();
+        let truth = look_pose(0.0, 10.0, [0.0, 0.0, 40.0]);
+        let mut s = scene(&cam, &truth, 100, 0.5, 0.0, 12);
+        for c in &mut s.corr {
+            c.world_m[1] = -c.world_m[1];
+        }
+        let out = solve_planar_pnp(&s.corr, &cam, &params_for(&cam)).unwrap();
+        assert!(out.solved().is_none(), "{out:?}");
+    }
+
+    #[test]
+    fn non_planar_points_are_rejected() {
+        let cam = cam1000();
+        let truth = look_pose(0.0, 0.0, [0.0, 0.0, 40.0]);
+        let mut s = scene(&cam, &truth, 60, 0.0, 0.0, 13);
+        for (i, c) in s.corr.iter_mut().enumerate() {
+            c.world_m[2] = if i % 2 == 0 { 8.0 } else { -8.0 };
+        }
+        let out = solve_planar_pnp(&s.corr, &cam, &params_for(&cam)).unwrap();
+        assert!(
+            matches!(out, PnpOutcome::Untrusted { rejection: PnpRejection::NotPlanar { .. }, .. }),
+            "{out:?}"
+        );
+    }
+
+    #[test]
+    fn high_rmse_is_untrusted() {
+        let cam = cam1000();
+        let truth = look_pose(0.0, 20.0, [0.0, 0.0, 40.0]);
+        let s = scene(&cam, &truth, 200, 3.0, 0.0, 15);
+        let p = PnpParams { max_rmse_px: 2.0, ..params_for(&cam) };
+        let out = solve_planar_pnp(&s.corr, &cam, &p).unwrap();
+        match out {
+            PnpOutcome::Untrusted {
+                rejection: PnpRejection::HighRmse { rmse_px, .. },
+                best: Some(best),
+            } => {
+                assert!(rmse_px > 3.0 && rmse_px < 5.5, "{rmse_px}");
+                assert!(dist(best.centre_m, truth.centre()) < 1.0);
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+}

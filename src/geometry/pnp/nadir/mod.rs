@@ -64,6 +64,9 @@ use solution::{solution, trust_check};
 /// Correspondences in a minimal sample of the nadir solver.
 pub const NADIR_SAMPLE_SIZE: usize = 2;
 
+/// Solves the pose of a nadir camera from 2-D ↔ ground correspondences.
+///
+/// Same contract as [`crate::geometry::pnp::solve_planar_pnp`] (frames, pixel
 /// convention, thresholds in pixels of `camera`, `Err` only for invalid
 /// input, weak evidence as [`PnpOutcome::Untrusted`]); the solution's tilt is
 /// 0 by assumption, `lm_max_iterations` is not used, and the world points
@@ -161,6 +164,9 @@ fn refit(problem: &Problem, inliers: &[usize], thr2: f64) -> Option<Similarity> 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::pnp::{PnpSolution, Pose};
+    use crate::rng::SplitMix64;
+    use nalgebra::Matrix3;
 
     /// A nadir camera `h` metres above `(e, n)` with heading `psi_deg`, and
     /// the correspondences of a grid of ground points it sees.

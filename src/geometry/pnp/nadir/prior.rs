@@ -53,8 +53,6 @@ impl NadirPrior {
     }
 }
 
-/// Smallest angle in degrees between direction `a` and the axis through
-
 #[cfg(test)]
 mod tests {
     use super::*;

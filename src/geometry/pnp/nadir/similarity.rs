@@ -119,16 +119,7 @@ pub(super) fn fit(problem: &Problem, idx: &[usize]) -> Option<Similarity> {
     Some(Similarity { alpha, beta: um.sub(alpha.mul(gm)) })
 }
 
-/// Solves the pose of a nadir camera from 2-D ↔ ground correspondences.
-///
-/// Same contract as [`crate::geometry::pnp::solve_planar_pnp`] (frames, pixel
-/// convention, thresholds in pixels of `camera`, `Err` only for invalid
-/// input, weak evidence as [`PnpOutcome::Untrusted`]); the solution's tilt is
-/// 0 by assumption, `lm_max_iterations` is not used, and the world points
-/// must lie on a horizontal plane (their mean height is the plane's).
-///
-/// RANSAC samples whose similarity contradicts `prior` are not scored
-
+/// Checks the input is finite and moves it to the ground frame around its mean.
 pub(super) fn prepare<'a>(
     correspondences: &[Correspondence],
     camera: &'a Camera,
