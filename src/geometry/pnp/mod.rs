@@ -19,7 +19,7 @@
 //!    IPPE (Collins & Bartoli 2014, "Infinitesimal Plane-based Pose
 //!    Estimation", IJCV 109(3)). Samples whose world or image points have
 //!    three nearly collinear points are skipped ([`MIN_SAMPLE_SHAPE`]).
-//! 2. **RANSAC**: samples from [`SplitMix64`] with the caller's seed; a point
+//! 2. **RANSAC**: samples from [`SplitMix64`](crate::rng::SplitMix64) with the caller's seed; a point
 //!    is an inlier iff its squared reprojection error is ≤ threshold² and it
 //!    is in front of the camera (OpenCV's rule); hypotheses with a sample
 //!    point behind the camera or the camera not above the plane are dropped;

@@ -125,7 +125,7 @@ fn distinct_decimals(value: f64, limit: f64) -> (String, String) {
     (format!("{value:.6}"), format!("{limit:.6}"))
 }
 
-/// Result of [`solve_planar_pnp`].
+/// Result of [`solve_planar_pnp`](super::solve_planar_pnp).
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 #[serde(tag = "status", rename_all = "snake_case")]
 pub enum PnpOutcome {

@@ -59,7 +59,7 @@ pub const DEFAULT_MAX_POSITION_STD_M: f64 = 25.0;
 
 /// Largest height variation of the world points (max |z − mean z|) as a
 /// fraction of their horizontal RMS spread; beyond it the scene is not
-/// planar and is rejected ([`PnpRejection::NotPlanar`]).
+/// planar and is rejected ([`PnpRejection::NotPlanar`](super::PnpRejection::NotPlanar)).
 pub const MAX_RELIEF_RATIO: f64 = 0.1;
 
 /// Smallest `2·area / longest side²` of every triangle of a minimal sample
@@ -99,7 +99,7 @@ pub const MAX_LM_ITERATIONS: u32 = 10_000;
 /// Most times inliers are recomputed after LM and LM re-run on the new set.
 pub const MAX_INLIER_REFINEMENTS: u32 = 3;
 
-/// Parameters of [`solve_planar_pnp`]. `Default` gives the spec's values for
+/// Parameters of [`solve_planar_pnp`](super::solve_planar_pnp). `Default` gives the spec's values for
 /// a 500 × 500 query; fields missing when deserializing take those values.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default)]

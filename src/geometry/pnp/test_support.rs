@@ -38,7 +38,6 @@ pub(crate) struct Scene {
 /// Ground points (z = 0) seen by `pose` at uniformly random pixels of the
 /// region `[x0, x1] × [y0, y1]` (fractions of the image), pixel noise σ,
 /// and a fraction of outliers moved ≥ 50 px at random.
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn scene_in(
     cam: &Camera,
     pose: &Pose,

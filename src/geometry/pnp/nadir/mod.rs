@@ -27,7 +27,7 @@
 //!
 //! # Method
 //!
-//! RANSAC over 2-point samples ([`SplitMix64`], the caller's seed; an inlier
+//! RANSAC over 2-point samples ([`SplitMix64`](crate::rng::SplitMix64), the caller's seed; an inlier
 //! has reprojection error ≤ `threshold_px`) — every pair, in order, when
 //! there are no more pairs than `max_iterations` (up to about 100 pooled
 //! pairs at the default budget: the best consensus of all, whatever the
