@@ -24,7 +24,7 @@ use skyloc::geo::georef::{Crs, GeoTransform, TileGeoref};
 use skyloc::geo::projection::UtmZone;
 use skyloc::pipeline::retrieval::top_k;
 use skyloc::region::bundle::{
-    Bundle, BundleLimits, BundleWriter, ModelIdentity, TileRecord, TilingInfo,
+    Bundle, BundleLimits, BundleWriter, ModelIdentity, TileInput, TilingInfo,
 };
 use skyloc::rng::SplitMix64;
 
@@ -63,13 +63,7 @@ fn unit_vector(rng: &mut SplitMix64, dim: usize) -> Vec<f32> {
 }
 
 /// Tile `i` of a square grid of UTM zone 30N tiles.
-fn tile(
-    i: usize,
-    columns: usize,
-    rng: &mut SplitMix64,
-    keypoints: usize,
-    dim: usize,
-) -> TileRecord {
+fn tile(i: usize, columns: usize, rng: &mut SplitMix64, keypoints: usize, dim: usize) -> TileInput {
     let (row, col) = (i / columns, i % columns);
     let gsd = TILE_SIDE_M / f64::from(TILE_PX);
     let transform = GeoTransform::new(
@@ -83,7 +77,7 @@ fn tile(
     let georef =
         TileGeoref::new(format!("t{i}"), TILE_PX, TILE_PX, transform).expect("a valid tile");
     let px = f64::from(TILE_PX);
-    TileRecord {
+    TileInput {
         region: "synthetic".into(),
         georef,
         network_gsd_m: TILE_SIDE_M / 224.0,
