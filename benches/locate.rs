@@ -92,31 +92,35 @@ fn main() {
         "setting", "decode", "features", "global", "rerank", "pnp", "total"
     );
     let d = LocateOptions::default;
+    let with = |change: &dyn Fn(&mut LocateOptions)| {
+        let mut o = d();
+        change(&mut o);
+        o
+    };
     let previous = {
         let mut o = d();
         o.rerank.adf = skyloc::features::adf::AdfMode::Paper;
         o.rerank.score = skyloc::pipeline::rerank::RerankScore::FDist;
-        o.min_confirming_tiles = 1;
+        o.trust.min_confirming_tiles = 1;
         o
     };
     let mut settings = vec![
         ("default (yaw prior)", &loc, d()),
-        (
-            "8 rotations (no yaw)",
-            &loc,
-            LocateOptions { rotations: RotationSearch::Steps(8), ..d() },
-        ),
-        ("4 rotations", &loc, LocateOptions { rotations: RotationSearch::Steps(4), ..d() }),
-        ("1 view (no search)", &loc, LocateOptions { rotations: RotationSearch::Steps(1), ..d() }),
+        ("8 rotations (no yaw)", &loc, with(&|o| o.view.rotations = RotationSearch::Steps(8))),
+        ("4 rotations", &loc, with(&|o| o.view.rotations = RotationSearch::Steps(4))),
+        ("1 view (no search)", &loc, with(&|o| o.view.rotations = RotationSearch::Steps(1))),
         (
             "4 rot., view by global",
             &loc,
-            LocateOptions { rotations: RotationSearch::Steps(4), rerank_all_views: false, ..d() },
+            with(&|o| {
+                o.view.rotations = RotationSearch::Steps(4);
+                o.view.rerank_all_views = false;
+            }),
         ),
         ("ADF paper, F_dist, 1 tile", &loc, previous),
-        ("centre crop only", &loc, LocateOptions { cover_photo: false, ..d() }),
-        ("every level at once", &loc, LocateOptions { footprint_level_first: false, ..d() }),
-        ("free confirmation only", &loc, LocateOptions { rerank_prior: RerankPrior::Off, ..d() }),
+        ("centre crop only", &loc, with(&|o| o.view.cover_photo = false)),
+        ("every level at once", &loc, with(&|o| o.view.footprint_level_first = false)),
+        ("free confirmation only", &loc, with(&|o| o.prior.rerank_prior = RerankPrior::Off)),
     ];
     if let Some(b) = &baseline {
         settings.push(("baseline bundle (100 m)", b, d()));

@@ -311,7 +311,7 @@ impl Localizer {
 
     /// Localizes one photo (JPEG/PNG bytes). `progress` is called with
     /// `{stage, done, total, elapsed_ms}`; returning `false` cancels.
-    /// `height_veto` (default `true`, [`LocateOptions::height_veto`]): `false`
+    /// `height_veto` (default `true`, [`crate::pipeline::localize::TrustOptions::height_veto`]): `false`
     /// for a flight whose take-off lies well above or below the photographed
     /// ground, where the recorded relative altitude would refuse a right fix.
     pub fn locate(
@@ -321,9 +321,8 @@ impl Localizer {
         height_veto: Option<bool>,
     ) -> Result<JsValue, JsError> {
         let mut obs = JsObserver { progress };
-        let defaults = LocateOptions::default();
-        let opts =
-            LocateOptions { height_veto: height_veto.unwrap_or(defaults.height_veto), ..defaults };
+        let mut opts = LocateOptions::default();
+        opts.trust.height_veto = height_veto.unwrap_or(opts.trust.height_veto);
         let report = self
             .inner
             .locate(photo, &Limits::default(), &opts, &mut obs)

@@ -27,6 +27,7 @@ use skyloc::pipeline::localize::{
     DEFAULT_ROTATION_STEPS, MIN_CONFIRMING_TILES,
 };
 use skyloc::pipeline::metrics::{camera_centre, pose_error};
+use skyloc::pipeline::position::PoseModel;
 use skyloc::region::bundle::{write_bundle, Bundle, BundleLimits, TileRecord, TilingInfo};
 use skyloc::region::reference::{
     decode_reference_image, describe_reference_image, NODATA_MARGIN_NET_PX,
@@ -147,7 +148,11 @@ fn every_brighton_photo_runs_and_no_fix_is_confidently_wrong() {
             "{name}: scale prior {:?}",
             r.photo_gsd_m
         );
-        assert_eq!(r.pose_model, "nadir", "{name}: a gimbal-nadir photo uses the nadir solver");
+        assert_eq!(
+            r.pose_model,
+            PoseModel::Nadir,
+            "{name}: a gimbal-nadir photo uses the nadir solver"
+        );
         match r.status {
             LocateStatus::Localized => {
                 let e = r.gps_error_m.unwrap();
@@ -201,7 +206,8 @@ fn a_bundle_of_two_tile_sides_matches_each_side_at_its_own_scale() {
     let bytes = data::read("brighton-beach/images/DJI_0033.JPG");
     let first =
         loc.locate(&bytes, &Limits::default(), &LocateOptions::default(), &mut Silent).unwrap();
-    let every = LocateOptions { footprint_level_first: false, ..LocateOptions::default() };
+    let mut every = LocateOptions::default();
+    every.view.footprint_level_first = false;
     let all = loc.locate(&bytes, &Limits::default(), &every, &mut Silent).unwrap();
     for r in [&first, &all] {
         assert_eq!(r.status, LocateStatus::Localized, "{:?}", r.reason);
@@ -320,14 +326,12 @@ fn the_ortholoc_oblique_frame_is_localized_near_its_true_pose() {
     );
     let pose =
         json_matrix(&data::read("ortholoc-demo/gt/urban_residential_extrinsics.json"), "pose_w2c");
-    let opts = LocateOptions {
-        intrinsics: Some([k[0][0], k[1][1], k[0][2], k[1][2]]),
-        ..LocateOptions::default()
-    };
+    let mut opts = LocateOptions::default();
+    opts.view.intrinsics = Some([k[0][0], k[1][1], k[0][2], k[1][2]]);
     let photo = data::read("ortholoc-demo/query/urban_residential.jpg");
     let r = loc.locate(&photo, &Limits::default(), &opts, &mut Silent).unwrap();
     assert_eq!(r.status, LocateStatus::Localized, "{r:?}");
-    assert_eq!(r.pose_model, "general", "no gimbal metadata: the 6-DoF solver");
+    assert_eq!(r.pose_model, PoseModel::General, "no gimbal metadata: the 6-DoF solver");
     let rot: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| pose[i][j]));
     let t = [pose[0][3], pose[1][3], pose[2][3]];
     let p = r.position_crs.unwrap();
@@ -375,7 +379,8 @@ fn an_edge_photo_is_confirmed_by_its_neighbour_tiles_under_the_priors() {
     // by their best consensus under the recorded scale and yaw.
     let bytes = data::read("brighton-beach/images/DJI_0019.JPG");
     let loc = brighton();
-    let off = LocateOptions { rerank_prior: RerankPrior::Off, ..LocateOptions::default() };
+    let mut off = LocateOptions::default();
+    off.prior.rerank_prior = RerankPrior::Off;
     let free = loc.locate(&bytes, &Limits::default(), &off, &mut Silent).unwrap();
     assert_eq!(free.status, LocateStatus::NotLocalized);
     assert!(free.reason.as_deref().unwrap_or("").contains("confirm"), "{:?}", free.reason);
@@ -416,7 +421,8 @@ fn a_recorded_altitude_off_the_ground_height_refuses_the_fix_unless_the_veto_is_
     assert_eq!(vetoed.status, LocateStatus::NotLocalized);
     let reason = vetoed.reason.unwrap_or_default();
     assert!(reason.contains("recorded 28 m above take-off"), "{reason}");
-    let opts = LocateOptions { height_veto: false, ..LocateOptions::default() };
+    let mut opts = LocateOptions::default();
+    opts.trust.height_veto = false;
     let r = loc.locate(&bytes, &Limits::default(), &opts, &mut Silent).unwrap();
     assert_eq!(r.status, LocateStatus::Localized, "{:?}", r.reason);
     let e = r.gps_error_m.unwrap();

@@ -11,10 +11,10 @@
 //! has CRS coordinates and a world→camera rotation, but no latitude/longitude.
 //!
 //! A solve that the PnP trust checks reject is never reported as a fix: the
-//! result is [`FixStatus::Fallback`] at the top-1 tile's centre, with the
+//! result is [`EstimateStatus::Fallback`] at the top-1 tile's centre, with the
 //! reason, so a caller can show "approximately here" without claiming metres.
 //! When no candidate has any RANSAC support the photo is
-//! [`FixStatus::NotLocalized`].
+//! [`EstimateStatus::NotLocalized`].
 
 use std::fmt;
 
@@ -44,7 +44,7 @@ pub const REFERENCE_PIXEL_STD: f64 = 1.0;
 /// Settings of the fix stage.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
-pub struct FixParams {
+pub struct PositionParams {
     /// PnP settings with pixel thresholds for a 500 px query (the paper's
     /// frame); [`PnpParams::scaled_for_image`] adapts them to the photo.
     pub pnp: PnpParams,
@@ -57,11 +57,11 @@ pub struct FixParams {
     /// pixels and the thresholds grow with them
     /// ([`PnpParams::scaled_for_features`]).
     pub photo_px_per_feature_px: Option<f64>,
-    /// The camera is known to look straight down (a gimbal-stabilized nadir
-    /// photo): the pose is solved with the vertical known
-    /// ([`crate::geometry::pnp::nadir::solve_nadir_pnp`], 4 DoF) instead of the general
-    /// 6-DoF planar PnP.
-    pub nadir: bool,
+    /// The pose model: [`PoseModel::Nadir`] for a camera known to look
+    /// straight down (a gimbal-stabilized nadir photo). Serialized as the
+    /// flag `nadir` (`true` for [`PoseModel::Nadir`]).
+    #[serde(rename = "nadir", with = "nadir_flag")]
+    pub pose_model: PoseModel,
     /// Ground distance, metres, within which two pooled correspondences of
     /// the same photo keypoint are one observation ([`merge_duplicates`]);
     /// `None` keeps every pair. Overlapping tiles see the same ground, so a
@@ -78,13 +78,39 @@ pub struct FixParams {
     pub image_corners_px: Option<[[f64; 2]; 4]>,
 }
 
-impl Default for FixParams {
+/// How a pose is solved.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PoseModel {
+    /// The general 6-DoF planar PnP ([`solve_planar_pnp`]).
+    #[default]
+    General,
+    /// The vertical known, 4 DoF
+    /// ([`crate::geometry::pnp::nadir::solve_nadir_pnp`]).
+    Nadir,
+}
+
+/// [`PoseModel`] as the boolean `nadir` of [`PositionParams`]' serialized form.
+mod nadir_flag {
+    use super::PoseModel;
+
+    pub fn serialize<S: serde::Serializer>(m: &PoseModel, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_bool(*m == PoseModel::Nadir)
+    }
+
+    pub fn deserialize<'de, D: serde::Deserializer<'de>>(d: D) -> Result<PoseModel, D::Error> {
+        let nadir = <bool as serde::Deserialize>::deserialize(d)?;
+        Ok(if nadir { PoseModel::Nadir } else { PoseModel::General })
+    }
+}
+
+impl Default for PositionParams {
     fn default() -> Self {
-        FixParams {
+        PositionParams {
             pnp: PnpParams::default(),
             candidates: DEFAULT_TOP_N,
             photo_px_per_feature_px: None,
-            nadir: false,
+            pose_model: PoseModel::General,
             merge_radius_m: None,
             prior: NadirPrior::default(),
             image_corners_px: None,
@@ -92,10 +118,10 @@ impl Default for FixParams {
     }
 }
 
-/// How trustworthy a [`Fix`] is.
+/// How trustworthy a [`PositionEstimate`] is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
-pub enum FixStatus {
+pub enum EstimateStatus {
     /// PnP passed every trust check: position, height, heading, covariance.
     Localized,
     /// PnP was not trusted; the position is the top-1 tile's centre.
@@ -106,9 +132,9 @@ pub enum FixStatus {
 
 /// The answer to "where was the drone?".
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
-pub struct Fix {
-    /// Trust level, see [`FixStatus`].
-    pub status: FixStatus,
+pub struct PositionEstimate {
+    /// Trust level, see [`EstimateStatus`].
+    pub status: EstimateStatus,
     /// WGS84 latitude of the camera centre (or the fallback tile centre), degrees.
     pub lat_deg: Option<f64>,
     /// WGS84 longitude, degrees.
@@ -152,7 +178,7 @@ pub struct Fix {
     /// Caller tile ids of the candidates that were pooled, best first.
     pub top_tiles: Vec<usize>,
     /// The refined pose behind a localized fix, for checking other evidence
-    /// against it ([`Fix::agreeing_inliers`]).
+    /// against it ([`PositionEstimate::agreeing_inliers`]).
     #[serde(skip)]
     pub solved: Option<SolvedPose>,
 }
@@ -169,7 +195,7 @@ pub struct SolvedPose {
     pub threshold_px: f64,
 }
 
-impl Fix {
+impl PositionEstimate {
     /// How many of candidate `c`'s RANSAC inlier pairs the fix's pose
     /// reprojects within its PnP threshold (`tiles[c.tile]` is the
     /// candidate's georeference, `camera` the photo's): `Some(0)` for a fix
@@ -278,10 +304,10 @@ impl GroundFrame {
     }
 }
 
-impl Fix {
-    fn not_localized(reason: impl Into<String>) -> Fix {
-        Fix {
-            status: FixStatus::NotLocalized,
+impl PositionEstimate {
+    fn not_localized(reason: impl Into<String>) -> PositionEstimate {
+        PositionEstimate {
+            status: EstimateStatus::NotLocalized,
             lat_deg: None,
             lon_deg: None,
             height_m: None,
@@ -301,12 +327,12 @@ impl Fix {
     }
 }
 
-impl fmt::Display for Fix {
+impl fmt::Display for PositionEstimate {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let status = match self.status {
-            FixStatus::Localized => "localized",
-            FixStatus::Fallback => "not localized (approximate: top-1 tile centre)",
-            FixStatus::NotLocalized => "not localized",
+            EstimateStatus::Localized => "localized",
+            EstimateStatus::Fallback => "not localized (approximate: top-1 tile centre)",
+            EstimateStatus::NotLocalized => "not localized",
         };
         writeln!(f, "status      {status}")?;
         if let (Some(lat), Some(lon)) = (self.lat_deg, self.lon_deg) {
@@ -462,17 +488,17 @@ pub fn merge_duplicates(correspondences: &[Correspondence], radius_m: f64) -> Ve
 ///
 /// `camera` must describe the photo in the pixels its keypoints are given in.
 /// Errors only for inconsistent inputs; weak evidence gives
-/// [`FixStatus::Fallback`] or [`FixStatus::NotLocalized`].
-pub fn position_fix(
+/// [`EstimateStatus::Fallback`] or [`EstimateStatus::NotLocalized`].
+pub fn estimate_position(
     ranked: &[RankedCandidate],
     tiles: &[TileGeoref],
     camera: &Camera,
-    params: &FixParams,
-) -> Result<Fix> {
+    params: &PositionParams,
+) -> Result<PositionEstimate> {
     let supported: Vec<&RankedCandidate> =
         ranked.iter().take(params.candidates).filter(|c| !c.inliers.is_empty()).collect();
     let Some(top) = supported.first() else {
-        return Ok(Fix::not_localized(
+        return Ok(PositionEstimate::not_localized(
             "no reference tile shares enough consistent matches with the photo",
         ));
     };
@@ -522,15 +548,15 @@ fn add_isotropic_variance(cov: &mut [[f64; 2]; 2], variance: f64) {
 /// The position fix from explicit pixel ↔ ground correspondences (the
 /// `skyloc pnp` tool and tests). The local frame is centred on the ground
 /// points' mean; an untrusted solve has no fallback position here
-/// ([`FixStatus::NotLocalized`]).
-pub fn fix_from_correspondences(
+/// ([`EstimateStatus::NotLocalized`]).
+pub fn position_from_correspondences(
     points: &[GroundCorrespondence],
     camera: &Camera,
-    params: &FixParams,
-) -> Result<Fix> {
+    params: &PositionParams,
+) -> Result<PositionEstimate> {
     params.pnp.validate()?;
     let Some(first) = points.first() else {
-        return Ok(Fix::not_localized("no correspondences were given"));
+        return Ok(PositionEstimate::not_localized("no correspondences were given"));
     };
     let first_frame = LocalFrame::from_latlon(first.ground)?;
     let mut mean = [0.0f64; 2];
@@ -549,8 +575,8 @@ pub fn fix_from_correspondences(
         .collect::<Result<Vec<_>>>()?;
     let mut fix =
         solve_in_frame(&correspondences, &GroundFrame::Geographic(frame), camera, params, None)?;
-    if fix.status == FixStatus::Fallback {
-        fix.status = FixStatus::NotLocalized;
+    if fix.status == EstimateStatus::Fallback {
+        fix.status = EstimateStatus::NotLocalized;
     }
     Ok(fix)
 }
@@ -588,25 +614,25 @@ fn solve_in_frame(
     correspondences: &[Correspondence],
     frame: &GroundFrame,
     camera: &Camera,
-    params: &FixParams,
+    params: &PositionParams,
     fallback: Option<&TileGeoref>,
-) -> Result<Fix> {
+) -> Result<PositionEstimate> {
     let pnp_params = match params.photo_px_per_feature_px {
         Some(f) => params.pnp.scaled_for_features(camera.width, camera.height, f),
         None => params.pnp.scaled_for_image(camera.width, camera.height),
     };
-    let outcome = if params.nadir {
+    let outcome = if params.pose_model == PoseModel::Nadir {
         solve_nadir_pnp(correspondences, camera, &pnp_params, &params.prior)?
     } else {
         solve_planar_pnp(correspondences, camera, &pnp_params)?
     };
-    let mut fix = Fix::not_localized("");
+    let mut fix = PositionEstimate::not_localized("");
     fix.correspondences = correspondences.len();
     match outcome {
         PnpOutcome::Solved(s) => {
             let en = [s.centre_m[0], s.centre_m[1]];
             let ll = frame.local_to_latlon(en)?;
-            fix.status = FixStatus::Localized;
+            fix.status = EstimateStatus::Localized;
             fix.lat_deg = ll.map(|p| p.lat_deg);
             fix.lon_deg = ll.map(|p| p.lon_deg);
             fix.position_crs = fallback.map(|t| frame.local_to_crs(t, en)).transpose()?;
@@ -628,7 +654,7 @@ fn solve_in_frame(
             });
         }
         PnpOutcome::Untrusted { rejection, best } => {
-            fix.status = FixStatus::Fallback;
+            fix.status = EstimateStatus::Fallback;
             if let Some(t) = fallback {
                 let [x, y] = t.transform.pixel_to_crs(t.centre_pixel());
                 fix.position_crs = Some(CrsPosition { crs: t.transform.crs, x, y });
@@ -777,17 +803,20 @@ mod tests {
             [150.0 + 13.0 * k as f64, 160.0 + (k * 37 % 80) as f64]
         });
         assert_eq!(ranked[0].inliers.len(), 8);
-        let plain = FixParams {
-            nadir: true,
+        let plain = PositionParams {
+            pose_model: PoseModel::Nadir,
             pnp: PnpParams { min_inliers: 12, ..PnpParams::default() },
-            ..FixParams::default()
+            ..PositionParams::default()
         };
-        let fix = position_fix(&ranked, &tiles, &camera, &plain).unwrap();
-        assert_eq!((fix.status, fix.correspondences, fix.inliers), (FixStatus::Localized, 16, 16));
-        let merged = FixParams { merge_radius_m: Some(0.5), ..plain };
-        let fix = position_fix(&ranked, &tiles, &camera, &merged).unwrap();
+        let fix = estimate_position(&ranked, &tiles, &camera, &plain).unwrap();
+        assert_eq!(
+            (fix.status, fix.correspondences, fix.inliers),
+            (EstimateStatus::Localized, 16, 16)
+        );
+        let merged = PositionParams { merge_radius_m: Some(0.5), ..plain };
+        let fix = estimate_position(&ranked, &tiles, &camera, &merged).unwrap();
         assert_eq!(fix.correspondences, 8);
-        assert_eq!(fix.status, FixStatus::Fallback, "8 observations are fewer than 12: {fix}");
+        assert_eq!(fix.status, EstimateStatus::Fallback, "8 observations are fewer than 12: {fix}");
     }
 
     #[test]
@@ -799,8 +828,8 @@ mod tests {
         let ranked = seen_by(&tiles, &frame, &pose, &camera, 60, |k| {
             [13.0 + 6.5 * k as f64, 17.0 + (k * 37 % 380) as f64]
         });
-        let fix = position_fix(&ranked, &tiles, &camera, &FixParams::default()).unwrap();
-        assert_eq!(fix.status, FixStatus::Localized, "{fix}");
+        let fix = estimate_position(&ranked, &tiles, &camera, &PositionParams::default()).unwrap();
+        assert_eq!(fix.status, EstimateStatus::Localized, "{fix}");
         let want = local.local_to_latlon([truth_local[0], truth_local[1]]).unwrap();
         let got = LatLon { lat_deg: fix.lat_deg.unwrap(), lon_deg: fix.lon_deg.unwrap() };
         let err = local.latlon_to_local(got).unwrap();
@@ -842,12 +871,12 @@ mod tests {
                 p.tile_px = [(k * 71 % 400) as f64, (k * 29 % 400) as f64];
             }
         }
-        let params = FixParams::default();
-        let fix = position_fix(&ranked, &tiles, &camera, &params).unwrap();
-        assert_eq!(fix.status, FixStatus::Localized, "{fix}");
+        let params = PositionParams::default();
+        let fix = estimate_position(&ranked, &tiles, &camera, &params).unwrap();
+        assert_eq!(fix.status, EstimateStatus::Localized, "{fix}");
         for order in [[4, 3, 2, 1, 0], [2, 0, 4, 1, 3]] {
             let permuted: Vec<RankedCandidate> = order.iter().map(|&i| ranked[i].clone()).collect();
-            let other = position_fix(&permuted, &tiles, &camera, &params).unwrap();
+            let other = estimate_position(&permuted, &tiles, &camera, &params).unwrap();
             assert_eq!(
                 (other.lat_deg, other.lon_deg, other.height_m, other.inliers, other.rmse_px),
                 (fix.lat_deg, fix.lon_deg, fix.height_m, fix.inliers, fix.rmse_px),
@@ -863,8 +892,8 @@ mod tests {
         let px = |k: usize| [13.0 + 6.5 * k as f64, 17.0 + (k * 37 % 380) as f64];
         let geo = &tiles[..2];
         let ranked = seen_by(geo, &frame, &nadir_pose([35.0, -12.0, 60.0]), &camera, 60, px);
-        let fix = position_fix(&ranked, geo, &camera, &FixParams::default()).unwrap();
-        assert_eq!(fix.status, FixStatus::Localized, "{fix}");
+        let fix = estimate_position(&ranked, geo, &camera, &PositionParams::default()).unwrap();
+        assert_eq!(fix.status, EstimateStatus::Localized, "{fix}");
         for c in &ranked {
             assert_eq!(fix.agreeing_inliers(c, &tiles, &camera).unwrap(), Some(c.inliers.len()));
         }
@@ -877,7 +906,7 @@ mod tests {
         local.tile = 2;
         assert_eq!(fix.agreeing_inliers(&local, &tiles, &camera).unwrap(), None);
         // No pose, no agreement; an unknown tile id is the caller's error.
-        let none = Fix::not_localized("test");
+        let none = PositionEstimate::not_localized("test");
         assert_eq!(none.agreeing_inliers(&ranked[0], &tiles, &camera).unwrap(), Some(0));
         local.tile = 9;
         let e = fix.agreeing_inliers(&local, &tiles, &camera).unwrap_err();
@@ -912,8 +941,8 @@ mod tests {
         let ranked = seen_by(&tiles, &frame, &pose, &camera, 80, |k| {
             [6.0 * k as f64 + 3.0, (k * 53 % 490) as f64]
         });
-        let fix = position_fix(&ranked, &tiles, &camera, &FixParams::default()).unwrap();
-        assert_eq!(fix.status, FixStatus::Localized, "{fix}");
+        let fix = estimate_position(&ranked, &tiles, &camera, &PositionParams::default()).unwrap();
+        assert_eq!(fix.status, EstimateStatus::Localized, "{fix}");
         assert_eq!((fix.lat_deg, fix.lon_deg, &fix.footprint_latlon), (None, None, &None));
         let p = fix.position_crs.unwrap();
         assert_eq!(p.crs, Crs::LocalMetric);
@@ -954,10 +983,14 @@ mod tests {
             inliers: vec![],
             transform: None,
         };
-        let fix =
-            position_fix(std::slice::from_ref(&empty), &tiles, &camera, &FixParams::default())
-                .unwrap();
-        assert_eq!(fix.status, FixStatus::NotLocalized);
+        let fix = estimate_position(
+            std::slice::from_ref(&empty),
+            &tiles,
+            &camera,
+            &PositionParams::default(),
+        )
+        .unwrap();
+        assert_eq!(fix.status, EstimateStatus::NotLocalized);
         assert!(fix.lat_deg.is_none());
 
         let few = RankedCandidate {
@@ -971,8 +1004,8 @@ mod tests {
                 .collect(),
             ..empty
         };
-        let fix = position_fix(&[few], &tiles, &camera, &FixParams::default()).unwrap();
-        assert_eq!(fix.status, FixStatus::Fallback);
+        let fix = estimate_position(&[few], &tiles, &camera, &PositionParams::default()).unwrap();
+        assert_eq!(fix.status, EstimateStatus::Fallback);
         let c = tiles[0].centre_latlon().unwrap();
         assert_eq!((fix.lat_deg, fix.lon_deg), (Some(c.lat_deg), Some(c.lon_deg)));
         assert!(fix.reason.unwrap().contains("too few"));
@@ -994,7 +1027,7 @@ mod tests {
             }],
             transform: None,
         };
-        let e = position_fix(&[c], &[], &camera, &FixParams::default()).unwrap_err();
+        let e = estimate_position(&[c], &[], &camera, &PositionParams::default()).unwrap_err();
         assert_eq!(e.kind(), crate::ErrorKind::BadInput);
     }
 }

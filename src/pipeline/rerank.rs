@@ -40,6 +40,7 @@ use nalgebra::Matrix3;
 
 use crate::error::{Error, Result, ResultExt};
 use crate::features::adf::{adaptive_distance_filter, AdfMode};
+use crate::features::extractor::ImageFeatures;
 use crate::features::matching::{nearest_neighbours, DescriptorSet};
 use crate::geometry::ransac::{ransac_with, RansacParams};
 use crate::geometry::transform2d::{linear_part, Transform2, TransformModel};
@@ -113,9 +114,11 @@ impl FromStr for RerankScore {
     }
 }
 
-/// Local features of one image.
+/// Local features of one image, borrowed: the one view of keypoints and
+/// descriptors that matching and the rerank read (a photo view's
+/// [`ImageFeatures`], a bundle tile's features).
 #[derive(Clone, Copy, Debug)]
-pub struct Features<'a> {
+pub struct LocalFeatures<'a> {
     /// Keypoints `(x, y)` in the image's own pixels (crate pixel convention).
     pub keypoints: &'a [[f64; 2]],
     /// One descriptor row per keypoint, L2-normalized.
@@ -124,7 +127,22 @@ pub struct Features<'a> {
     pub image_size: (u32, u32),
 }
 
-impl Features<'_> {
+impl<'a> LocalFeatures<'a> {
+    /// The keypoints of `features`, detected in an image of `image_size`
+    /// `(width, height)` pixels.
+    ///
+    /// # Errors
+    /// [`Error::BadInput`] when the descriptors are not whole rows of the
+    /// keypoints' dimension ([`DescriptorSet::new`]).
+    pub fn of_image(features: &'a ImageFeatures, image_size: (u32, u32)) -> Result<Self> {
+        let k = &features.keypoints;
+        Ok(LocalFeatures {
+            keypoints: &k.positions,
+            descriptors: DescriptorSet::new(&k.descriptors, k.dim)?,
+            image_size,
+        })
+    }
+
     /// Checks that there is one descriptor per keypoint, the keypoints are
     /// finite and the image size is positive ([`Error::BadInput`] otherwise).
     pub fn validate(&self) -> Result<()> {
@@ -288,11 +306,11 @@ fn empty_candidate(
 /// (see the module docs). Too few matches or no RANSAC support give an
 /// empty candidate (F_dist `+∞` / F_num 0, no inliers, no transform), not an error.
 ///
-/// Errors ([`Error::BadInput`]): invalid features (see [`Features::validate`]),
+/// Errors ([`Error::BadInput`]): invalid features (see [`LocalFeatures::validate`]),
 /// descriptor dimensions that differ, or invalid RANSAC parameters.
 pub fn score_candidate(
-    query: &Features,
-    tile: &Features,
+    query: &LocalFeatures,
+    tile: &LocalFeatures,
     tile_id: usize,
     global_rank: usize,
     params: &RerankParams,
@@ -312,8 +330,8 @@ pub fn score_candidate(
 /// not confirm the pose; the localizer uses this function for the
 /// confirmation only ([`crate::pipeline::localize::RerankPrior`] says why).
 pub fn score_candidate_with_prior(
-    query: &Features,
-    tile: &Features,
+    query: &LocalFeatures,
+    tile: &LocalFeatures,
     tile_id: usize,
     global_rank: usize,
     params: &RerankParams,
@@ -395,8 +413,8 @@ pub fn score_candidate_with_prior(
 ///
 /// Errors: those of [`score_candidate`], naming the tile.
 pub fn rerank(
-    query: &Features,
-    candidates: &[(usize, Features)],
+    query: &LocalFeatures,
+    candidates: &[(usize, LocalFeatures)],
     params: &RerankParams,
 ) -> Result<Vec<RankedCandidate>> {
     let mut out = Vec::with_capacity(candidates.len());
@@ -434,8 +452,8 @@ mod tests {
     }
 
     impl Tile {
-        fn features(&self) -> Features<'_> {
-            Features {
+        fn features(&self) -> LocalFeatures<'_> {
+            LocalFeatures {
                 keypoints: &self.kps,
                 descriptors: DescriptorSet::new(&self.desc, 16).unwrap(),
                 image_size: self.size,
@@ -560,7 +578,7 @@ mod tests {
             .is_err());
         let other_dim = vec![0.5f32; 8];
         let kps = [[0.0, 0.0]];
-        let f = Features {
+        let f = LocalFeatures {
             keypoints: &kps,
             descriptors: DescriptorSet::new(&other_dim, 8).unwrap(),
             image_size: (9, 9),

@@ -13,8 +13,8 @@ use skyloc::geo::georef::{Crs, GeoTransform, TileGeoref};
 use skyloc::geo::projection::{to_utm, LatLon, LocalFrame};
 use skyloc::geometry::pnp::Pose;
 use skyloc::imagery::camera::Camera;
-use skyloc::pipeline::position::{position_fix, FixParams};
-use skyloc::pipeline::rerank::{rerank, Features, RerankParams};
+use skyloc::pipeline::position::{estimate_position, PositionParams};
+use skyloc::pipeline::rerank::{rerank, LocalFeatures, RerankParams};
 use skyloc::rng::SplitMix64;
 
 pub const DIM: usize = 32;
@@ -111,18 +111,18 @@ pub fn solve() -> GoldenAnswer {
         }
     }
     let q_flat: Vec<f32> = q_desc.concat();
-    let query = Features {
+    let query = LocalFeatures {
         keypoints: &q_kp,
         descriptors: DescriptorSet::new(&q_flat, DIM).expect("query set"),
         image_size: QUERY_SIZE,
     };
-    let candidates: Vec<(usize, Features)> = tile_data
+    let candidates: Vec<(usize, LocalFeatures)> = tile_data
         .iter()
         .enumerate()
         .map(|(i, (kp, d))| {
             (
                 i,
-                Features {
+                LocalFeatures {
                     keypoints: kp,
                     descriptors: DescriptorSet::new(d, DIM).expect("tile set"),
                     image_size: (400, 400),
@@ -131,7 +131,7 @@ pub fn solve() -> GoldenAnswer {
         })
         .collect();
     let ranked = rerank(&query, &candidates, &RerankParams::default()).expect("rerank");
-    let fix = position_fix(&ranked, &tiles, &camera, &FixParams::default()).expect("fix");
+    let fix = estimate_position(&ranked, &tiles, &camera, &PositionParams::default()).expect("fix");
     GoldenAnswer {
         order: ranked.iter().map(|c| c.tile).collect(),
         scores: ranked.iter().map(|c| c.score.is_finite().then_some(c.score)).collect(),

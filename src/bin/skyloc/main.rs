@@ -19,13 +19,256 @@
 //! Exit status: 0 on success, 1 on bad input, 2 on usage errors, 3 internal.
 
 #[cfg(not(target_arch = "wasm32"))]
-mod cli;
+mod args;
 #[cfg(not(target_arch = "wasm32"))]
-mod pipeline_cmds;
+mod cmd;
+#[cfg(not(target_arch = "wasm32"))]
+mod io;
 
 #[cfg(not(target_arch = "wasm32"))]
-fn main() -> std::process::ExitCode {
-    cli::main()
+use std::path::PathBuf;
+#[cfg(not(target_arch = "wasm32"))]
+use std::process::ExitCode;
+
+#[cfg(not(target_arch = "wasm32"))]
+use clap::{Parser, Subcommand};
+#[cfg(not(target_arch = "wasm32"))]
+use skyloc::{ErrorKind, Result};
+
+#[cfg(not(target_arch = "wasm32"))]
+#[derive(Parser)]
+#[command(
+    name = "skyloc",
+    version,
+    about = "CurriculumLoc UAV geolocalization: where was the drone?"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[cfg(not(target_arch = "wasm32"))]
+#[derive(Subcommand)]
+enum Command {
+    /// Print what skyloc reads from photos (size, GNSS, DJI XMP, camera intrinsics).
+    Photo {
+        /// JPEG or PNG photos.
+        #[arg(required = true)]
+        photos: Vec<PathBuf>,
+        /// One JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// List the georeferenced tiles of a folder (GeoTIFF, PNG/JPEG + sidecar, map.csv, ...).
+    Region {
+        /// Folder of reference imagery.
+        dir: PathBuf,
+        /// Photos whose own GNSS fix should be placed on the tiles.
+        #[arg(long, num_args = 1..)]
+        photos: Vec<PathBuf>,
+        /// CRS override for files without (or with wrong) CRS tags: `EPSG:n` or `LOCAL`.
+        #[arg(long)]
+        crs: Option<String>,
+        /// One JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Build a region bundle: cut the georeferenced imagery of each folder into tiles and precompute their features.
+    Bundle {
+        /// Folders of georeferenced reference imagery (one region each).
+        #[arg(required_unless_present = "upgrade")]
+        dirs: Vec<PathBuf>,
+        /// Rewrite this version-1 bundle in the current format into `--out` (no folders).
+        #[arg(long, conflicts_with = "dirs")]
+        upgrade: Option<PathBuf>,
+        /// ONNX model (default: $SKYLOC_MODEL or models/skyloc.onnx).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Output bundle file.
+        #[arg(long, short)]
+        out: PathBuf,
+        /// Ground side of a tile, metres: `SIDE` for every folder, or `FOLDER=SIDE` for one
+        /// (repeatable; default 100). Several sides, `SIDE,SIDE`, make the folder multi-scale.
+        /// Match the footprint of the photos flown there: about √(width × height) on the ground
+        /// (a DJI at 40 m sees 68 × 38 m: 50).
+        #[arg(long)]
+        tile_side_m: Vec<String>,
+        /// Overlap of neighbouring tiles, fraction of the side.
+        #[arg(long, default_value_t = skyloc::region::tiling::DEFAULT_TILE_OVERLAP)]
+        overlap: f64,
+        /// Keypoints kept per tile (1 to the 16384 a bundle may hold per tile).
+        #[arg(long, default_value_t = 1024,
+              value_parser = clap::value_parser!(u64).range(1..=skyloc::region::bundle::DEFAULT_MAX_KEYPOINTS_PER_TILE))]
+        max_keypoints: u64,
+        /// CRS override for files without (or with wrong) CRS tags: `EPSG:n` or `LOCAL` for every
+        /// folder, or `FOLDER=CRS` for one (repeatable; e.g. `--crs ortholoc-demo/reference=LOCAL`).
+        #[arg(long)]
+        crs: Vec<String>,
+        /// One JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Localize photos against a region bundle.
+    Locate {
+        /// JPEG or PNG photos.
+        #[arg(required = true)]
+        photos: Vec<PathBuf>,
+        #[command(flatten)]
+        pipeline: crate::args::PipelineArgs,
+        /// True world → camera pose of the (single) photo, `{"pose_w2c": 3×4}` in the tiles'
+        /// CRS metres (OrthoLoC's extrinsics): prints the centre and rotation error.
+        #[arg(long)]
+        pose_gt: Option<PathBuf>,
+        /// One JSON object per photo on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Match two images: keypoints, filtered matches, RANSAC inliers and the transform A → B.
+    Match {
+        /// First image (pixels of A are the transform's source).
+        a: PathBuf,
+        /// Second image.
+        b: PathBuf,
+        /// ONNX model (default: $SKYLOC_MODEL or models/skyloc.onnx).
+        #[arg(long = "onnx")]
+        onnx: Option<PathBuf>,
+        /// RANSAC model: euclidean, similarity, affine or projective.
+        #[arg(long, default_value = "affine")]
+        model: String,
+        /// Write a picture of the inlier matches here (PNG).
+        #[arg(long)]
+        png: Option<PathBuf>,
+        /// One JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Evaluate on query photos with ground truth: recall@N, position errors, per-query rows.
+    Eval {
+        /// CSV: `name,latitude,longitude[,...]` or `name,easting,northing` (with --zone).
+        #[arg(long)]
+        queries: PathBuf,
+        /// Folder of the query photos (default: `images/` beside the CSV, else the CSV's folder).
+        #[arg(long)]
+        images: Option<PathBuf>,
+        /// UTM zone of easting/northing CSVs, e.g. `37N`.
+        #[arg(long)]
+        zone: Option<String>,
+        #[command(flatten)]
+        pipeline: crate::args::PipelineArgs,
+        /// Also write the per-query rows as CSV.
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        /// One JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Solve a pooled planar PnP from a JSON file of pixel ↔ lat/lon correspondences.
+    Pnp {
+        /// JSON file (`-` for stdin): {"camera": {...} | "image_size" + "hfov_deg", "points": [...]}.
+        file: PathBuf,
+        /// One JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[cfg(not(target_arch = "wasm32"))]
+impl Command {
+    /// Whether the command's output is one JSON object (`--json`).
+    fn json(&self) -> bool {
+        match self {
+            Command::Photo { json, .. }
+            | Command::Region { json, .. }
+            | Command::Pnp { json, .. }
+            | Command::Bundle { json, .. }
+            | Command::Locate { json, .. }
+            | Command::Match { json, .. }
+            | Command::Eval { json, .. } => *json,
+        }
+    }
+}
+
+#[cfg(not(target_arch = "wasm32"))]
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let json = cli.command.json();
+    match dispatch(cli.command) {
+        Ok(None) => ExitCode::SUCCESS,
+        Ok(Some(worst)) => exit_status(worst),
+        Err(e) => {
+            if json {
+                println!(
+                    "{}",
+                    serde_json::json!({"status": "error", "kind": e.kind(), "error": e.to_string()})
+                );
+            } else {
+                eprintln!("skyloc: {e}");
+            }
+            exit_status(e.kind())
+        }
+    }
+}
+
+/// Runs `command`. `Ok(Some(kind))`: the command reported its own failures
+/// (`locate` reports each photo's error with it) and exits with `kind`'s
+/// status, that of the worst.
+#[cfg(not(target_arch = "wasm32"))]
+fn dispatch(command: Command) -> Result<Option<ErrorKind>> {
+    match command {
+        Command::Photo { photos, json } => cmd::photo::run(&photos, json),
+        Command::Region { dir, photos, crs, json } => {
+            cmd::region::run(&dir, &photos, crs.as_deref(), json)
+        }
+        Command::Pnp { file, json } => cmd::pnp::run(&file, json),
+        Command::Bundle { upgrade: Some(old), out, json, .. } => {
+            cmd::bundle::upgrade(&old, &out, json)
+        }
+        Command::Bundle {
+            dirs,
+            model,
+            out,
+            tile_side_m,
+            overlap,
+            max_keypoints,
+            crs,
+            json,
+            ..
+        } => cmd::bundle::run(&cmd::bundle::BundleRequest {
+            dirs,
+            model: io::model_or_default(model),
+            out,
+            tile_side_m,
+            overlap,
+            max_keypoints: usize::try_from(max_keypoints).unwrap_or(usize::MAX),
+            crs,
+            json,
+        }),
+        Command::Locate { photos, pipeline, pose_gt, json } => {
+            return cmd::locate::run(&photos, &pipeline, pose_gt.as_deref(), json);
+        }
+        Command::Match { a, b, onnx, model, png, json } => {
+            cmd::matches::run(&a, &b, &io::model_or_default(onnx), &model, png.as_deref(), json)
+        }
+        Command::Eval { queries, images, zone, pipeline, csv, json } => cmd::eval::run(
+            &queries,
+            images.as_deref(),
+            zone.as_deref(),
+            &pipeline,
+            csv.as_deref(),
+            json,
+        ),
+    }
+    .map(|()| None)
+}
+
+/// The exit status of a failure of `kind`: 3 for an internal error, else 1
+/// (2, usage, is clap's own).
+#[cfg(not(target_arch = "wasm32"))]
+fn exit_status(kind: ErrorKind) -> ExitCode {
+    ExitCode::from(match kind {
+        ErrorKind::Internal => 3,
+        _ => 1,
+    })
 }
 
 /// The CLI is native only; on wasm32 this binary is an empty shell so that

@@ -1,0 +1,152 @@
+//! Files in and out: bounded reads (`-` is standard input), the refusal to
+//! write an output over an input, atomic writes, the model, the clock.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use skyloc::features::extractor::Extractor;
+use skyloc::files::{read_bounded, read_stdin_bounded, text_of, MAX_TEXT_FILE_BYTES};
+use skyloc::imagery::photo::Limits;
+use skyloc::pipeline::localize::{Observer, Progress};
+use skyloc::{Error, Result, ResultExt};
+
+/// `model`, else `$SKYLOC_MODEL`, else `models/skyloc.onnx`.
+pub fn model_or_default(model: Option<PathBuf>) -> PathBuf {
+    model
+        .or_else(|| std::env::var_os("SKYLOC_MODEL").map(PathBuf::from))
+        .unwrap_or_else(|| PathBuf::from("models/skyloc.onnx"))
+}
+
+/// The bytes of `path` (`-`: standard input), at most `limit`; `what` names
+/// the kind of file in errors ([`skyloc::files::read_bounded`]).
+pub fn read_file(path: &Path, limit: u64, what: &str) -> Result<Vec<u8>> {
+    if path.as_os_str() == "-" {
+        return read_stdin_bounded(limit, what);
+    }
+    read_bounded(path, limit, what)
+}
+
+/// The UTF-8 text of `path` (`-`: standard input), at most
+/// [`MAX_TEXT_FILE_BYTES`], a leading byte-order mark dropped.
+pub fn read_text(path: &Path, what: &str) -> Result<String> {
+    text_of(read_file(path, MAX_TEXT_FILE_BYTES, what)?, &path.display().to_string(), what)
+}
+
+/// The bytes of the photo `path` (`-`: standard input), at most the default
+/// [`Limits::max_bytes`].
+pub fn read_photo(path: &Path) -> Result<Vec<u8>> {
+    read_file(path, Limits::default().max_bytes, "photo")
+}
+
+/// An input of a command, for [`refuse_output_onto_inputs`].
+pub enum Input<'a> {
+    /// A file the command reads.
+    File(&'a Path),
+    /// A folder whose files the command reads (not its subfolders).
+    Folder(&'a Path),
+}
+
+/// `BadInput` naming `flag` when the output `out` would replace one of
+/// `inputs`: the same file (after resolving links, or the same inode), or a
+/// file directly inside an input folder (or the folder itself).
+pub fn refuse_output_onto_inputs(flag: &str, out: &Path, inputs: &[Input]) -> Result<()> {
+    let resolved = match out.canonicalize() {
+        Ok(p) => Some(p),
+        // Not there yet: its folder resolved, and its name.
+        Err(_) => {
+            let parent =
+                out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+            match (parent.canonicalize(), out.file_name()) {
+                (Ok(dir), Some(name)) => Some(dir.join(name)),
+                _ => None,
+            }
+        }
+    };
+    let refuse = |what: &str, input: &Path| {
+        Err(Error::bad_input(
+            flag,
+            format!(
+                "the output {} would replace {what} {}: write it elsewhere",
+                out.display(),
+                input.display()
+            ),
+        ))
+    };
+    for input in inputs {
+        match *input {
+            Input::File(f) => {
+                let same_path =
+                    matches!((&resolved, f.canonicalize()), (Some(o), Ok(i)) if *o == i);
+                if same_path || same_inode(out, f) {
+                    return refuse("the input", f);
+                }
+            }
+            Input::Folder(d) => {
+                if let (Some(o), Ok(dir)) = (&resolved, d.canonicalize()) {
+                    if *o == dir || o.parent() == Some(dir.as_path()) {
+                        return refuse("a file of the input folder", d);
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Whether `a` and `b` are the same file on disk (hard links included).
+#[cfg(unix)]
+fn same_inode(a: &Path, b: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (std::fs::metadata(a), std::fs::metadata(b)) {
+        (Ok(x), Ok(y)) => x.dev() == y.dev() && x.ino() == y.ino(),
+        _ => false,
+    }
+}
+
+#[cfg(not(unix))]
+fn same_inode(_: &Path, _: &Path) -> bool {
+    false
+}
+
+/// Writes `bytes` to `out` through a temporary file in the same folder,
+/// renamed over `out` once complete: a failed or interrupted write leaves
+/// any earlier `out` whole.
+pub fn write_atomically(out: &Path, bytes: &[u8]) -> Result<()> {
+    let shown = out.display().to_string();
+    let name = out
+        .file_name()
+        .ok_or_else(|| Error::bad_input(shown.clone(), "is not a file name"))?
+        .to_string_lossy();
+    let dir = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let written = std::fs::write(&tmp, bytes).and_then(|()| std::fs::rename(&tmp, out));
+    written.map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        Error::io(shown, &e)
+    })
+}
+
+/// The feature extractor of the ONNX model at `path`.
+pub fn load_extractor(path: &Path) -> Result<Extractor> {
+    let bytes = read_file(path, skyloc::features::inference::MAX_MODEL_BYTES, "model")?;
+    let name = path.file_stem().and_then(|s| s.to_str()).unwrap_or("model");
+    Extractor::from_onnx_bytes(&bytes, name).with_context(|| path.display())
+}
+
+/// Wall clock for the pipeline's timings.
+pub struct WallClock(Instant);
+
+impl WallClock {
+    pub fn new() -> Self {
+        WallClock(Instant::now())
+    }
+}
+
+impl Observer for WallClock {
+    fn now_ms(&mut self) -> f64 {
+        self.0.elapsed().as_secs_f64() * 1e3
+    }
+    fn progress(&mut self, _p: Progress) -> Result<()> {
+        Ok(())
+    }
+}

@@ -1,0 +1,645 @@
+//! One pass of the pipeline over one set of query views, stage by stage:
+//! describe the views → global retrieval → rerank → one pooled pose per
+//! place → the report.
+
+use std::collections::HashMap;
+
+use crate::error::{Error, Result, ResultExt};
+use crate::features::extractor::ImageFeatures;
+use crate::features::keypoints::TEST_STRIDE;
+use crate::features::views::{ShrunkPhoto, View};
+use crate::geo::projection::LatLon;
+use crate::geometry::pnp::nadir::NadirPrior;
+use crate::imagery::lens::Lens;
+use crate::imagery::photo::Photo;
+use crate::pipeline::position::{
+    estimate_position, EstimateStatus, PoseModel, PositionEstimate, PositionParams,
+};
+use crate::pipeline::rerank::{
+    score_candidate_with_prior, LocalFeatures, RankedCandidate, RerankScore, TransformPrior,
+};
+use crate::pipeline::retrieval::{top_k, Retrieved};
+
+use super::observer::{Clock, Stage};
+use super::options::{LocateOptions, RerankPrior, RotationSearch};
+use super::photo::{is_nadir, relative_altitude_m, yaw_deg, PhotoGeometry};
+use super::places::{horizontal_distance_m, DUPLICATE_RADIUS_CELLS};
+use super::report::{
+    GlobalHit, LocateReport, LocateStatus, PhotoGps, PlaceReport, RivalReport, StageTimings,
+    TopCandidate, ViewReport,
+};
+use super::trust::HEADING_PRIOR_TOLERANCE_DEG;
+use super::trust::{check_confirmation, check_heading, check_height, plausible_heights_m};
+use super::Localizer;
+
+/// The views of one view set (one scale), each with its network features;
+/// a prefix of the rotation search's rotations.
+pub(super) type ViewSet = Vec<(View, ImageFeatures)>;
+
+/// A view set's views as the rerank reads them: `(rotation in degrees, features)`.
+type QuerySet<'v> = Vec<(f64, LocalFeatures<'v>)>;
+
+/// The view that ranked a tile: `(view set, view, global rank)`.
+type RankingView = (usize, usize, usize);
+
+/// What the photo's recorded height and yaw allow, for the pose and
+/// ([`LocateOptions::prior`]) the tiles' RANSAC.
+#[derive(Clone, Copy, Debug)]
+struct Priors {
+    /// The recorded height above take-off, metres ([`relative_altitude_m`]).
+    recorded: Option<f64>,
+    /// Camera heights the pose prior admits, metres.
+    height_range: Option<[f64; 2]>,
+    /// `(yaw axis, tolerance)` degrees the pose prior admits.
+    heading_axis: Option<(f64, f64)>,
+    /// Range of tile-over-view scale ratios a tile's RANSAC may use.
+    scale_ratios: Option<[f64; 2]>,
+    /// Largest turn (degrees) from a view's rotation a tile's RANSAC may use.
+    turn_tolerance: Option<f64>,
+}
+
+/// The reranked tiles, best first, with the rotation (degrees) of the view
+/// that matched each, and the view that ranked each tile.
+struct Reranked {
+    ranked: Vec<(RankedCandidate, f64)>,
+    ranking_view: HashMap<usize, RankingView>,
+}
+
+/// The pose stage's answer: the winning place's estimate, its strongest
+/// rival, its confirming tiles, and every place's pose.
+struct Solved {
+    estimate: PositionEstimate,
+    rival: Option<RivalReport>,
+    confirming_tiles: usize,
+    places: Vec<PlaceReport>,
+    pose_model: PoseModel,
+}
+
+/// The pipeline over the views of `rotations` at the scale levels `active`
+/// (tiles of other levels take no part).
+pub(super) struct ViewsRun<'a> {
+    loc: &'a Localizer,
+    photo: &'a Photo,
+    opts: &'a LocateOptions,
+    geometry: &'a PhotoGeometry,
+    rotations: &'a [f64],
+    active: &'a [usize],
+    /// Network pixels per photo pixel of each view set: one set per scale
+    /// level with a scale prior; without one the photo's short side fills
+    /// the input whatever the level, so every level shares one set.
+    set_scales: Vec<f64>,
+    priors: Priors,
+}
+
+impl<'a> ViewsRun<'a> {
+    /// The run of `rotations` (degrees) at the scale levels `active`.
+    pub(super) fn new(
+        loc: &'a Localizer,
+        photo: &'a Photo,
+        opts: &'a LocateOptions,
+        geometry: &'a PhotoGeometry,
+        rotations: &'a [f64],
+        active: &'a [usize],
+    ) -> Self {
+        let input = loc.extractor.input_size();
+        let (w, h) = photo.image.dimensions();
+        let set_scales: Vec<f64> = match geometry.photo_gsd_m {
+            Some(g) => loc.levels.iter().map(|l| g / l.gsd_m).collect(),
+            None => vec![f64::from(input.0.min(input.1)) / f64::from(w.min(h))],
+        };
+        let priors = Priors::of(photo, opts, geometry.photo_gsd_m.is_some());
+        ViewsRun { loc, photo, opts, geometry, rotations, active, set_scales, priors }
+    }
+
+    /// The view set of scale level `level`.
+    fn set_of(&self, level: usize) -> usize {
+        if self.set_scales.len() > 1 {
+            level
+        } else {
+            0
+        }
+    }
+
+    /// Flat view index (as in [`Retrieved::view`] and the report) of view
+    /// `r` of set `si`.
+    fn flat(&self, si: usize, r: usize) -> usize {
+        si * self.rotations.len() + r
+    }
+
+    /// Runs every stage; `views` caches, per view set, the views already
+    /// computed for a prefix of the rotations (kept between runs).
+    ///
+    /// # Errors
+    /// A cancel from the observer, internal failures.
+    pub(super) fn locate(
+        &self,
+        clock: &mut Clock,
+        views: &mut Vec<ViewSet>,
+    ) -> Result<LocateReport> {
+        let sets = self.describe(clock, views)?;
+        let views = &views[..];
+        let t_features = clock.lap();
+
+        clock.report(Stage::Global, 0, 1)?;
+        let hits = self.retrieve(views)?;
+        let t_global = clock.lap();
+
+        let queries = self.queries(views)?;
+        let reranked = self.rerank(clock, &queries, &hits)?;
+        let t_rerank = clock.lap();
+
+        clock.report(Stage::Pnp, 0, 1)?;
+        let solved = self.solve_places(&queries, &reranked)?;
+        let t_pnp = clock.lap();
+
+        let timings = StageTimings {
+            decode: 0.0,
+            features: t_features,
+            global: t_global,
+            rerank: t_rerank,
+            pnp: t_pnp,
+            total: 0.0,
+        };
+        let mut report = self.report(&reranked, solved, &hits, timings);
+        report.views = self.view_reports(views, &sets);
+        Ok(report)
+    }
+
+    /// Stage 1: the network's features of every view the active levels
+    /// need (computing only those `views` lacks). Returns the view sets used.
+    fn describe(&self, clock: &mut Clock, views: &mut Vec<ViewSet>) -> Result<Vec<usize>> {
+        let mut sets: Vec<usize> = self.active.iter().map(|&l| self.set_of(l)).collect();
+        sets.dedup();
+        views.resize_with(self.set_scales.len(), Vec::new);
+        let total = self.set_scales.len() * self.rotations.len();
+        for (si, (&scale, set)) in self.set_scales.iter().zip(views.iter_mut()).enumerate() {
+            if !sets.contains(&si) {
+                continue;
+            }
+            set.truncate(self.rotations.len());
+            if set.len() < self.rotations.len() {
+                self.describe_set(clock, si, scale, set, total)?;
+            }
+        }
+        Ok(sets)
+    }
+
+    /// The views of set `si` (network pixels per photo pixel `scale`) that
+    /// `set` lacks, appended to it; progress counts `total` views.
+    fn describe_set(
+        &self,
+        clock: &mut Clock,
+        si: usize,
+        scale: f64,
+        set: &mut ViewSet,
+        total: usize,
+    ) -> Result<()> {
+        let input = self.loc.extractor.input_size();
+        let (w, h) = self.photo.image.dimensions();
+        let shrunk = ShrunkPhoto::new(&self.photo.image, scale);
+        let keypoints = self.opts.view.query_keypoints;
+        for (i, &rot) in self.rotations.iter().enumerate().skip(set.len()) {
+            clock.report(Stage::Features, si * self.rotations.len() + i, total)?;
+            let view = View::new((w, h), input, scale, rot)?.with_lens(self.geometry.lens)?;
+            // Without a scale prior the photo's short side fills the input and
+            // its central square is seen, as in the paper (spec §6.2).
+            let f = if self.opts.view.cover_photo && self.geometry.photo_gsd_m.is_some() {
+                self.loc.extractor.describe_covering(&shrunk, &view, keypoints)?
+            } else {
+                self.loc.extractor.describe_view(&shrunk, &view, keypoints)?
+            };
+            set.push((view, f));
+        }
+        Ok(())
+    }
+
+    /// Stage 2: the global top-K over the active levels, each level's tiles
+    /// against its own view set, nearest first (ties to the lower tile id).
+    fn retrieve(&self, views: &[ViewSet]) -> Result<Vec<Retrieved>> {
+        let k = self.opts.global_top_k.max(1);
+        let set_globals: Vec<Vec<Vec<f32>>> =
+            views.iter().map(|set| set.iter().map(|(_, f)| f.global.clone()).collect()).collect();
+        let dim = self.loc.extractor.model().global_dim;
+        let mut hits = Vec::new();
+        for &li in self.active {
+            let level = self
+                .loc
+                .levels
+                .get(li)
+                .ok_or_else(|| Error::internal("global", "no such level"))?;
+            let si = self.set_of(li);
+            let globals =
+                set_globals.get(si).ok_or_else(|| Error::internal("global", "no view set"))?;
+            for mut hit in top_k(globals, &level.globals, dim, k)? {
+                hit.tile = *level
+                    .tiles
+                    .get(hit.tile)
+                    .ok_or_else(|| Error::internal("global", "tile id out of range"))?;
+                hit.view = self.flat(si, hit.view);
+                hits.push(hit);
+            }
+        }
+        hits.sort_by(|a, b| a.distance.total_cmp(&b.distance).then(a.tile.cmp(&b.tile)));
+        hits.truncate(k);
+        Ok(hits)
+    }
+
+    /// Every view's local features as the rerank reads them.
+    fn queries<'v>(&self, views: &'v [ViewSet]) -> Result<Vec<QuerySet<'v>>> {
+        let size = self.photo.image.dimensions();
+        views
+            .iter()
+            .map(|set| {
+                set.iter()
+                    .map(|(view, f)| Ok((view.rotation_deg, LocalFeatures::of_image(f, size)?)))
+                    .collect::<Result<Vec<_>>>()
+            })
+            .collect()
+    }
+
+    /// The prior on a view (scale, turn) → tile transform of a tile of
+    /// `tile_size` pixels; `None` when it has no part.
+    fn prior_for(
+        &self,
+        view_scale: f64,
+        rotation_deg: f64,
+        tile_size: (u32, u32),
+    ) -> Option<TransformPrior> {
+        let input = self.loc.extractor.input_size();
+        let per_tile_px = (f64::from(input.0) / f64::from(tile_size.0.max(1))
+            * (f64::from(input.1) / f64::from(tile_size.1.max(1))))
+        .sqrt();
+        let p = TransformPrior {
+            scale: self.priors.scale_ratios.map(|r| (view_scale / per_tile_px, r)),
+            rotation_deg: self.priors.turn_tolerance.map(|tol| (rotation_deg, tol)),
+        };
+        (p.scale.is_some() || p.rotation_deg.is_some()).then_some(p)
+    }
+
+    /// One tile against one view, `unsupported` below the tile inlier bar.
+    fn score(
+        &self,
+        q: &LocalFeatures,
+        tile: &LocalFeatures,
+        (tile_id, rank): (usize, usize),
+        prior: Option<&TransformPrior>,
+    ) -> Result<RankedCandidate> {
+        let rerank = &self.opts.rerank;
+        let c = score_candidate_with_prior(q, tile, tile_id, rank, rerank, prior)
+            .with_context(|| format!("tile {}", self.loc.tile_name(tile_id)))?;
+        Ok(if c.inliers.len() < self.opts.trust.min_candidate_inliers {
+            unsupported(c, rerank.score)
+        } else {
+            c
+        })
+    }
+
+    /// Stage 3: every retrieved tile scored against its level's views (or
+    /// only the view that retrieved it), best first.
+    fn rerank(
+        &self,
+        clock: &mut Clock,
+        queries: &[QuerySet],
+        hits: &[Retrieved],
+    ) -> Result<Reranked> {
+        let mut ranked: Vec<(RankedCandidate, f64)> = Vec::with_capacity(hits.len());
+        let mut ranking_view: HashMap<usize, RankingView> = HashMap::new();
+        for (rank, hit) in hits.iter().enumerate() {
+            clock.report(Stage::Rerank, rank, hits.len())?;
+            let si = self.set_of(self.loc.level_of(hit.tile)?);
+            let set = queries.get(si).ok_or_else(|| Error::internal("rerank", "no view set"))?;
+            if let Some((b, rotation_deg, r)) = self.rerank_tile(set, si, hit, rank)? {
+                ranking_view.insert(hit.tile, (si, r, rank));
+                ranked.push((b, rotation_deg));
+            }
+        }
+        clock.report(Stage::Rerank, hits.len(), hits.len())?;
+        ranked.sort_by(|a, b| self.opts.rerank.score.best_first(a.0.score, b.0.score));
+        Ok(Reranked { ranked, ranking_view })
+    }
+
+    /// The best of the views of `set` (view set `si`) against the tile of
+    /// `hit` (global rank `rank`): `(candidate, view rotation, view)`.
+    fn rerank_tile(
+        &self,
+        set: &QuerySet,
+        si: usize,
+        hit: &Retrieved,
+        rank: usize,
+    ) -> Result<Option<(RankedCandidate, f64, usize)>> {
+        let held = self.loc.tile_features(hit.tile)?;
+        let tile_features = self.loc.rerank_view(&held, hit.tile)?;
+        let view_scale = self.set_scales.get(si).copied().unwrap_or(0.0);
+        let mut best: Option<(RankedCandidate, f64, usize)> = None;
+        for (r, (rotation_deg, q)) in set.iter().enumerate() {
+            if !self.opts.view.rerank_all_views && self.flat(si, r) != hit.view {
+                continue;
+            }
+            let prior = self
+                .prior_for(view_scale, *rotation_deg, tile_features.image_size)
+                .filter(|_| self.opts.prior.rerank_prior == RerankPrior::Selection);
+            let c = self.score(q, &tile_features, (hit.tile, rank), prior.as_ref())?;
+            if best.as_ref().is_none_or(|(b, ..)| better(&c, b, self.opts.rerank.score)) {
+                best = Some((c, *rotation_deg, r));
+            }
+        }
+        Ok(best)
+    }
+
+    /// A tile's best consensus among the transforms the priors admit, from
+    /// the view that ranked it (`None` without priors); computed only for an
+    /// estimate that the free consensus leaves short of confirmations.
+    fn constrained(
+        &self,
+        queries: &[QuerySet],
+        ranking_view: &HashMap<usize, RankingView>,
+        tile_id: usize,
+    ) -> Result<Option<RankedCandidate>> {
+        let Some(&(si, r, rank)) = ranking_view.get(&tile_id) else { return Ok(None) };
+        let Some((rotation_deg, q)) = queries.get(si).and_then(|set| set.get(r)) else {
+            return Ok(None);
+        };
+        let held = self.loc.tile_features(tile_id)?;
+        let tile_features = self.loc.rerank_view(&held, tile_id)?;
+        let view_scale = self.set_scales.get(si).copied().unwrap_or(0.0);
+        match self.prior_for(view_scale, *rotation_deg, tile_features.image_size) {
+            Some(p) => self.score(q, &tile_features, (tile_id, rank), Some(&p)).map(Some),
+            None => Ok(None),
+        }
+    }
+
+    /// The pose settings every place shares: the photo's priors, its pose
+    /// model, the dewarped photo's corners.
+    fn base_params(&self) -> PositionParams {
+        let nadir = self.opts.prior.nadir_prior && is_nadir(self.photo);
+        PositionParams {
+            prior: NadirPrior {
+                height_range_m: self.priors.height_range,
+                heading_axis_deg: self.priors.heading_axis,
+            },
+            pose_model: if nadir { PoseModel::Nadir } else { PoseModel::General },
+            image_corners_px: self.geometry.lens.as_ref().and_then(Lens::ideal_corners),
+            ..self.opts.position.clone()
+        }
+    }
+
+    /// `base` for the pool `candidates`: a level's pixel thresholds and
+    /// duplicate radius follow its own scale.
+    fn params_for(
+        &self,
+        candidates: &[RankedCandidate],
+        base: &PositionParams,
+    ) -> Result<PositionParams> {
+        let (scale, gsd_m) =
+            self.loc.coarsest_level(candidates, &self.set_scales, |l| self.set_of(l))?;
+        Ok(PositionParams {
+            photo_px_per_feature_px: Some(1.0 / scale),
+            merge_radius_m: self
+                .opts
+                .position
+                .merge_radius_m
+                .or(Some(DUPLICATE_RADIUS_CELLS * TEST_STRIDE * gsd_m)),
+            ..base.clone()
+        })
+    }
+
+    /// Stage 4: one pooled PnP per place among the top-N (tiles within
+    /// [`super::POOL_RADIUS_M`] of the place's best-ranked supported tile):
+    /// a multi-region bundle can put a tile of another region first on a
+    /// handful of chance inliers. The place whose pose is trusted with the
+    /// most inliers wins; with none trusted, the top-1 place's answer.
+    fn solve_places(&self, queries: &[QuerySet], reranked: &Reranked) -> Result<Solved> {
+        let base = self.base_params();
+        let top: Vec<RankedCandidate> = reranked
+            .ranked
+            .iter()
+            .take(self.opts.position.candidates)
+            .map(|(c, _)| c.clone())
+            .collect();
+        let mut best: Option<(PositionEstimate, Option<RivalReport>, usize)> = None;
+        let mut places = Vec::new();
+        let mut confirmers: HashMap<usize, RankedCandidate> = HashMap::new();
+        for anchor in self.loc.place_anchors(&top)? {
+            let (f, rival, confirming) =
+                self.solve_place(anchor, &top, queries, reranked, &mut confirmers, &base)?;
+            places.push(self.place_report(anchor, &f));
+            let wins = match &best {
+                None => true,
+                Some((b, ..)) => {
+                    f.status == EstimateStatus::Localized
+                        && (b.status != EstimateStatus::Localized || f.inliers > b.inliers)
+                }
+            };
+            if wins {
+                best = Some((f, rival, confirming));
+            }
+        }
+        let camera = &self.geometry.camera;
+        let (estimate, rival, confirming_tiles) = match best {
+            Some(f) => f,
+            None => {
+                let params = self.params_for(&top, &base)?;
+                (estimate_position(&top, &self.loc.georefs, camera, &params)?, None, 0)
+            }
+        };
+        Ok(Solved { estimate, rival, confirming_tiles, places, pose_model: base.pose_model })
+    }
+
+    /// The pose of the place of tile `anchor` among `top`, after the trust
+    /// checks, with its strongest rival and its confirming tiles;
+    /// `confirmers` caches the tiles' consensus under the priors.
+    fn solve_place(
+        &self,
+        anchor: usize,
+        top: &[RankedCandidate],
+        queries: &[QuerySet],
+        reranked: &Reranked,
+        confirmers: &mut HashMap<usize, RankedCandidate>,
+        base: &PositionParams,
+    ) -> Result<(PositionEstimate, Option<RivalReport>, usize)> {
+        let (loc, opts, camera) = (self.loc, self.opts, &self.geometry.camera);
+        let ranked = &reranked.ranked;
+        let min_agreeing = opts.trust.min_candidate_inliers;
+        let candidates = loc.pooled_around(top.to_vec(), anchor)?;
+        let params = self.params_for(&candidates, base)?;
+        let mut f = estimate_position(&candidates, &loc.georefs, camera, &params)?;
+        check_height(&mut f, self.priors.recorded.filter(|_| opts.trust.height_veto));
+        check_heading(&mut f, self.priors.heading_axis);
+        let (rival, mut confirming) =
+            loc.support_for(&f, ranked, confirmers, camera, min_agreeing)?;
+        let short =
+            f.status == EstimateStatus::Localized && confirming < opts.trust.min_confirming_tiles;
+        if short && opts.prior.pose_prior && opts.prior.rerank_prior == RerankPrior::Confirmation {
+            for (c, _) in ranked {
+                if loc.same_place(anchor, c.tile)? && !confirmers.contains_key(&c.tile) {
+                    if let Some(k) = self.constrained(queries, &reranked.ranking_view, c.tile)? {
+                        confirmers.insert(c.tile, k);
+                    }
+                }
+            }
+            confirming = loc.support_for(&f, ranked, confirmers, camera, min_agreeing)?.1;
+        }
+        check_confirmation(&mut f, confirming, opts.trust.min_confirming_tiles);
+        Ok((f, rival, confirming))
+    }
+
+    /// The report line of the place of tile `anchor`, whose pose is `f`.
+    fn place_report(&self, anchor: usize, f: &PositionEstimate) -> PlaceReport {
+        PlaceReport {
+            anchor: self.loc.tile_name(anchor),
+            localized: f.status == EstimateStatus::Localized,
+            inliers: f.inliers,
+            centre: match (f.status, f.lat_deg, f.lon_deg) {
+                (EstimateStatus::Localized, Some(a), Some(b)) => Some([a, b]),
+                _ => None,
+            },
+            reason: f.reason.clone(),
+        }
+    }
+
+    /// Stage 5: the report of the run (its `views` left empty, see
+    /// [`ViewsRun::view_reports`]; `notes` are the caller's).
+    fn report(
+        &self,
+        reranked: &Reranked,
+        solved: Solved,
+        hits: &[Retrieved],
+        timings_ms: StageTimings,
+    ) -> LocateReport {
+        let Solved { estimate: fix, rival, confirming_tiles, places, pose_model } = solved;
+        let PhotoGeometry { camera, intrinsics, lens, photo_gsd_m } = *self.geometry;
+        let localized = fix.status == EstimateStatus::Localized;
+        let (lat, lon) = if localized { (fix.lat_deg, fix.lon_deg) } else { (None, None) };
+        let photo_gps = self.photo.metadata.gps.map(|g| PhotoGps {
+            lat: g.lat_deg,
+            lon: g.lon_deg,
+            alt_m: g.altitude_m,
+        });
+        let approximate = match (fix.status, fix.lat_deg, fix.lon_deg) {
+            (EstimateStatus::Fallback, Some(a), Some(b)) => Some([a, b]),
+            _ => None,
+        };
+        LocateReport {
+            status: LocateStatus::from(fix.status),
+            reason: if localized { None } else { fix.reason.clone() },
+            lat,
+            lon,
+            position_crs: fix.position_crs.filter(|_| localized),
+            rotation_w2c: fix.rotation_w2c.filter(|_| localized),
+            height_m: fix.height_m.filter(|_| localized),
+            heading_deg: fix.heading_deg.filter(|_| localized),
+            tilt_deg: fix.tilt_deg.filter(|_| localized),
+            pose_model,
+            inliers: fix.inliers,
+            correspondences: fix.correspondences,
+            rmse_px: fix.rmse_px,
+            covariance_m2: fix.covariance_en_m2.filter(|_| localized),
+            footprint: fix.footprint_latlon.clone().filter(|_| localized),
+            approximate,
+            top5: self.top_candidates(&reranked.ranked),
+            places,
+            rival,
+            confirming_tiles,
+            global_top50: hits
+                .iter()
+                .enumerate()
+                .map(|(rank, h)| GlobalHit { tile_id: h.tile, rank, distance: h.distance })
+                .collect(),
+            photo_gps,
+            gps_error_m: gps_error_m(lat, lon, photo_gps),
+            views: Vec::new(),
+            camera,
+            intrinsics,
+            distortion: lens.map(|l| l.distortion),
+            notes: Vec::new(),
+            photo_gsd_m,
+            timings_ms,
+        }
+    }
+
+    /// The reranked top-N as reported.
+    fn top_candidates(&self, ranked: &[(RankedCandidate, f64)]) -> Vec<TopCandidate> {
+        ranked
+            .iter()
+            .take(self.opts.position.candidates)
+            .enumerate()
+            .map(|(rank, (c, rot))| TopCandidate {
+                tile_id: c.tile,
+                name: self.loc.tile_name(c.tile),
+                rank,
+                global_rank: c.global_rank,
+                score: c.score,
+                inliers: c.inliers.len(),
+                matches: c.matches,
+                rotation_deg: *rot,
+            })
+            .collect()
+    }
+
+    /// The views of the view sets `sets` this run used.
+    fn view_reports(&self, views: &[ViewSet], sets: &[usize]) -> Vec<ViewReport> {
+        sets.iter()
+            .filter_map(|&si| views.get(si))
+            .flat_map(|set| set.iter().take(self.rotations.len()))
+            .map(|(v, f)| ViewReport {
+                rotation_deg: v.rotation_deg,
+                scale: v.scale,
+                keypoints: f.keypoints.len(),
+            })
+            .collect()
+    }
+}
+
+impl Priors {
+    /// The priors of `photo` under `opts`; `scaled`: the photo has a scale
+    /// prior (the scale range needs one).
+    fn of(photo: &Photo, opts: &LocateOptions, scaled: bool) -> Priors {
+        let recorded = relative_altitude_m(photo);
+        let pose_prior = opts.prior.pose_prior;
+        let height_range = recorded.filter(|_| pose_prior).map(plausible_heights_m);
+        let heading_axis = yaw_deg(photo)
+            .filter(|_| pose_prior && opts.view.rotations == RotationSearch::Auto)
+            .map(|y| (y, HEADING_PRIOR_TOLERANCE_DEG));
+        let rerank_prior = opts.prior.rerank_prior != RerankPrior::Off;
+        // A camera at height h sees the ground at alt/h of the recorded scale.
+        let scale_ratios = match (recorded, height_range) {
+            (Some(alt), Some([lo, hi])) if rerank_prior && scaled => {
+                Some([alt / hi, if lo > 0.0 { alt / lo } else { f64::INFINITY }])
+            }
+            _ => None,
+        };
+        let turn_tolerance = heading_axis.filter(|_| rerank_prior).map(|(_, tol)| tol);
+        Priors { recorded, height_range, heading_axis, scale_ratios, turn_tolerance }
+    }
+}
+
+/// Horizontal distance between the position `(lat, lon)` and the photo's
+/// own GNSS, metres, when both exist.
+fn gps_error_m(lat: Option<f64>, lon: Option<f64>, gps: Option<PhotoGps>) -> Option<f64> {
+    match (lat, lon, gps) {
+        (Some(a), Some(b), Some(g)) => horizontal_distance_m(
+            LatLon { lat_deg: a, lon_deg: b },
+            LatLon { lat_deg: g.lat, lon_deg: g.lon },
+        ),
+        _ => None,
+    }
+}
+
+/// `c` with its RANSAC result discarded (too little support).
+fn unsupported(mut c: RankedCandidate, score: RerankScore) -> RankedCandidate {
+    c.inliers.clear();
+    c.transform = None;
+    c.score = score.no_support();
+    c
+}
+
+/// Whether candidate `a` is better than `b` under `score` (F_dist: lower,
+/// ties to more inliers; F_num: more inliers).
+fn better(a: &RankedCandidate, b: &RankedCandidate, score: RerankScore) -> bool {
+    match score {
+        RerankScore::FDist => {
+            a.score < b.score || (a.score == b.score && a.inliers.len() > b.inliers.len())
+        }
+        RerankScore::FNum => a.score > b.score,
+    }
+}
