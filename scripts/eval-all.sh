@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # Reproduces docs/results.md: `skyloc eval` on every query set with ground truth in the shared
 # data, the paper's ablations (ADF × score, RANSAC model), the rotation search, and a photo from
-# another region; raw JSON/CSV go to docs/results/, then scripts/eval_report.py writes the tables
+# another region; raw JSON/CSV go to results/, then scripts/eval_report.py writes the tables
 # and the error plot.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/skyloc/target}"
 DATA="${SKYLOC_DATA:-$(cd .. && pwd)/shared/data}"
-OUT=docs/results
+OUT=results
 mkdir -p "$OUT"
 bash scripts/build-bundle.sh
 B="${SKYLOC_BUNDLE:-$HOME/.cache/skyloc/bundle/default.skyb}"
@@ -74,11 +74,11 @@ done
 # The tile side: Brighton-only bundles cut at each side, the photo described whole and by its
 # centre alone.
 for side in 30 40 50 60 80 100; do
-  "$S" bundle "$DATA/brighton-beach/reference" --model models/skyloc.onnx --out "$OUT/../side.skyb" \
+  "$S" bundle "$DATA/brighton-beach/reference" --model models/skyloc.onnx --out "$OUT/side.skyb" \
     --tile-side-m $side --max-keypoints 512 > /dev/null
-  "$S" eval --queries "$BR" --bundle "$OUT/../side.skyb" --json > "$OUT/side_${side}m.json"
-  "$S" eval --queries "$BR" --bundle "$OUT/../side.skyb" --centre-crop-only --json > "$OUT/side_${side}m_centre.json"
+  "$S" eval --queries "$BR" --bundle "$OUT/side.skyb" --json > "$OUT/side_${side}m.json"
+  "$S" eval --queries "$BR" --bundle "$OUT/side.skyb" --centre-crop-only --json > "$OUT/side_${side}m_centre.json"
 done
-rm -f "$OUT/../side.skyb"
+rm -f "$OUT/side.skyb"
 python3 scripts/eval_report.py "$OUT" > docs/results.md
 echo "wrote docs/results.md"
