@@ -1,8 +1,10 @@
-"""Shared helpers for the oracle tests: run one of skyloc's `oracle_*` example
-binaries on a JSON payload and return its JSON answer.
+"""Shared helpers for the oracle tests: run one of skyloc's `oracle_*` bridge
+binaries (crate `skyloc-tools`, `tools/src/bin/`) on a JSON payload and return
+its JSON answer.
 
-Each example reads one JSON object on stdin and writes one JSON object on
-stdout. The binaries are built once per session with `cargo build --examples`.
+Each bridge reads one JSON object on stdin and writes one JSON object on
+stdout. The binaries are built once per session with
+`cargo build -p skyloc-tools --bins`.
 """
 import json
 import os
@@ -21,21 +23,23 @@ def _target_dir() -> pathlib.Path:
 
 @pytest.fixture(scope="session")
 def oracle_bins():
-    subprocess.run(["cargo", "build", "--quiet", "--examples"], cwd=ROOT, check=True)
-    return _target_dir() / "debug" / "examples"
+    subprocess.run(
+        ["cargo", "build", "--quiet", "-p", "skyloc-tools", "--bins"], cwd=ROOT, check=True
+    )
+    return _target_dir() / "debug"
 
 
 @pytest.fixture(scope="session")
 def run_oracle(oracle_bins):
-    def run(example: str, payload: dict) -> dict:
+    def run(bridge: str, payload: dict) -> dict:
         out = subprocess.run(
-            [str(oracle_bins / example)],
+            [str(oracle_bins / bridge)],
             input=json.dumps(payload).encode(),
             capture_output=True,
             check=False,
         )
         if out.returncode != 0:
-            raise AssertionError(f"{example} failed: {out.stderr.decode()}")
+            raise AssertionError(f"{bridge} failed: {out.stderr.decode()}")
         return json.loads(out.stdout)
 
     return run

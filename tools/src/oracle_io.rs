@@ -1,6 +1,6 @@
 //! The oracle bridges' shared protocol: one JSON request on stdin, one JSON
 //! answer on stdout; a library error becomes `{"error", "kind"}` (exit 0) so
-//! the Python test can assert on it. Included with `#[path]` (not an example).
+//! the Python test can assert on it.
 
 use std::io::Read;
 

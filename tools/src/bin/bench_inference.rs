@@ -2,7 +2,7 @@
 //! model stored as NNEF (a tar of tract's typed graph), for deciding which
 //! format the region bundle and the browser should ship.
 //!
-//! `cargo run --example bench_inference -- MODEL.onnx [--size S] [--runs N] [--nnef OUT.nnef.tar]`
+//! `cargo run -p skyloc-tools --bin bench_inference -- MODEL.onnx [--size S] [--runs N] [--nnef OUT.nnef.tar]`
 //!
 //! Prints one JSON object: per-stage load times in seconds (ONNX decode,
 //! translation, typing + decluttering, optimization, planning), the

@@ -4,7 +4,7 @@
 //! that reach deep into each parser (EXIF GPS + DJI XMP, GeoKeys, GDAL_NODATA,
 //! TIFF mask images, bundle tiles, every sidecar and index schema).
 //!
-//! `cargo run --example make_fuzz_corpus` (from the repository root). Files
+//! `cargo run -p skyloc-tools --bin make_fuzz_corpus` (from the repository root). Files
 //! whose names do not start with `seed_` (inputs libFuzzer found and
 //! `cargo fuzz cmin` kept) are left alone.
 

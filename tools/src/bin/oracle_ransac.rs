@@ -76,9 +76,6 @@ fn run(req: &Request) -> skyloc::Result<Value> {
     }
 }
 
-#[path = "common/oracle_io.rs"]
-mod oracle_io;
-
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    oracle_io::serve::<Request>(run)
+    skyloc_tools::oracle_io::serve::<Request>(run)
 }
