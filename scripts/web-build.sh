@@ -7,7 +7,8 @@
 #   3. copies next to it: pkg/skyloc.js + pkg/skyloc_bg.wasm, models/skyloc.onnx, bundle/default.skyb
 #
 # Environment:
-#   SKYLOC_WEB_MOCK=1       also build the mock engine (page URL ?mock=1); WASM/model/bundle optional
+#   SKYLOC_WEB_MOCK=1       also build the mock engine, tests/e2e/mock-localizer.js (page URL ?mock=1);
+#                           WASM/model/bundle optional
 #   SKYLOC_WEB_SKIP_WASM=1  reuse the existing www/pkg instead of building it
 #   SKYLOC_MODEL=path       the ONNX model (default models/skyloc.onnx, else the first models/*.onnx)
 #   SKYLOC_BUNDLE=path      the region bundle (default ~/.cache/skyloc/bundle/default.skyb)

@@ -5,7 +5,8 @@
 //   node tests/e2e/run.mjs              the e2e test (exit code 0 = pass)
 //   node tests/e2e/run.mjs --bench N    benchmark: N timed runs of one photo, cold starts, sizes
 //   node tests/e2e/run.mjs --bench-ort N bench.html: tract (WASM) vs onnxruntime-web, same ONNX, N runs
-//   options: --mock (page ?mock=1; needs a SKYLOC_WEB_MOCK=1 build), --photo NAME, --headed,
+//   options: --mock (page ?mock=1 with the test double ./mock-localizer.js; needs a
+//            SKYLOC_WEB_MOCK=1 build), --photo NAME, --headed,
 //            --dist DIR, --chromium PATH
 // Environment:
 //   SKYLOC_DATA                 real data (default <repo>/../shared/data, else /work/shared/data)

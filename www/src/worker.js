@@ -69,7 +69,7 @@ async function fetchWithProgress(asset, url) {
 async function loadEngine(base, mock, wasmSource) {
   if (mock) {
     if (!__SKYLOC_MOCK__) throw new Error('this build has no mock engine (build with SKYLOC_WEB_MOCK=1)');
-    const m = await import('./mock-localizer.js');
+    const m = await import('../../tests/e2e/mock-localizer.js');
     return { engine: 'mock', Localizer: m.MockLocalizer, prepare: m.prepareMock };
   }
   const url = new URL('pkg/skyloc.js', base).href;

@@ -1,10 +1,11 @@
-// A stand-in for the WASM `Localizer`, used only with `?mock=1` in a build made with
-// SKYLOC_WEB_MOCK=1 (the default build leaves it out entirely). It follows the same contract
-// (tiles / tile_image / regions / locate with progress and error kinds) so the page can be
-// developed and tested before the real pipeline is ready. It does not localize anything: it reads
-// the photo's EXIF GPS and reports a point near it (clearly labelled engine "mock" in the page).
+// A test double of the WASM `Localizer` for the page (`node tests/e2e/run.mjs --mock`), used only
+// with `?mock=1` in a build made with SKYLOC_WEB_MOCK=1: www/src/worker.js imports it there, and
+// the default build leaves it out entirely. It follows the same contract (tiles / tile_image /
+// regions / locate with progress and error kinds) so the page can be worked on without the WASM
+// engine. It does not localize anything: it reads the photo's EXIF GPS and reports a point near
+// it (clearly labelled engine "mock" in the page).
 
-import { readImageInfo, readExifGps } from './image-info.js';
+import { readImageInfo, readExifGps } from '../../www/src/image-info.js';
 
 const REGION = { name: 'Brighton Beach (mock)', south: 46.8415, west: -91.9955, north: 46.8437, east: -91.9925 };
 const GRID = 8;

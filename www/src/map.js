@@ -1,0 +1,183 @@
+// The map (Leaflet, no online tiles): the bundle's own tiles as the basemap, region outlines, the
+// global top-50 and reranked top-5 of a result, the fix with its 95 % uncertainty ellipse, the
+// estimated footprint and the photo's own GPS.
+
+import L from 'leaflet';
+import { ellipsePoints, offsetLatLon, distanceM, rankColour, CONFIDENCE } from './geo.js';
+import { $, el, fmt } from './dom.js';
+import { app } from './state.js';
+
+/** The map fits the result's features within this distance of the fix or best tile (metres). */
+const FIT_RADIUS_M = 3000;
+
+let map;
+let tileLayer;
+let regionLayer;
+let top50Layer;
+let top5Layer;
+let fixLayer;
+
+/** Creates the map in `#map` with its layers and controls. */
+export function initMap() {
+  map = L.map('map', { zoomSnap: 0.25, maxZoom: 23, attributionControl: true, preferCanvas: false });
+  map.attributionControl.setPrefix('Leaflet · basemap: the region bundle’s own tiles');
+  map.setView([20, 0], 2);
+  tileLayer = L.layerGroup().addTo(map);
+  regionLayer = L.layerGroup().addTo(map);
+  top50Layer = L.layerGroup().addTo(map);
+  top5Layer = L.layerGroup().addTo(map);
+  fixLayer = L.layerGroup().addTo(map);
+  L.control
+    .layers(null, { 'Bundle tiles': tileLayer, Regions: regionLayer, 'Global top-50': top50Layer, 'Reranked top-5': top5Layer, Fix: fixLayer }, { collapsed: true })
+    .addTo(map);
+  L.control.scale({ imperial: false }).addTo(map);
+}
+
+function cornersBounds(c) {
+  const lats = c.map((p) => p[0]);
+  const lons = c.map((p) => p[1]);
+  return L.latLngBounds([Math.min(...lats), Math.min(...lons)], [Math.max(...lats), Math.max(...lons)]);
+}
+
+/** Draws the bundle: tile outlines (replaced by their images as they arrive) and regions; fits the view. */
+export function drawBundle(tiles, regions, images) {
+  tileLayer.clearLayers();
+  regionLayer.clearLayers();
+  for (const u of app.tileUrls || []) URL.revokeObjectURL(u);
+  app.tileUrls = [];
+  app.tileOutlines = new Map();
+  let all = null;
+  for (const t of tiles) {
+    const b = cornersBounds(t.corners);
+    all = all ? all.extend(b) : L.latLngBounds(b.getSouthWest(), b.getNorthEast());
+    const outline = L.polygon(t.corners, { color: '#888', weight: 1, fill: false, dashArray: '2 4', interactive: false });
+    app.tileOutlines.set(t.id, outline.addTo(tileLayer));
+  }
+  drawTileImages(images);
+  for (const r of regions) {
+    L.rectangle(r.bounds, { color: '#1d6fa5', weight: 2, fill: false, dashArray: '6 6' })
+      .bindTooltip(`${r.name} — ${r.tiles} tiles`)
+      .addTo(regionLayer);
+    all = all ? all.extend(r.bounds) : L.latLngBounds(r.bounds);
+  }
+  if (all && all.isValid()) {
+    app.bundleBounds = all;
+    map.fitBounds(all, { padding: [20, 20] });
+  }
+}
+
+/** Replaces the outlines of the tiles in `images` ({id, mime, bytes}) by their images. */
+export function drawTileImages(images) {
+  for (const img of images) {
+    const outline = app.tileOutlines && app.tileOutlines.get(img.id);
+    const t = app.tiles && app.tiles.get(img.id);
+    if (!outline || !t || !img.bytes) continue;
+    const url = URL.createObjectURL(new Blob([img.bytes], { type: img.mime || t.image_mime }));
+    app.tileUrls.push(url);
+    tileLayer.removeLayer(outline);
+    app.tileOutlines.delete(img.id);
+    L.imageOverlay(url, cornersBounds(t.corners), { interactive: false, className: 'tile-img' }).addTo(tileLayer);
+  }
+}
+
+/** Draws a job's result on the map (none: clears it) and fits the view to what is near the answer. */
+export function drawResult(job) {
+  top50Layer.clearLayers();
+  top5Layer.clearLayers();
+  fixLayer.clearLayers();
+  const r = job && job.report;
+  if (!r) return;
+  const g = r.global_top50 || [];
+  // The view fits what is near the answer: a bundle can span continents, and far-off
+  // candidates would zoom the map out until the tiles vanish.
+  const best = (r.top5 || []).find((c) => c.rank === 1) || g[0];
+  const anchor =
+    r.status === 'localized' && Number.isFinite(r.lat) ? [r.lat, r.lon]
+    : Array.isArray(r.approximate) ? r.approximate
+    : best && app.tiles.get(best.tile_id) ? app.tiles.get(best.tile_id).centre
+    : r.photo_gps ? [r.photo_gps.lat, r.photo_gps.lon]
+    : null;
+  let bounds = null;
+  const grow = (b) => {
+    if (anchor && distanceM(anchor, b) > FIT_RADIUS_M) return;
+    bounds = bounds ? bounds.extend(b) : L.latLngBounds(b, b);
+  };
+  for (const c of g) {
+    const t = app.tiles.get(c.tile_id);
+    if (!t) continue;
+    L.circleMarker(t.centre, { radius: 5, color: '#222', weight: 1, fillColor: rankColour(c.rank, 50), fillOpacity: 0.9 })
+      .bindTooltip(`global #${c.rank}: ${t.name} (distance ${fmt(c.distance, 3)})`)
+      .addTo(top50Layer);
+  }
+  const top5 = r.top5 || [];
+  for (const c of top5) {
+    const t = app.tiles.get(c.tile_id);
+    if (!t) continue;
+    L.polygon(t.corners, { color: '#ff8c00', weight: c.rank === 1 ? 4 : 2, fill: false })
+      .bindTooltip(`rerank #${c.rank} (global #${c.global_rank}): ${t.name}, ${c.inliers} inliers, score ${fmt(c.score, 3)}`)
+      .addTo(top5Layer);
+    L.circleMarker(t.centre, { radius: 9, color: '#ff8c00', weight: 3, fill: false }).addTo(top5Layer);
+    grow(t.centre);
+    if (c.rank === 1) t.corners.forEach(grow);
+  }
+  if (r.status === 'localized' && Number.isFinite(r.lat) && Number.isFinite(r.lon)) {
+    const fix = [r.lat, r.lon];
+    if (Array.isArray(r.footprint) && r.footprint.length >= 3) {
+      L.polygon(r.footprint, { color: '#7b2cbf', weight: 2, fillOpacity: 0.08 }).bindTooltip('estimated photo footprint').addTo(fixLayer);
+      r.footprint.forEach(grow);
+    }
+    const ell = ellipsePoints(r.covariance_m2, CONFIDENCE.k95);
+    if (ell) {
+      const poly = ell.map(([e, n]) => offsetLatLon(r.lat, r.lon, e, n));
+      L.polygon(poly, { color: '#d00000', weight: 2, fillOpacity: 0.15 }).bindTooltip('95 % uncertainty ellipse').addTo(fixLayer);
+      poly.forEach(grow);
+    }
+    L.circleMarker(fix, { radius: 6, color: '#fff', weight: 2, fillColor: '#d00000', fillOpacity: 1 })
+      .bindTooltip(`fix ${fmt(r.lat, 7)}, ${fmt(r.lon, 7)}`)
+      .addTo(fixLayer);
+    grow(fix);
+    if (r.photo_gps) {
+      const gps = [r.photo_gps.lat, r.photo_gps.lon];
+      const err = Number.isFinite(r.gps_error_m) ? r.gps_error_m : distanceM(fix, gps);
+      L.polyline([fix, gps], { color: '#2b9348', weight: 2, dashArray: '4 4' }).addTo(fixLayer);
+      L.circleMarker(gps, { radius: 6, color: '#fff', weight: 2, fillColor: '#2b9348', fillOpacity: 1 })
+        .bindTooltip(`photo's own GPS — fix is ${fmt(err, 1)} m away`, { permanent: true, direction: 'right' })
+        .addTo(fixLayer);
+      grow(gps);
+    }
+  } else {
+    if (Array.isArray(r.approximate) && r.approximate.length === 2) {
+      L.circleMarker(r.approximate, { radius: 10, color: '#d00000', weight: 2, dashArray: '3 3', fill: false })
+        .bindTooltip('coarse hint: centre of the best-supported tile (not a fix)')
+        .addTo(fixLayer);
+      grow(r.approximate);
+    }
+  }
+  if (r.status !== 'localized' && r.photo_gps) {
+    const gps = [r.photo_gps.lat, r.photo_gps.lon];
+    L.circleMarker(gps, { radius: 6, color: '#fff', weight: 2, fillColor: '#2b9348', fillOpacity: 1 })
+      .bindTooltip("photo's own GPS", { permanent: true, direction: 'right' })
+      .addTo(fixLayer);
+    grow(gps);
+  }
+  if (!bounds) {
+    for (const c of g.slice(0, 10)) {
+      const t = app.tiles.get(c.tile_id);
+      if (t) grow(t.centre);
+    }
+  }
+  if (bounds && bounds.isValid()) map.fitBounds(bounds.pad(0.25), { maxZoom: 21 });
+  else if (app.bundleBounds) map.fitBounds(app.bundleBounds);
+  showLegend(g.length > 0);
+}
+
+function showLegend(on) {
+  const lg = $('legend');
+  lg.hidden = !on;
+  if (!on || lg.childElementCount) return;
+  const bar = el('div', { class: 'legend-bar' });
+  for (let k = 1; k <= 50; k += 7) bar.append(el('span', { class: 'legend-swatch', 'data-rank': k }));
+  lg.append(el('div', { text: 'global rank 1 → 50' }), bar, el('div', { class: 'legend-row' }, el('span', { class: 'key key-top5' }), ' reranked top-5'), el('div', { class: 'legend-row' }, el('span', { class: 'key key-fix' }), ' fix + 95 % ellipse'), el('div', { class: 'legend-row' }, el('span', { class: 'key key-fp' }), ' footprint'), el('div', { class: 'legend-row' }, el('span', { class: 'key key-gps' }), " photo's GPS"));
+  // Colours go through the CSSOM: the CSP forbids inline style attributes.
+  for (const s of bar.children) s.style.background = rankColour(Number(s.dataset.rank), 50);
+}

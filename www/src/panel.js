@@ -1,0 +1,209 @@
+// The result panel (the `#fix` hook, the report, downloads) and the list of earlier photos.
+
+import { ellipsePoints, CONFIDENCE } from './geo.js';
+import { toGeoJSON } from './export.js';
+import { $, el, fmt } from './dom.js';
+import { app } from './state.js';
+import { drawResult } from './map.js';
+
+/** The pipeline stages the worker reports, in order, with their labels. */
+export const STAGES = [
+  ['decode', 'Decode photo'],
+  ['features', 'Network (features)'],
+  ['global', 'Global retrieval'],
+  ['rerank', 'Rerank'],
+  ['pnp', 'PnP fix'],
+];
+
+const KIND_TEXT = {
+  bad_input: 'This file could not be read as a photo',
+  unsupported: 'This kind of photo is not supported',
+  limits: 'The photo is too large to process safely',
+  internal: 'Something went wrong inside the engine',
+  too_few_matches: 'Not enough matching features',
+};
+
+function explainError(msg) {
+  const m = /^([a-z_]+):\s*(.*)$/s.exec(msg || '');
+  if (m && KIND_TEXT[m[1]]) {
+    // The engine's own text may repeat the kind ("bad_input: bad input: photo: photo: …").
+    let rest = m[2].replace(/^(bad[ _]input|unsupported|limits?( exceeded)?|internal( error)?):\s*/i, '');
+    rest = rest.replace(/^(\w[\w ]*): \1: /, '$1: ');
+    return { kind: m[1], text: `${KIND_TEXT[m[1]]}: ${rest}` };
+  }
+  return { kind: 'error', text: msg || 'unknown error' };
+}
+
+/** Puts an error on the `#fix` hook (for `job`, or for the page when null). */
+export function setFixError(job, message) {
+  const fix = $('fix');
+  if (job) {
+    fix.dataset.job = String(job.id);
+    fix.dataset.name = job.name;
+  }
+  fix.dataset.status = 'error';
+  fix.dataset.message = message;
+  delete fix.dataset.lat;
+  delete fix.dataset.lon;
+  fix.textContent = '';
+}
+
+/** Shows a finished job in the result panel, on the `#fix` hook and on the map. */
+export function show(job) {
+  app.shown = job;
+  for (const li of $('history').children) li.classList.toggle('selected', li.dataset.job === String(job.id));
+  const fix = $('fix');
+  const body = $('result-body');
+  body.replaceChildren();
+  body.classList.remove('muted');
+  if (job.status === 'error' || job.status === 'cancelled') {
+    for (const k of Object.keys(fix.dataset)) delete fix.dataset[k];
+    if (job.status === 'cancelled') {
+      fix.dataset.job = String(job.id);
+      fix.dataset.name = job.name;
+      fix.dataset.status = 'cancelled';
+    } else setFixError(job, job.error);
+    const ex = explainError(job.error);
+    body.append(el('h2', { text: job.name }), el('p', { class: `status status-${job.status}`, text: job.status === 'cancelled' ? 'Cancelled' : `Error (${ex.kind})` }), el('p', { class: 'reason', text: job.status === 'cancelled' ? 'The run was stopped; the engine was restarted.' : ex.text }));
+    drawResult(null);
+    return;
+  }
+  const r = job.report;
+  for (const k of Object.keys(fix.dataset)) delete fix.dataset[k];
+  fix.dataset.job = String(job.id);
+  fix.dataset.name = job.name;
+  fix.dataset.status = r.status;
+  if (r.status === 'localized') {
+    fix.dataset.lat = String(r.lat);
+    fix.dataset.lon = String(r.lon);
+  }
+  if (Number.isFinite(r.gps_error_m)) fix.dataset.gpsErrorM = String(r.gps_error_m);
+  if (r.reason) fix.dataset.reason = r.reason;
+
+  body.append(el('h2', { text: job.name }));
+  if (app.engine === 'mock') body.append(el('p', { class: 'warn', text: 'MOCK engine: this is not a real localization.' }));
+  if (r.status === 'localized') {
+    const ll = `${fmt(r.lat, 7)}, ${fmt(r.lon, 7)}`;
+    body.append(
+      el('p', { class: 'status status-localized', text: 'Localized' }),
+      el(
+        'dl',
+        { class: 'kv' },
+        el('dt', { text: 'Latitude, longitude' }),
+        el('dd', {}, el('span', { class: 'mono', id: 'latlon', text: ll }), ' ', el('button', { type: 'button', class: 'small', onclick: () => copyText(ll), text: 'Copy' })),
+        el('dt', { text: 'Height above ground' }),
+        el('dd', { text: `${fmt(r.height_m, 1)} m` }),
+        el('dt', { text: 'Heading' }),
+        el('dd', { text: `${fmt(r.heading_deg, 1)}° (clockwise from north)` }),
+        ...(Number.isFinite(r.tilt_deg) ? [el('dt', { text: 'Tilt from nadir' }), el('dd', { text: `${fmt(r.tilt_deg, 1)}°` })] : []),
+        el('dt', { text: 'Inliers' }),
+        el('dd', { text: `${r.inliers ?? '—'}${Number.isFinite(r.correspondences) ? ` of ${r.correspondences} correspondences` : ''}${Number.isFinite(r.rmse_px) ? `, RMSE ${fmt(r.rmse_px, 2)} px` : ''}` }),
+        ...(Number.isFinite(r.confirming_tiles) ? [el('dt', { text: 'Confirmed by' }), el('dd', { text: `${r.confirming_tiles} reference tiles${r.rival ? ` (strongest disagreeing tile: ${r.rival.inliers} inliers)` : ''}` })] : []),
+        el('dt', { text: 'Uncertainty (95 %)' }),
+        el('dd', { text: ellipseText(r.covariance_m2) }),
+        ...(r.photo_gps
+          ? [el('dt', { text: "Photo's own GPS" }), el('dd', { text: `${fmt(r.photo_gps.lat, 7)}, ${fmt(r.photo_gps.lon, 7)} — fix is ${fmt(r.gps_error_m, 1)} m away` })]
+          : []),
+      ),
+    );
+  } else {
+    body.append(
+      el('p', { class: 'status status-not_localized', text: 'Not localized' }),
+      el('p', { class: 'reason', text: plainReason(r.reason) }),
+      el(
+        'dl',
+        { class: 'kv' },
+        el('dt', { text: 'Inliers' }),
+        el('dd', { text: `${r.inliers ?? '—'}${Number.isFinite(r.correspondences) ? ` of ${r.correspondences} correspondences` : ''}` }),
+        ...(Array.isArray(r.approximate) ? [el('dt', { text: 'Coarse hint' }), el('dd', { text: `${fmt(r.approximate[0], 6)}, ${fmt(r.approximate[1], 6)} (best tile's centre, not a fix)` })] : []), ...(r.photo_gps ? [el('dt', { text: "Photo's own GPS" }), el('dd', { text: `${fmt(r.photo_gps.lat, 7)}, ${fmt(r.photo_gps.lon, 7)}` })] : [])),
+    );
+  }
+  if (r.distortion) body.append(el('p', { class: 'lens', text: "The photo was dewarped by the lens calibration in its DJI metadata (DewarpData) before matching." }));
+  for (const n of Array.isArray(r.notes) ? r.notes : []) body.append(el('p', { class: 'lens', text: n }));
+  const t = r.timings_ms || {};
+  body.append(
+    el('details', {}, el('summary', { text: `Timings: ${fmt(t.total, 0)} ms in the engine${job.wall_ms ? `, ${fmt(job.wall_ms, 0)} ms wall` : ''}` }), el('table', { class: 'timings' }, ...STAGES.map(([k, label]) => el('tr', {}, el('td', { text: label }), el('td', { class: 'mono', text: `${fmt(t[k], 1)} ms` }))))),
+    el(
+      'details',
+      {},
+      el('summary', { text: 'Reranked top-5' }),
+      el('ol', {}, ...(r.top5 || []).map((c) => el('li', { text: `${c.name ?? app.tiles.get(c.tile_id)?.name ?? c.tile_id} — ${c.inliers} inliers${Number.isFinite(c.matches) ? ` / ${c.matches} matches` : ''}${Number.isFinite(c.rotation_deg) && c.rotation_deg ? `, view rotated ${fmt(c.rotation_deg, 0)}°` : ''}, score ${fmt(c.score, 3)} (global #${c.global_rank})` }))),
+    ),
+    el(
+      'div',
+      { class: 'actions' },
+      el('button', { type: 'button', onclick: () => download(job, 'json'), text: 'Download JSON' }),
+      el('button', { type: 'button', onclick: () => download(job, 'geojson'), text: 'Download GeoJSON' }),
+    ),
+  );
+  drawResult(job);
+}
+
+function plainReason(reason) {
+  const base = 'The photo could not be placed on the map';
+  if (!reason) return `${base}.`;
+  return `${base}: ${reason}. It may show ground outside this region's tiles, or too little texture to match.`;
+}
+
+function ellipseText(cov) {
+  const ax = ellipsePoints(cov, CONFIDENCE.k95, true);
+  if (!ax) return '—';
+  return `± ${fmt(ax.major, 1)} m × ${fmt(ax.minor, 1)} m (axis at ${fmt(ax.bearing, 0)}° from north)`;
+}
+
+async function copyText(s) {
+  try {
+    await navigator.clipboard.writeText(s);
+    flash('Copied');
+  } catch {
+    const r = document.createRange();
+    r.selectNodeContents($('latlon'));
+    getSelection().removeAllRanges();
+    getSelection().addRange(r);
+    flash('Selected — press Ctrl+C');
+  }
+}
+
+function flash(text) {
+  const f = el('div', { class: 'flash', text });
+  document.body.append(f);
+  setTimeout(() => f.remove(), 1500);
+}
+
+function download(job, kind) {
+  const meta = { file: job.name, engine: app.engine, generated: new Date().toISOString(), wall_ms: job.wall_ms };
+  const data = kind === 'json' ? { ...meta, report: job.report } : toGeoJSON(job.report, app.tiles, meta);
+  const blob = new Blob([JSON.stringify(data, null, 2)], { type: kind === 'json' ? 'application/json' : 'application/geo+json' });
+  const url = URL.createObjectURL(blob);
+  const a = el('a', { href: url, download: `${job.name.replace(/\.[^.]*$/, '')}.skyloc.${kind}` });
+  document.body.append(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(url), 5000);
+}
+
+/** Adds a job to the list of photos (newest first). */
+export function addHistory(job) {
+  const ul = $('history');
+  if (ul.firstElementChild && ul.firstElementChild.classList.contains('muted')) ul.replaceChildren();
+  const li = el('li', { 'data-job': job.id, tabindex: 0, role: 'button' });
+  li.addEventListener('click', () => job.status !== 'queued' && job.status !== 'running' && show(job));
+  li.addEventListener('keydown', (e) => (e.key === 'Enter' || e.key === ' ') && li.click());
+  job.li = li;
+  ul.prepend(li);
+  updateHistory(job);
+}
+
+/** Redraws a job's entry in the list of photos. */
+export function updateHistory(job) {
+  const li = job.li;
+  if (!li) return;
+  li.replaceChildren();
+  if (job.thumb) li.append(el('img', { src: job.thumb, alt: '', class: 'thumb' }));
+  let detail = job.status;
+  if (job.report && job.report.status === 'localized') {
+    detail = `localized ${fmt(job.report.lat, 5)}, ${fmt(job.report.lon, 5)}`;
+    if (Number.isFinite(job.report.gps_error_m)) detail += ` · ${fmt(job.report.gps_error_m, 1)} m from GPS`;
+  } else if (job.status === 'error') detail = explainError(job.error).kind;
+  li.append(el('span', { class: 'mono', text: job.name }), el('span', { class: `badge status-${job.status}`, text: detail }));
+}
