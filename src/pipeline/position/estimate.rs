@@ -47,10 +47,10 @@ pub struct PositionEstimate {
     /// East/north covariance of the position, m² (localized only): the
     /// PnP's first-order covariance under independent pixel noise, or its
     /// jackknife over photo regions where that is larger
-    /// ([`reported_covariance`]), plus, on each axis, the variance of
-    /// [`REFERENCE_PIXEL_STD`] ground pixels of the coarsest pooled tile.
+    /// ([`reported_covariance`](super::reported_covariance)), plus, on each axis, the variance of
+    /// [`REFERENCE_PIXEL_STD`](super::REFERENCE_PIXEL_STD) ground pixels of the coarsest pooled tile.
     /// The trust checks use the first-order one (`σ` in
-    /// [`PnpParams::max_position_std_m`]).
+    /// [`PnpParams::max_position_std_m`](crate::geometry::pnp::PnpParams::max_position_std_m)).
     pub covariance_en_m2: Option<[[f64; 2]; 2]>,
     /// Plain-language reason when not localized.
     pub reason: Option<String>,

@@ -26,7 +26,7 @@ pub struct PositionParams {
     #[serde(rename = "nadir", with = "nadir_flag")]
     pub pose_model: PoseModel,
     /// Ground distance, metres, within which two pooled correspondences of
-    /// the same photo keypoint are one observation ([`merge_duplicates`]);
+    /// the same photo keypoint are one observation ([`merge_duplicates`](super::merge_duplicates));
     /// `None` keeps every pair. Overlapping tiles see the same ground, so a
     /// photo keypoint matched in four overlapping tiles would otherwise count
     /// as four inliers, and the trust checks ([`PnpParams::min_inliers`],
@@ -45,7 +45,7 @@ pub struct PositionParams {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum PoseModel {
-    /// The general 6-DoF planar PnP ([`solve_planar_pnp`]).
+    /// The general 6-DoF planar PnP ([`solve_planar_pnp`](crate::geometry::pnp::solve_planar_pnp)).
     #[default]
     General,
     /// The vertical known, 4 DoF

@@ -15,7 +15,7 @@ use super::frame::{georef_of, lift_to_ground, GroundFrame};
 /// rank order: the pool, and so the RANSAC's samples, depend on which
 /// candidates are pooled and not on how ties among them were ranked.
 ///
-/// Errors: a candidate whose tile id has no georeference ([`Error::BadInput`]),
+/// Errors: a candidate whose tile id has no georeference ([`Error::BadInput`](crate::Error::BadInput)),
 /// or a georeference that cannot be expressed in `frame`.
 pub fn pooled_correspondences(
     ranked: &[RankedCandidate],
