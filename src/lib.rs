@@ -35,6 +35,8 @@
 //!   magnitudes.
 //! * **Camera**: OpenCV's convention — x right, y down, z forward; poses map
 //!   world to camera, `x_cam = R · X_world + t`.
+//! * **References**: `spec §N` in the docs cites the pipeline's formulas in
+//!   `docs/spec.md` (numbered like the reconciled specification of the paper and its code).
 //! * **Determinism**: every random choice comes from [`rng::SplitMix64`] with a
 //!   caller-given seed; no code path reads a clock, a file or a thread in the
 //!   library, so the `wasm32` build computes what the native build does.

@@ -483,6 +483,16 @@ fn guarded<T>(what: &str, f: impl FnOnce() -> Result<T>) -> Result<T> {
 }
 
 fn load_onnx(bytes: &[u8], (w, h): (u32, u32)) -> Result<Network> {
+    let model = parse_onnx(bytes)?;
+    let shape = [1usize, 3, h as usize, w as usize];
+    let input_name = single_input(&model, &shape)?;
+    let output_names = output_names(&model)?;
+    let (plan, outputs) = plan_for(model, shape, output_names)?;
+    Ok(Network { plan, info: ModelInfo { input_name, input_shape: shape, outputs } })
+}
+
+/// The ONNX graph of `bytes`, refused when tract does not implement one of its operators.
+fn parse_onnx(bytes: &[u8]) -> Result<InferenceModel> {
     let onnx = tract_onnx::onnx();
     let proto = onnx.proto_model_for_read(&mut &bytes[..]).map_err(|e| {
         Error::bad_input("ONNX model", format!("not a readable ONNX protobuf: {e:#}"))
@@ -504,7 +514,11 @@ fn load_onnx(bytes: &[u8], (w, h): (u32, u32)) -> Result<Network> {
             format!("operators tract does not implement: {}", unknown.join(", ")),
         ));
     }
+    Ok(model)
+}
 
+/// The name of the model's one image input, checked against `shape`.
+fn single_input(model: &InferenceModel, shape: &[usize; 4]) -> Result<String> {
     let inputs = model
         .input_outlets()
         .map_err(|e| Error::bad_input("ONNX model inputs", format!("{e:#}")))?;
@@ -515,15 +529,18 @@ fn load_onnx(bytes: &[u8], (w, h): (u32, u32)) -> Result<Network> {
         ));
     };
     let input_name = model.node(input.node).name.clone();
-    let shape = [1usize, 3, h as usize, w as usize];
     check_input_fact(
         model
             .outlet_fact(*input)
             .map_err(|e| Error::bad_input("ONNX model input", format!("{e:#}")))?,
         &input_name,
-        &shape,
+        shape,
     )?;
+    Ok(input_name)
+}
 
+/// The model's output names (labels, else node names); at least one.
+fn output_names(model: &InferenceModel) -> Result<Vec<String>> {
     let output_names: Vec<String> = model
         .output_outlets()
         .map_err(|e| Error::bad_input("ONNX model outputs", format!("{e:#}")))?
@@ -538,7 +555,15 @@ fn load_onnx(bytes: &[u8], (w, h): (u32, u32)) -> Result<Network> {
     if output_names.is_empty() {
         return Err(Error::bad_input("ONNX model outputs", "the model has no outputs"));
     }
+    Ok(output_names)
+}
 
+/// The optimized, runnable plan for one concrete input `shape`, and its outputs' shapes.
+fn plan_for(
+    model: InferenceModel,
+    shape: [usize; 4],
+    output_names: Vec<String>,
+) -> Result<(Arc<TypedRunnableModel>, Vec<OutputInfo>)> {
     let cannot = |stage: &str, e: TractError| {
         Error::unsupported(
             "ONNX model",
@@ -562,7 +587,7 @@ fn load_onnx(bytes: &[u8], (w, h): (u32, u32)) -> Result<Network> {
         outputs.push(OutputInfo { name, shape });
     }
     let plan = typed.into_runnable().map_err(|e| cannot("plan", e))?;
-    Ok(Network { plan, info: ModelInfo { input_name, input_shape: shape, outputs } })
+    Ok((plan, outputs))
 }
 
 /// Checks the model's declared input fact against the requested `[1, 3, H, W]` f32 input.

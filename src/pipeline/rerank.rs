@@ -11,7 +11,7 @@
 //!
 //! **Why F_num is the default.** F_dist rewards a tile whose inliers sit at
 //! the same pixels as the photo's — a prior for "same centre, same
-//! orientation" (spec §9 item 9) that holds in the paper's benchmark, where a
+//! orientation" (spec §8 item 9) that holds in the paper's benchmark, where a
 //! tile is cut around each photo, but not for a region cut into overlapping
 //! tiles (the photo lies anywhere in a tile) nor for an oblique frame, whose
 //! nadir is far from its image centre. It then ranks a tile with 8 chance
