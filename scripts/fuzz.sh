@@ -73,6 +73,9 @@ stamp=$(date -u +%Y%m%dT%H%M%SZ)
 log=${TMPDIR:-/tmp}/skyloc-fuzz-$target-$stamp.log
 before=$(ls "$artifacts")
 
+# Build first, so that the hours below are fuzzing hours, not compile time.
+cargo +nightly fuzz build --codegen-units 16 --target-dir "$target_dir" "$target" >"$log" 2>&1 ||
+    { echo "cargo fuzz build failed; see $log" >&2; exit 1; }
 echo "fuzzing $target for $seconds s; log: $log"
 start=$(date +%s)
 cpu_file=$(mktemp)
@@ -81,11 +84,11 @@ set +e
 # than its wall-clock hours.
 /usr/bin/time -f '%U %S' -o "$cpu_file" "${fuzz[@]}" "$work" "$corpus" -- \
     -max_total_time="$seconds" -rss_limit_mb=2048 -max_len=65536 -timeout=60 \
-    -print_final_stats=1 -artifact_prefix="$artifacts/" >"$log" 2>&1
+    -print_final_stats=1 -artifact_prefix="$artifacts/" >>"$log" 2>&1
 status=$?
 set -e
 elapsed=$(( $(date +%s) - start ))
-cpu_hours=$(awk '{ printf "%.3f", ($1 + $2) / 3600 }' "$cpu_file" 2>/dev/null || echo "?")
+cpu_hours=$(tail -n 1 "$cpu_file" | awk '{ printf "%.3f", ($1 + $2) / 3600 }' 2>/dev/null || echo "?")
 rm -f "$cpu_file"
 
 execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | tail -1 | grep -o '[0-9]*$' || true)
