@@ -10,6 +10,10 @@
 
 use std::path::Path;
 
+#[path = "../../../tests/common/png.rs"]
+mod png_pieces;
+use png_pieces::png_chunk;
+
 use skyloc::geo::georef::{Crs, GeoTransform, TileGeoref};
 use skyloc::region::bundle::{write_bundle, ModelIdentity, TileInput, TilingInfo};
 
@@ -405,25 +409,6 @@ fn png(img: image::DynamicImage) -> Vec<u8> {
     let mut out = Vec::new();
     img.write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Png).unwrap();
     out
-}
-
-fn crc32(bytes: &[u8]) -> u32 {
-    let mut crc = 0xFFFF_FFFFu32;
-    for &b in bytes {
-        crc ^= u32::from(b);
-        for _ in 0..8 {
-            crc = if crc & 1 != 0 { (crc >> 1) ^ 0xEDB8_8320 } else { crc >> 1 };
-        }
-    }
-    !crc
-}
-
-fn png_chunk(kind: &[u8; 4], data: &[u8]) -> Vec<u8> {
-    let mut c = (data.len() as u32).to_be_bytes().to_vec();
-    c.extend_from_slice(kind);
-    c.extend_from_slice(data);
-    c.extend_from_slice(&crc32(&c[4..]).to_be_bytes());
-    c
 }
 
 /// `png` with `chunks` inserted right after IHDR.
