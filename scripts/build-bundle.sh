@@ -37,6 +37,6 @@ else
 fi
 mkdir -p "$(dirname "$OUT")"
 "$S" bundle "${REGIONS[@]}" --crs "$DATA/ortholoc-demo/reference=LOCAL" \
-  --tile-side-m "$DATA/brighton-beach/reference=$BRIGHTON_SIDE" --model "$MODEL" --out "$OUT.tmp" --max-keypoints 512
+  --tile-side-m 100 --tile-side-m "$DATA/brighton-beach/reference=$BRIGHTON_SIDE" --model "$MODEL" --out "$OUT.tmp" --max-keypoints 512
 mv "$OUT.tmp" "$OUT"
 echo "$stamp" > "$OUT.stamp"

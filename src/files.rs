@@ -1,4 +1,4 @@
-//! Bounded reads of untrusted files (native only).
+//! Bounded reads of untrusted files.
 //!
 //! A photo, a bundle or a `map.csv` is hostile input like its bytes are: a
 //! 2 GiB "photo", `/dev/zero` or a pipe must be refused at its limit, not

@@ -42,7 +42,6 @@
 //!   library, so the `wasm32` build computes what the native build does.
 
 pub mod error;
-#[cfg(not(target_arch = "wasm32"))]
 pub mod files;
 pub mod rng;
 

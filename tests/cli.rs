@@ -126,10 +126,43 @@ fn bundle(refs: &std::path::Path, extra: &[&str], out: &std::path::Path) -> serd
     json(&o)
 }
 
+/// `--tile-side-m auto` (the default) cuts at the short side of the
+/// photos' ground footprint when photos are given (Brighton's DJI photos from
+/// 40 m up see 68 m × 38 m: 40 m tiles, 5 × 5 over the 106 m orthophoto), and
+/// at 40, 100 and 250 m at once without them (25 + 2 × 2 + 1 tiles).
+#[test]
+fn the_automatic_tile_side_follows_the_photos_footprint_or_cuts_several_sides() {
+    let dir = temp_dir("auto-side");
+    let refs = data_dir().join("brighton-beach/reference");
+    let photos = data_dir().join("brighton-beach/images");
+    let p = photos.to_str().unwrap();
+    let v = bundle(&refs, &["--photos", p, "--max-keypoints", "64"], &dir.join("a.skyb"));
+    assert_eq!(v["tiles"], 25, "{v}");
+    let sides = &v["tile_sides"][0];
+    assert_eq!(sides["sides_m"], serde_json::json!([40.0]), "{v}");
+    assert_eq!(sides["auto"], serde_json::json!({"basis": "photos", "photos": 12, "offered": 12}));
+    let v = bundle(&refs, &["--tile-side-m", "auto", "--max-keypoints", "64"], &dir.join("b.skyb"));
+    assert_eq!(v["tiles"], 25 + 4 + 1, "{v}");
+    assert_eq!(v["tile_sides"][0]["sides_m"], serde_json::json!([40.0, 100.0, 250.0]), "{v}");
+    assert_eq!(v["tile_sides"][0]["auto"]["basis"], "default", "{v}");
+    assert_eq!(
+        v["tiling"]["region_sides_m"]["brighton-beach"],
+        serde_json::json!([40.0, 100.0, 250.0])
+    );
+    let v = bundle(
+        &refs,
+        &["--tile-side-m", "60", "--photos", p, "--max-keypoints", "64"],
+        &dir.join("c.skyb"),
+    );
+    assert_eq!(v["tile_sides"][0]["sides_m"], serde_json::json!([60.0]), "{v}");
+    assert!(v["tile_sides"][0]["auto"].is_null(), "{v}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// A Brighton bundle built by the CLI into `dir`.
 fn brighton_bundle(dir: &std::path::Path) -> String {
     let out = dir.join("brighton.skyb");
-    let v = bundle(&data_dir().join("brighton-beach/reference"), &[], &out);
+    let v = bundle(&data_dir().join("brighton-beach/reference"), &["--tile-side-m", "100"], &out);
     assert_eq!(v["tiles"], 4);
     assert_eq!(v["model"]["descriptor_dim"], 128);
     out.to_str().unwrap().to_owned()
@@ -368,7 +401,7 @@ fn ortholoc_pose_is_compared_with_its_ground_truth_in_local_metres() {
     let dir = temp_dir("ortholoc");
     let root = data_dir().join("ortholoc-demo");
     let out = dir.join("ortholoc.skyb");
-    let v = bundle(&root.join("reference"), &["--crs", "LOCAL"], &out);
+    let v = bundle(&root.join("reference"), &["--crs", "LOCAL", "--tile-side-m", "100"], &out);
     // Two 1024² DOPs of 185.9 m, 100 m tiles at 50 m steps: 3 × 3 each.
     assert_eq!(v["tiles"], 18);
 

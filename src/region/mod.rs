@@ -4,9 +4,14 @@
 //! * [`tiling`]: cutting large orthophotos into overlapping reference tiles.
 //! * [`reference`](mod@reference): reference tiles for a bundle — cut, described
 //!   by the network, map JPEG.
+//! * [`tile_side`]: the tile side chosen from the photos' footprints.
+//! * [`build`]: a bundle built from georeferenced imagery (the CLI's and the
+//!   page's one code path).
 //! * [`bundle`]: the versioned region bundle file (format v2: indexed, read
 //!   lazily, checked per block; v1 still opens).
 
+pub mod build;
 pub mod bundle;
 pub mod reference;
+pub mod tile_side;
 pub mod tiling;

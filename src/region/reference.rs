@@ -239,8 +239,7 @@ fn keep_away_from_nodata(
 /// docs), cut per `tiling`, tile names `"{region}/{stem}@{x0},{y0}"`. Tiles
 /// with more than [`MAX_TILE_NODATA_FRACTION`] no-data pixels are left out.
 ///
-/// Errors: a size mismatch (image, mask, georeference) or an unusable
-/// georeference ([`Error::BadInput`]), network failures.
+/// Errors: as [`describe_reference_tiles`].
 pub fn describe_reference_image(
     extractor: &Extractor,
     image: &RgbImage,
@@ -250,6 +249,44 @@ pub fn describe_reference_image(
     stem: &str,
     tiling: &TilingInfo,
 ) -> Result<Vec<TileInput>> {
+    let mut out = Vec::new();
+    let source = ReferenceImage { image, nodata, georef, region, stem };
+    describe_reference_tiles(extractor, &source, tiling, &mut |t| {
+        out.extend(t);
+        Ok(())
+    })?;
+    Ok(out)
+}
+
+/// One georeferenced reference image to be cut into tiles.
+#[derive(Clone, Copy)]
+pub struct ReferenceImage<'a> {
+    /// Its pixels.
+    pub image: &'a RgbImage,
+    /// Its pixels without data (see the module docs).
+    pub nodata: Option<&'a NoDataMask>,
+    /// Its georeference (same size as `image`).
+    pub georef: &'a TileGeoref,
+    /// The region it belongs to.
+    pub region: &'a str,
+    /// The file stem that names its tiles.
+    pub stem: &'a str,
+}
+
+/// Describes the tiles of `source` cut per `tiling` one at a time, handing
+/// each planned tile to `emit` as it is done: `Some(record)`, or `None` for a
+/// tile left out for its no-data share ([`MAX_TILE_NODATA_FRACTION`]). An
+/// error from `emit` (a cancel) stops the cut and is returned.
+///
+/// Errors: a size mismatch (image, mask, georeference) or an unusable
+/// georeference ([`Error::BadInput`]), network failures, `emit`'s errors.
+pub fn describe_reference_tiles(
+    extractor: &Extractor,
+    source: &ReferenceImage,
+    tiling: &TilingInfo,
+    emit: &mut dyn FnMut(Option<TileInput>) -> Result<()>,
+) -> Result<()> {
+    let ReferenceImage { image, nodata, georef, region, stem } = *source;
     let sizes_agree = image.dimensions() == (georef.width, georef.height)
         && nodata.is_none_or(|m| (m.width, m.height) == image.dimensions());
     if !sizes_agree {
@@ -259,32 +296,43 @@ pub fn describe_reference_image(
         ));
     }
     let gsd = georef.ground_sample_distance_m().with_context(|| format!("{region}/{stem}"))?;
-    let mut out = Vec::new();
     for rect in plan_tiles(image.dimensions(), gsd, tiling.tile_side_m, tiling.overlap)? {
         if nodata.is_some_and(|m| m.fraction_in(&rect) > MAX_TILE_NODATA_FRACTION) {
+            emit(None)?;
             continue;
         }
-        let name = format!("{region}/{stem}@{},{}", rect.x0, rect.y0);
-        let crop = crop_painted(image, nodata, &rect);
-        let mut f = extractor.describe_tile(&crop, 0).with_context(|| &name)?;
-        let radius = NODATA_MARGIN_NET_PX * f64::from(rect.width.max(rect.height))
-            / f64::from(extractor.input_size().0.max(1));
-        f.keypoints =
-            keep_away_from_nodata(f.keypoints, nodata, &rect, radius, tiling.max_keypoints);
-        let side_m = f64::from(rect.width.max(rect.height)) * gsd;
-        out.push(TileInput {
-            region: region.to_owned(),
-            georef: crop_georef(georef, &rect, name.clone())?,
-            network_gsd_m: side_m / f64::from(extractor.input_size().0),
-            global: f.global,
-            keypoints: f.keypoints.positions,
-            scores: f.keypoints.scores,
-            descriptors: f.keypoints.descriptors,
-            image: display_jpeg(&crop)?,
-            image_mime: "image/jpeg".into(),
-        });
+        emit(Some(describe_tile(extractor, source, &rect, gsd, tiling)?))?;
     }
-    Ok(out)
+    Ok(())
+}
+
+/// The record of the tile `rect` of `source` (ground sample distance `gsd` m).
+fn describe_tile(
+    extractor: &Extractor,
+    source: &ReferenceImage,
+    rect: &TileRect,
+    gsd: f64,
+    tiling: &TilingInfo,
+) -> Result<TileInput> {
+    let name = format!("{}/{}@{},{}", source.region, source.stem, rect.x0, rect.y0);
+    let crop = crop_painted(source.image, source.nodata, rect);
+    let mut f = extractor.describe_tile(&crop, 0).with_context(|| &name)?;
+    let input_px = f64::from(extractor.input_size().0.max(1));
+    let radius = NODATA_MARGIN_NET_PX * f64::from(rect.width.max(rect.height)) / input_px;
+    f.keypoints =
+        keep_away_from_nodata(f.keypoints, source.nodata, rect, radius, tiling.max_keypoints);
+    let side_m = f64::from(rect.width.max(rect.height)) * gsd;
+    Ok(TileInput {
+        region: source.region.to_owned(),
+        georef: crop_georef(source.georef, rect, name.clone())?,
+        network_gsd_m: side_m / f64::from(extractor.input_size().0),
+        global: f.global,
+        keypoints: f.keypoints.positions,
+        scores: f.keypoints.scores,
+        descriptors: f.keypoints.descriptors,
+        image: display_jpeg(&crop)?,
+        image_mime: "image/jpeg".into(),
+    })
 }
 
 /// The tile downscaled to at most [`DISPLAY_IMAGE_SIDE_PX`] and JPEG-encoded.

@@ -88,11 +88,15 @@ enum Command {
         #[arg(long, short)]
         out: PathBuf,
         /// Ground side of a tile, metres: `SIDE` for every folder, or `FOLDER=SIDE` for one
-        /// (repeatable; default 100). Several sides, `SIDE,SIDE`, make the folder multi-scale.
-        /// Match the footprint of the photos flown there: about √(width × height) on the ground
-        /// (a DJI at 40 m sees 68 × 38 m: 50).
+        /// (repeatable). Several sides, `SIDE,SIDE`, make the folder multi-scale. `auto` (the
+        /// default): the short side of the ground footprint of the `--photos` (a DJI at 40 m sees
+        /// 68 × 38 m: 40), or without photos 40, 100 and 250 m at once.
         #[arg(long)]
         tile_side_m: Vec<String>,
+        /// Photos (files or folders) flown over the region: their recorded altitude and field
+        /// of view choose the `auto` tile side.
+        #[arg(long, num_args = 1..)]
+        photos: Vec<PathBuf>,
         /// Overlap of neighbouring tiles, fraction of the side.
         #[arg(long, default_value_t = skyloc::region::tiling::DEFAULT_TILE_OVERLAP)]
         overlap: f64,
@@ -228,6 +232,7 @@ fn dispatch(command: Command) -> Result<Option<ErrorKind>> {
             model,
             out,
             tile_side_m,
+            photos,
             overlap,
             max_keypoints,
             crs,
@@ -238,6 +243,7 @@ fn dispatch(command: Command) -> Result<Option<ErrorKind>> {
             model: io::model_or_default(model),
             out,
             tile_side_m,
+            photos,
             overlap,
             max_keypoints: usize::try_from(max_keypoints).unwrap_or(usize::MAX),
             crs,

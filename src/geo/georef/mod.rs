@@ -25,8 +25,8 @@
 //! The skyloc sidecar JSON schema is described at [`parse_sidecar`].
 
 mod crs;
-#[cfg(not(target_arch = "wasm32"))]
 mod discovery;
+mod file_set;
 mod geotiff;
 mod index;
 mod sidecar;
@@ -34,8 +34,12 @@ mod tile;
 mod world_file;
 
 pub use crs::Crs;
+pub use discovery::{discover_region, DiscoveredRegion, RegionOptions};
 #[cfg(not(target_arch = "wasm32"))]
-pub use discovery::{load_region_folder, load_region_folder_with, RegionFolder, RegionOptions};
+pub use discovery::{load_region_folder, load_region_folder_with, RegionFolder};
+#[cfg(not(target_arch = "wasm32"))]
+pub use file_set::DiskFolder;
+pub use file_set::{is_plain_relative, read_all, read_text, FileReader, FileSet, MemoryFiles};
 pub use geotiff::{
     geotiff_nodata, parse_geotiff, parse_geotiff_with, tiff_has_mask_image, GeoTiffGeoref,
     NoDataValue, RasterType, LOSSY_TIFF_COMPRESSIONS, MASK_TO_ALPHA_HINT, MAX_TIFF_IMAGES_SCANNED,

@@ -39,8 +39,9 @@ pub use options::{
     DEFAULT_QUERY_KEYPOINTS, DEFAULT_ROTATION_STEPS, DEFAULT_SEED,
 };
 pub use photo::{
-    dji_lens, is_nadir, relative_altitude_m, rotations, scale_prior_m, DEWARP_FOCAL_TOLERANCE,
-    MAX_RELATIVE_ALTITUDE_M, NADIR_PITCH_TOLERANCE_DEG, NADIR_SOLVER_TOLERANCE_DEG,
+    dji_lens, footprint_short_side_m, is_nadir, relative_altitude_m, relative_altitude_of,
+    rotations, scale_prior_m, scale_prior_of, DEWARP_FOCAL_TOLERANCE, MAX_RELATIVE_ALTITUDE_M,
+    NADIR_PITCH_TOLERANCE_DEG, NADIR_SOLVER_TOLERANCE_DEG,
 };
 pub use places::{horizontal_distance_m, DUPLICATE_RADIUS_CELLS, POOL_RADIUS_M};
 pub use report::{

@@ -82,9 +82,12 @@ pub fn dji_lens(
 /// The photo's DJI relative altitude, metres, when finite, positive and at
 /// most [`MAX_RELATIVE_ALTITUDE_M`].
 pub fn relative_altitude_m(photo: &Photo) -> Option<f64> {
-    photo
-        .metadata
-        .dji?
+    relative_altitude_of(&photo.metadata)
+}
+
+/// [`relative_altitude_m`] from the metadata alone.
+pub fn relative_altitude_of(md: &PhotoMetadata) -> Option<f64> {
+    md.dji?
         .relative_altitude_m
         .filter(|a| a.is_finite() && *a > 0.0 && *a <= MAX_RELATIVE_ALTITUDE_M)
 }
@@ -94,14 +97,31 @@ pub fn relative_altitude_m(photo: &Photo) -> Option<f64> {
 /// above 1 m and its gimbal is within [`NADIR_PITCH_TOLERANCE_DEG`] of nadir
 /// (or reports no pitch).
 pub fn scale_prior_m(photo: &Photo, camera: &Camera) -> Option<f64> {
-    let dji = photo.metadata.dji?;
-    let alt = relative_altitude_m(photo).filter(|a| *a > 1.0)?;
+    scale_prior_of(&photo.metadata, camera)
+}
+
+/// [`scale_prior_m`] from the metadata alone.
+pub fn scale_prior_of(md: &PhotoMetadata, camera: &Camera) -> Option<f64> {
+    let dji = md.dji?;
+    let alt = relative_altitude_of(md).filter(|a| *a > 1.0)?;
     if let Some(p) = dji.gimbal_pitch_deg {
         if (p + 90.0).abs() > NADIR_PITCH_TOLERANCE_DEG {
             return None;
         }
     }
     Some(alt / camera.fx)
+}
+
+/// The short side of a nadir photo's ground footprint, metres: its
+/// [`scale_prior_of`] (from the EXIF intrinsics, [`Camera::from_exif`]) times
+/// its shorter side in pixels. `None` without a usable altitude or for a
+/// photo not looking down. Used to choose a region's tile side
+/// ([`crate::region::tile_side`]).
+pub fn footprint_short_side_m(md: &PhotoMetadata) -> Option<f64> {
+    let (w, h) = (md.width, md.height);
+    let (camera, _) =
+        Camera::from_exif(w, h, md.focal_length_mm, md.focal_35mm_mm, md.model.as_deref()).ok()?;
+    scale_prior_of(md, &camera).map(|gsd| gsd * f64::from(w.min(h)))
 }
 
 /// True when the photo's DJI gimbal pitch is within

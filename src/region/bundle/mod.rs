@@ -95,6 +95,7 @@
 
 pub mod cache;
 pub mod source;
+mod union;
 pub mod v1;
 pub mod v2;
 
@@ -400,6 +401,8 @@ enum Store {
     Loaded { features: Vec<Arc<TileFeatures>>, images: Arc<Vec<Vec<u8>>> },
     /// Version 2: blocks read on demand.
     Blocks(Arc<v2::Blocks>),
+    /// Several bundles read as one ([`Bundle::union`]).
+    Union(Arc<union::Parts>),
 }
 
 impl std::fmt::Debug for Bundle {
@@ -638,6 +641,7 @@ impl Bundle {
                 .cloned()
                 .ok_or_else(|| Error::internal("region bundle", "features out of step")),
             Store::Blocks(b) => b.features(id, entry).context("region bundle"),
+            Store::Union(u) => u.features(id),
         }
     }
 
@@ -653,6 +657,7 @@ impl Bundle {
                 .cloned()
                 .ok_or_else(|| Error::internal("region bundle", "images out of step")),
             Store::Blocks(b) => b.image(id, entry).context("region bundle"),
+            Store::Union(u) => u.image(id),
         }
     }
 
@@ -663,6 +668,7 @@ impl Bundle {
     pub fn verify(&self) -> Result<()> {
         match &self.store {
             Store::Loaded { .. } => Ok(()),
+            Store::Union(u) => u.verify(),
             Store::Blocks(b) => {
                 for (id, entry) in self.entries.iter().enumerate() {
                     b.read_features(id, entry).context("region bundle")?;
@@ -679,6 +685,7 @@ impl Bundle {
         match &self.store {
             Store::Loaded { .. } => CacheStats::default(),
             Store::Blocks(b) => b.cache_stats(),
+            Store::Union(u) => u.cache_stats(),
         }
     }
 

@@ -1,18 +1,26 @@
 //! `skyloc bundle`: reference imagery cut into tiles and described into one
-//! region bundle, or a version-1 bundle upgraded.
+//! region bundle ([`skyloc::region::build`]), or a version-1 bundle upgraded.
 
+use std::fs::File;
+use std::io::{BufWriter, IsTerminal};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use serde_json::json;
-use skyloc::features::extractor::Extractor;
-use skyloc::geo::georef::{load_region_folder_with, Crs, RegionOptions, TileGeoref};
-use skyloc::region::bundle::{write_bundle, Bundle, BundleLimits, TileInput, TilingInfo};
-use skyloc::region::reference::{decode_reference_image, describe_reference_image};
-use skyloc::region::tiling::{DEFAULT_TILE_SIDE_M, MAX_TILE_SIDE_M, MIN_TILE_SIDE_M};
+use skyloc::geo::georef::{Crs, DiskFolder, RegionOptions};
+use skyloc::imagery::photo::{read_metadata, Limits};
+use skyloc::pipeline::localize::footprint_short_side_m;
+use skyloc::region::build::{
+    build_bundle, plan_build, BuildOptions, BuildPlan, BuildProgress, BuiltBundle, RegionInput,
+};
+use skyloc::region::bundle::{Bundle, BundleLimits, ModelIdentity};
+use skyloc::region::tile_side::{auto_sides, AutoSides, SideBasis};
+use skyloc::region::tiling::{MAX_TILE_SIDE_M, MIN_TILE_SIDE_M};
 use skyloc::{Error, Result, ResultExt};
 
-use crate::io::{load_extractor, read_file, refuse_output_onto_inputs, write_atomically, Input};
+use crate::io::{
+    load_extractor, read_file, read_photo, refuse_output_onto_inputs, write_atomically, Input,
+};
 
 /// The region name of folder `dir`: its name, or its parent's for a
 /// generic name (`map`, `reference`, `tiles`, `ortho`).
@@ -34,8 +42,11 @@ pub struct BundleRequest {
     pub model: PathBuf,
     /// The bundle file to write.
     pub out: PathBuf,
-    /// `--tile-side-m` values: `SIDE[,SIDE…]` or `FOLDER=SIDE[,SIDE…]`.
+    /// `--tile-side-m` values: `SIDE[,SIDE…]`, `auto`, or `FOLDER=` either.
     pub tile_side_m: Vec<String>,
+    /// `--photos`: photos (files or folders) whose footprints choose an
+    /// `auto` tile side.
+    pub photos: Vec<PathBuf>,
     /// Overlap of neighbouring tiles, fraction of the side.
     pub overlap: f64,
     /// Keypoints kept per tile.
@@ -46,6 +57,15 @@ pub struct BundleRequest {
     pub json: bool,
 }
 
+/// A `--tile-side-m` value.
+#[derive(Clone, Debug, PartialEq)]
+enum SideArg {
+    /// Chosen from `--photos`, else [`AUTO_SIDES_WITHOUT_PHOTOS_M`].
+    Auto,
+    /// These sides, metres.
+    Sides(Vec<f64>),
+}
+
 /// Builds the bundle `req` asks for and writes it atomically.
 ///
 /// # Errors
@@ -54,44 +74,67 @@ pub fn run(req: &BundleRequest) -> Result<()> {
     let t0 = Instant::now();
     let (dirs, out) = (&req.dirs, req.out.as_path());
     let overrides = per_folder("--crs", &req.crs, dirs, |c| Crs::parse(c).context("--crs"))?;
-    let sides = per_folder("--tile-side-m", &req.tile_side_m, dirs, parse_sides)?;
+    let side_args = per_folder("--tile-side-m", &req.tile_side_m, dirs, parse_side_arg)?;
+    let auto = auto_sides_of_photos(&req.photos)?;
+    let folders = dirs.iter().map(|d| DiskFolder::open(d)).collect::<Result<Vec<_>>>()?;
+    let is_auto: Vec<bool> =
+        side_args.iter().map(|s| s.as_ref().is_none_or(|s| *s == SideArg::Auto)).collect();
+    let regions: Vec<RegionInput> = folders
+        .iter()
+        .zip(dirs)
+        .zip(overrides)
+        .zip(side_args)
+        .map(|(((files, dir), crs_override), side)| RegionInput {
+            name: region_name(dir),
+            files,
+            options: RegionOptions { crs_override },
+            sides_m: match side {
+                Some(SideArg::Sides(s)) => s,
+                _ => auto.sides_m.clone(),
+            },
+        })
+        .collect();
     let mut inputs: Vec<Input> = dirs.iter().map(|d| Input::Folder(d)).collect();
     inputs.push(Input::File(&req.model));
     refuse_output_onto_inputs("--out", out, &inputs)?;
+    let opts = BuildOptions {
+        overlap: req.overlap,
+        max_keypoints: req.max_keypoints,
+        ..BuildOptions::default()
+    };
+    let plan = plan_build(&regions, &opts)?;
+    let tiles: Vec<PathBuf> = plan.images.iter().map(|i| folders[i.region].path(&i.file)).collect();
+    refuse_output_onto_inputs(
+        "--out",
+        out,
+        &tiles.iter().map(|p| Input::File(p)).collect::<Vec<_>>(),
+    )?;
     let extractor = load_extractor(&req.model)?;
-    let mut records = Vec::new();
-    let mut tiling = TilingInfo::new(DEFAULT_TILE_SIDE_M, req.overlap, req.max_keypoints);
-    for ((dir, crs_override), sides) in dirs.iter().zip(overrides).zip(sides) {
-        let region = region_name(dir);
-        let sides = sides.unwrap_or_else(|| vec![DEFAULT_TILE_SIDE_M]);
-        if sides != [DEFAULT_TILE_SIDE_M] {
-            tiling.region_sides_m.insert(region.clone(), sides.clone());
-        }
-        let folder = load_region_folder_with(dir, &RegionOptions { crs_override })?;
-        let tiles: Vec<Input> = folder.tiles.iter().map(|(p, _)| Input::File(p)).collect();
-        refuse_output_onto_inputs("--out", out, &tiles)?;
-        let region = Region { name: &region, sides: &sides, tiling: &tiling };
-        for (path, georef) in &folder.tiles {
-            records.extend(describe_file(&extractor, path, georef, &region)?);
-        }
+    if !req.json {
+        describe_plan(&plan, &regions, &is_auto, &auto, extractor.model());
     }
-    let bytes = write_bundle(extractor.model(), &tiling, &records)?;
-    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).map_err(|e| Error::io(parent.display().to_string(), &e))?;
-    }
-    write_atomically(out, &bytes)?;
+    let built = write_streaming(out, |sink| {
+        let mut bar = ProgressLine::new(plan.tiles());
+        let built = build_bundle(&extractor, &regions, &plan, sink, &mut |p| {
+            bar.update(p);
+            Ok(())
+        });
+        bar.finish();
+        built
+    })?;
+    let bytes = std::fs::metadata(out).map(|m| m.len()).unwrap_or(0);
     let secs = t0.elapsed().as_secs_f64();
     if req.json {
         println!(
             "{}",
-            json!({"bundle": out.display().to_string(), "tiles": records.len(), "bytes": bytes.len(), "model": extractor.model(), "tiling": tiling, "seconds": secs})
+            json!({"bundle": out.display().to_string(), "tiles": built.tiles, "left_out": built.left_out, "bytes": bytes, "model": extractor.model(), "tiling": plan.tiling, "tile_sides": sides_json(&regions, &is_auto, &auto), "skipped": plan.skipped, "seconds": secs})
         );
     } else {
         println!(
             "{}: {} tiles, {:.1} MB, model {} ({:.1} s)",
             out.display(),
-            records.len(),
-            bytes.len() as f64 / 1e6,
+            built.tiles,
+            bytes as f64 / 1e6,
             extractor.model().name,
             secs
         );
@@ -99,45 +142,175 @@ pub fn run(req: &BundleRequest) -> Result<()> {
     Ok(())
 }
 
-/// One region of a bundle being built: its name, its tile sides (metres)
-/// and the bundle's tiling.
-struct Region<'a> {
-    name: &'a str,
-    sides: &'a [f64],
-    tiling: &'a TilingInfo,
+/// The sides `--tile-side-m auto` stands for: from the footprints of the
+/// photos in `paths` (files, or folders of JPEG/PNG), else the default sides.
+fn auto_sides_of_photos(paths: &[PathBuf]) -> Result<AutoSides> {
+    let photos = photo_files(paths)?;
+    let mut short = Vec::new();
+    for p in &photos {
+        let md = read_photo(p).and_then(|b| read_metadata(&b, &Limits::default()));
+        if let Some(s) = md.ok().as_ref().and_then(footprint_short_side_m) {
+            short.push(s);
+        }
+    }
+    Ok(auto_sides(&short, photos.len()))
 }
 
-/// The tiles of the reference image `path` (georeference `georef`) at each
-/// of `region`'s sides, described by `extractor`.
-fn describe_file(
-    extractor: &Extractor,
-    path: &Path,
-    georef: &TileGeoref,
-    region: &Region,
-) -> Result<Vec<TileInput>> {
-    let bytes =
-        read_file(path, skyloc::region::reference::MAX_REFERENCE_IMAGE_BYTES, "reference image")?;
-    let (img, nodata) = decode_reference_image(&bytes, &path.display().to_string())?;
-    let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("tile");
-    let mut records = Vec::new();
-    for &side in region.sides {
-        // Several sides in one folder: the side goes into the tile names.
-        let stem = if region.sides.len() > 1 { format!("{stem}-{side}m") } else { stem.to_owned() };
-        let at_side = TilingInfo { tile_side_m: side, ..region.tiling.clone() };
-        records.extend(
-            describe_reference_image(
-                extractor,
-                &img,
-                nodata.as_ref(),
-                georef,
-                region.name,
-                &stem,
-                &at_side,
-            )
-            .with_context(|| path.display())?,
+/// `paths` with each folder replaced by its JPEG/PNG files (sorted).
+fn photo_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for p in paths {
+        if !p.is_dir() {
+            out.push(p.clone());
+            continue;
+        }
+        let mut found: Vec<PathBuf> = std::fs::read_dir(p)
+            .map_err(|e| Error::io(p.display().to_string(), &e))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|f| {
+                let ext = f.extension().and_then(|e| e.to_str()).unwrap_or("");
+                f.is_file() && ["jpg", "jpeg", "png"].contains(&ext.to_ascii_lowercase().as_str())
+            })
+            .collect();
+        found.sort();
+        out.extend(found);
+    }
+    Ok(out)
+}
+
+/// What `tile_sides` says in the JSON output: each region's sides and,
+/// where they were chosen automatically, why.
+fn sides_json(regions: &[RegionInput], is_auto: &[bool], auto: &AutoSides) -> serde_json::Value {
+    regions
+        .iter()
+        .zip(is_auto)
+        .map(|(r, &a)| {
+            let basis = a.then(|| serde_json::to_value(&auto.basis).unwrap_or_default());
+            json!({"region": r.name, "sides_m": r.sides_m, "auto": basis})
+        })
+        .collect()
+}
+
+/// The plan in words on stderr: regions, sides, tiles, estimated size,
+/// files not used.
+fn describe_plan(
+    plan: &BuildPlan,
+    regions: &[RegionInput],
+    is_auto: &[bool],
+    auto: &AutoSides,
+    model: &ModelIdentity,
+) {
+    for (i, (r, &a)) in regions.iter().zip(is_auto).enumerate() {
+        let images = plan.images.iter().filter(|p| p.region == i);
+        let tiles: usize = images.clone().map(|p| p.tiles).sum();
+        let sides: Vec<String> = r.sides_m.iter().map(|s| format!("{s} m")).collect();
+        let why = match (&auto.basis, a) {
+            (SideBasis::Photos { photos, .. }, true) => {
+                format!(" (from {photos} photos' footprints)")
+            }
+            (SideBasis::Default { .. }, true) => " (no photos given: several sides)".to_owned(),
+            _ => String::new(),
+        };
+        eprintln!(
+            "{}: {} images, tiles of {}{why}: up to {tiles} tiles",
+            r.name,
+            images.count(),
+            sides.join(", ")
         );
     }
-    Ok(records)
+    for s in &plan.skipped {
+        eprintln!("  not used: {}/{}: {}", s.region, s.file, s.reason);
+    }
+    eprintln!(
+        "planned {} tiles, about {:.0} MB",
+        plan.tiles(),
+        plan.estimated_bytes(model) as f64 / 1e6
+    );
+}
+
+/// Writes a file through `write` into a temporary beside `out`, renamed
+/// onto `out` when `write` succeeds and removed when it fails.
+fn write_streaming(
+    out: &Path,
+    write: impl FnOnce(BufWriter<File>) -> Result<BuiltBundle<BufWriter<File>>>,
+) -> Result<BuiltBundle<()>> {
+    let shown = out.display().to_string();
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| Error::io(parent.display().to_string(), &e))?;
+    }
+    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = out.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+    let file = File::create(&tmp).map_err(|e| Error::io(tmp.display().to_string(), &e))?;
+    let finished = write(BufWriter::new(file)).and_then(|b| {
+        let file = b.sink.into_inner().map_err(|e| Error::io(&shown, e.error()))?;
+        file.sync_all().map_err(|e| Error::io(&shown, &e))?;
+        std::fs::rename(&tmp, out).map_err(|e| Error::io(&shown, &e))?;
+        Ok(BuiltBundle { sink: (), tiles: b.tiles, left_out: b.left_out })
+    });
+    if finished.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    finished
+}
+
+/// Build progress on stderr: one line redrawn in place on a terminal
+/// (tiles done / planned, rate, ETA), plain lines every 10 % otherwise.
+struct ProgressLine {
+    total: usize,
+    start: Instant,
+    tty: bool,
+    last_decile: usize,
+    last_draw: Option<Instant>,
+}
+
+impl ProgressLine {
+    fn new(total: usize) -> Self {
+        let tty = std::io::stderr().is_terminal();
+        ProgressLine { total, start: Instant::now(), tty, last_decile: 0, last_draw: None }
+    }
+
+    fn update(&mut self, p: &BuildProgress) {
+        let secs = self.start.elapsed().as_secs_f64();
+        let rate = p.done as f64 / secs.max(1e-9);
+        let eta = (self.total.saturating_sub(p.done)) as f64 / rate.max(1e-9);
+        let line = format!(
+            "tiles {}/{} ({:.1} tiles/s, ETA {}) {}",
+            p.done,
+            self.total,
+            rate,
+            clock(eta),
+            p.image
+        );
+        if self.tty {
+            if self.last_draw.is_none_or(|t| t.elapsed().as_millis() >= 100) || p.done == self.total
+            {
+                eprint!("\r\x1b[2K{line}");
+                self.last_draw = Some(Instant::now());
+            }
+        } else {
+            let decile = p.done * 10 / self.total.max(1);
+            if decile > self.last_decile {
+                self.last_decile = decile;
+                eprintln!("{line}");
+            }
+        }
+    }
+
+    fn finish(&self) {
+        if self.tty && self.last_draw.is_some() {
+            eprintln!();
+        }
+    }
+}
+
+/// `secs` as `m:ss` (or `h:mm:ss`).
+fn clock(secs: f64) -> String {
+    let s = secs.clamp(0.0, 1e7).round() as u64;
+    if s >= 3600 {
+        format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
+    } else {
+        format!("{}:{:02}", s / 60, s % 60)
+    }
 }
 
 /// `skyloc bundle --upgrade OLD --out NEW`: a version-1 bundle rewritten in
@@ -198,6 +371,14 @@ fn per_folder<T: Clone>(
         .iter()
         .map(|d| one.iter().find(|(x, _)| same(x, d)).map(|(_, v)| v.clone()).or(all.clone()))
         .collect())
+}
+
+/// A `--tile-side-m` value: `auto`, or sides as [`parse_sides`] reads them.
+fn parse_side_arg(text: &str) -> Result<SideArg> {
+    if text.trim().eq_ignore_ascii_case("auto") {
+        return Ok(SideArg::Auto);
+    }
+    parse_sides(text).map(SideArg::Sides)
 }
 
 /// Tile sides from `SIDE[,SIDE…]`: metres within [`MIN_TILE_SIDE_M`] ..=

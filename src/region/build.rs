@@ -1,0 +1,289 @@
+//! Building a region bundle from georeferenced imagery: the one code path of
+//! `skyloc bundle` and of the page's build in its worker.
+//!
+//! A build has two steps:
+//! 1. [`plan_build`] discovers each region's georeferenced images
+//!    ([`discover_region`]) and counts the tiles every image gives at every
+//!    side, from the georeferences alone (no pixel is decoded): what the user
+//!    is shown before starting ([`BuildPlan::tiles`],
+//!    [`BuildPlan::estimated_bytes`]), and files that cannot be used, each
+//!    with why.
+//! 2. [`build_bundle`] decodes one image at a time, describes its tiles and
+//!    streams each into a [`BundleWriter`], reporting every tile to a
+//!    progress callback that can cancel. Memory holds one decoded image and
+//!    the index, never the bundle's blocks.
+//!
+//! The library reads no clock: the caller turns the progress into an ETA.
+
+use std::io::{Seek, Write};
+
+use crate::error::{Error, Result, ResultExt};
+use crate::features::extractor::Extractor;
+use crate::geo::georef::{discover_region, read_all, FileSet, RegionOptions, TileGeoref};
+use crate::region::bundle::{BundleWriter, ModelIdentity, TilingInfo};
+use crate::region::reference::{
+    decode_reference_image, describe_reference_tiles, ReferenceImage, MAX_REFERENCE_IMAGE_BYTES,
+};
+use crate::region::tiling::{plan_tiles, DEFAULT_TILE_SIDE_M, MAX_TILE_SIDE_M, MIN_TILE_SIDE_M};
+
+/// Largest reference image decoded, pixels (width × height, from its
+/// georeference before decoding): 16 384 × 16 384. Decoded as RGB it takes
+/// 768 MiB, within a browser worker's 4 GiB address space with room for the
+/// network; larger rasters must be cut into several files first.
+pub const MAX_REFERENCE_IMAGE_PIXELS: u64 = 16_384 * 16_384;
+
+/// Bytes of a tile's map JPEG assumed by [`BuildPlan::estimated_bytes`]
+/// (the default region's tiles average about 14 KB at
+/// [`crate::region::reference::DISPLAY_IMAGE_SIDE_PX`] and quality
+/// [`crate::region::reference::DISPLAY_JPEG_QUALITY`]).
+pub const ESTIMATED_MAP_IMAGE_BYTES: u64 = 16 * 1024;
+
+/// One region of a build: a name and the files of its imagery.
+pub struct RegionInput<'a> {
+    /// The region's name (tile names start with it).
+    pub name: String,
+    /// Its files.
+    pub files: &'a dyn FileSet,
+    /// How its georeferences are read.
+    pub options: RegionOptions,
+    /// Ground sides its tiles are cut at, metres (several: a multi-scale region).
+    pub sides_m: Vec<f64>,
+}
+
+/// How tiles are cut and described.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BuildOptions {
+    /// Overlap of neighbouring tiles, fraction of the side.
+    pub overlap: f64,
+    /// Most keypoints kept per tile (0 = all).
+    pub max_keypoints: usize,
+    /// Largest reference image decoded, pixels.
+    pub max_image_pixels: u64,
+}
+
+impl Default for BuildOptions {
+    fn default() -> Self {
+        BuildOptions {
+            overlap: crate::region::tiling::DEFAULT_TILE_OVERLAP,
+            max_keypoints: 512,
+            max_image_pixels: MAX_REFERENCE_IMAGE_PIXELS,
+        }
+    }
+}
+
+/// One image of a plan.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct PlannedImage {
+    /// Index of its region in the build's inputs.
+    pub region: usize,
+    /// Its file name in the region's [`FileSet`].
+    pub file: String,
+    /// Its georeference.
+    #[serde(skip)]
+    pub georef: TileGeoref,
+    /// Tiles it gives over all its region's sides (an upper bound: tiles
+    /// mostly without data are left out when the pixels are read).
+    pub tiles: usize,
+}
+
+/// A file that a build does not use, and why.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct SkippedFile {
+    /// Its region's name.
+    pub region: String,
+    /// Its file name.
+    pub file: String,
+    /// Why, in words.
+    pub reason: String,
+}
+
+/// What a build will do ([`plan_build`]).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct BuildPlan {
+    /// The images to cut, region by region.
+    pub images: Vec<PlannedImage>,
+    /// Files not used.
+    pub skipped: Vec<SkippedFile>,
+    /// The bundle's tiling record.
+    pub tiling: TilingInfo,
+    /// Largest reference image decoded, pixels ([`BuildOptions::max_image_pixels`]).
+    pub max_image_pixels: u64,
+}
+
+impl BuildPlan {
+    /// Tiles planned (an upper bound, see [`PlannedImage::tiles`]).
+    pub fn tiles(&self) -> usize {
+        self.images.iter().map(|i| i.tiles).sum()
+    }
+
+    /// The bundle's size for `model`'s features, bytes, estimated: per tile,
+    /// [`TilingInfo::max_keypoints`] keypoints (position, score, `i8`
+    /// descriptor), the global descriptor, a map JPEG of
+    /// [`ESTIMATED_MAP_IMAGE_BYTES`] and its index record.
+    pub fn estimated_bytes(&self, model: &ModelIdentity) -> u64 {
+        let kp = self.tiling.max_keypoints.max(1) as u64;
+        let per_tile = kp * (12 + model.descriptor_dim as u64)
+            + 4 * model.global_dim as u64
+            + ESTIMATED_MAP_IMAGE_BYTES
+            + 256;
+        per_tile * self.tiles() as u64
+    }
+}
+
+/// Checks a side: within [`MIN_TILE_SIDE_M`] ..= [`MAX_TILE_SIDE_M`].
+fn check_side(region: &str, side: f64) -> Result<()> {
+    if (MIN_TILE_SIDE_M..=MAX_TILE_SIDE_M).contains(&side) {
+        return Ok(());
+    }
+    Err(Error::bad_input(
+        format!("region {region}: tile side"),
+        format!("{side} m is outside {MIN_TILE_SIDE_M} ..= {MAX_TILE_SIDE_M} m"),
+    ))
+}
+
+/// The bundle's tiling record: [`DEFAULT_TILE_SIDE_M`] and each region
+/// cut at other sides listed with them.
+fn tiling_of(regions: &[RegionInput], opts: &BuildOptions) -> TilingInfo {
+    let mut tiling = TilingInfo::new(DEFAULT_TILE_SIDE_M, opts.overlap, opts.max_keypoints);
+    for r in regions.iter().filter(|r| r.sides_m != [DEFAULT_TILE_SIDE_M]) {
+        tiling.region_sides_m.insert(r.name.clone(), r.sides_m.clone());
+    }
+    tiling
+}
+
+/// Discovers every region's images and counts their tiles (see the module docs).
+///
+/// # Errors
+/// A region without sides or with a side out of range, two regions of one
+/// name, a region whose files hold no georeferenced image (discovery's
+/// errors, naming the file), a georeference unusable for tiling.
+pub fn plan_build(regions: &[RegionInput], opts: &BuildOptions) -> Result<BuildPlan> {
+    let mut images = Vec::new();
+    let mut skipped = Vec::new();
+    for (ri, r) in regions.iter().enumerate() {
+        if regions[..ri].iter().any(|o| o.name == r.name) {
+            return Err(Error::bad_input("regions", format!("{:?} is given twice", r.name)));
+        }
+        if r.sides_m.is_empty() {
+            return Err(Error::bad_input(format!("region {}", r.name), "no tile side"));
+        }
+        r.sides_m.iter().try_for_each(|&s| check_side(&r.name, s))?;
+        let found = discover_region(r.files, &r.options)?;
+        for (file, reason) in found.skipped {
+            skipped.push(SkippedFile { region: r.name.clone(), file, reason });
+        }
+        for (file, georef) in found.tiles {
+            let gsd = georef.ground_sample_distance_m().context(r.files.shown(&file))?;
+            let mut tiles = 0;
+            for &side in &r.sides_m {
+                tiles += plan_tiles((georef.width, georef.height), gsd, side, opts.overlap)?.len();
+            }
+            images.push(PlannedImage { region: ri, file, georef, tiles });
+        }
+    }
+    Ok(BuildPlan {
+        images,
+        skipped,
+        tiling: tiling_of(regions, opts),
+        max_image_pixels: opts.max_image_pixels,
+    })
+}
+
+/// Where a build is, after each planned tile.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct BuildProgress {
+    /// Planned tiles done (written or left out).
+    pub done: usize,
+    /// Tiles planned ([`BuildPlan::tiles`]).
+    pub total: usize,
+    /// Tiles written so far.
+    pub written: usize,
+    /// The image being cut (its file name).
+    pub image: String,
+}
+
+/// What [`build_bundle`] wrote.
+#[derive(Debug)]
+pub struct BuiltBundle<W> {
+    /// The sink, after the bundle's last byte.
+    pub sink: W,
+    /// Tiles written.
+    pub tiles: usize,
+    /// Planned tiles left out for their share of pixels without data.
+    pub left_out: usize,
+}
+
+/// Builds the bundle of `plan` (made by [`plan_build`] from the same
+/// `regions` and `opts`) into `sink`, calling `progress` after every
+/// planned tile; an error it returns (a cancel) stops the build and is
+/// returned.
+///
+/// # Errors
+/// An image over [`BuildOptions::max_image_pixels`] or
+/// [`MAX_REFERENCE_IMAGE_BYTES`] ([`Error::LimitExceeded`], before decoding),
+/// undecodable pixels or one whose size differs from its georeference
+/// ([`Error::BadInput`], naming the file), the same imagery twice
+/// ([`BundleWriter::add_tile`]), no tile at all, network and sink errors,
+/// `progress`'s errors. The sink then holds no usable bundle.
+pub fn build_bundle<W: Write + Seek>(
+    extractor: &Extractor,
+    regions: &[RegionInput],
+    plan: &BuildPlan,
+    sink: W,
+    progress: &mut dyn FnMut(&BuildProgress) -> Result<()>,
+) -> Result<BuiltBundle<W>> {
+    let mut writer = BundleWriter::new(sink, extractor.model(), &plan.tiling)?;
+    let mut at = BuildProgress { done: 0, total: plan.tiles(), written: 0, image: String::new() };
+    let mut left_out = 0;
+    for planned in &plan.images {
+        let region = regions
+            .get(planned.region)
+            .ok_or_else(|| Error::internal("build", "the plan names a region not given"))?;
+        at.image.clone_from(&planned.file);
+        let shown = region.files.shown(&planned.file);
+        let pixels = u64::from(planned.georef.width) * u64::from(planned.georef.height);
+        if pixels > plan.max_image_pixels {
+            let what = format!("{shown}: reference image pixels");
+            return Err(Error::limit(what, plan.max_image_pixels, pixels));
+        }
+        let bytes =
+            read_all(region.files, &planned.file, MAX_REFERENCE_IMAGE_BYTES, "reference image")?;
+        let (image, nodata) = decode_reference_image(&bytes, &shown)?;
+        drop(bytes);
+        let stem = planned.file.rsplit('/').next().unwrap_or(&planned.file);
+        let stem = stem.rsplit_once('.').map_or(stem, |(s, _)| s);
+        for &side in &region.sides_m {
+            // Several sides in one region: the side goes into the tile names.
+            let stem =
+                if region.sides_m.len() > 1 { format!("{stem}-{side}m") } else { stem.to_owned() };
+            let source = ReferenceImage {
+                image: &image,
+                nodata: nodata.as_ref(),
+                georef: &planned.georef,
+                region: &region.name,
+                stem: &stem,
+            };
+            let tiling = TilingInfo { tile_side_m: side, ..plan.tiling.clone() };
+            describe_reference_tiles(extractor, &source, &tiling, &mut |tile| {
+                match tile {
+                    Some(t) => {
+                        writer.add_tile(&t)?;
+                        at.written += 1;
+                    }
+                    None => left_out += 1,
+                }
+                at.done += 1;
+                progress(&at)
+            })
+            .with_context(|| &shown)?;
+        }
+    }
+    if at.written == 0 {
+        return Err(Error::bad_input(
+            "region build",
+            "no tile to write: every planned tile is mostly without data",
+        ));
+    }
+    let tiles = at.written;
+    Ok(BuiltBundle { sink: writer.finish()?, tiles, left_out })
+}
