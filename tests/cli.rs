@@ -759,13 +759,73 @@ fn an_undecodable_query_is_reported_without_its_bytes() {
     )
     .unwrap();
     let csv = "name,latitude,longitude\njunk.jpg,46.8428,-91.9941\n";
-    let (code, kind, error) = error_of(&eval_csv(&dir, csv, &images, &brighton_bundle(&dir)));
+    let o = eval_csv(&dir, csv, &images, &brighton_bundle(&dir));
     std::fs::remove_dir_all(&dir).ok();
-    assert_eq!((code, kind.as_str()), (Some(1), "bad_input"), "{error}");
+    assert_eq!(o.status.code(), Some(1), "a query failed");
+    let v = json(&o);
+    let row = &v["queries"][0];
+    assert_eq!((&row["name"], &row["status"]), (&"junk.jpg".into(), &"error".into()), "{row}");
+    let error = row["reason"].as_str().unwrap();
     assert!(error.contains("junk.jpg") && error.contains("not a JPEG or PNG"), "{error}");
+    let out = String::from_utf8_lossy(&o.stdout);
     for shown in ["13 37", "c0 ff ee", "13", "ee"] {
-        assert!(!error.contains(&format!(" {shown} ")), "echoes the bytes: {error}");
+        assert!(!out.contains(&format!(" {shown} ")), "echoes the bytes: {out}");
     }
+}
+
+/// `eval` goes on past a query whose photo is missing: that row is an error
+/// (a miss for recall and the statistics), the others are located, and the
+/// `--csv` rows include it; the exit status says a query failed.
+#[test]
+fn eval_goes_on_past_an_unreadable_query() {
+    let dir = temp_dir("eval-missing");
+    let bundle = brighton_bundle(&dir);
+    let queries = dir.join("queries.csv");
+    std::fs::write(
+        &queries,
+        "name,latitude,longitude\n\
+         DJI_0033.JPG,46.84254325,-91.99370269\n\
+         missing.JPG,46.8428,-91.9941\n\
+         DJI_0019.JPG,46.84269067,-91.99442728\n",
+    )
+    .unwrap();
+    let images = data_dir().join("brighton-beach/images");
+    let rows = dir.join("rows.csv");
+    let o = skyloc_within(
+        600,
+        &[
+            "eval",
+            "--queries",
+            queries.to_str().unwrap(),
+            "--images",
+            images.to_str().unwrap(),
+            "--bundle",
+            &bundle,
+            "--model",
+            &model(),
+            "--csv",
+            rows.to_str().unwrap(),
+            "--json",
+        ],
+        None,
+    );
+    let written = std::fs::read_to_string(&rows);
+    std::fs::remove_dir_all(&dir).ok();
+    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stderr));
+    let v = json(&o);
+    let q = v["queries"].as_array().unwrap();
+    let names: Vec<&str> = q.iter().map(|r| r["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["DJI_0033.JPG", "missing.JPG", "DJI_0019.JPG"]);
+    assert_eq!(q[1]["status"], "error", "{}", q[1]);
+    assert!(q[1]["reason"].as_str().unwrap().contains("missing.JPG"), "{}", q[1]);
+    for r in [&q[0], &q[2]] {
+        assert!(["localized", "not_localized"].contains(&r["status"].as_str().unwrap()), "{r}");
+    }
+    assert_eq!(v["error"]["queries"], 3);
+    let written = written.expect("the --csv rows are written");
+    let lines: Vec<&str> = written.lines().collect();
+    assert_eq!(lines.len(), 4, "{written}");
+    assert!(lines[2].starts_with("missing.JPG,error,"), "{written}");
 }
 
 #[test]
@@ -808,6 +868,181 @@ fn one_bad_photo_does_not_stop_a_multi_photo_locate() {
     assert_eq!(lines[2]["status"], "error");
     assert_eq!(lines[2]["kind"], "bad_input");
     assert!(lines[2]["error"].as_str().unwrap().contains("not a JPEG or PNG"), "{}", lines[2]);
+}
+
+/// The fields of each line of RFC 4180 `text` (quoted fields may hold commas,
+/// doubled quotes and line breaks).
+fn parse_csv(text: &str) -> Vec<Vec<String>> {
+    let (mut rows, mut row, mut field) = (Vec::new(), Vec::new(), String::new());
+    let (mut chars, mut quoted) = (text.chars().peekable(), false);
+    while let Some(c) = chars.next() {
+        match (quoted, c) {
+            (true, '"') if chars.peek() == Some(&'"') => {
+                chars.next();
+                field.push('"');
+            }
+            (true, '"') => quoted = false,
+            (true, c) => field.push(c),
+            (false, '"') if field.is_empty() => quoted = true,
+            (false, ',') => row.push(std::mem::take(&mut field)),
+            (false, '\n') => {
+                row.push(std::mem::take(&mut field));
+                rows.push(std::mem::take(&mut row));
+            }
+            (false, c) => field.push(c),
+        }
+    }
+    assert!(!quoted && field.is_empty() && row.is_empty(), "the CSV ends in a line end: {text:?}");
+    rows
+}
+
+const LOCATE_CSV_HEADER: &str = "photo,captured,status,latitude_deg,longitude_deg,height_m,\
+    heading_deg,sigma_east_m,sigma_north_m,inliers,gnss_latitude_deg,gnss_longitude_deg,\
+    error_to_gnss_m,reason";
+
+/// `locate FOLDER --csv`: the folder's photos (any case of .jpg/.jpeg/.png, not
+/// its subfolders or other files) are each located or reported, and the CSV has
+/// one row per photo in order of capture time, photos without one last. Names
+/// run against the capture order, so name order would fail; the truncated
+/// JPEG's EXIF is whole, so its error row still has its capture time.
+#[test]
+fn locate_a_folder_writes_a_csv_row_per_photo_in_order_of_capture_time() {
+    use std::os::unix::fs::symlink;
+    let dir = temp_dir("locate-folder");
+    let photos = dir.join("photos");
+    std::fs::create_dir_all(photos.join("sub")).unwrap();
+    let images = data_dir().join("brighton-beach/images");
+    // DJI_0033 was taken at 16:33:49, DJI_0019 at 16:32:06, DJI_0021 at 16:32:20.
+    symlink(images.join("DJI_0033.JPG"), photos.join("a_0033.jpg")).unwrap();
+    symlink(images.join("DJI_0019.JPG"), photos.join("b_0019.JPG")).unwrap();
+    let whole = std::fs::read(images.join("DJI_0021.JPG")).unwrap();
+    std::fs::write(photos.join("c_0021_cut.Jpeg"), &whole[..whole.len() / 2]).unwrap();
+    // No EXIF, so no capture time: last, though first by name.
+    let png = image::RgbImage::from_fn(320, 240, |x, y| {
+        image::Rgb([(x * 7 % 251) as u8, (y * 13 % 241) as u8, ((x * y) % 239) as u8])
+    });
+    png.save(photos.join("0_plain.png")).unwrap();
+    std::fs::write(photos.join("notes.txt"), "not a photo\n").unwrap();
+    symlink(images.join("DJI_0022.JPG"), photos.join("sub/d_0022.jpg")).unwrap();
+    let (bundle, m) = (brighton_bundle(&dir), model());
+    let out = dir.join("out.csv");
+    let o = skyloc_within(
+        600,
+        &[
+            "locate",
+            photos.to_str().unwrap(),
+            "--bundle",
+            &bundle,
+            "--model",
+            &m,
+            "--csv",
+            out.to_str().unwrap(),
+            "--json",
+        ],
+        None,
+    );
+    let text = std::fs::read_to_string(&out);
+    std::fs::remove_dir_all(&dir).ok();
+    assert_eq!(o.status.code(), Some(1), "a photo failed: {}", String::from_utf8_lossy(&o.stderr));
+    // Standard output: one object per photo, in name order.
+    let lines: Vec<serde_json::Value> = String::from_utf8(o.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let shown: Vec<String> = lines
+        .iter()
+        .map(|v| {
+            let p = std::path::PathBuf::from(v["photo"].as_str().unwrap());
+            p.file_name().unwrap().to_str().unwrap().to_owned()
+        })
+        .collect();
+    assert_eq!(shown, ["0_plain.png", "a_0033.jpg", "b_0019.JPG", "c_0021_cut.Jpeg"]);
+    assert_eq!(lines[1]["captured"], "2016-06-23T16:33:49", "{}", lines[1]);
+    assert_eq!(lines[3]["status"], "error", "{}", lines[3]);
+
+    let text = text.expect("the CSV is written");
+    assert!(!text.contains('\r'), "\\n line ends");
+    let rows = parse_csv(&text);
+    assert_eq!(rows[0].join(","), LOCATE_CSV_HEADER);
+    assert_eq!(rows.len(), 5, "a header and one row per photo: {text}");
+    for r in &rows {
+        assert_eq!(r.len(), 14, "{r:?}");
+    }
+    let col = |r: &[String], name: &str| {
+        r[LOCATE_CSV_HEADER.split(',').position(|c| c == name).unwrap()].clone()
+    };
+    let order: Vec<(String, String)> =
+        rows[1..].iter().map(|r| (col(r, "photo"), col(r, "captured"))).collect();
+    assert_eq!(
+        order,
+        [
+            ("b_0019.JPG".into(), "2016-06-23T16:32:06".into()),
+            ("c_0021_cut.Jpeg".into(), "2016-06-23T16:32:20".into()),
+            ("a_0033.jpg".into(), "2016-06-23T16:33:49".into()),
+            ("0_plain.png".into(), String::new()),
+        ],
+        "{text}"
+    );
+    let (early, cut, late, plain) = (&rows[1], &rows[2], &rows[3], &rows[4]);
+    // The truncated JPEG: an error row with its reason and no result.
+    assert_eq!(col(cut, "status"), "error");
+    assert!(col(cut, "reason").contains("c_0021_cut.Jpeg"), "{cut:?}");
+    for empty in ["latitude_deg", "height_m", "inliers", "gnss_latitude_deg", "error_to_gnss_m"] {
+        assert_eq!(col(cut, empty), "", "{empty}: {cut:?}");
+    }
+    // The Brighton photos are located: their own GNSS is given, a fix has 8 decimals
+    // and its distance from that GNSS.
+    for (r, gnss_lat) in [(early, "46.84269067"), (late, "46.84254325")] {
+        let status = col(r, "status");
+        assert!(["localized", "not_localized"].contains(&status.as_str()), "{r:?}");
+        assert_eq!(col(r, "gnss_latitude_deg"), gnss_lat, "{r:?}");
+        assert!(col(r, "inliers").parse::<usize>().is_ok(), "{r:?}");
+        if status == "localized" {
+            let lat = col(r, "latitude_deg");
+            assert_eq!(lat.split('.').nth(1).map(str::len), Some(8), "{r:?}");
+            assert!(col(r, "error_to_gnss_m").parse::<f64>().unwrap() >= 0.0, "{r:?}");
+            assert!(col(r, "sigma_east_m").parse::<f64>().unwrap() > 0.0, "{r:?}");
+            assert_eq!(col(r, "reason"), "", "{r:?}");
+        } else {
+            assert_eq!(col(r, "latitude_deg"), "", "{r:?}");
+            assert_ne!(col(r, "reason"), "", "{r:?}");
+        }
+    }
+    // The PNG has no GNSS and no capture time.
+    assert_ne!(col(plain, "status"), "localized", "{plain:?}");
+    assert_eq!(col(plain, "gnss_latitude_deg"), "", "{plain:?}");
+}
+
+/// A folder without photos is a clear error, and `--csv` onto a photo of
+/// the folder is refused: both before the bundle is opened.
+#[test]
+fn locate_refuses_an_empty_folder_and_a_csv_onto_a_photo() {
+    let dir = temp_dir("locate-folder-refused");
+    let (refs, png) = small_region(&dir);
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(empty.join("sub")).unwrap();
+    std::fs::write(empty.join("notes.txt"), "not a photo\n").unwrap();
+    std::fs::write(empty.join("sub/photo.jpg"), "in a subfolder\n").unwrap();
+    let absent = dir.join("absent.skyb");
+    let m = model();
+    let locate = |extra: &[&str]| {
+        let mut args = vec!["locate"];
+        args.extend_from_slice(extra);
+        args.extend(["--bundle", absent.to_str().unwrap(), "--model", &m, "--json"]);
+        skyloc_within(60, &args, None)
+    };
+    let (code, kind, error) = error_of(&locate(&[empty.to_str().unwrap()]));
+    assert_eq!((code, kind.as_str()), (Some(1), "bad_input"), "{error}");
+    assert!(error.contains("empty") && error.contains("no photo"), "{error}");
+
+    let original = std::fs::read(&png).unwrap();
+    let o = locate(&[refs.to_str().unwrap(), "--csv", png.to_str().unwrap()]);
+    let (code, _, error) = error_of(&o);
+    assert_eq!(code, Some(1), "{error}");
+    assert!(error.contains("--csv") && error.contains("would replace"), "{error}");
+    assert_eq!(std::fs::read(&png).unwrap(), original, "the photo is untouched");
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

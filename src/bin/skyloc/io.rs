@@ -38,6 +38,51 @@ pub fn read_photo(path: &Path) -> Result<Vec<u8>> {
     read_file(path, Limits::default().max_bytes, "photo")
 }
 
+/// Whether `path` names a photo a folder is expanded to: `.jpg`, `.jpeg`
+/// or `.png`, in any case.
+fn is_photo_name(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| ["jpg", "jpeg", "png"].iter().any(|x| e.eq_ignore_ascii_case(x)))
+}
+
+/// `paths` with each folder replaced by its photos: the files directly in
+/// it (not in subfolders) named `.jpg`, `.jpeg` or `.png` in any case,
+/// sorted by name. Other paths (files, `-`, paths that do not exist) are
+/// kept as they are, to be read (or fail) as photos.
+///
+/// # Errors
+/// [`Error::BadInput`] for a folder without such a photo; [`Error::Io`] for
+/// a folder that cannot be listed.
+pub fn expand_photo_folders(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for p in paths {
+        if p.as_os_str() == "-" || !p.is_dir() {
+            out.push(p.clone());
+            continue;
+        }
+        let shown = p.display().to_string();
+        let entries = std::fs::read_dir(p).map_err(|e| Error::io(shown.clone(), &e))?;
+        let mut photos = Vec::new();
+        for entry in entries {
+            let path = entry.map_err(|e| Error::io(shown.clone(), &e))?.path();
+            // `is_file` follows links: a link to a photo is a photo.
+            if is_photo_name(&path) && path.is_file() {
+                photos.push(path);
+            }
+        }
+        if photos.is_empty() {
+            return Err(Error::bad_input(
+                shown,
+                "the folder holds no photo (no .jpg, .jpeg or .png file; subfolders are not searched)",
+            ));
+        }
+        photos.sort_by(|a, b| a.file_name().cmp(&b.file_name()));
+        out.extend(photos);
+    }
+    Ok(out)
+}
+
 /// An input of a command, for [`refuse_output_onto_inputs`].
 pub enum Input<'a> {
     /// A file the command reads.

@@ -4,7 +4,8 @@
 //!
 //! * `skyloc bundle DIR... --out B` — cut georeferenced imagery into tiles and
 //!   precompute their features into one region bundle.
-//! * `skyloc locate PHOTO... --bundle B` — where was the drone?
+//! * `skyloc locate PHOTO|FOLDER... --bundle B [--csv OUT]` — where was the
+//!   drone? One row per photo in the CSV, in order of capture time.
 //! * `skyloc match A B` — keypoints, matches, RANSAC inliers, transform A → B.
 //! * `skyloc eval --bundle B --queries CSV` — recall@N and position errors.
 //! * `skyloc photo PHOTO...` — what skyloc reads from a photo: size, EXIF GNSS,
@@ -22,6 +23,8 @@
 mod args;
 #[cfg(not(target_arch = "wasm32"))]
 mod cmd;
+#[cfg(not(target_arch = "wasm32"))]
+mod csv;
 #[cfg(not(target_arch = "wasm32"))]
 mod io;
 
@@ -110,7 +113,8 @@ enum Command {
     },
     /// Localize photos against a region bundle.
     Locate {
-        /// JPEG or PNG photos.
+        /// JPEG or PNG photos, or folders of them (each folder's .jpg, .jpeg and .png files,
+        /// any case, by name; not its subfolders).
         #[arg(required = true)]
         photos: Vec<PathBuf>,
         #[command(flatten)]
@@ -119,6 +123,12 @@ enum Command {
         /// CRS metres (OrthoLoC's extrinsics): prints the centre and rotation error.
         #[arg(long)]
         pose_gt: Option<PathBuf>,
+        /// Also write one CSV row per photo here, errors included, in order of capture time
+        /// (columns: photo, captured, status, latitude_deg, longitude_deg, height_m,
+        /// heading_deg, sigma_east_m, sigma_north_m, inliers, gnss_latitude_deg,
+        /// gnss_longitude_deg, error_to_gnss_m, reason).
+        #[arg(long)]
+        csv: Option<PathBuf>,
         /// One JSON object per photo on stdout.
         #[arg(long)]
         json: bool,
@@ -210,8 +220,8 @@ fn main() -> ExitCode {
 }
 
 /// Runs `command`. `Ok(Some(kind))`: the command reported its own failures
-/// (`locate` reports each photo's error with it) and exits with `kind`'s
-/// status, that of the worst.
+/// (`locate` reports each photo's error with it, `eval` each query's) and
+/// exits with `kind`'s status, that of the worst.
 #[cfg(not(target_arch = "wasm32"))]
 fn dispatch(command: Command) -> Result<Option<ErrorKind>> {
     match command {
@@ -243,20 +253,28 @@ fn dispatch(command: Command) -> Result<Option<ErrorKind>> {
             crs,
             json,
         }),
-        Command::Locate { photos, pipeline, pose_gt, json } => {
-            return cmd::locate::run(&photos, &pipeline, pose_gt.as_deref(), json);
+        Command::Locate { photos, pipeline, pose_gt, csv, json } => {
+            return cmd::locate::run(&cmd::locate::LocateRequest {
+                photos: &photos,
+                args: &pipeline,
+                pose_gt: pose_gt.as_deref(),
+                csv: csv.as_deref(),
+                json,
+            });
         }
         Command::Match { a, b, onnx, model, png, json } => {
             cmd::matches::run(&a, &b, &io::model_or_default(onnx), &model, png.as_deref(), json)
         }
-        Command::Eval { queries, images, zone, pipeline, csv, json } => cmd::eval::run(
-            &queries,
-            images.as_deref(),
-            zone.as_deref(),
-            &pipeline,
-            csv.as_deref(),
-            json,
-        ),
+        Command::Eval { queries, images, zone, pipeline, csv, json } => {
+            return cmd::eval::run(
+                &queries,
+                images.as_deref(),
+                zone.as_deref(),
+                &pipeline,
+                csv.as_deref(),
+                json,
+            );
+        }
     }
     .map(|()| None)
 }

@@ -41,6 +41,57 @@ pub struct PhotoMetadata {
     pub notes: Vec<String>,
 }
 
+impl PhotoMetadata {
+    /// When the photo was taken: [`PhotoMetadata::datetime_original`] as
+    /// `YYYY-MM-DDTHH:MM:SS` ([`capture_time`]), the camera's local clock
+    /// (EXIF records no time zone); `None` when absent or malformed.
+    pub fn captured(&self) -> Option<String> {
+        self.datetime_original.as_deref().and_then(capture_time)
+    }
+}
+
+/// An EXIF date and time, `YYYY:MM:DD HH:MM:SS` (DateTimeOriginal as
+/// written), as ISO 8601 `YYYY-MM-DDTHH:MM:SS` without a zone: EXIF's time is
+/// the camera's local clock and says nothing of its time zone.
+///
+/// `None` unless every field is digits and a real calendar time: year
+/// 0001–9999, month 01–12, a day that month has (29 February in leap years
+/// only), hour 00–23, minute and second 00–59. The blank and zero forms
+/// EXIF allows for an unknown time (`    :  :     :  :  `,
+/// `0000:00:00 00:00:00`) are `None`.
+///
+/// ```
+/// use skyloc::imagery::photo::capture_time;
+///
+/// assert_eq!(capture_time("2016:06:23 16:31:59").as_deref(), Some("2016-06-23T16:31:59"));
+/// assert_eq!(capture_time("0000:00:00 00:00:00"), None);
+/// assert_eq!(capture_time("2016:02:30 12:00:00"), None);
+/// ```
+pub fn capture_time(exif: &str) -> Option<String> {
+    let b = exif.as_bytes();
+    if b.len() != 19 || [b[4], b[7], b[10], b[13], b[16]] != *b":: ::" {
+        return None;
+    }
+    let number = |from: usize, to: usize| -> Option<u32> {
+        let digits = &b[from..to];
+        digits
+            .iter()
+            .try_fold(0u32, |n, &d| d.is_ascii_digit().then(|| n * 10 + u32::from(d - b'0')))
+    };
+    let (year, month, day) = (number(0, 4)?, number(5, 7)?, number(8, 10)?);
+    let (hour, minute, second) = (number(11, 13)?, number(14, 16)?, number(17, 19)?);
+    let leap = year % 4 == 0 && (year % 100 != 0 || year % 400 == 0);
+    let days = match month {
+        1 | 3 | 5 | 7 | 8 | 10 | 12 => 31,
+        4 | 6 | 9 | 11 => 30,
+        2 if leap => 29,
+        2 => 28,
+        _ => return None,
+    };
+    let valid = year >= 1 && (1..=days).contains(&day) && hour < 24 && minute < 60 && second < 60;
+    valid.then(|| format!("{year:04}-{month:02}-{day:02}T{hour:02}:{minute:02}:{second:02}"))
+}
+
 /// A decoded photo: upright 8-bit RGB pixels and its metadata.
 #[derive(Clone, Debug)]
 pub struct Photo {
@@ -272,6 +323,62 @@ fn map_image_error(e: image::ImageError, format: ImageFormat, limits: &Limits) -
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn capture_time_is_the_exif_time_in_iso_form() {
+        for (exif, iso) in [
+            ("2016:06:23 16:31:59", "2016-06-23T16:31:59"),
+            ("0001:01:01 00:00:00", "0001-01-01T00:00:00"),
+            ("9999:12:31 23:59:59", "9999-12-31T23:59:59"),
+            ("2024:02:29 12:00:00", "2024-02-29T12:00:00"),
+            ("2000:02:29 12:00:00", "2000-02-29T12:00:00"),
+        ] {
+            assert_eq!(capture_time(exif).as_deref(), Some(iso), "{exif}");
+        }
+    }
+
+    #[test]
+    fn a_malformed_or_impossible_capture_time_is_none() {
+        for exif in [
+            "",
+            "    :  :     :  :  ",
+            "0000:00:00 00:00:00",
+            "2016-06-23 16:31:59",
+            "2016:06:23T16:31:59",
+            "2016:06:23 16:31",
+            "2016:06:23 16:31:59 ",
+            "2016:06:23 16:31:59.5",
+            "20l6:06:23 16:31:59",
+            "2016:6:23 16:31:59 ",
+            "+016:06:23 16:31:59",
+            "2016:00:23 16:31:59",
+            "2016:13:23 16:31:59",
+            "2016:06:00 16:31:59",
+            "2016:06:31 16:31:59",
+            "2023:02:29 12:00:00",
+            "1900:02:29 12:00:00",
+            "2016:06:23 24:00:00",
+            "2016:06:23 16:60:00",
+            "2016:06:23 16:31:60",
+            "２016:06:23 16:31:5",
+        ] {
+            assert_eq!(capture_time(exif), None, "{exif:?}");
+        }
+    }
+
+    #[test]
+    fn captured_is_none_without_datetime_original() {
+        let mut png = Vec::new();
+        image::RgbImage::new(4, 3)
+            .write_to(&mut Cursor::new(&mut png), image::ImageFormat::Png)
+            .unwrap();
+        let mut meta = read_metadata(&png, &Limits::default()).unwrap();
+        assert_eq!((meta.datetime_original.as_deref(), meta.captured()), (None, None));
+        meta.datetime_original = Some("2016:06:23 16:31:59".into());
+        assert_eq!(meta.captured().as_deref(), Some("2016-06-23T16:31:59"));
+        meta.datetime_original = Some("not a time".into());
+        assert_eq!(meta.captured(), None);
+    }
 
     #[test]
     fn peak_allocation_counts_conversion_and_rotation() {

@@ -20,7 +20,7 @@ mod limits;
 mod png;
 
 pub use container::{sniff_format, ImageFormat};
-pub use decode::{decode_photo, read_metadata, Photo, PhotoMetadata};
+pub use decode::{capture_time, decode_photo, read_metadata, Photo, PhotoMetadata};
 pub use dji_xmp::{
     parse_dji_xmp, DjiXmp, MAX_ABS_ALTITUDE_M, MAX_ABS_ANGLE_DEG, MAX_XMP_BYTES,
     MAX_XMP_DEWARP_BYTES, MAX_XMP_VALUE_BYTES,

@@ -201,6 +201,11 @@ pub struct LocateReport {
     pub confirming_tiles: usize,
     /// Global top-K.
     pub global_top50: Vec<GlobalHit>,
+    /// When the photo was taken, `YYYY-MM-DDTHH:MM:SS`: its EXIF
+    /// DateTimeOriginal on the camera's local clock, with no time zone (EXIF
+    /// records none); `None` when absent or malformed
+    /// ([`crate::imagery::photo::capture_time`]).
+    pub captured: Option<String>,
     /// EXIF GNSS of the photo.
     pub photo_gps: Option<PhotoGps>,
     /// Horizontal distance between the fix and the photo's GNSS, metres.

@@ -545,6 +545,7 @@ impl<'a> ViewsRun<'a> {
                 .enumerate()
                 .map(|(rank, h)| GlobalHit { tile_id: h.tile, rank, distance: h.distance })
                 .collect(),
+            captured: self.photo.metadata.captured(),
             photo_gps,
             gps_error_m: gps_error_m(lat, lon, photo_gps),
             views: Vec::new(),

@@ -2,6 +2,7 @@
 //! position errors and per-query rows.
 
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use serde::Serialize;
 use serde_json::json;
@@ -14,7 +15,7 @@ use skyloc::pipeline::metrics::{
     error_stats, mahalanobis_2d, recall_at_n, ErrorStats, CHI2_2DOF_95, RECALL_N_VALUES,
     RECALL_RADII_M,
 };
-use skyloc::{Error, Result, ResultExt};
+use skyloc::{Error, ErrorKind, Result, ResultExt};
 
 use crate::args::PipelineArgs;
 use crate::io::{
@@ -119,11 +120,47 @@ fn parse_zone(z: &str) -> Result<UtmZone> {
     }
 }
 
+/// A row's outcome: its report's status, or `error` for a query that
+/// could not be read or located (its `reason` says why).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+enum RowStatus {
+    Localized,
+    NotLocalized,
+    Error,
+}
+
+impl RowStatus {
+    /// The serialized name.
+    fn name(self) -> &'static str {
+        match self {
+            RowStatus::Localized => "localized",
+            RowStatus::NotLocalized => "not_localized",
+            RowStatus::Error => "error",
+        }
+    }
+}
+
+impl From<LocateStatus> for RowStatus {
+    fn from(s: LocateStatus) -> Self {
+        match s {
+            LocateStatus::Localized => RowStatus::Localized,
+            LocateStatus::NotLocalized => RowStatus::NotLocalized,
+        }
+    }
+}
+
+impl std::fmt::Display for RowStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.name())
+    }
+}
+
 /// One query's result, a row of `skyloc eval`'s output.
 #[derive(Serialize)]
 struct EvalRow {
     name: String,
-    status: LocateStatus,
+    status: RowStatus,
     lat: Option<f64>,
     lon: Option<f64>,
     error_m: Option<f64>,
@@ -141,11 +178,15 @@ struct EvalRow {
 /// Localizes the queries of `queries_csv` (photos in `images`, default
 /// `images/` beside the CSV, else its folder; easting/northing in `zone`)
 /// and prints their rows, recall@N and error statistics; with `csv_out`,
-/// writes the rows as CSV too.
+/// writes the rows as CSV too. A query whose photo cannot be read or
+/// located is a row of status `error` (a miss for recall and the error
+/// statistics) and the others are still evaluated: `Ok(None)` when every
+/// query was located, else the worst kind of their errors (internal over
+/// any other), as `skyloc locate`.
 ///
 /// # Errors
-/// Bad options or queries, unreadable photos, model or bundle, an output
-/// onto an input.
+/// Bad options or queries, unreadable model or bundle, an output onto an
+/// input.
 pub fn run(
     queries_csv: &Path,
     images: Option<&Path>,
@@ -153,7 +194,7 @@ pub fn run(
     args: &PipelineArgs,
     csv_out: Option<&Path>,
     json: bool,
-) -> Result<()> {
+) -> Result<Option<ErrorKind>> {
     let opts = args.options()?;
     let queries = read_queries(queries_csv, zone)?;
     let photo_paths = query_photo_paths(queries_csv, images, &queries)?;
@@ -169,20 +210,37 @@ pub fn run(
     let tiles = TilePositions::of(&loc, &queries)?;
     let mut rows = Vec::new();
     let mut rankings = Rankings::default();
+    let mut worst: Option<ErrorKind> = None;
     for (q, path) in queries.iter().zip(&photo_paths) {
-        let bytes = read_photo(path)?;
-        let r = loc
-            .locate(&bytes, &Limits::default(), &opts, &mut WallClock::new())
-            .with_context(|| path.display())?;
-        rankings.push(&r, tiles.planar(q.truth)?);
-        let row = eval_row(q, &r, &tiles.centres)?;
+        let started = Instant::now();
+        let located = read_photo(path).and_then(|bytes| {
+            loc.locate(&bytes, &Limits::default(), &opts, &mut WallClock::new())
+                .with_context(|| path.display())
+        });
+        let truth = tiles.planar(q.truth)?;
+        let row = match located {
+            Ok(r) => {
+                rankings.push(&r, truth);
+                eval_row(q, &r, &tiles.centres)?
+            }
+            Err(e) => {
+                if worst != Some(ErrorKind::Internal) {
+                    worst = Some(e.kind());
+                }
+                rankings.push_failed(truth);
+                error_row(q, &e, started.elapsed().as_secs_f64() * 1e3)
+            }
+        };
         if !json {
-            eprintln!(
-                "{}: {} error {}",
-                q.name,
-                row.status.name(),
-                row.error_m.map_or("-".into(), |e| format!("{e:.2} m"))
-            );
+            match (row.status, &row.reason) {
+                (RowStatus::Error, Some(why)) => eprintln!("{}: error: {why}", q.name),
+                _ => eprintln!(
+                    "{}: {} error {}",
+                    q.name,
+                    row.status.name(),
+                    row.error_m.map_or("-".into(), |e| format!("{e:.2} m"))
+                ),
+            }
         }
         rows.push(row);
     }
@@ -198,10 +256,10 @@ pub fn run(
             "{}",
             json!({"queries": rows, "recall_n": RECALL_N_VALUES, "recall": recall, "error": stats, "covariance": coverage, "options": options})
         );
-        return Ok(());
+        return Ok(worst);
     }
     print_text(&rows, &summary);
-    Ok(())
+    Ok(worst)
 }
 
 /// The photo of each query: in `images`, else `images/` beside the CSV,
@@ -282,6 +340,31 @@ impl Rankings {
         self.reranked.push(rr);
         self.truth.push(truth);
     }
+
+    /// A query that was not located: empty rankings (a miss at every N).
+    fn push_failed(&mut self, truth: [f64; 2]) {
+        self.global.push(Vec::new());
+        self.reranked.push(Vec::new());
+        self.truth.push(truth);
+    }
+}
+
+/// The row of query `q` that failed with `e` after `total_ms`.
+fn error_row(q: &Query, e: &Error, total_ms: f64) -> EvalRow {
+    EvalRow {
+        name: q.name.clone(),
+        status: RowStatus::Error,
+        lat: None,
+        lon: None,
+        error_m: None,
+        error_sigmas: None,
+        inliers: 0,
+        top1_tile: None,
+        top1_inliers: 0,
+        global_top1_distance_m: None,
+        reason: Some(e.to_string()),
+        total_ms,
+    }
 }
 
 /// The row of query `q` from its report `r`; `centres` as in [`TilePositions`].
@@ -301,7 +384,7 @@ fn eval_row(q: &Query, r: &LocateReport, centres: &[Option<LatLon>]) -> Result<E
     let top1 = r.top5.first();
     Ok(EvalRow {
         name: q.name.clone(),
-        status: LocateStatus::of(r.lat.is_some()),
+        status: LocateStatus::of(r.lat.is_some()).into(),
         lat: r.lat,
         lon: r.lon,
         error_m,

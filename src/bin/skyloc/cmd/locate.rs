@@ -4,13 +4,17 @@ use std::path::{Path, PathBuf};
 
 use serde_json::json;
 use skyloc::error::json_reason;
-use skyloc::imagery::photo::Limits;
+use skyloc::imagery::photo::{read_metadata, Limits};
 use skyloc::pipeline::localize::{LocateReport, LocateStatus};
 use skyloc::pipeline::metrics::{camera_centre, pose_error, PoseError};
 use skyloc::{Error, ErrorKind, Result, ResultExt};
 
 use crate::args::PipelineArgs;
-use crate::io::{read_photo, read_text, WallClock};
+use crate::csv::{sort_by_capture_time, to_csv, PhotoRow};
+use crate::io::{
+    expand_photo_folders, read_photo, read_text, refuse_output_onto_inputs, write_atomically,
+    Input, WallClock,
+};
 
 /// A world → camera pose `{"pose_w2c": [[R | t] rows]}` (OrthoLoC's
 /// extrinsics file), metres in the bundle tiles' CRS, z up.
@@ -33,35 +37,63 @@ fn read_pose_w2c(path: &Path) -> Result<([[f64; 3]; 3], [f64; 3])> {
     }
 }
 
-/// Localizes each of `photos`, printing its report or its error; a photo
-/// that cannot be read or located does not stop the others. `Ok(None)` when
-/// every photo was located (localized or not), else the worst kind of the
-/// photos' errors (internal over any other); `Err` for what fails them all
-/// (options, the bundle, the model, the pose file).
+/// What `skyloc locate` was asked: the photos (folders among them expanded
+/// to their photos), the pipeline, a true pose, the outputs.
+pub struct LocateRequest<'a> {
+    /// Photos, and folders of photos ([`expand_photo_folders`]).
+    pub photos: &'a [PathBuf],
+    /// The pipeline switches, model and bundle.
+    pub args: &'a PipelineArgs,
+    /// `--pose-gt`: the true pose of the single photo.
+    pub pose_gt: Option<&'a Path>,
+    /// `--csv`: where to write one row per photo ([`crate::csv`]).
+    pub csv: Option<&'a Path>,
+    /// `--json`: one JSON object per photo on stdout.
+    pub json: bool,
+}
+
+/// Localizes each photo of `req`, printing its report or its error; a photo
+/// that cannot be read or located does not stop the others; with `--csv`,
+/// writes every photo's row, errors included, in order of capture time.
+/// `Ok(None)` when every photo was located (localized or not), else the
+/// worst kind of the photos' errors (internal over any other); `Err` for
+/// what fails them all (options, a folder without photos, the bundle, the
+/// model, the pose file, a CSV onto an input or that cannot be written).
 ///
 /// # Errors
 /// What fails every photo.
-pub fn run(
-    photos: &[PathBuf],
-    args: &PipelineArgs,
-    pose_gt: Option<&Path>,
-    json: bool,
-) -> Result<Option<ErrorKind>> {
+pub fn run(req: &LocateRequest) -> Result<Option<ErrorKind>> {
+    let LocateRequest { args, json, .. } = *req;
     let opts = args.options()?;
-    let truth = match pose_gt {
+    let photos = expand_photo_folders(req.photos)?;
+    let truth = match req.pose_gt {
         Some(_) if photos.len() != 1 => {
             return Err(Error::bad_input("--pose-gt", "give exactly one photo with a pose"))
         }
         Some(p) => Some(read_pose_w2c(p)?),
         None => None,
     };
+    if let Some(out) = req.csv {
+        refuse_csv_onto_inputs(out, &photos, req)?;
+    }
     let loc = args.localizer()?;
     let mut worst: Option<ErrorKind> = None;
-    for p in photos {
-        let located = read_photo(p).and_then(|bytes| {
-            loc.locate(&bytes, &Limits::default(), &opts, &mut WallClock::new())
-                .with_context(|| p.display())
-        });
+    let mut rows = Vec::new();
+    for p in &photos {
+        let (located, captured) = match read_photo(p) {
+            Ok(bytes) => {
+                let located = loc
+                    .locate(&bytes, &Limits::default(), &opts, &mut WallClock::new())
+                    .with_context(|| p.display());
+                // A photo that fails may still say when it was taken.
+                let captured = located
+                    .is_err()
+                    .then(|| read_metadata(&bytes, &Limits::default()).ok()?.captured())
+                    .flatten();
+                (located, captured)
+            }
+            Err(e) => (Err(e), None),
+        };
         let report = match located {
             Ok(r) => r,
             Err(e) => {
@@ -76,9 +108,11 @@ pub fn run(
                 if worst != Some(ErrorKind::Internal) {
                     worst = Some(e.kind());
                 }
+                rows.push(PhotoRow::failed(p, captured, &e));
                 continue;
             }
         };
+        rows.push(PhotoRow::located(p, &report));
         let pose_error = truth.as_ref().and_then(|(r, t)| pose_error_of(&report, r, t));
         if json {
             let mut v = serde_json::to_value(&report)
@@ -107,7 +141,23 @@ pub fn run(
             }
         }
     }
+    if let Some(out) = req.csv {
+        sort_by_capture_time(&mut rows);
+        write_atomically(out, to_csv(&rows).as_bytes())?;
+    }
     Ok(worst)
+}
+
+/// `BadInput` when the CSV `out` would replace a file `locate` reads: a
+/// photo, the model, the bundle, the intrinsics or the pose file.
+fn refuse_csv_onto_inputs(out: &Path, photos: &[PathBuf], req: &LocateRequest) -> Result<()> {
+    let (bundle, model) = (req.args.bundle_path().ok(), req.args.model_path());
+    let mut inputs = vec![Input::File(&model)];
+    inputs.extend(bundle.as_deref().map(Input::File));
+    inputs.extend(req.args.intrinsics.as_deref().map(|i| Input::File(Path::new(i))));
+    inputs.extend(req.pose_gt.map(Input::File));
+    inputs.extend(photos.iter().map(|p| Input::File(p)));
+    refuse_output_onto_inputs("--csv", out, &inputs)
 }
 
 /// The error of a localized report's pose against a true world → camera pose
@@ -119,7 +169,10 @@ fn pose_error_of(r: &LocateReport, rot: &[[f64; 3]; 3], t: &[f64; 3]) -> Option<
 
 /// Prints the text report of photo `p`.
 fn print_report(p: &Path, r: &LocateReport) {
-    println!("{}", p.display());
+    match &r.captured {
+        Some(t) => println!("{}  (taken {t})", p.display()),
+        None => println!("{}", p.display()),
+    }
     match (r.lat, r.lon, r.position_crs) {
         (Some(a), Some(b), _) => println!(
             "  localized   {a:.7}, {b:.7}  height {:.1} m  heading {:.1}°",
