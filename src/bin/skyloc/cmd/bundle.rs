@@ -19,7 +19,8 @@ use skyloc::region::tiling::{MAX_TILE_SIDE_M, MIN_TILE_SIDE_M};
 use skyloc::{Error, Result, ResultExt};
 
 use crate::io::{
-    load_extractor, read_file, read_photo, refuse_output_onto_inputs, write_atomically, Input,
+    expand_photo_folders, load_extractor, read_file, read_photo, refuse_output_onto_inputs,
+    write_atomically, Input,
 };
 
 /// The region name of folder `dir`: its name, or its parent's for a
@@ -145,7 +146,7 @@ pub fn run(req: &BundleRequest) -> Result<()> {
 /// The sides `--tile-side-m auto` stands for: from the footprints of the
 /// photos in `paths` (files, or folders of JPEG/PNG), else the default sides.
 fn auto_sides_of_photos(paths: &[PathBuf]) -> Result<AutoSides> {
-    let photos = photo_files(paths)?;
+    let photos = expand_photo_folders(paths)?;
     let mut short = Vec::new();
     for p in &photos {
         let md = read_photo(p).and_then(|b| read_metadata(&b, &Limits::default()));
@@ -154,28 +155,6 @@ fn auto_sides_of_photos(paths: &[PathBuf]) -> Result<AutoSides> {
         }
     }
     Ok(auto_sides(&short, photos.len()))
-}
-
-/// `paths` with each folder replaced by its JPEG/PNG files (sorted).
-fn photo_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
-    let mut out = Vec::new();
-    for p in paths {
-        if !p.is_dir() {
-            out.push(p.clone());
-            continue;
-        }
-        let mut found: Vec<PathBuf> = std::fs::read_dir(p)
-            .map_err(|e| Error::io(p.display().to_string(), &e))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|f| {
-                let ext = f.extension().and_then(|e| e.to_str()).unwrap_or("");
-                f.is_file() && ["jpg", "jpeg", "png"].contains(&ext.to_ascii_lowercase().as_str())
-            })
-            .collect();
-        found.sort();
-        out.extend(found);
-    }
-    Ok(out)
 }
 
 /// What `tile_sides` says in the JSON output: each region's sides and,
