@@ -28,16 +28,12 @@ bash scripts/web-setup.sh
 # 1. WASM package
 if [ "${SKYLOC_WEB_SKIP_WASM:-0}" = 1 ]; then
   say "reusing www/pkg (SKYLOC_WEB_SKIP_WASM=1)"
-elif [ -f src/wasm.rs ]; then
+else
   command -v wasm-bindgen >/dev/null || die "wasm-bindgen is missing: run bash scripts/setup-tests.sh"
   say "cargo build (profile web, wasm32, +simd128) + wasm-bindgen → www/pkg"
   nice cargo build --quiet --lib --profile web --target wasm32-unknown-unknown
   wasm-bindgen --target web --no-typescript --out-dir www/pkg --out-name skyloc \
     "$CARGO_TARGET_DIR/wasm32-unknown-unknown/web/skyloc.wasm"
-elif [ "$MOCK" = 1 ]; then
-  warn "src/wasm.rs does not exist yet: no WASM package; only the mock engine (?mock=1) will work"
-else
-  die "src/wasm.rs does not exist yet, so there is no WASM package to build (SKYLOC_WEB_MOCK=1 builds the mock page)"
 fi
 
 # 2. model and bundle (located now, copied after Vite empties dist/)

@@ -110,6 +110,54 @@ fn plan_bounds(plan: &BuildPlan) -> Result<Option<[[f64; 2]; 2]>, Error> {
     Ok((!plan.images.is_empty()).then_some(b))
 }
 
+impl Localizer {
+    /// Plans and builds the region into `sink`; see [`Localizer::build_region`].
+    fn build_into<W: std::io::Write + std::io::Seek + Positioned>(
+        &self,
+        names: Vec<String>,
+        files: &Array,
+        options: JsValue,
+        sink: W,
+        progress: &Function,
+    ) -> Result<(W, BuiltInfo), JsError> {
+        let r = request(names, files, options).map_err(|e| js_error(&e))?;
+        let input = [r.input()];
+        let plan = plan_build(&input, &r.build).map_err(|e| js_error(&e))?;
+        let mut report = |p: &crate::region::build::BuildProgress| {
+            let ev = to_js(p).map_err(|_| Error::internal("progress", "not serializable"))?;
+            match progress.call1(&JsValue::NULL, &ev) {
+                Ok(v) if v.as_bool() == Some(false) => {
+                    Err(Error::bad_input("region build", "cancelled by the user"))
+                }
+                _ => Ok(()),
+            }
+        };
+        let built = build_bundle(&self.extractor, &input, &plan, sink, &mut report)
+            .map_err(|e| js_error(&e))?;
+        let info =
+            BuiltInfo { tiles: built.tiles, left_out: built.left_out, bytes: built.sink.at() };
+        Ok((built.sink, info))
+    }
+}
+
+/// A sink that knows how many bytes it holds.
+trait Positioned {
+    /// The position after the last byte written.
+    fn at(&self) -> u64;
+}
+
+impl Positioned for SyncHandleSink {
+    fn at(&self) -> u64 {
+        self.position()
+    }
+}
+
+impl Positioned for std::io::Cursor<Vec<u8>> {
+    fn at(&self) -> u64 {
+        self.position()
+    }
+}
+
 #[wasm_bindgen]
 impl Localizer {
     /// The tile sides for the photos `photos` (an array of `File`s): the
@@ -175,25 +223,27 @@ impl Localizer {
         handle: web_sys::FileSystemSyncAccessHandle,
         progress: &Function,
     ) -> Result<JsValue, JsError> {
-        let r = request(names, files, options).map_err(|e| js_error(&e))?;
-        let input = [r.input()];
-        let plan = plan_build(&input, &r.build).map_err(|e| js_error(&e))?;
         let sink = SyncHandleSink::new(handle)
             .map_err(|e| js_error(&Error::bad_input("browser storage", describe_js(e))))?;
-        let mut report = |p: &crate::region::build::BuildProgress| {
-            let ev = to_js(p).map_err(|_| Error::internal("progress", "not serializable"))?;
-            match progress.call1(&JsValue::NULL, &ev) {
-                Ok(v) if v.as_bool() == Some(false) => {
-                    Err(Error::bad_input("region build", "cancelled by the user"))
-                }
-                _ => Ok(()),
-            }
-        };
-        let built = build_bundle(&self.extractor, &input, &plan, sink, &mut report)
-            .map_err(|e| js_error(&e))?;
-        let bytes = built.sink.position();
-        built.sink.flush_all().map_err(|e| js_error(&Error::io("browser storage", &e)))?;
-        to_js(&BuiltInfo { tiles: built.tiles, left_out: built.left_out, bytes })
+        let (sink, info) = self.build_into(names, files, options, sink, progress)?;
+        sink.flush_all().map_err(|e| js_error(&Error::io("browser storage", &e)))?;
+        to_js(&info)
+    }
+
+    /// [`Localizer::build_region`] into memory: the bundle's bytes (for a
+    /// browser window without an Origin Private File System, whose region
+    /// lasts until the page is closed).
+    #[wasm_bindgen(js_name = buildRegionBytes)]
+    pub fn build_region_bytes(
+        &self,
+        names: Vec<String>,
+        files: &Array,
+        options: JsValue,
+        progress: &Function,
+    ) -> Result<Vec<u8>, JsError> {
+        let sink = std::io::Cursor::new(Vec::new());
+        let (sink, _) = self.build_into(names, files, options, sink, progress)?;
+        Ok(sink.into_inner())
     }
 
     /// Milliseconds one tile's network pass takes here (one run on a grey
