@@ -7,6 +7,7 @@ import { app } from './state.js';
 import { drawBundle, drawTileImages } from './map.js';
 import { setFixError } from './panel.js';
 import { finishJob, onProgress, pump } from './jobs.js';
+import { onActive, onActiveError, onReady, onRegionAdded, onRegionError, workerRegions } from './regions.js';
 
 const params = new URLSearchParams(location.search);
 /** `?mock=1`: the page asks the worker for the mock engine (a SKYLOC_WEB_MOCK=1 build only). */
@@ -56,7 +57,8 @@ export function spawnWorker(reason) {
     onWorkerDied(w, e.message || 'the worker stopped');
   };
   w.onmessageerror = () => onWorkerDied(w, 'a message could not be read');
-  w.postMessage({ type: 'init', base: BASE, mock: MOCK, cached, mockScale: Number(params.get('mockscale') || 1) });
+  const regions = MOCK ? {} : workerRegions();
+  w.postMessage({ type: 'init', base: BASE, mock: MOCK, cached, mockScale: Number(params.get('mockscale') || 1), ...regions });
 }
 
 function onWorkerDied(w, why) {
@@ -93,12 +95,13 @@ function onWorkerMessage(w, m) {
       if (!app.everReady) {
         info.cold_start_ms = now;
         app.readyInfo = info;
-        app.tiles = new Map(m.tiles.map((t) => [t.id, t]));
-        app.regions = m.regions;
-        drawBundle(m.tiles, m.regions, m.images);
       } else {
         app.lastRespawn = info;
       }
+      app.tiles = new Map(m.tiles.map((t) => [t.id, t]));
+      app.regions = m.regions;
+      drawBundle(m.tiles, m.regions, m.images);
+      onReady(m);
       app.everReady = true;
       $('load-bar').hidden = true;
       const nt = m.tiles.length;
@@ -121,6 +124,7 @@ function onWorkerMessage(w, m) {
       if (app.current && app.current.id === m.job) {
         const job = app.current;
         app.current = null;
+        job.tiles = app.tiles;
         finishJob(job, { report: m.report, wall_ms: m.wall_ms });
       }
       pump();
@@ -135,6 +139,18 @@ function onWorkerMessage(w, m) {
         app.respawns++;
         spawnWorker('the last photo crashed it');
       } else pump();
+      break;
+    case 'region-added':
+      onRegionAdded(m);
+      break;
+    case 'region-error':
+      onRegionError(m);
+      break;
+    case 'active':
+      onActive(m);
+      break;
+    case 'active-error':
+      onActiveError(m);
       break;
     default:
       break;

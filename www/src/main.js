@@ -9,6 +9,7 @@ import { initMap } from './map.js';
 import { MOCK, cancel, setEngine, spawnWorker } from './engine.js';
 import { addFiles } from './jobs.js';
 import { initIntake } from './intake.js';
+import { initRegionButtons, initRegions } from './regions.js';
 
 /** Test and integration hook: the page's state, read-only by convention. */
 window.__skyloc = app;
@@ -26,4 +27,8 @@ setInterval(() => {
 }, 50);
 
 if (MOCK && !__SKYLOC_MOCK__) setEngine('error', 'This build has no mock engine (?mock=1 needs a SKYLOC_WEB_MOCK=1 build).');
-else spawnWorker();
+else {
+  initRegionButtons();
+  // The stored regions are listed first: the worker reopens them as it starts.
+  initRegions().finally(() => spawnWorker());
+}

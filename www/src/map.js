@@ -16,6 +16,7 @@ let regionLayer;
 let top50Layer;
 let top5Layer;
 let fixLayer;
+let storedLayer;
 
 /** Creates the map in `#map` with its layers and controls. */
 export function initMap() {
@@ -27,6 +28,7 @@ export function initMap() {
   top50Layer = L.layerGroup().addTo(map);
   top5Layer = L.layerGroup().addTo(map);
   fixLayer = L.layerGroup().addTo(map);
+  storedLayer = L.layerGroup().addTo(map);
   L.control
     .layers(null, { 'Bundle tiles': tileLayer, Regions: regionLayer, 'Global top-50': top50Layer, 'Reranked top-5': top5Layer, Fix: fixLayer }, { collapsed: true })
     .addTo(map);
@@ -66,6 +68,22 @@ export function drawBundle(tiles, regions, images) {
   }
 }
 
+/** Draws the extents of the user's stored regions ({name, bounds, active}); inactive ones greyed. */
+export function drawStoredRegions(list) {
+  if (!storedLayer) return;
+  storedLayer.clearLayers();
+  for (const r of list) {
+    L.rectangle(r.bounds, { color: r.active ? '#1d6fa5' : '#999', weight: 2, fill: false, dashArray: r.active ? '6 6' : '2 6', interactive: true })
+      .bindTooltip(`${r.name}${r.active ? '' : ' (off)'}`)
+      .addTo(storedLayer);
+  }
+}
+
+/** Fits the map to `[[south, west], [north, east]]`. */
+export function fitTo(bounds) {
+  if (map && bounds) map.fitBounds(bounds, { padding: [20, 20] });
+}
+
 /** Replaces the outlines of the tiles in `images` ({id, mime, bytes}) by their images. */
 export function drawTileImages(images) {
   for (const img of images) {
@@ -87,6 +105,8 @@ export function drawResult(job) {
   fixLayer.clearLayers();
   const r = job && job.report;
   if (!r) return;
+  // Tile ids are those of the active set the photo ran against.
+  const tiles = job.tiles || app.tiles;
   const g = r.global_top50 || [];
   // The view fits what is near the answer: a bundle can span continents, and far-off
   // candidates would zoom the map out until the tiles vanish.
@@ -94,7 +114,7 @@ export function drawResult(job) {
   const anchor =
     r.status === 'localized' && Number.isFinite(r.lat) ? [r.lat, r.lon]
     : Array.isArray(r.approximate) ? r.approximate
-    : best && app.tiles.get(best.tile_id) ? app.tiles.get(best.tile_id).centre
+    : best && tiles.get(best.tile_id) ? tiles.get(best.tile_id).centre
     : r.photo_gps ? [r.photo_gps.lat, r.photo_gps.lon]
     : null;
   let bounds = null;
@@ -103,7 +123,7 @@ export function drawResult(job) {
     bounds = bounds ? bounds.extend(b) : L.latLngBounds(b, b);
   };
   for (const c of g) {
-    const t = app.tiles.get(c.tile_id);
+    const t = tiles.get(c.tile_id);
     if (!t) continue;
     L.circleMarker(t.centre, { radius: 5, color: '#222', weight: 1, fillColor: rankColour(c.rank, 50), fillOpacity: 0.9 })
       .bindTooltip(`global #${c.rank}: ${t.name} (distance ${fmt(c.distance, 3)})`)
@@ -111,7 +131,7 @@ export function drawResult(job) {
   }
   const top5 = r.top5 || [];
   for (const c of top5) {
-    const t = app.tiles.get(c.tile_id);
+    const t = tiles.get(c.tile_id);
     if (!t) continue;
     L.polygon(t.corners, { color: '#ff8c00', weight: c.rank === 1 ? 4 : 2, fill: false })
       .bindTooltip(`rerank #${c.rank} (global #${c.global_rank}): ${t.name}, ${c.inliers} inliers, score ${fmt(c.score, 3)}`)
@@ -162,7 +182,7 @@ export function drawResult(job) {
   }
   if (!bounds) {
     for (const c of g.slice(0, 10)) {
-      const t = app.tiles.get(c.tile_id);
+      const t = tiles.get(c.tile_id);
       if (t) grow(t.centre);
     }
   }

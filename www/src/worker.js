@@ -2,8 +2,13 @@
 // `Localizer.locate` synchronously; the page stays responsive because all of that is here.
 //
 // Messages in:
-//   {type:'init', base, mock, cached?: {wasm?: ArrayBuffer|WebAssembly.Module, model, bundle}}
+//   {type:'init', base, mock, cached?: {wasm?: ArrayBuffer|WebAssembly.Module, model, bundle},
+//    regions?: [{id, file: Blob}], active?: [id]}   regions: stored or opened ones to reopen;
+//                                                  active: ids to search ('default' = the built-in)
 //   {type:'locate', job, bytes: ArrayBuffer, name, heightVeto}
+//   {type:'add-region', id, file: Blob, activate}  open a bundle file (lazily read) as `id`
+//   {type:'remove-region', id}
+//   {type:'set-active', ids}
 // Messages out:
 //   {type:'load', asset, loaded, total}                 download progress (bytes)
 //   {type:'assets', wasm, model, bundle}                the downloaded bytes, for a fast respawn
@@ -14,6 +19,10 @@
 //   {type:'progress', job, ev}                          a pipeline stage reports
 //   {type:'result', job, report, wall_ms}
 //   {type:'error', job, message, fatal}                 fatal: the WASM instance is unusable
+//   {type:'ready', …, opened: [{id, info}|{id, error}], active}   regions reopened at init
+//   {type:'region-added', id, info} / {type:'region-error', id, message}
+//   {type:'active', active, tiles, regions} / {type:'active-error', message}   after a change;
+//                                                        tile ids change with the active set
 
 /** The assets the worker loads, relative to the page's base URL. */
 const ASSETS = {
@@ -99,7 +108,7 @@ async function rangeableLength(url) {
   }
 }
 
-async function init({ base, mock, cached, mockScale }) {
+async function init({ base, mock, cached, mockScale, regions, active }) {
   self.__skylocMockScale = mockScale || 1;
   const t0 = performance.now();
   const timings = {};
@@ -161,21 +170,91 @@ async function init({ base, mock, cached, mockScale }) {
   }
   timings.localizer = performance.now() - t2;
 
+  const opened = reopen(regions || []);
+  if (active) {
+    const ok = active.filter((id) => id === 'default' || opened.some((o) => o.id === id && o.info));
+    try {
+      localizer.setActive(ok);
+    } catch (e) {
+      opened.push({ id: null, error: `the stored active set could not be restored: ${errMessage(e)}` });
+    }
+  }
   const tiles = plain(localizer.tiles());
-  const regions = plain(localizer.regions());
   timings.worker_total = performance.now() - t0;
-  post({ type: 'ready', engine: eng.engine, tiles, regions, images: [], timings, sizes });
+  post({ type: 'ready', engine: eng.engine, tiles, regions: plain(localizer.regions()), images: [], timings, sizes, opened, active: activeIds() });
   streamImages(tiles);
+}
+
+/** Opens each of `regions` ({id, file}); one that fails is reported, the others still open. */
+function reopen(regions) {
+  const out = [];
+  for (const r of regions) {
+    try {
+      out.push({ id: r.id, info: plain(localizer.addBundleFile(r.id, r.file)) });
+    } catch (e) {
+      out.push({ id: r.id, error: errMessage(e) });
+    }
+  }
+  return out;
+}
+
+function activeIds() {
+  return typeof localizer.active === 'function' ? [...localizer.active()] : ['default'];
+}
+
+/** Posts the active set after a change, and streams the new tiles' images. */
+function postActive() {
+  const tiles = plain(localizer.tiles());
+  post({ type: 'active', active: activeIds(), tiles, regions: plain(localizer.regions()) });
+  streamImages(tiles);
+}
+
+function addRegion({ id, file, activate }) {
+  if (!localizer || broken) {
+    post({ type: 'region-error', id, message: 'internal: the engine is not ready' });
+    return;
+  }
+  let info;
+  try {
+    info = plain(localizer.addBundleFile(id, file));
+  } catch (e) {
+    post({ type: 'region-error', id, message: errMessage(e) });
+    return;
+  }
+  post({ type: 'region-added', id, info });
+  if (activate) setActive({ ids: [...new Set([...activeIds(), id])] });
+}
+
+function setActive({ ids }) {
+  try {
+    localizer.setActive(ids);
+  } catch (e) {
+    post({ type: 'active-error', message: errMessage(e) });
+  }
+  postActive();
+}
+
+function removeRegion({ id }) {
+  try {
+    localizer.removeBundle(id);
+  } catch (e) {
+    post({ type: 'active-error', message: errMessage(e) });
+  }
+  postActive();
 }
 
 /** Tile images read and posted per message after 'ready'; photos queued meanwhile run between. */
 const IMAGE_BATCH = 16;
 
-/** Posts the map images of `tiles` in batches ({type:'images'}), one batch per macrotask. */
+let imageStream = 0;
+
+/** Posts the map images of `tiles` in batches ({type:'images'}), one batch per macrotask; a newer
+ * call (the active set changed) stops an older stream. */
 function streamImages(tiles) {
   let next = 0;
+  const stream = ++imageStream;
   const step = () => {
-    if (!localizer || broken) return;
+    if (!localizer || broken || stream !== imageStream) return;
     const images = [];
     const transfer = [];
     for (const end = Math.min(next + IMAGE_BATCH, tiles.length); next < end; next++) {
@@ -263,5 +342,11 @@ self.onmessage = async (e) => {
     }
   } else if (msg.type === 'locate') {
     locate(msg);
+  } else if (msg.type === 'add-region') {
+    addRegion(msg);
+  } else if (msg.type === 'remove-region') {
+    removeRegion(msg);
+  } else if (msg.type === 'set-active') {
+    setActive(msg);
   }
 };

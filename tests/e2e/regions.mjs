@@ -1,0 +1,121 @@
+// End-to-end checks of the Regions panel with the real engine (called by ./run.mjs): a region
+// built in the page from the Brighton GeoTIFF survives a reload and localizes a Brighton photo;
+// a `.skyb` made by the CLI gives the CLI's fix; bad files and a full storage give messages and
+// keep the stored regions. Each context of the browser has its own, empty, Origin Private File
+// System, so the checks start from no stored region.
+import fs from 'node:fs';
+import path from 'node:path';
+
+/** The page's fix and the CLI's for the same photo and bundle agree within this (metres). */
+const MAX_NATIVE_GAP_M = 0.5;
+
+/**
+ * Runs the checks. `h`: {browser, origin, openPage, waitReady, waitFix, nextJobId, dropFiles,
+ * photo, check, note, haversineM, gt, brighton, maxFixErrorM, timeoutMs, cliBundle, cliFix}.
+ */
+export async function regionChecks(h) {
+  const { context, page, rec } = await h.openPage(h.browser, h.origin);
+  try {
+    await steps(h, page, context);
+  } catch (e) {
+    h.check('the regions test ran to the end', false, String(e.message || e).split('\n')[0]);
+    console.log(`console (last 20):\n    ${rec.console.slice(-20).join('\n    ')}`);
+  }
+  h.check('regions: no request left the origin', rec.offOrigin.length === 0, rec.offOrigin.join(', ') || 'none');
+  await context.close();
+}
+
+const stored = (page) => page.evaluate(() => window.__skyloc.storedRegions || []);
+const regionNote = (page) => page.evaluate(() => document.getElementById('region-note').textContent);
+
+async function waitActive(page, h, pred, arg) {
+  await page.waitForFunction(pred, arg, { timeout: h.timeoutMs });
+}
+
+async function steps(h, page) {
+  await page.goto(`${h.origin}/`, { waitUntil: 'load' });
+  const ready = await h.waitReady(page);
+  if (!h.check('regions: the page starts with no stored region', ready.worker === 'ready' && (await stored(page)).length === 0, ready.text)) return;
+
+  // The built-in region off: every fix below comes from the user's own regions.
+  await page.uncheck('#region-default-active');
+  await waitActive(page, h, () => window.__skyloc.tiles.size === 0);
+
+  // 1. build from the GeoTIFF alone: plan (no photos yet: several sides), then build.
+  const tif = path.join(h.brighton, 'reference', 'orthophoto.tif');
+  await page.setInputFiles('#region-file', tif);
+  await page.waitForSelector('#region-plan:not([hidden])', { timeout: h.timeoutMs });
+  const plan = await page.evaluate(() => document.getElementById('region-plan-text').innerText);
+  h.check('regions: the plan shows tiles, storage and build time before building', /Up to 30 tiles/.test(plan) && /MiB of storage/.test(plan) && /to build here/.test(plan), plan.replace(/\n/g, ' '));
+  const t0 = Date.now();
+  await page.click('#region-build');
+  await page.waitForFunction(() => (window.__skyloc.storedRegions || []).length === 1 && window.__skyloc.tiles.size > 0, null, { timeout: h.timeoutMs });
+  const build = await page.evaluate(() => window.__skyloc.lastBuild);
+  h.note('regions: build in the page', `${build.tiles} tiles, ${(build.bytes / 1048576).toFixed(2)} MiB in ${build.seconds.toFixed(1)} s (${(build.tiles / build.seconds).toFixed(2)} tiles/s; wall ${((Date.now() - t0) / 1000).toFixed(1)} s)`);
+  h.check('regions: the built region is stored with its tiles', build.tiles === 30, `${build.tiles} tiles`);
+
+  // 2. reload: still there, active, and it localizes a photo within 10 m.
+  await page.reload({ waitUntil: 'load' });
+  await h.waitReady(page);
+  const after = await stored(page);
+  const tiles = await page.evaluate(() => window.__skyloc.tiles.size);
+  h.check('regions: the built region survives a reload, active', after.length === 1 && after[0].active && tiles === 30, `${after.length} stored, ${tiles} active tiles`);
+  const p = h.photo('DJI_0033.JPG');
+  let id = await h.nextJobId(page);
+  await h.dropFiles(page, [p]);
+  const fix = await h.waitFix(page, id);
+  const g = h.gt.get(p.name);
+  const err = fix.report && Number.isFinite(fix.report.lat) ? h.haversineM({ lat: fix.report.lat, lon: fix.report.lon }, g) : NaN;
+  h.check(`regions: ${p.name} is localized against the built region within ${h.maxFixErrorM} m`, fix.status === 'localized' && err <= h.maxFixErrorM, `${fix.status}, ${err.toFixed(2)} m`);
+
+  // 3. bad files: a message each, the stored region kept.
+  const junk = { name: 'junk.skyb', mimeType: 'application/octet-stream', buffer: Buffer.from('not a bundle at all, just some bytes'.repeat(10)) };
+  await page.setInputFiles('#region-file', junk);
+  await page.waitForFunction(() => document.getElementById('region-note').dataset.kind === 'error', null, { timeout: h.timeoutMs });
+  const junkNote = await regionNote(page);
+  h.check('regions: a file that is not a bundle is refused with a message', /not a skyloc region bundle/.test(junkNote) && (await stored(page)).length === 1, junkNote);
+  await page.evaluate(() => {
+    document.getElementById('region-note').dataset.kind = '';
+  });
+  await page.setInputFiles('#region-file', { name: 'holiday.png', mimeType: 'image/png', buffer: fs.readFileSync(path.join(h.brighton, 'reference', 'orthophoto.png')) });
+  await page.waitForFunction(() => document.getElementById('region-note').dataset.kind === 'error', null, { timeout: h.timeoutMs });
+  const noGeo = await regionNote(page);
+  h.check('regions: an image without a georeference is refused with what was looked for', /no georeferenced image found/.test(noGeo) && (await stored(page)).length === 1, noGeo);
+
+  // 4. a full storage: the plan says so before building; nothing stored is lost.
+  const cdp = await page.context().newCDPSession(page);
+  const usage = await page.evaluate(async () => (await navigator.storage.estimate()).usage);
+  await cdp.send('Storage.overrideQuotaForOrigin', { origin: h.origin, quotaSize: usage + 4096 });
+  await page.setInputFiles('#region-file', tif);
+  await page.waitForSelector('#region-plan:not([hidden])', { timeout: h.timeoutMs });
+  const full = await page.evaluate(() => ({ text: document.getElementById('region-plan-text').innerText, disabled: document.getElementById('region-build').disabled }));
+  h.check('regions: a build that does not fit the storage is stopped before it starts', full.disabled && /does not fit/.test(full.text) && (await stored(page)).length === 1, full.text.replace(/\n/g, ' '));
+  await page.click('#region-cancel-plan');
+  await cdp.send('Storage.overrideQuotaForOrigin', { origin: h.origin });
+
+  // 5. a bundle made by the CLI gives the CLI's fix (the built region switched off: one region).
+  if (!h.cliBundle || !h.cliFix) {
+    h.check('regions: a CLI bundle and its native fix were given (--cli-bundle, --cli-fix)', false);
+    return;
+  }
+  await page.uncheck(`#region-on-${after[0].id}`);
+  await waitActive(page, h, () => window.__skyloc.tiles.size === 0);
+  await page.setInputFiles('#region-file', h.cliBundle);
+  await page.waitForFunction(() => (window.__skyloc.storedRegions || []).length === 2 && window.__skyloc.tiles.size > 0, null, { timeout: h.timeoutMs });
+  id = await h.nextJobId(page);
+  await h.dropFiles(page, [p]);
+  const web = await h.waitFix(page, id);
+  const native = JSON.parse(fs.readFileSync(h.cliFix, 'utf8'));
+  const gap = web.report && native.lat ? h.haversineM({ lat: web.report.lat, lon: web.report.lon }, { lat: native.lat, lon: native.lon }) : NaN;
+  h.check('regions: a .skyb made by the CLI gives the CLI’s fix in the page', web.status === native.status && gap <= MAX_NATIVE_GAP_M, `page ${web.status}, native ${native.status}, ${gap.toFixed(3)} m apart`);
+
+  // 6. delete it: gone, also after a reload; the built region kept.
+  page.once('dialog', (d) => d.accept());
+  const cliId = (await stored(page)).find((r) => r.id !== after[0].id).id;
+  await page.click(`li[data-id="${cliId}"] button[aria-label^="Delete"]`);
+  await page.waitForFunction(() => (window.__skyloc.storedRegions || []).length === 1, null, { timeout: h.timeoutMs });
+  await page.reload({ waitUntil: 'load' });
+  await h.waitReady(page);
+  const left = await stored(page);
+  h.check('regions: a deleted region stays deleted after a reload, the other kept', left.length === 1 && left[0].id === after[0].id, left.map((r) => r.name).join(', '));
+}
