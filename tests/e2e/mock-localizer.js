@@ -4,8 +4,14 @@
 // regions / locate with progress and error kinds) so the page can be worked on without the WASM
 // engine. It does not localize anything: it reads the photo's EXIF GPS and reports a point near
 // it (clearly labelled engine "mock" in the page).
+//
+// What it reports is derived deterministically from the photo's bytes (an FNV hash) and EXIF,
+// so a batch gives the page every kind of row: `captured` is the EXIF DateTimeOriginal, `photo_gps`
+// the EXIF GPS, the fix lies 0–2.8 m from it (`gps_error_m` is that distance), the covariance
+// varies with the hash, and one photo in four by the hash is refused (not_localized, saying it
+// is the mock's refusal) — on the 12 Brighton photos that is DJI_0030 alone.
 
-import { readImageInfo, readExifGps } from '../../www/src/image-info.js';
+import { readImageInfo, readExifGps, readExifCaptured } from '../../www/src/image-info.js';
 
 const REGION = { name: 'Brighton Beach (mock)', south: 46.8415, west: -91.9955, north: 46.8437, east: -91.9925 };
 const GRID = 8;
@@ -143,6 +149,7 @@ export class MockLocalizer {
     if (info.format === 'jpeg' && !info.complete) throw new Error('bad_input: the JPEG is truncated (no end-of-image marker)');
     stage('decode', 1, 120);
     const gps = info.format === 'jpeg' ? readExifGps(bytes) : null;
+    const captured = info.format === 'jpeg' ? readExifCaptured(bytes) : null;
     stage('features', 1, 250);
     stage('global', 1, 150);
     stage('rerank', 50, 300);
@@ -154,14 +161,16 @@ export class MockLocalizer {
       .map((t) => ({ t, d: gps ? distanceM(t.centre, [gps.lat, gps.lon]) : (h % 97) + t.id }))
       .sort((a, b) => a.d - b.d);
     const global_top50 = ranked.slice(0, 50).map((r, i) => ({ tile_id: r.t.id, rank: i + 1, distance: 0.6 + i * 0.01 }));
-    if (!gps) {
+    const refused = gps && (h >>> 16) % 4 === 0;
+    if (!gps || refused) {
       return {
         status: 'not_localized',
-        reason: 'mock engine: the photo has no GPS to imitate a fix with',
+        reason: gps ? 'mock engine: refused (one photo in four, chosen by a hash of its bytes)' : 'mock engine: the photo has no GPS to imitate a fix with',
         lat: null, lon: null, height_m: null, heading_deg: null, inliers: 3,
         covariance_m2: null, footprint: null,
         top5: global_top50.slice(0, 5).map((g, i) => ({ tile_id: g.tile_id, rank: i + 1, global_rank: g.rank, score: 0.1, inliers: 3 })),
-        global_top50, photo_gps: null, gps_error_m: null, timings_ms: timings,
+        global_top50, photo_gps: gps ? { lat: gps.lat, lon: gps.lon, alt_m: gps.alt_m } : null, gps_error_m: null,
+        captured, timings_ms: timings,
       };
     }
     const e = ((h & 0xff) / 255 - 0.5) * 4;
@@ -181,12 +190,13 @@ export class MockLocalizer {
       status: 'localized',
       reason: null,
       lat, lon, height_m: height, heading_deg: heading, inliers: 120 + (h % 50),
-      covariance_m2: [[4.0, 1.2], [1.2, 2.25]],
+      covariance_m2: [[4.0 * (1 + ((h >>> 24) & 0xf) / 8), 1.2], [1.2, 2.25 * (1 + ((h >>> 28) & 0xf) / 8)]],
       footprint,
       top5: global_top50.slice(0, 5).map((g, i) => ({ tile_id: g.tile_id, rank: i + 1, global_rank: g.rank, score: 0.9 - i * 0.1, inliers: 80 - i * 10 })),
       global_top50,
       photo_gps: { lat: gps.lat, lon: gps.lon, alt_m: gps.alt_m },
       gps_error_m: distanceM([lat, lon], [gps.lat, gps.lon]),
+      captured,
       timings_ms: timings,
     };
   }

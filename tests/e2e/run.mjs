@@ -7,7 +7,9 @@
 //   node tests/e2e/run.mjs --bench-ort N bench.html: tract (WASM) vs onnxruntime-web, same ONNX, N runs
 //   options: --mock (page ?mock=1 with the test double ./mock-localizer.js; needs a
 //            SKYLOC_WEB_MOCK=1 build), --photo NAME, --headed,
-//            --dist DIR, --chromium PATH
+//            --dist DIR, --chromium PATH,
+//            --flight (also run the flight test with the real engine: 12 photos + a folder; the
+//            mock runs it always, with a 200-job memory check), --flight-only (only that test)
 // Environment:
 //   SKYLOC_DATA                 real data (default <repo>/../shared/data, else /work/shared/data)
 //   SKYLOC_E2E_REQUIRE_FIX=0    do not require a localized fix within 10 m (still reported)
@@ -41,6 +43,8 @@ function parseArgs(argv) {
     if (k === '--bench') a.bench = Number(argv[++i] || 5);
     else if (k === '--bench-ort') a.benchOrt = Number(argv[++i] || 10);
     else if (k === '--mock') a.mock = true;
+    else if (k === '--flight') a.flight = true;
+    else if (k === '--flight-only') a.flightOnly = true;
     else if (k === '--photo') a.photo = argv[++i];
     else if (k === '--lens-photo') a.lensPhoto = argv[++i];
     else if (k === '--headed') a.headed = true;
@@ -544,6 +548,334 @@ function roundAll(o) {
   return Object.fromEntries(Object.entries(o).map(([k, v]) => [k, typeof v === 'number' ? Math.round(v * 10) / 10 : v]));
 }
 
+// ---------- flight: many photos, the table, the track, the exports, memory ----------
+/** The memory check's bound, fixed before measuring: heap growth from 20 to 200 finished batch jobs. */
+const MAX_HEAP_GROWTH_BYTES = 20 * 1024 * 1024;
+/** Batch jobs in the memory check (the 12 Brighton photos queued again and again). */
+const MEMORY_JOBS = 200;
+const CSV_HEADER = 'photo,captured,status,latitude_deg,longitude_deg,height_m,heading_deg,sigma_east_m,sigma_north_m,inliers,gnss_latitude_deg,gnss_longitude_deg,error_to_gnss_m,reason';
+const KML_NS = 'http://www.opengis.net/kml/2.2';
+const GPX_NS = 'http://www.topografix.com/GPX/1/1';
+
+/** RFC 4180 rows of `text` (quoted fields, doubled quotes; `\n` line ends only). */
+function parseCsv(text) {
+  const rows = [];
+  let row = [];
+  let f = '';
+  let quoted = false;
+  for (let i = 0; i < text.length; i++) {
+    const c = text[i];
+    if (quoted) {
+      if (c !== '"') f += c;
+      else if (text[i + 1] === '"') {
+        f += '"';
+        i++;
+      } else quoted = false;
+    } else if (c === '"' && f === '') quoted = true;
+    else if (c === ',') {
+      row.push(f);
+      f = '';
+    } else if (c === '\n') {
+      row.push(f);
+      rows.push(row);
+      row = [];
+      f = '';
+    } else if (c === '\r') throw new Error('a CR in the CSV (line ends must be \\n)');
+    else f += c;
+  }
+  if (f !== '' || row.length) {
+    row.push(f);
+    rows.push(row);
+  }
+  return rows;
+}
+
+/** "2016:06:23 16:31:59" (ground_truth.csv) → "2016-06-23T16:31:59". */
+const isoOfExif = (s) => s.replace(/^(\d{4}):(\d{2}):(\d{2}) /, '$1-$2-$3T');
+
+function groundTruthRows() {
+  const lines = fs.readFileSync(path.join(BRIGHTON, 'ground_truth.csv'), 'utf8').trim().split(/\r?\n/);
+  const head = lines[0].split(',');
+  return new Map(lines.slice(1).map((l) => {
+    const v = l.split(',');
+    const row = Object.fromEntries(head.map((h, i) => [h, v[i]]));
+    return [row.filename, row];
+  }));
+}
+
+/** Node-side checks of the pure modules: export formats, folder walking, the EXIF capture time. */
+async function unitChecks() {
+  const fx = await import('../../www/src/flight-export.js');
+  const folder = await import('../../www/src/folder.js');
+  const info = await import('../../www/src/image-info.js');
+  const odd = { photo: 'a,b "c"\nd.jpg', captured: null, status: 'error', lat: null, lon: null, height_m: null, heading_deg: null, covariance_m2: null, inliers: null, photo_gps: null, gps_error_m: null, reason: 'bad_input: x, "y"' };
+  const fix = { photo: 'z.jpg', captured: '2016-06-23T16:31:59', status: 'localized', lat: 46.123456789, lon: -91.5, height_m: 40, heading_deg: 45.678, covariance_m2: [[4, 1], [1, 9]], inliers: 120, photo_gps: { lat: 46.1234, lon: -91.5001 }, gps_error_m: 1.23456, reason: '' };
+  const csv = fx.toCsv([fix, odd]);
+  const rows = parseCsv(csv);
+  check('CSV (unit): header, RFC 4180 quoting, row order and number formats', fx.CSV_COLUMNS.join(',') === CSV_HEADER && rows.length === 3 && rows[1][0] === 'z.jpg' && rows[2][0] === odd.photo && rows[2][13] === odd.reason && rows[1].slice(3, 13).join(',') === '46.12345679,-91.50000000,40.000,45.68,2.000,3.000,120,46.12340000,-91.50010000,1.235' && csv.endsWith('\n'), JSON.stringify(rows[1]));
+  const kml = fx.toKml([{ ...fix, photo: `<odd & "name">'s.jpg` }]);
+  check('KML (unit): names are XML-escaped', kml.includes('&lt;odd &amp; &quot;name&quot;&gt;&apos;s.jpg') && !kml.includes('<odd'), '');
+
+  // A dropped folder as FileSystemEntry objects: readEntries answers two entries at a time.
+  const fe = (fullPath, kids) => {
+    const name = fullPath.split('/').pop();
+    if (!kids) return { isFile: true, isDirectory: false, name, fullPath, file: (ok) => setTimeout(() => ok({ name, size: 1 }), 0) };
+    return {
+      isFile: false, isDirectory: true, name, fullPath,
+      createReader() {
+        let i = 0;
+        return { readEntries: (ok) => setTimeout(() => ok(kids.slice(i, (i += 2))), 0) };
+      },
+    };
+  };
+  const tree = fe('/flight', [fe('/flight/b.JPG'), fe('/flight/notes.txt'), fe('/flight/sub', [fe('/flight/sub/c.jpeg'), fe('/flight/sub/._c.jpeg'), fe('/flight/sub/d.PNG')]), fe('/flight/a.jpg'), fe('/flight/e.tif'), fe('/flight/.thumbs', [fe('/flight/.thumbs/a.jpg')])]);
+  const walked = await folder.walkEntries([tree]);
+  const got = walked.items.map((x) => x.path).join(' ');
+  check('folder walk (unit): JPEG/PNG only, recursive, in path order', got === 'flight/a.jpg flight/b.JPG flight/sub/c.jpeg flight/sub/d.PNG' && walked.skipped === 2, `${got}; left out ${walked.skipped} (hidden files are not counted)`);
+
+  const gt = groundTruthRows();
+  const bad = [];
+  for (const [name, row] of gt) {
+    const b = new Uint8Array(fs.readFileSync(path.join(BRIGHTON, 'images', name)));
+    const c = info.readExifCaptured(b.subarray(0, 4 << 20));
+    if (c !== isoOfExif(row.datetime_original)) bad.push(`${name}: ${c}`);
+  }
+  check('EXIF capture time read on the page matches ground_truth.csv', bad.length === 0, bad.join('; ') || `${gt.size} photos`);
+}
+
+/** CDP heap use after a full GC (bytes), with the DOM counters and performance.memory. */
+async function heapAfterGc(cdp, page) {
+  await cdp.send('HeapProfiler.collectGarbage');
+  await cdp.send('HeapProfiler.collectGarbage');
+  const { usedSize } = await cdp.send('Runtime.getHeapUsage');
+  const dom = await cdp.send('Memory.getDOMCounters').catch(() => ({}));
+  const perf = await page.evaluate(() => (performance.memory ? performance.memory.usedJSHeapSize : null));
+  return { used: usedSize, perf, nodes: dom.nodes, listeners: dom.jsEventListeners };
+}
+
+async function flightE2E(browser, origin) {
+  const { context, page, rec } = await openPage(browser, origin);
+  try {
+    await flightSteps(page, context, rec, origin);
+  } catch (e) {
+    check('the flight test ran to the end', false, String(e.message || e).split('\n')[0]);
+    console.log(`console (last 30):\n    ${rec.console.slice(-30).join('\n    ')}`);
+    try {
+      fs.mkdirSync(OUT, { recursive: true });
+      await page.screenshot({ path: path.join(OUT, `flight-failure${args.mock ? '-mock' : ''}.png`) });
+    } catch {
+      /* the page may be gone */
+    }
+    await context.close();
+  }
+}
+
+/** Waits until `n` jobs have finished (the Flight card's data-final). */
+async function waitFinal(page, n) {
+  await page.waitForFunction((k) => Number(document.getElementById('flight').dataset.final) >= k && !window.__skyloc.current && !window.__skyloc.queue.length, n, { timeout: TIMEOUT_MS, polling: 200 });
+}
+
+/** Clicks a Flight export button and returns the downloaded text and file name. */
+async function flightDownload(page, format) {
+  const [dl] = await Promise.all([page.waitForEvent('download', { timeout: 10000 }), page.click(`#flight-actions button[data-format="${format}"]`)]);
+  return { name: dl.suggestedFilename(), text: fs.readFileSync(await dl.path(), 'utf8') };
+}
+
+/** Drops the page's copies of the Brighton photos (window.__flight, the first `n`, reversed). */
+async function dropBrighton(page, n) {
+  await page.evaluate((k) => {
+    const dt = new DataTransfer();
+    for (const f of window.__flight.slice(0, k).reverse()) dt.items.add(f);
+    document.getElementById('drop').dispatchEvent(new DragEvent('drop', { dataTransfer: dt, bubbles: true, cancelable: true }));
+  }, n);
+}
+
+async function flightSteps(page, context, rec, origin) {
+  const gt = groundTruthRows();
+  const names = [...gt.keys()].sort();
+  // The photos reach the page from disk through a same-origin test route (nothing is copied).
+  await page.route('**/__e2e/photos/*', (route) => route.fulfill({ path: path.join(BRIGHTON, 'images', path.basename(new URL(route.request().url()).pathname)), contentType: 'image/jpeg' }));
+  await page.goto(`${origin}/?${args.mock ? 'mock=1&mockscale=0.05' : ''}`, { waitUntil: 'load' });
+  const ready = await waitReady(page);
+  if (!check('flight: the page gets ready', ready.worker === 'ready', ready.text)) return finish(page, context, rec);
+  await page.evaluate(async (list) => {
+    window.__flight = await Promise.all(list.map(async (n) => new File([await (await fetch(`__e2e/photos/${n}`)).blob()], n, { type: 'image/jpeg' })));
+  }, names);
+
+  // 1. the 12 photos dropped at once (in reverse name order): a row each, run one after another
+  const t0 = Date.now();
+  await dropBrighton(page, names.length);
+  await waitFinal(page, names.length);
+  const table = await page.evaluate(() => ({
+    rows: [...document.querySelectorAll('#flight-rows tr')].map((tr) => ({ id: Number(tr.dataset.job), status: tr.dataset.status, cells: [...tr.children].map((c) => c.textContent), time: tr.querySelector('time')?.getAttribute('datetime') })),
+    summary: document.getElementById('flight-summary').textContent,
+    hidden: document.getElementById('flight').hidden,
+    localized: Number(document.getElementById('flight').dataset.localized),
+    reports: window.__skyloc.jobs.map((j) => (j.report ? Object.keys(j.report) : null)),
+    track: document.querySelectorAll('path.flight-track').length,
+    gnss: document.querySelectorAll('path.flight-gnss').length,
+    markers: document.querySelectorAll('path.flight-fix').length,
+    ellipses: document.querySelectorAll('path.flight-ellipse').length,
+  }));
+  const final = ['localized', 'not_localized', 'error'];
+  const nLoc = table.rows.filter((r) => r.status === 'localized').length;
+  note('flight batch', `${names.length} photos in ${((Date.now() - t0) / 1000).toFixed(1)} s; ${table.summary}`);
+  check('flight: the table has a row per photo, each with a final status, in name order', !table.hidden && table.rows.length === names.length && table.rows.every((r) => final.includes(r.status)) && table.rows.map((r) => r.cells[0]).join() === names.join(), table.rows.map((r) => `${r.cells[0]} ${r.status}`).join(', '));
+  check('flight: the capture time column shows EXIF DateTimeOriginal', table.rows.every((r) => r.time === isoOfExif(gt.get(r.cells[0]).datetime_original) && r.cells[1] === r.time.slice(11)), table.rows.map((r) => r.time).slice(0, 3).join(', '));
+  check('flight: the counts line says how many were localized', table.summary.startsWith(`${nLoc} of ${names.length} localized`) && table.localized === nLoc && (!args.mock || (nLoc > 0 && nLoc < names.length)), table.summary);
+  check('flight: batch jobs keep a summary of their report (no global top-50, views)', table.reports.every((k) => !k || (k.includes('summary') && !k.includes('global_top50') && !k.includes('views'))), `${table.reports.filter(Boolean).length} reports`);
+  check('flight: the map draws the track, a marker and a 95 % ellipse per fix, and the GNSS track', (nLoc < 2 || table.track === 1) && table.markers === nLoc && table.ellipses === nLoc && table.gnss === 1, `track ${table.track}, markers ${table.markers}, ellipses ${table.ellipses}, GNSS track ${table.gnss}`);
+
+  fs.mkdirSync(OUT, { recursive: true });
+  await page.screenshot({ path: path.join(OUT, `flight-batch${args.mock ? '-mock' : ''}.png`) });
+  await page.locator('#flight').screenshot({ path: path.join(OUT, `flight-table${args.mock ? '-mock' : ''}.png`) });
+
+  // 2. a row shows its result
+  const pickRow = table.rows[2];
+  await page.click(`#flight-rows tr[data-job="${pickRow.id}"] th button`);
+  const shown = await page.evaluate(() => ({ job: document.getElementById('fix').dataset.job, current: document.querySelector('#flight-rows tr[aria-current="true"]')?.dataset.job, title: document.querySelector('#result-body h2')?.textContent }));
+  check('flight: choosing a row shows that photo\'s result', shown.job === String(pickRow.id) && shown.current === String(pickRow.id) && shown.title === pickRow.cells[0], `${pickRow.cells[0]} → #fix job ${shown.job}`);
+
+  // 3. the exports
+  const csv = await flightDownload(page, 'csv');
+  const rows = parseCsv(csv.text);
+  const head = rows[0] ? rows[0].join(',') : '';
+  const body = rows.slice(1);
+  const problems = [];
+  const fixesCsv = [];
+  for (const r of body) {
+    const c = Object.fromEntries(CSV_HEADER.split(',').map((h, i) => [h, r[i]]));
+    const g = gt.get(c.photo);
+    if (r.length !== 14) problems.push(`${c.photo}: ${r.length} fields`);
+    if (!g) {
+      problems.push(`unknown photo ${c.photo}`);
+      continue;
+    }
+    if (!final.includes(c.status)) problems.push(`${c.photo}: status ${c.status}`);
+    if (c.captured !== isoOfExif(g.datetime_original)) problems.push(`${c.photo}: captured ${c.captured}`);
+    if (Math.abs(Number(c.gnss_latitude_deg) - Number(g.latitude)) > 1e-6 || Math.abs(Number(c.gnss_longitude_deg) - Number(g.longitude)) > 1e-6) problems.push(`${c.photo}: GNSS ${c.gnss_latitude_deg}, ${c.gnss_longitude_deg}`);
+    if (c.status === 'localized') {
+      const fmtOk = /^-?\d+\.\d{8}$/.test(c.latitude_deg) && /^-?\d+\.\d{8}$/.test(c.longitude_deg) && /^-?\d+\.\d{3}$/.test(c.height_m) && /^-?\d+\.\d{2}$/.test(c.heading_deg) && /^\d+\.\d{3}$/.test(c.sigma_east_m) && /^\d+\.\d{3}$/.test(c.sigma_north_m) && /^\d+$/.test(c.inliers) && /^\d+\.\d{3}$/.test(c.error_to_gnss_m);
+      if (!fmtOk) problems.push(`${c.photo}: number formats ${r.slice(3, 13).join(',')}`);
+      const d = haversineM({ lat: Number(c.latitude_deg), lon: Number(c.longitude_deg) }, { lat: Number(c.gnss_latitude_deg), lon: Number(c.gnss_longitude_deg) });
+      // The engine measures on the ellipsoid, the test by haversine: 0.5 % apart at most.
+      if (Math.abs(d - Number(c.error_to_gnss_m)) > Math.max(0.01, 0.005 * d)) problems.push(`${c.photo}: error_to_gnss_m ${c.error_to_gnss_m} but the distance is ${d.toFixed(3)}`);
+      fixesCsv.push(c);
+    } else if (c.latitude_deg || c.longitude_deg || !c.reason) problems.push(`${c.photo}: ${c.status} with a position or without a reason`);
+  }
+  const order = body.map((r) => r[1]);
+  check('CSV export: exact header, a row per photo in capture-time order, numbers parse', head === CSV_HEADER && body.length === names.length && order.join() === [...order].sort().join() && fixesCsv.length === nLoc && problems.length === 0 && csv.text.endsWith('\n'), `${csv.name}: ${body.length} rows, ${fixesCsv.length} localized${problems.length ? `; ${problems.slice(0, 4).join('; ')}` : ''}`);
+  const medCsv = median(fixesCsv.map((c) => Number(c.error_to_gnss_m)));
+  if (medCsv !== null) check('flight: the counts line gives the median error to GNSS', table.summary.includes(`median error to GNSS ${medCsv.toFixed(1)} m`), `CSV median ${medCsv.toFixed(2)} m; "${table.summary}"`);
+
+  const gj = await flightDownload(page, 'geojson');
+  let gjOk = false;
+  let gjDetail = gj.name;
+  try {
+    const j = JSON.parse(gj.text);
+    const pts = j.features.filter((f) => f.geometry && f.geometry.type === 'Point');
+    const line = j.features.find((f) => f.geometry && f.geometry.type === 'LineString');
+    const same = pts.every((f, i) => f.properties.photo === fixesCsv[i].photo && Math.abs(f.geometry.coordinates[0] - Number(fixesCsv[i].longitude_deg)) < 1e-8 && Math.abs(f.geometry.coordinates[1] - Number(fixesCsv[i].latitude_deg)) < 1e-8);
+    gjOk = j.type === 'FeatureCollection' && pts.length === nLoc && same && (nLoc < 2 || (line && line.geometry.coordinates.length === nLoc)) && j.features.filter((f) => !f.geometry).length === names.length - nLoc;
+    gjDetail += `: ${j.features.length} features, ${pts.length} points ([lon, lat], the CSV's positions), track of ${line ? line.geometry.coordinates.length : 0}`;
+  } catch (e) {
+    gjDetail += `: ${e.message}`;
+  }
+  check('GeoJSON export: a FeatureCollection of the fixes and the track', gjOk, gjDetail);
+
+  const kml = await flightDownload(page, 'kml');
+  const gpx = await flightDownload(page, 'gpx');
+  const oddKml = (await import('../../www/src/flight-export.js')).toKml([{ photo: `<odd & "name">'s.jpg`, status: 'localized', lat: 1, lon: 2, captured: null }]);
+  const xml = await page.evaluate(({ kmlText, gpxText, oddText, KML, GPX }) => {
+    const parse = (t) => {
+      const d = new DOMParser().parseFromString(t, 'application/xml');
+      return d.getElementsByTagName('parsererror').length ? null : d;
+    };
+    const k = parse(kmlText);
+    const g = parse(gpxText);
+    const o = parse(oddText);
+    return {
+      kml: k && {
+        root: k.documentElement.namespaceURI,
+        points: [...k.getElementsByTagNameNS(KML, 'Placemark')].filter((p) => p.getElementsByTagNameNS(KML, 'Point').length).map((p) => p.getElementsByTagNameNS(KML, 'name')[0].textContent),
+        line: [...k.getElementsByTagNameNS(KML, 'LineString')].map((l) => l.getElementsByTagNameNS(KML, 'coordinates')[0].textContent.trim().split(/\s+/).length),
+      },
+      gpx: g && {
+        root: g.documentElement.namespaceURI + ' ' + g.documentElement.getAttribute('version'),
+        trkpts: g.getElementsByTagNameNS(GPX, 'trkpt').length,
+        wpts: [...g.getElementsByTagNameNS(GPX, 'wpt')].map((w) => w.getElementsByTagNameNS(GPX, 'name')[0].textContent),
+        times: g.getElementsByTagNameNS(GPX, 'time').length,
+        latlon: [...g.getElementsByTagNameNS(GPX, 'trkpt')].every((p) => Number.isFinite(Number(p.getAttribute('lat'))) && Number.isFinite(Number(p.getAttribute('lon')))),
+      },
+      odd: o && o.getElementsByTagNameNS(KML, 'name')[1]?.textContent,
+    };
+  }, { kmlText: kml.text, gpxText: gpx.text, oddText: oddKml, KML: KML_NS, GPX: GPX_NS });
+  const names95 = fixesCsv.map((c) => c.photo).join();
+  check('KML export: parses as XML, a Placemark per fix and the track', xml.kml && xml.kml.root === KML_NS && xml.kml.points.join() === names95 && (nLoc < 2 || xml.kml.line[0] === nLoc), xml.kml ? `${kml.name}: ${xml.kml.points.length} fix placemarks, track of ${xml.kml.line[0] || 0}` : 'XML parse error');
+  check('GPX export: parses as XML (GPX 1.1), a trkpt and a wpt per fix, no zone-less <time>', xml.gpx && xml.gpx.root === `${GPX_NS} 1.1` && xml.gpx.trkpts === nLoc && xml.gpx.wpts.join() === names95 && xml.gpx.times === 0 && xml.gpx.latlon, xml.gpx ? `${gpx.name}: ${xml.gpx.trkpts} trkpts, ${xml.gpx.wpts.length} wpts` : 'XML parse error');
+  check('KML: an odd photo name survives XML escaping', xml.odd === `<odd & "name">'s.jpg`, String(xml.odd));
+
+  // 4. a folder chosen with the folder picker: its JPEG/PNG photos, recursively, in path order
+  const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'skyloc-flight-'));
+  const top = path.join(dir, 'flight');
+  fs.mkdirSync(path.join(top, 'sub'), { recursive: true });
+  // The file picker does not follow symbolic links: hard links where the data's file system
+  // allows, else copies in the temporary folder (removed below; nothing enters the repository).
+  const link = (from, to) => {
+    try {
+      fs.linkSync(from, to);
+    } catch {
+      fs.copyFileSync(from, to);
+    }
+  };
+  link(path.join(BRIGHTON, 'images', names[1]), path.join(top, 'sub', names[1]));
+  link(path.join(BRIGHTON, 'images', names[0]), path.join(top, names[0]));
+  fs.writeFileSync(path.join(top, 'notes.txt'), 'not a photo\n');
+  fs.writeFileSync(path.join(top, '._' + names[0]), 'AppleDouble\n');
+  const before = await page.evaluate(() => window.__skyloc.jobs.length);
+  await page.setInputFiles('#folder', top);
+  if ((await page.evaluate(() => window.__skyloc.jobs.length)) > before) await waitFinal(page, before + 2);
+  const fold = await page.evaluate((n) => ({ names: window.__skyloc.jobs.slice(n).map((j) => `${j.name} ${j.status}`), note: document.getElementById('intake-note').textContent }), before);
+  fs.rmSync(dir, { recursive: true, force: true });
+  check('flight: a chosen folder queues its photos (recursively, JPEG/PNG only, in path order)', fold.names.map((x) => x.split(' ')[0]).join() === `flight/${names[0]},flight/sub/${names[1]}` && fold.names.every((s) => final.some((f) => s.endsWith(f))) && /left out 1 file/.test(fold.note), `${fold.names.join(', ')}; "${fold.note}"`);
+
+  // 5. memory (mock engine): 200 batch jobs, heap after 20 and after 200
+  if (args.mock) {
+    const cdp = await context.newCDPSession(page);
+    let queued = 0;
+    const queue = async (n) => {
+      for (let left = n; left > 0; left -= names.length) await dropBrighton(page, Math.min(left, names.length));
+      queued += n;
+    };
+    const base = await page.evaluate(() => window.__skyloc.jobs.length);
+    const tm = Date.now();
+    await queue(20);
+    await waitFinal(page, base + queued);
+    const h20 = await heapAfterGc(cdp, page);
+    await queue(MEMORY_JOBS - 20);
+    await waitFinal(page, base + queued);
+    const h200 = await heapAfterGc(cdp, page);
+    const mb = (b) => (b / 1048576).toFixed(2);
+    const growth = h200.used - h20.used;
+    note('memory', `JS heap after GC (CDP Runtime.getHeapUsage): ${mb(h20.used)} MiB after 20 batch jobs, ${mb(h200.used)} MiB after ${MEMORY_JOBS} (${(growth / 180 / 1024).toFixed(1)} KiB per job); performance.memory.usedJSHeapSize ${mb(h20.perf)} → ${mb(h200.perf)} MiB; DOM nodes ${h20.nodes} → ${h200.nodes}; ${((Date.now() - tm) / 1000).toFixed(1)} s for ${MEMORY_JOBS} jobs`);
+    check(`flight: memory stays flat (heap growth from 20 to ${MEMORY_JOBS} jobs < ${mb(MAX_HEAP_GROWTH_BYTES)} MiB)`, growth < MAX_HEAP_GROWTH_BYTES, `${mb(growth)} MiB`);
+    const rowsNow = await page.evaluate(() => document.querySelectorAll('#flight-rows tr').length);
+    check(`flight: the table holds every photo (${base + queued})`, rowsNow === base + queued, `${rowsNow} rows`);
+    await page.click('#flight-clear');
+    await page.waitForFunction(() => document.getElementById('flight').hidden, null, { timeout: 5000 }).catch(() => {});
+    const hClear = await heapAfterGc(cdp, page);
+    const cleared = await page.evaluate(() => ({ rows: document.querySelectorAll('#flight-rows tr').length, jobs: window.__skyloc.jobs.length, track: document.querySelectorAll('path.flight-fix').length }));
+    check('flight: Clear empties the table, the list and the track', cleared.rows === 0 && cleared.jobs === 0 && cleared.track === 0, `${JSON.stringify(cleared)}; heap after GC ${mb(hClear.used)} MiB`);
+  }
+  const stall = await page.evaluate(() => window.__skyloc.maxStallMs);
+  check('flight: the page never froze during the batches (longest stall < 2 s)', stall < 2000, `${stall.toFixed(0)} ms`);
+  const csp = await page.evaluate(() => window.__csp);
+  check('flight: no Content-Security-Policy violations', csp.length === 0, csp.join('; '));
+  check('flight: no uncaught page errors', rec.pageErrors.length === 0, rec.pageErrors.join('; '));
+  await page.screenshot({ path: path.join(OUT, `flight${args.mock ? '-mock' : ''}.png`) }).catch(() => {});
+  await finish(page, context, rec);
+}
+
 // ---------- benchmark ----------
 async function bench(browser, origin, n) {
   const stages = ['decode', 'features', 'global', 'rerank', 'pnp', 'total'];
@@ -676,7 +1008,11 @@ async function main() {
   try {
     if (args.benchOrt) await benchOrt(browser, origin, args.benchOrt);
     else if (args.bench) await bench(browser, origin, args.bench);
-    else await e2e(browser, origin);
+    else {
+      await unitChecks();
+      if (!args.flightOnly) await e2e(browser, origin);
+      if (args.mock || args.flight || args.flightOnly) await flightE2E(browser, origin);
+    }
   } finally {
     await browser.close();
     server.close();

@@ -1,5 +1,5 @@
 // Header-only inspection of a photo's bytes (no decoding): format, pixel size, whether the file
-// looks complete, and the EXIF GPS position. The page uses it to skip previews of images too
+// looks complete, the EXIF GPS position and the EXIF capture time (DateTimeOriginal). The page uses it to skip previews of images too
 // large to decode safely and to word its messages; the decision to reject a photo belongs to
 // the WASM pipeline (which says why, with an error kind).
 
@@ -111,6 +111,41 @@ export function readExifGps(b) {
     const altRef = gps.get(5);
     const below = altRef ? dv.getUint8(altRef.valueOff) === 1 : false;
     return { lat: la, lon: lo, alt_m: alt && Number.isFinite(alt[0]) ? (below ? -alt[0] : alt[0]) : null };
+  } catch {
+    return null;
+  }
+}
+
+/**
+ * EXIF DateTimeOriginal (tag 0x9003 in the Exif IFD) of a JPEG as `YYYY-MM-DDTHH:MM:SS` — local
+ * camera time, no zone, as EXIF stores it — or null when absent, blank or malformed.
+ */
+export function readExifCaptured(b) {
+  try {
+    const tiff = findExifTiff(b);
+    if (!tiff) return null;
+    const dv = new DataView(b.buffer, b.byteOffset + tiff.start, tiff.length);
+    const le = dv.getUint16(0) === 0x4949;
+    const u16 = (o) => dv.getUint16(o, le);
+    const u32 = (o) => dv.getUint32(o, le);
+    const find = (off, tag) => {
+      const n = u16(off);
+      for (let k = 0; k < n; k++) {
+        const e = off + 2 + k * 12;
+        if (u16(e) === tag) return { type: u16(e + 2), count: u32(e + 4), valueOff: e + 8 };
+      }
+      return null;
+    };
+    const exifPtr = find(u32(4), 0x8769);
+    if (!exifPtr) return null;
+    const t = find(u32(exifPtr.valueOff), 0x9003);
+    if (!t || t.type !== 2 || t.count < 19) return null;
+    const at = t.count > 4 ? u32(t.valueOff) : t.valueOff;
+    let s = '';
+    for (let k = 0; k < 19; k++) s += String.fromCharCode(dv.getUint8(at + k));
+    const m = /^(\d{4}):(\d{2}):(\d{2}) (\d{2}):(\d{2}):(\d{2})$/.exec(s);
+    if (!m || m[1] === '0000') return null;
+    return `${m[1]}-${m[2]}-${m[3]}T${m[4]}:${m[5]}:${m[6]}`;
   } catch {
     return null;
   }

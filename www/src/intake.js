@@ -1,7 +1,10 @@
 // Photo intake: the drop zone (also a button that opens the file picker), a drop anywhere on the
-// page, paste; and the take-off switch that turns the height veto off for the photos run after it.
+// page (files or whole folders: their JPEG/PNG photos, recursively), a folder picker, paste; and
+// the take-off switch that turns the height veto off for the photos run after it. `#intake-note`
+// says what a folder gave.
 
 import { $ } from './dom.js';
+import { dropItems, folderInputItems } from './folder.js';
 
 // The take-off switch is remembered on this device (localStorage, never sent anywhere), so a
 // field session flown from a hill keeps it across reloads; the box shows its state. Where storage
@@ -31,6 +34,7 @@ export function initIntake(addFiles) {
   });
   const drop = $('drop');
   const input = $('file');
+  const folder = $('folder');
   drop.addEventListener('click', () => input.click());
   drop.addEventListener('keydown', (e) => {
     if (e.key === 'Enter' || e.key === ' ') {
@@ -42,6 +46,13 @@ export function initIntake(addFiles) {
     addFiles([...input.files]);
     input.value = '';
   });
+  $('folder-button').addEventListener('click', () => folder.click());
+  folder.addEventListener('change', () => {
+    const { items, skipped } = folderInputItems([...folder.files]);
+    folder.value = '';
+    noteFolder(items.length, skipped, 1);
+    if (items.length) addFiles(items);
+  });
   for (const ev of ['dragenter', 'dragover']) {
     drop.addEventListener(ev, (e) => {
       e.preventDefault();
@@ -49,20 +60,35 @@ export function initIntake(addFiles) {
     });
   }
   drop.addEventListener('dragleave', () => drop.classList.remove('over'));
-  drop.addEventListener('drop', (e) => {
+  const onDrop = (e) => {
     e.preventDefault();
+    if (!e.dataTransfer) return;
+    const take = ({ items, skipped, folders }) => {
+      if (folders) noteFolder(items.length, skipped, folders);
+      if (items.length) addFiles(items);
+    };
+    const got = dropItems(e.dataTransfer);
+    if (got instanceof Promise) got.then(take);
+    else take(got);
+  };
+  drop.addEventListener('drop', (e) => {
     e.stopPropagation();
     drop.classList.remove('over');
-    if (e.dataTransfer && e.dataTransfer.files.length) addFiles([...e.dataTransfer.files]);
+    onDrop(e);
   });
   // A photo dropped anywhere else must not make the browser navigate away.
   window.addEventListener('dragover', (e) => e.preventDefault());
-  window.addEventListener('drop', (e) => {
-    e.preventDefault();
-    if (e.dataTransfer && e.dataTransfer.files.length) addFiles([...e.dataTransfer.files]);
-  });
+  window.addEventListener('drop', onDrop);
   window.addEventListener('paste', (e) => {
     const files = [...(e.clipboardData?.files || [])];
     if (files.length) addFiles(files);
   });
+}
+
+function noteFolder(n, skipped, folders) {
+  const from = folders === 1 ? 'the folder' : `${folders} folders`;
+  const left = skipped ? `; left out ${skipped} file${skipped === 1 ? '' : 's'} that ${skipped === 1 ? 'is' : 'are'} not JPEG or PNG` : '';
+  const note = $('intake-note');
+  note.textContent = `${n} photo${n === 1 ? '' : 's'} from ${from}${left}.`;
+  note.hidden = false;
 }

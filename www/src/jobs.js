@@ -1,23 +1,36 @@
 // The queued photos: each becomes a job that waits for the engine, runs with its stages shown in
-// the job card, and finishes with a report, an error or a cancel; one job runs at a time.
+// the job card, and finishes with a report, an error or a cancel; one job runs at a time. A photo's
+// bytes are read only when its job starts and are handed to the worker, so a queue of hundreds
+// holds only File handles. Jobs queued together (several files, a folder) form a batch: their
+// stored reports are compact summaries (`compactReport`), which keeps the page's memory flat.
 
-import { readImageInfo } from './image-info.js';
+import { readImageInfo, readExifCaptured } from './image-info.js';
 import { $, el, fmt, mib } from './dom.js';
 import { app } from './state.js';
 import { STAGES, addHistory, updateHistory, show } from './panel.js';
 import { heightVeto } from './intake.js';
+import { addFlightRow, updateFlightRow, compactReport } from './flight.js';
+import { byPath } from './folder.js';
 
 /** Files above this size are refused before they reach the worker (bytes). */
 const MAX_FILE_BYTES = 64 * 1024 * 1024;
 /** Photos above this many pixels get no preview (decoding them on the page costs too much memory). */
 const MAX_PREVIEW_PIXELS = 50e6;
 
-/** Queues files as jobs; files over the size limit or empty are refused here. */
+/**
+ * Queues files as jobs (several at once: in name order); files over the size limit or empty are
+ * refused here. `files`: File objects, or {file, path} items (a photo from a folder, named by its
+ * path there).
+ */
 export function addFiles(files) {
-  for (const f of files) {
-    const job = { id: app.nextId++, name: f.name || 'pasted image', size: f.size, file: f, status: 'queued', events: {}, created: performance.now() };
+  const list = [...files].map((f) => (f instanceof Blob ? { file: f, path: f.name } : f));
+  const batch = list.length > 1;
+  if (batch) list.sort(byPath);
+  for (const { file: f, path } of list) {
+    const job = { id: app.nextId++, name: path || f.name || 'pasted image', size: f.size, file: f, status: 'queued', events: {}, created: performance.now(), batch };
     app.jobs.push(job);
     addHistory(job);
+    addFlightRow(job);
     if (f.size > MAX_FILE_BYTES) {
       finishJob(job, { error: `limits: the file is ${f.size} bytes (${mib(f.size)} MiB), more than the ${MAX_FILE_BYTES / 1048576} MiB the page accepts` });
       continue;
@@ -41,6 +54,7 @@ export async function pump() {
   app.current = job;
   job.status = 'running';
   updateHistory(job);
+  updateFlightRow(job);
   startJobUi(job);
   let bytes;
   try {
@@ -51,7 +65,9 @@ export async function pump() {
     pump();
     return;
   }
-  job.info = readImageInfo(new Uint8Array(bytes, 0, Math.min(bytes.byteLength, 4 << 20)));
+  const head = new Uint8Array(bytes, 0, Math.min(bytes.byteLength, 4 << 20));
+  job.info = readImageInfo(head);
+  if (job.info.format === 'jpeg') job.captured = readExifCaptured(head);
   preview(job);
   if (app.current !== job) return;
   job.t0 = performance.now();
@@ -148,7 +164,7 @@ export function finishJob(job, { report, error, wall_ms, cancelled }) {
     job.error = error;
   } else {
     job.status = report.status;
-    job.report = report;
+    job.report = job.batch ? compactReport(report) : report;
   }
   job.file = null;
   if (report && report.timings_ms && $('fix').dataset.job === String(job.id)) {
@@ -167,5 +183,7 @@ export function finishJob(job, { report, error, wall_ms, cancelled }) {
     $('job-note').textContent = job.status === 'running' ? '' : `${job.status} after ${fmt((job.wall_ms || 0) / 1000, 2)} s`;
   }
   updateHistory(job);
-  show(job);
+  updateFlightRow(job);
+  // A batch's results do not move the map; the flight's track keeps itself in view.
+  show(job, { fit: !job.batch });
 }

@@ -1,4 +1,5 @@
-// The skyloc page: photo intake, the worker's life cycle, the map and the result panel.
+// The skyloc page: photo intake, the worker's life cycle, the map, the result panel and the
+// flight table.
 // All computation happens in ./worker.js; this thread only draws.
 
 import 'leaflet/dist/leaflet.css';
@@ -9,12 +10,14 @@ import { initMap } from './map.js';
 import { MOCK, cancel, setEngine, spawnWorker } from './engine.js';
 import { addFiles } from './jobs.js';
 import { initIntake } from './intake.js';
+import { initFlight } from './flight.js';
 
 /** Test and integration hook: the page's state, read-only by convention. */
 window.__skyloc = app;
 
 initIntake(addFiles);
 initMap();
+initFlight();
 $('cancel').addEventListener('click', cancel);
 
 // Responsiveness probe: the longest the main thread was late for a 50 ms timer while a photo ran.

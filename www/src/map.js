@@ -1,6 +1,7 @@
 // The map (Leaflet, no online tiles): the bundle's own tiles as the basemap, region outlines, the
 // global top-50 and reranked top-5 of a result, the fix with its 95 % uncertainty ellipse, the
-// estimated footprint and the photo's own GPS.
+// estimated footprint and the photo's own GPS; and a flight's track: its fixes in capture-time
+// order with their ellipses, and (dashed) the photos' own GNSS track.
 
 import L from 'leaflet';
 import { ellipsePoints, offsetLatLon, distanceM, rankColour, CONFIDENCE } from './geo.js';
@@ -16,6 +17,7 @@ let regionLayer;
 let top50Layer;
 let top5Layer;
 let fixLayer;
+let flightLayer;
 
 /** Creates the map in `#map` with its layers and controls. */
 export function initMap() {
@@ -26,9 +28,10 @@ export function initMap() {
   regionLayer = L.layerGroup().addTo(map);
   top50Layer = L.layerGroup().addTo(map);
   top5Layer = L.layerGroup().addTo(map);
+  flightLayer = L.layerGroup().addTo(map);
   fixLayer = L.layerGroup().addTo(map);
   L.control
-    .layers(null, { 'Bundle tiles': tileLayer, Regions: regionLayer, 'Global top-50': top50Layer, 'Reranked top-5': top5Layer, Fix: fixLayer }, { collapsed: true })
+    .layers(null, { 'Bundle tiles': tileLayer, Regions: regionLayer, 'Global top-50': top50Layer, 'Reranked top-5': top5Layer, Fix: fixLayer, Flight: flightLayer }, { collapsed: true })
     .addTo(map);
   L.control.scale({ imperial: false }).addTo(map);
 }
@@ -80,8 +83,8 @@ export function drawTileImages(images) {
   }
 }
 
-/** Draws a job's result on the map (none: clears it) and fits the view to what is near the answer. */
-export function drawResult(job) {
+/** Draws a job's result on the map (none: clears it) and, with `fit`, fits the view to what is near the answer. */
+export function drawResult(job, fit = true) {
   top50Layer.clearLayers();
   top5Layer.clearLayers();
   fixLayer.clearLayers();
@@ -166,9 +169,45 @@ export function drawResult(job) {
       if (t) grow(t.centre);
     }
   }
-  if (bounds && bounds.isValid()) map.fitBounds(bounds.pad(0.25), { maxZoom: 21 });
-  else if (app.bundleBounds) map.fitBounds(app.bundleBounds);
+  if (fit && bounds && bounds.isValid()) map.fitBounds(bounds.pad(0.25), { maxZoom: 21 });
+  else if (fit && app.bundleBounds) map.fitBounds(app.bundleBounds);
   showLegend(g.length > 0);
+}
+
+/**
+ * Draws a flight (none: clears it): `fixes` ({id, photo, lat, lon, covariance_m2}, in track
+ * order) as a line with a marker and a 95 % ellipse each, `gnss` ([lat, lon], same order) as a
+ * dashed line. Clicking a marker calls `onPick(id)`.
+ */
+export function drawFlight(fixes, gnss, onPick) {
+  flightLayer.clearLayers();
+  if (gnss.length >= 2) {
+    L.polyline(gnss, { color: '#2b9348', weight: 2, opacity: 0.7, dashArray: '3 6', className: 'flight-gnss', interactive: false }).addTo(flightLayer);
+  }
+  if (fixes.length >= 2) {
+    L.polyline(fixes.map((f) => [f.lat, f.lon]), { color: '#d00000', weight: 3, opacity: 0.8, className: 'flight-track' })
+      .bindTooltip('localized track, in capture-time order')
+      .addTo(flightLayer);
+  }
+  for (const f of fixes) {
+    const ell = ellipsePoints(f.covariance_m2, CONFIDENCE.k95);
+    if (ell) {
+      const poly = ell.map(([e, n]) => offsetLatLon(f.lat, f.lon, e, n));
+      L.polygon(poly, { color: '#d00000', weight: 1, fillOpacity: 0.08, className: 'flight-ellipse', interactive: false }).addTo(flightLayer);
+    }
+    L.circleMarker([f.lat, f.lon], { radius: 4, color: '#fff', weight: 1.5, fillColor: '#d00000', fillOpacity: 1, className: 'flight-fix' })
+      .bindTooltip(f.photo)
+      .on('click', () => onPick(f.id))
+      .addTo(flightLayer);
+  }
+}
+
+/** Fits the view to `points` ([lat, lon]); with `grow`, only when some of them are out of view. */
+export function fitFlight(points, grow = false) {
+  if (!points.length) return;
+  const b = L.latLngBounds(points);
+  if (!b.isValid() || (grow && map.getBounds().contains(b))) return;
+  map.fitBounds(b.pad(0.15), { maxZoom: 21 });
 }
 
 function showLegend(on) {

@@ -48,10 +48,19 @@ export function setFixError(job, message) {
   fix.textContent = '';
 }
 
-/** Shows a finished job in the result panel, on the `#fix` hook and on the map. */
-export function show(job) {
+/**
+ * Shows a finished job in the result panel, on the `#fix` hook and on the map; `fit: false`
+ * keeps the map's view (a batch's results as they come).
+ */
+export function show(job, { fit = true } = {}) {
   app.shown = job;
   for (const li of $('history').children) li.classList.toggle('selected', li.dataset.job === String(job.id));
+  for (const tr of $('flight-rows').children) {
+    const on = tr.dataset.job === String(job.id);
+    tr.classList.toggle('selected', on);
+    if (on) tr.setAttribute('aria-current', 'true');
+    else tr.removeAttribute('aria-current');
+  }
   const fix = $('fix');
   const body = $('result-body');
   body.replaceChildren();
@@ -136,7 +145,7 @@ export function show(job) {
       el('button', { type: 'button', onclick: () => download(job, 'geojson'), text: 'Download GeoJSON' }),
     ),
   );
-  drawResult(job);
+  drawResult(job, fit);
 }
 
 function plainReason(reason) {
@@ -172,10 +181,12 @@ function flash(text) {
 
 function download(job, kind) {
   const meta = { file: job.name, engine: app.engine, generated: new Date().toISOString(), wall_ms: job.wall_ms };
+  // A photo run in a batch keeps a summary of its report (no global top-50, views, places).
+  if (job.report.summary) meta.report_summary_only = true;
   const data = kind === 'json' ? { ...meta, report: job.report } : toGeoJSON(job.report, app.tiles, meta);
   const blob = new Blob([JSON.stringify(data, null, 2)], { type: kind === 'json' ? 'application/json' : 'application/geo+json' });
   const url = URL.createObjectURL(blob);
-  const a = el('a', { href: url, download: `${job.name.replace(/\.[^.]*$/, '')}.skyloc.${kind}` });
+  const a = el('a', { href: url, download: `${job.name.split('/').pop().replace(/\.[^.]*$/, '')}.skyloc.${kind}` });
   document.body.append(a);
   a.click();
   a.remove();
