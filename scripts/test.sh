@@ -45,5 +45,13 @@ step "browser demo end to end (Playwright, headless Chromium)"
 LENS_DIR="$(mktemp -d)"
 trap 'rm -rf "$LENS_DIR"' EXIT
 "$VENV/bin/python" tests/oracle/lens_photo.py "$SKYLOC_DATA/brighton-beach/images/DJI_0033.JPG" "$LENS_DIR/DJI_0033-barrel.jpg"
-bash scripts/web-test.sh --lens-photo "$LENS_DIR/DJI_0033-barrel.jpg"
+# A Brighton bundle made by the CLI, and the CLI's fix of DJI_0033 against it: the page must open
+# the bundle in its Regions panel and give the same fix.
+SKYLOC="$CARGO_TARGET_DIR/debug/skyloc"
+"$SKYLOC" bundle "$SKYLOC_DATA/brighton-beach/reference" --tile-side-m 40 --max-keypoints 512 \
+  --out "$LENS_DIR/brighton-cli.skyb" --json > /dev/null
+"$SKYLOC" locate "$SKYLOC_DATA/brighton-beach/images/DJI_0033.JPG" --bundle "$LENS_DIR/brighton-cli.skyb" \
+  --json > "$LENS_DIR/brighton-cli-fix.json"
+bash scripts/web-test.sh --lens-photo "$LENS_DIR/DJI_0033-barrel.jpg" \
+  --cli-bundle "$LENS_DIR/brighton-cli.skyb" --cli-fix "$LENS_DIR/brighton-cli-fix.json"
 step "all suites passed in $((SECONDS / 60)) min $((SECONDS % 60)) s"

@@ -23,8 +23,11 @@ if [ "$major" -lt 18 ]; then
   exit 1
 fi
 
-# `npm ci` when node_modules is missing or older than the lock file.
-if [ ! -f node_modules/.package-lock.json ] || [ package-lock.json -nt node_modules/.package-lock.json ]; then
+# `npm ci` when node_modules is missing or older than the lock file — unless it is a link to
+# another checkout's packages (a git worktree): `npm ci` would empty that checkout's folder.
+if [ -L node_modules ]; then
+  echo "web-setup: node_modules is a link ($(readlink node_modules)): left as it is"
+elif [ ! -f node_modules/.package-lock.json ] || [ package-lock.json -nt node_modules/.package-lock.json ]; then
   echo "web-setup: npm ci"
   npm ci --no-audit --no-fund --loglevel=error
 fi

@@ -264,18 +264,28 @@ pub fn build_bundle<W: Write + Seek>(
                 stem: &stem,
             };
             let tiling = TilingInfo { tile_side_m: side, ..plan.tiling.clone() };
-            describe_reference_tiles(extractor, &source, &tiling, &mut |tile| {
-                match tile {
-                    Some(t) => {
-                        writer.add_tile(&t)?;
-                        at.written += 1;
+            // Errors of the output and of `progress` are not the image's: they leave
+            // without its name.
+            let mut outside: Option<Error> = None;
+            let cut = describe_reference_tiles(extractor, &source, &tiling, &mut |tile| {
+                let step = match tile {
+                    Some(t) => writer.add_tile(&t).map(|_| at.written += 1),
+                    None => {
+                        left_out += 1;
+                        Ok(())
                     }
-                    None => left_out += 1,
-                }
+                };
                 at.done += 1;
-                progress(&at)
-            })
-            .with_context(|| &shown)?;
+                if let Err(e) = step.and_then(|()| progress(&at)) {
+                    outside = Some(e);
+                    return Err(Error::internal("region build", "stopped"));
+                }
+                Ok(())
+            });
+            if let Some(e) = outside {
+                return Err(e);
+            }
+            cut.with_context(|| &shown)?;
         }
     }
     if at.written == 0 {

@@ -27,6 +27,24 @@ use crate::pipeline::localize::{LocateOptions, Observer, Progress};
 use crate::region::bundle::{Bundle, BundleLimits, TileEntry};
 use sources::{BlobSource, HttpRangeSource};
 
+/// Installs a panic hook that writes the panic's message to the worker's
+/// console before the trap (`unreachable`) ends the call: a bug then names
+/// its place instead of leaving "unreachable".
+#[wasm_bindgen(start)]
+pub fn start() {
+    std::panic::set_hook(Box::new(|info| {
+        let text = JsValue::from_str(&format!("skyloc panicked: {info}"));
+        let console = Reflect::get(&js_sys::global(), &JsValue::from_str("console"));
+        let error =
+            console.as_ref().ok().and_then(|c| Reflect::get(c, &JsValue::from_str("error")).ok());
+        if let (Ok(c), Some(f)) =
+            (console.as_ref(), error.and_then(|f| f.dyn_into::<Function>().ok()))
+        {
+            let _ = f.call1(c, &text);
+        }
+    }));
+}
+
 /// Id of the bundle the constructors open (and make active).
 pub const DEFAULT_BUNDLE_ID: &str = "default";
 

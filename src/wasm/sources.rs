@@ -217,16 +217,22 @@ fn io_error(e: JsValue) -> std::io::Error {
 }
 
 impl std::io::Write for SyncHandleSink {
+    /// Writes all of `buf` or fails: a short (or impossible) count from the
+    /// browser means it refused the rest, as Chromium does when the origin's
+    /// quota is reached instead of throwing `QuotaExceededError`.
     fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
         let opts = web_sys::FileSystemReadWriteOptions::new();
         opts.set_at(self.pos as f64);
         let n = self.handle.write_with_u8_array_and_options(buf, &opts).map_err(io_error)?;
-        let n = n as usize;
-        if n == 0 && !buf.is_empty() {
-            return Err(std::io::Error::other("the browser's storage accepted no byte"));
+        if n != buf.len() as f64 {
+            return Err(std::io::Error::other(format!(
+                "the browser's storage is full (it took {n} of {} bytes): delete a stored \
+                 region or free disk space, then build again",
+                buf.len()
+            )));
         }
-        self.pos += n as u64;
-        Ok(n)
+        self.pos += buf.len() as u64;
+        Ok(buf.len())
     }
 
     fn flush(&mut self) -> std::io::Result<()> {

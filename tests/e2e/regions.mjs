@@ -16,7 +16,7 @@ const MAX_NATIVE_GAP_M = 0.5;
 export async function regionChecks(h) {
   const { context, page, rec } = await h.openPage(h.browser, h.origin);
   try {
-    await steps(h, page, context);
+    await steps(h, page, rec);
   } catch (e) {
     h.check('the regions test ran to the end', false, String(e.message || e).split('\n')[0]);
     console.log(`console (last 20):\n    ${rec.console.slice(-20).join('\n    ')}`);
@@ -32,7 +32,7 @@ async function waitActive(page, h, pred, arg) {
   await page.waitForFunction(pred, arg, { timeout: h.timeoutMs });
 }
 
-async function steps(h, page) {
+async function steps(h, page, rec) {
   await page.goto(`${h.origin}/`, { waitUntil: 'load' });
   const ready = await h.waitReady(page);
   if (!h.check('regions: the page starts with no stored region', ready.worker === 'ready' && (await stored(page)).length === 0, ready.text)) return;
@@ -82,15 +82,30 @@ async function steps(h, page) {
   const noGeo = await regionNote(page);
   h.check('regions: an image without a georeference is refused with what was looked for', /no georeferenced image found/.test(noGeo) && (await stored(page)).length === 1, noGeo);
 
-  // 4. a full storage: the plan says so before building; nothing stored is lost.
+  // 4. a full storage (Chromium's quota for this origin lowered by CDP; `estimate()` does not
+  // show it, so the build starts and its first write is refused): a message, nothing lost.
   const cdp = await page.context().newCDPSession(page);
+  const files = () => page.evaluate(async () => {
+    const out = [];
+    const dir = await (await navigator.storage.getDirectory()).getDirectoryHandle('regions');
+    for await (const [name] of dir.entries()) out.push(name);
+    return out.sort();
+  });
+  const before = await files();
   const usage = await page.evaluate(async () => (await navigator.storage.estimate()).usage);
   await cdp.send('Storage.overrideQuotaForOrigin', { origin: h.origin, quotaSize: usage + 4096 });
+  await page.evaluate(() => {
+    document.getElementById('region-note').dataset.kind = '';
+  });
   await page.setInputFiles('#region-file', tif);
   await page.waitForSelector('#region-plan:not([hidden])', { timeout: h.timeoutMs });
-  const full = await page.evaluate(() => ({ text: document.getElementById('region-plan-text').innerText, disabled: document.getElementById('region-build').disabled }));
-  h.check('regions: a build that does not fit the storage is stopped before it starts', full.disabled && /does not fit/.test(full.text) && (await stored(page)).length === 1, full.text.replace(/\n/g, ' '));
-  await page.click('#region-cancel-plan');
+  await page.click('#region-build');
+  await page.waitForFunction(() => document.getElementById('region-note').dataset.kind === 'error', null, { timeout: h.timeoutMs });
+  const fullNote = await regionNote(page);
+  await page.waitForTimeout(500);
+  const afterFull = await files();
+  const fullOk = h.check('regions: a full storage stops a build with a message and loses nothing stored', /storage is full/.test(fullNote) && (await stored(page)).length === 1 && afterFull.join() === before.join(), `${fullNote} — files before ${before.join(', ')}, after ${afterFull.join(', ')}`);
+  if (!fullOk) console.log(`console (last 10):\n    ${rec.console.slice(-10).join('\n    ')}`);
   await cdp.send('Storage.overrideQuotaForOrigin', { origin: h.origin });
 
   // 5. a bundle made by the CLI gives the CLI's fix (the built region switched off: one region).

@@ -7,7 +7,8 @@
 //   node tests/e2e/run.mjs --bench-ort N bench.html: tract (WASM) vs onnxruntime-web, same ONNX, N runs
 //   options: --mock (page ?mock=1 with the test double ./mock-localizer.js; needs a
 //            SKYLOC_WEB_MOCK=1 build), --photo NAME, --headed,
-//            --dist DIR, --chromium PATH,
+//            --dist DIR, --chromium PATH, --cli-bundle B --cli-fix J (a Brighton bundle made by
+//            `skyloc bundle` and `skyloc locate --json` of DJI_0033 against it: the Regions checks),
 //            --flight (also run the flight test with the real engine: 12 photos + a folder; the
 //            mock runs it always, with a 200-job memory check), --flight-only (only that test)
 // Environment:
@@ -22,6 +23,7 @@ import zlib from 'node:zlib';
 import { fileURLToPath } from 'node:url';
 import { chromium } from 'playwright-core';
 import { startServer } from '../../scripts/web-serve.mjs';
+import { regionChecks } from './regions.mjs';
 
 const REPO = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '..', '..');
 /** A localized fix must be this close to the photo's EXIF GNSS position (metres; issue 5). */
@@ -45,8 +47,11 @@ function parseArgs(argv) {
     else if (k === '--mock') a.mock = true;
     else if (k === '--flight') a.flight = true;
     else if (k === '--flight-only') a.flightOnly = true;
+    else if (k === '--regions-only') a.regionsOnly = true;
     else if (k === '--photo') a.photo = argv[++i];
     else if (k === '--lens-photo') a.lensPhoto = argv[++i];
+    else if (k === '--cli-bundle') a.cliBundle = argv[++i];
+    else if (k === '--cli-fix') a.cliFix = argv[++i];
     else if (k === '--headed') a.headed = true;
     else if (k === '--dist') a.dist = path.resolve(argv[++i]);
     else if (k === '--chromium') a.chromium = argv[++i];
@@ -1010,8 +1015,15 @@ async function main() {
     else if (args.bench) await bench(browser, origin, args.bench);
     else {
       await unitChecks();
-      if (!args.flightOnly) await e2e(browser, origin);
+      if (!args.flightOnly && !args.regionsOnly) await e2e(browser, origin);
       if (args.mock || args.flight || args.flightOnly) await flightE2E(browser, origin);
+      if (!args.mock && !args.flightOnly) {
+        await regionChecks({
+          browser, origin, openPage, waitReady, waitFix, nextJobId, dropFiles, photo, check, note, haversineM,
+          gt: groundTruth(), brighton: BRIGHTON, maxFixErrorM: MAX_FIX_ERROR_M, timeoutMs: TIMEOUT_MS,
+          cliBundle: args.cliBundle, cliFix: args.cliFix,
+        });
+      }
     }
   } finally {
     await browser.close();

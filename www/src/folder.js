@@ -1,5 +1,5 @@
-// What a drop holds, as photos: plain files as they are, and the JPEG/PNG files inside dropped
-// folders (recursively; via DataTransferItem.webkitGetAsEntry, which Chromium, Firefox and Safari
+// What a drop holds, as photos (or, with another `accept`, as any files: a region's imagery):
+// plain files as they are, and the JPEG/PNG files inside dropped folders (recursively; via DataTransferItem.webkitGetAsEntry, which Chromium, Firefox and Safari
 // have). No DOM globals: the end-to-end test runs `walkEntries` in Node on fake entries.
 //
 // Items are {file: File, path: string}: `path` is the name relative to the dropped folder's parent
@@ -31,7 +31,7 @@ const fileOf = (entry) => new Promise((resolve, reject) => entry.file(resolve, r
  * Walks FileSystemEntry objects (files and directories, recursively). Returns
  * {items, skipped}: the photos as items in path order, and how many other files were left out.
  */
-export async function walkEntries(entries) {
+export async function walkEntries(entries, accept = isPhoto) {
   const items = [];
   let skipped = 0;
   const visit = async (entry) => {
@@ -45,7 +45,7 @@ export async function walkEntries(entries) {
     } else if (entry.isFile) {
       const path = (entry.fullPath || entry.name).replace(/^\/+/, '');
       if (isHidden(path)) return;
-      if (!isPhoto(path)) {
+      if (!accept(path)) {
         skipped++;
         return;
       }
@@ -68,7 +68,7 @@ export async function walkEntries(entries) {
  * drop holds no folder — so plain files are queued within the drop event, as before — and a
  * promise of it otherwise.
  */
-export function dropItems(dt) {
+export function dropItems(dt, accept = isPhoto) {
   const list = [...(dt.items || [])].filter((it) => it.kind === 'file');
   const entries = list.map((it) => (typeof it.webkitGetAsEntry === 'function' ? it.webkitGetAsEntry() : null));
   const dirs = entries.filter((e) => e && e.isDirectory);
@@ -77,7 +77,7 @@ export function dropItems(dt) {
     return { items: files.map((f) => ({ file: f, path: f.name })), skipped: 0, folders: 0 };
   }
   const plain = list.map((it, k) => (entries[k] && entries[k].isDirectory ? null : it.getAsFile())).filter(Boolean);
-  return walkEntries(dirs).then(({ items, skipped }) => ({
+  return walkEntries(dirs, accept).then(({ items, skipped }) => ({
     items: [...plain.map((f) => ({ file: f, path: f.name })), ...items],
     skipped,
     folders: dirs.length,
@@ -85,12 +85,12 @@ export function dropItems(dt) {
 }
 
 /** The photos of a folder chosen with `<input webkitdirectory>` (files carry webkitRelativePath). */
-export function folderInputItems(files) {
+export function folderInputItems(files, accept = isPhoto) {
   const items = [];
   let skipped = 0;
   for (const f of files) {
     const path = f.webkitRelativePath || f.name;
-    if (isPhoto(path, f.type)) items.push({ file: f, path });
+    if (accept(path, f.type)) items.push({ file: f, path });
     else if (!isHidden(path)) skipped++;
   }
   items.sort(byPath);

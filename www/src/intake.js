@@ -4,7 +4,8 @@
 // says what a folder gave.
 
 import { $ } from './dom.js';
-import { dropItems, folderInputItems } from './folder.js';
+import { dropItems, folderInputItems, isHidden, isPhoto } from './folder.js';
+import { isRegionDrop, openRegionItems } from './regions.js';
 
 // The take-off switch is remembered on this device (localStorage, never sent anywhere), so a
 // field session flown from a hill keeps it across reloads; the box shows its state. Where storage
@@ -63,11 +64,18 @@ export function initIntake(addFiles) {
   const onDrop = (e) => {
     e.preventDefault();
     if (!e.dataTransfer) return;
+    // A bundle, a GeoTIFF or a georeference file makes the whole drop a region (Regions panel).
     const take = ({ items, skipped, folders }) => {
-      if (folders) noteFolder(items.length, skipped, folders);
-      if (items.length) addFiles(items);
+      if (isRegionDrop(items.map((i) => i.path))) {
+        openRegionItems(items.filter((i) => !isHidden(i.path)));
+        return;
+      }
+      const photos = items.filter((i) => !folders || isPhoto(i.path, i.file.type));
+      const left = skipped + items.length - photos.length;
+      if (folders) noteFolder(photos.length, left, folders);
+      if (photos.length) addFiles(photos);
     };
-    const got = dropItems(e.dataTransfer);
+    const got = dropItems(e.dataTransfer, (p) => !isHidden(p));
     if (got instanceof Promise) got.then(take);
     else take(got);
   };

@@ -13,7 +13,7 @@
 import { $, el, fmt, mib } from './dom.js';
 import { app } from './state.js';
 import { drawBundle, drawStoredRegions, fitTo } from './map.js';
-import { dropItems, folderInputItems } from './folder.js';
+import { dropItems, folderInputItems, isHidden } from './folder.js';
 import {
   bundleFile, importBundle, isQuotaError, listRegions, newRegionId, openStore, removeRegion, saveRecord, storageEstimate,
 } from './region-store.js';
@@ -201,7 +201,7 @@ function wireInputs() {
     input.value = '';
   });
   folder.addEventListener('change', () => {
-    openRegionItems(folderInputItems([...folder.files], () => true).items);
+    openRegionItems(folderInputItems([...folder.files], (p) => !isHidden(p)).items);
     folder.value = '';
   });
   for (const ev of ['dragenter', 'dragover']) {
@@ -215,7 +215,7 @@ function wireInputs() {
     e.preventDefault();
     e.stopPropagation();
     drop.classList.remove('over');
-    const got = dropItems(e.dataTransfer, () => true);
+    const got = dropItems(e.dataTransfer, (p) => !isHidden(p));
     Promise.resolve(got).then((g) => openRegionItems(g.items));
   });
 }
