@@ -6,7 +6,8 @@
 #   3. wasm-bindgen-test in headless Debian Chromium (native vs wasm parity)
 #   4. Python oracle tests: OpenCV / pyproj against our answers on the same inputs
 #   5. the browser demo end to end (scripts/web-test.sh): page build (WASM + default bundle),
-#      Playwright driving headless Chromium, real photo, bad files, a photo to dewarp, no
+#      Playwright driving headless Chromium, real photo, bad files, a photo to dewarp, a whole
+#      flight with its exports, a region built and opened in the page, no
 #      off-origin request
 # Every wasm32 artifact comes from one compilation (profile `web`, flags in .cargo/config.toml):
 # the browser tests build the library, and the page reuses it.
@@ -52,6 +53,6 @@ SKYLOC="$CARGO_TARGET_DIR/debug/skyloc"
   --out "$LENS_DIR/brighton-cli.skyb" --json > /dev/null
 "$SKYLOC" locate "$SKYLOC_DATA/brighton-beach/images/DJI_0033.JPG" --bundle "$LENS_DIR/brighton-cli.skyb" \
   --json > "$LENS_DIR/brighton-cli-fix.json"
-bash scripts/web-test.sh --lens-photo "$LENS_DIR/DJI_0033-barrel.jpg" \
+bash scripts/web-test.sh --flight --lens-photo "$LENS_DIR/DJI_0033-barrel.jpg" \
   --cli-bundle "$LENS_DIR/brighton-cli.skyb" --cli-fix "$LENS_DIR/brighton-cli-fix.json"
 step "all suites passed in $((SECONDS / 60)) min $((SECONDS % 60)) s"

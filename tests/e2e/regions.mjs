@@ -99,6 +99,9 @@ async function steps(h, page, rec) {
   });
   await page.setInputFiles('#region-file', tif);
   await page.waitForSelector('#region-plan:not([hidden])', { timeout: h.timeoutMs });
+  // A photo with its recorded altitude has run on this page: its footprint chose the side.
+  const planFromPhoto = await page.evaluate(() => document.getElementById('region-plan-text').innerText);
+  h.check('regions: after a photo, the tile side comes from its footprint (40 m for a 40 m flight)', /tiles of 40 m \(from 1 photo/.test(planFromPhoto) && /Up to 25 tiles/.test(planFromPhoto), planFromPhoto.replace(/\n/g, ' '));
   await page.click('#region-build');
   await page.waitForFunction(() => document.getElementById('region-note').dataset.kind === 'error', null, { timeout: h.timeoutMs });
   const fullNote = await regionNote(page);
