@@ -122,6 +122,9 @@ struct TileInfo {
     corners: Vec<[f64; 2]>,
     centre: [f64; 2],
     image_mime: String,
+    /// The tile's size in pixels (its map image may be smaller).
+    width_px: u32,
+    height_px: u32,
 }
 
 #[derive(Serialize)]
@@ -364,7 +367,7 @@ impl Localizer {
 
     /// The active tiles that have a place on the map: id, bundle, name,
     /// region, corners `[lat, lon]` (TL, TR, BR, BL of the image), centre,
-    /// image MIME type. Tiles of a local metric frame (no latitude/longitude)
+    /// image MIME type, size in pixels. Tiles of a local metric frame (no latitude/longitude)
     /// are left out. Ids are those of a report's tiles.
     pub fn tiles(&self) -> Result<JsValue, JsError> {
         let Some(inner) = &self.inner else { return to_js(&Vec::<TileInfo>::new()) };
@@ -384,6 +387,8 @@ impl Localizer {
                 corners: corners.iter().map(|p| [p.lat_deg, p.lon_deg]).collect(),
                 centre: [c.lat_deg, c.lon_deg],
                 image_mime: t.image_mime.clone(),
+                width_px: g.width,
+                height_px: g.height,
             });
         }
         to_js(&out)

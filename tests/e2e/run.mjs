@@ -5,6 +5,7 @@
 //   node tests/e2e/run.mjs              the e2e test (exit code 0 = pass)
 //   node tests/e2e/run.mjs --bench N    benchmark: N timed runs of one photo, cold starts, sizes
 //   node tests/e2e/run.mjs --bench-ort N bench.html: tract (WASM) vs onnxruntime-web, same ONNX, N runs
+//   node tests/e2e/run.mjs --bench-build N  a region built in the page vs `skyloc bundle`, N runs each
 //   options: --mock (page ?mock=1 with the test double ./mock-localizer.js; needs a
 //            SKYLOC_WEB_MOCK=1 build), --photo NAME, --headed,
 //            --dist DIR, --chromium PATH, --cli-bundle B --cli-fix J (a Brighton bundle made by
@@ -24,6 +25,7 @@ import { fileURLToPath } from 'node:url';
 import { chromium } from 'playwright-core';
 import { startServer } from '../../scripts/web-serve.mjs';
 import { regionChecks } from './regions.mjs';
+import { benchBuild } from './bench-build.mjs';
 
 const REPO = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '..', '..');
 /** A localized fix must be this close to the photo's EXIF GNSS position (metres; issue 5). */
@@ -44,6 +46,7 @@ function parseArgs(argv) {
     const k = argv[i];
     if (k === '--bench') a.bench = Number(argv[++i] || 5);
     else if (k === '--bench-ort') a.benchOrt = Number(argv[++i] || 10);
+    else if (k === '--bench-build') a.benchBuild = Number(argv[++i] || 3);
     else if (k === '--mock') a.mock = true;
     else if (k === '--flight') a.flight = true;
     else if (k === '--flight-only') a.flightOnly = true;
@@ -1012,6 +1015,7 @@ async function main() {
   const browser = await launch();
   try {
     if (args.benchOrt) await benchOrt(browser, origin, args.benchOrt);
+    else if (args.benchBuild) await benchBuild({ browser, origin, openPage, waitReady, brighton: BRIGHTON, repo: REPO, out: OUT, timeoutMs: TIMEOUT_MS }, args.benchBuild);
     else if (args.bench) await bench(browser, origin, args.bench);
     else {
       await unitChecks();
@@ -1029,7 +1033,7 @@ async function main() {
     await browser.close();
     server.close();
   }
-  if (!args.bench && !args.benchOrt) {
+  if (!args.bench && !args.benchOrt && !args.benchBuild) {
     const failed = results.filter((r) => !r.ok);
     console.log(`\n${results.length - failed.length}/${results.length} checks passed${failed.length ? `; FAILED: ${failed.map((f) => f.name).join('; ')}` : ''}`);
     process.exit(failed.length ? 1 : 0);

@@ -46,7 +46,7 @@ pub use photo::{
 pub use places::{horizontal_distance_m, DUPLICATE_RADIUS_CELLS, POOL_RADIUS_M};
 pub use report::{
     GlobalHit, LocateReport, LocateStatus, PhotoGps, PlaceReport, RivalReport, StageTimings,
-    TopCandidate, ViewReport,
+    TileMatches, TopCandidate, ViewReport, MAX_REPORTED_MATCHES,
 };
 pub use trust::{
     plausible_heights_m, HEADING_PRIOR_TOLERANCE_DEG, MAX_HEIGHT_DISAGREEMENT,

@@ -54,6 +54,24 @@ pub struct TopCandidate {
     pub rotation_deg: f64,
 }
 
+/// Most matches [`LocateReport::best_tile_matches`] lists.
+pub const MAX_REPORTED_MATCHES: usize = 500;
+
+/// The RANSAC inliers between the photo and its best reranked tile, for the
+/// user to judge the match by eye.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct TileMatches {
+    /// Tile id in the bundle.
+    pub tile_id: usize,
+    /// Tile name.
+    pub name: String,
+    /// `[photo x, photo y, tile x, tile y]`: the photo's upright pixels
+    /// (EXIF orientation applied) and the tile image's own pixels (crate
+    /// pixel convention), in ascending photo keypoint order; at most
+    /// [`MAX_REPORTED_MATCHES`] (the first ones).
+    pub pairs: Vec<[f64; 4]>,
+}
+
 /// The pooled pose of one place among the reranked top-N (tiles within
 /// [`super::POOL_RADIUS_M`] of the place's best-ranked supported tile).
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -191,6 +209,8 @@ pub struct LocateReport {
     pub approximate: Option<[f64; 2]>,
     /// Reranked top-N.
     pub top5: Vec<TopCandidate>,
+    /// The inlier matches of the reranked top-1 tile; `None` when it has none.
+    pub best_tile_matches: Option<TileMatches>,
     /// The pooled pose of each place among the top-N, in rank order.
     pub places: Vec<PlaceReport>,
     /// The reranked tile with the most RANSAC inliers that mostly disagree

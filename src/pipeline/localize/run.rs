@@ -26,7 +26,7 @@ use super::photo::{is_nadir, relative_altitude_m, yaw_deg, PhotoGeometry};
 use super::places::{horizontal_distance_m, DUPLICATE_RADIUS_CELLS};
 use super::report::{
     GlobalHit, LocateReport, LocateStatus, PhotoGps, PlaceReport, RivalReport, StageTimings,
-    TopCandidate, ViewReport,
+    TileMatches, TopCandidate, ViewReport, MAX_REPORTED_MATCHES,
 };
 use super::trust::HEADING_PRIOR_TOLERANCE_DEG;
 use super::trust::{check_confirmation, check_heading, check_height, plausible_heights_m};
@@ -537,6 +537,7 @@ impl<'a> ViewsRun<'a> {
             footprint: fix.footprint_latlon.clone().filter(|_| localized),
             approximate,
             top5: self.top_candidates(&reranked.ranked),
+            best_tile_matches: self.best_tile_matches(&reranked.ranked),
             places,
             rival,
             confirming_tiles,
@@ -575,6 +576,18 @@ impl<'a> ViewsRun<'a> {
                 rotation_deg: *rot,
             })
             .collect()
+    }
+
+    /// The RANSAC inliers of the reranked top-1 tile, when it has any.
+    fn best_tile_matches(&self, ranked: &[(RankedCandidate, f64)]) -> Option<TileMatches> {
+        let (c, _) = ranked.first().filter(|(c, _)| !c.inliers.is_empty())?;
+        let pairs = c
+            .inliers
+            .iter()
+            .take(MAX_REPORTED_MATCHES)
+            .map(|p| [p.query_px[0], p.query_px[1], p.tile_px[0], p.tile_px[1]])
+            .collect();
+        Some(TileMatches { tile_id: c.tile, name: self.loc.tile_name(c.tile), pairs })
     }
 
     /// The views of the view sets `sets` this run used.
