@@ -151,6 +151,14 @@ fn main() {
         )
     };
     let (one_ms, six_ms) = (search(&one), search(&six));
+    let baseline = |views: &[Vec<f32>]| {
+        median(
+            (0..runs)
+                .map(|_| time_ms(|| drop(scalar_top_k(views, bundle.globals(), dim))))
+                .collect(),
+        )
+    };
+    let (one_base, six_base) = (baseline(&one), baseline(&six));
 
     let ids: Vec<usize> = top_k(&six, bundle.globals(), dim, CANDIDATES)
         .expect("top-k")
@@ -167,6 +175,30 @@ fn main() {
     println!(
         "global top-{CANDIDATES}: {one_ms:.1} ms for 1 view, {six_ms:.1} ms for 6 views (medians)"
     );
+    println!(
+        "  in-order scalar sums + full sort, same run: {one_base:.1} ms / {six_base:.1} ms (ratio {:.2} / {:.2})",
+        one_base / one_ms,
+        six_base / six_ms
+    );
     println!("features of {CANDIDATES} candidates: {cold_ms:.1} ms cold, {warm_ms:.2} ms cached (median)");
     let _ = std::fs::remove_file(&path);
+}
+
+/// The search as a plain loop would write it, for the ratio: each squared
+/// distance summed in element order (one dependent chain of additions), every
+/// tile sorted. Returns the `CANDIDATES` nearest tile ids.
+fn scalar_top_k(views: &[Vec<f32>], tiles: &[f32], dim: usize) -> Vec<usize> {
+    let mut all: Vec<(f32, usize)> = tiles
+        .chunks_exact(dim)
+        .enumerate()
+        .map(|(t, row)| {
+            let d = views
+                .iter()
+                .map(|q| q.iter().zip(row).map(|(a, b)| (a - b) * (a - b)).sum::<f32>())
+                .fold(f32::INFINITY, f32::min);
+            (d, t)
+        })
+        .collect();
+    all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    all.into_iter().take(CANDIDATES).map(|(_, t)| t).collect()
 }

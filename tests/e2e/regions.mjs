@@ -68,6 +68,24 @@ async function steps(h, page, rec) {
   const err = fix.report && Number.isFinite(fix.report.lat) ? h.haversineM({ lat: fix.report.lat, lon: fix.report.lon }, g) : NaN;
   h.check(`regions: ${p.name} is localized against the built region within ${h.maxFixErrorM} m`, fix.status === 'localized' && err <= h.maxFixErrorM, `${fix.status}, ${err.toFixed(2)} m`);
 
+  // 2b. a folder with an aero-vloc map_metadata.txt and its images, cut at a side typed in the
+  // plan (250 m: the plan is made again, then built): two regions active at once.
+  await page.setInputFiles('#region-folder', path.join(path.dirname(h.brighton), 'aero-vloc-sample', 'map'));
+  await page.waitForSelector('#region-plan:not([hidden])', { timeout: h.timeoutMs });
+  await page.fill('#region-sides', '250');
+  await page.click('#region-build');
+  await page.waitForFunction(() => /tiles of 250 m/.test(document.getElementById('region-plan-text').innerText), null, { timeout: h.timeoutMs });
+  const replanned = await page.evaluate(() => document.getElementById('region-plan-text').innerText);
+  await page.click('#region-build');
+  await page.waitForFunction(() => (window.__skyloc.storedRegions || []).length === 2, null, { timeout: h.timeoutMs });
+  await page.waitForFunction(() => window.__skyloc.tiles.size > 30, null, { timeout: h.timeoutMs });
+  const two = await page.evaluate(() => ({ tiles: window.__skyloc.tiles.size, regions: window.__skyloc.storedRegions.map((r) => `${r.name}:${r.tiles}:${r.active}`) }));
+  const aero = (await stored(page)).find((r) => r.id !== after[0].id);
+  h.check('regions: a map_metadata.txt folder builds at a typed side, and both regions are searched', /tiles of 250 m/.test(replanned) && aero && aero.active && two.tiles === 30 + aero.tiles, `${two.regions.join(', ')}; ${two.tiles} active tiles`);
+  page.once('dialog', (d) => d.accept());
+  await page.click(`li[data-id="${aero.id}"] button[aria-label^="Delete"]`);
+  await page.waitForFunction(() => (window.__skyloc.storedRegions || []).length === 1 && window.__skyloc.tiles.size === 30, null, { timeout: h.timeoutMs });
+
   // 3. bad files: a message each, the stored region kept.
   const junk = { name: 'junk.skyb', mimeType: 'application/octet-stream', buffer: Buffer.from('not a bundle at all, just some bytes'.repeat(10)) };
   await page.setInputFiles('#region-file', junk);
