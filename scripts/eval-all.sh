@@ -66,7 +66,7 @@ OL="$DATA/ortholoc-demo"
 for which in DOP xDOP; do
   T="$(mktemp -d)"
   ln -s "$OL/reference/urban_residential_$which.tif" "$T/"
-  "$S" bundle "$T" --crs "$T=LOCAL" --model models/skyloc.onnx --out "$OUT/../ol.skyb" --max-keypoints 512 > /dev/null
+  "$S" bundle "$T" --crs "$T=LOCAL" --model models/skyloc.onnx --out "$OUT/../ol.skyb" --tile-side-m 100 --max-keypoints 512 > /dev/null
   "$S" locate "$OL/query/urban_residential.jpg" --bundle "$OUT/../ol.skyb" --intrinsics "$OL/gt/urban_residential_intrinsics.json" \
     --pose-gt "$OL/gt/urban_residential_extrinsics.json" --json > "$OUT/ortholoc_only_$which.json"
   rm -rf "$T" "$OUT/../ol.skyb"
@@ -79,6 +79,13 @@ for side in 30 40 50 60 80 100; do
   "$S" eval --queries "$BR" --bundle "$OUT/side.skyb" --json > "$OUT/side_${side}m.json"
   "$S" eval --queries "$BR" --bundle "$OUT/side.skyb" --centre-crop-only --json > "$OUT/side_${side}m_centre.json"
 done
+# The automatic side (the CLI's default): from the photos' footprints, and without photos.
+"$S" bundle "$DATA/brighton-beach/reference" --model models/skyloc.onnx --out "$OUT/side.skyb" \
+  --photos "$DATA/brighton-beach/images" --max-keypoints 512 > /dev/null
+"$S" eval --queries "$BR" --bundle "$OUT/side.skyb" --json > "$OUT/side_auto_photos.json"
+"$S" bundle "$DATA/brighton-beach/reference" --model models/skyloc.onnx --out "$OUT/side.skyb" \
+  --tile-side-m auto --max-keypoints 512 > /dev/null
+"$S" eval --queries "$BR" --bundle "$OUT/side.skyb" --json > "$OUT/side_auto_default.json"
 rm -f "$OUT/side.skyb"
 python3 scripts/eval_report.py "$OUT" > docs/results.md
 echo "wrote docs/results.md"

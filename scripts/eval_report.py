@@ -164,6 +164,11 @@ if br:
             r = load(f"side_{side}m{suffix}.json")
             if r:
                 rows.append(summary_row(f"{side} m tiles, {how}", r))
+    for name, label in [("side_auto_photos", "`--tile-side-m auto --photos` (40 m from the footprints)"),
+                        ("side_auto_default", "`--tile-side-m auto` without photos (40, 100 and 250 m)")]:
+        r = load(f"{name}.json")
+        if r:
+            rows.append(summary_row(label, r))
     if rows:
         out += ["## The tile side (Brighton-only bundles; chosen on these 12 photos, so optimistic)", "", HEAD] + rows + [""]
 def top5_text(r):
