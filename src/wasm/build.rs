@@ -160,12 +160,16 @@ impl Positioned for std::io::Cursor<Vec<u8>> {
 
 #[wasm_bindgen]
 impl Localizer {
-    /// The tile sides for the photos `photos` (an array of `File`s): the
-    /// short side of their ground footprint ([`crate::region::tile_side`]),
-    /// else several sides. Returns `{sides_m, basis, photos?, offered}`.
+    /// The tile sides for the photos `photos` (an array of `File`s, read
+    /// for their metadata) and for photos already located whose footprints'
+    /// short sides were `known_m` (metres; a report's `photo_gsd_m` × its
+    /// photo's shorter side): the short side of their ground footprint
+    /// ([`crate::region::tile_side`]), else several sides. Returns
+    /// `{sides_m, basis, photos?, offered}`.
     #[wasm_bindgen(js_name = autoTileSides)]
-    pub fn auto_tile_sides(&self, photos: &Array) -> Result<JsValue, JsError> {
-        let mut short = Vec::new();
+    pub fn auto_tile_sides(&self, photos: &Array, known_m: Vec<f64>) -> Result<JsValue, JsError> {
+        let offered = photos.length() as usize + known_m.len();
+        let mut short = known_m;
         for p in photos.iter() {
             let Ok(blob) = p.dyn_into::<web_sys::Blob>() else { continue };
             if blob.size() > MAX_PHOTO_BYTES {
@@ -181,7 +185,7 @@ impl Localizer {
                 short.push(s);
             }
         }
-        to_js(&auto_sides(&short, photos.length() as usize))
+        to_js(&auto_sides(&short, offered))
     }
 
     /// What building the files `files` (named `names`: relative paths in the

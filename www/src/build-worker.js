@@ -5,8 +5,9 @@
 //
 // Messages in:
 //   {type:'init', base, wasm: WebAssembly.Module, model: ArrayBuffer}
-//   {type:'plan', names, files, options, photos}   options: {name, sides_m?, crs?, max_keypoints?};
-//                                                  photos: Files whose footprints choose the side
+//   {type:'plan', names, files, options, photos, footprints}   options: {name, sides_m?, crs?,
+//                                                  max_keypoints?}; photos: Files, footprints: short
+//                                                  sides (m) of located photos: they choose the side
 //   {type:'build', names, files, options, id}      writes regions/<id>.skyb (OPFS) …
 //   {type:'build', names, files, options, memory: true}   … or returns the bytes
 // Messages out:
@@ -35,11 +36,11 @@ async function init({ base, wasm, model }) {
   post({ type: 'ready', tile_ms: localizer.tileCostMs() });
 }
 
-function plan({ names, files, options, photos }) {
+function plan({ names, files, options, photos, footprints }) {
   let sides = null;
   const opts = { ...options };
   if (!opts.sides_m) {
-    sides = plainOf(localizer.autoTileSides(photos || []));
+    sides = plainOf(localizer.autoTileSides(photos || [], Float64Array.from(footprints || [])));
     opts.sides_m = sides.sides_m;
   }
   const p = plainOf(localizer.planRegion(names, files, opts));

@@ -125,6 +125,7 @@ function onWorkerMessage(w, m) {
         const job = app.current;
         app.current = null;
         job.tiles = app.tiles;
+        job.footprintM = footprintOf(m.report);
         finishJob(job, { report: m.report, wall_ms: m.wall_ms });
       }
       pump();
@@ -155,6 +156,13 @@ function onWorkerMessage(w, m) {
     default:
       break;
   }
+}
+
+/** The short side of a located photo's ground footprint (m), from its scale prior; or null. */
+function footprintOf(r) {
+  const c = r && r.camera;
+  const m = r && c ? r.photo_gsd_m * Math.min(c.width, c.height) : NaN;
+  return Number.isFinite(m) && m > 0 ? m : null;
 }
 
 /** Stops the running photo: the worker is terminated (synchronous WASM cannot be interrupted) and a fresh one started. */

@@ -269,9 +269,14 @@ async function openBundle(file, path) {
 
 // ---- build ---------------------------------------------------------------------------------
 
-/** The photos queued or localized on this page: their footprints choose the tile side. */
+/** Photos still queued (their files are read for their metadata) and the footprints of those
+ * already located (`job.footprintM`, from their reports): they choose the tile side. */
 function photoFiles() {
   return app.jobs.map((j) => j.file).filter((f) => f && /\.(jpe?g)$/i.test(f.name || '')).slice(0, 200);
+}
+
+function photoFootprints() {
+  return app.jobs.map((j) => j.footprintM).filter((m) => Number.isFinite(m) && m > 0);
 }
 
 function startBuildWorker() {
@@ -301,7 +306,7 @@ function endBuild() {
   $('region-progress').hidden = true;
 }
 
-async function planBuild(items, sidesText) {
+async function planBuild(items) {
   endBuild();
   // One dropped folder: names relative to it (as `skyloc bundle FOLDER` sees them).
   const top = items[0].path.includes('/') ? items[0].path.split('/')[0] : null;
@@ -327,15 +332,13 @@ async function planBuild(items, sidesText) {
     return;
   }
   const options = { name };
-  const sides = parseSides(sidesText);
-  if (sides) options.sides_m = sides;
   w.onmessage = (e) => onBuildMessage(e.data);
   w.onerror = (e) => {
     e.preventDefault();
     note(`The region build stopped: ${e.message || 'the worker died'}. Nothing stored was changed.`, 'error');
     abortBuild();
   };
-  w.postMessage({ type: 'plan', names, files, options, photos: photoFiles() });
+  w.postMessage({ type: 'plan', names, files, options, photos: photoFiles(), footprints: photoFootprints() });
 }
 
 function parseSides(text) {
@@ -400,7 +403,7 @@ function startBuild() {
   const sides = parseSides($('region-sides').value);
   if (sides && sides.join() !== b.options.sides_m.join()) {
     // New sides: plan again (tile count, storage and time change), then build.
-    b.w.postMessage({ type: 'plan', names: b.names, files: b.files, options: { ...b.options, name, sides_m: sides }, photos: [] });
+    b.w.postMessage({ type: 'plan', names: b.names, files: b.files, options: { ...b.options, name, sides_m: sides }, photos: [], footprints: [] });
     return;
   }
   b.options = { ...b.options, name };
