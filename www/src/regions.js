@@ -349,7 +349,7 @@ function parseSides(text) {
 
 function sidesWhy(sides) {
   if (!sides) return '';
-  if (sides.basis === 'photos') return ` (from ${sides.photos} photo${sides.photos === 1 ? '' : 's'}’ footprints)`;
+  if (sides.basis === 'photos') return sides.photos === 1 ? ' (from 1 photo’s footprint)' : ` (from ${sides.photos} photos’ footprints)`;
   return ' (no photos with a recorded altitude yet: several sides, for flights from about 30 m to 300 m up)';
 }
 
