@@ -73,10 +73,11 @@ async function pageBuild(h, tif) {
 
 /** One `skyloc bundle` of the same file and sides, timed around the process. */
 function nativeBuild(h, bin, dir) {
-  const out = path.join(dir, 'native.skyb');
+  const out = `${dir}-native.skyb`;
   const t0 = process.hrtime.bigint();
   const r = spawnSync(bin, ['bundle', dir, '--tile-side-m', '40,100,250', '--max-keypoints', '512', '--model', path.join(h.repo, 'models', 'skyloc.onnx'), '--out', out, '--json'], { encoding: 'utf8' });
   const seconds = Number(process.hrtime.bigint() - t0) / 1e9;
-  if (r.status !== 0) throw new Error(`skyloc bundle failed: ${r.stderr}`);
+  fs.rmSync(out, { force: true });
+  if (r.status !== 0) throw new Error(`skyloc bundle failed: ${r.stderr || r.stdout}`);
   return { seconds, tiles: JSON.parse(r.stdout).tiles };
 }
