@@ -73,6 +73,33 @@ fn files_in_memory_build_the_same_bundle_as_the_folder_on_disk() {
 }
 
 #[test]
+fn the_bundle_is_the_same_bytes_whatever_the_thread_count() {
+    let files = brighton_in_memory();
+    let input = [RegionInput {
+        name: "b".into(),
+        files: &files,
+        options: RegionOptions::default(),
+        sides_m: vec![40.0],
+    }];
+    let with = |threads: usize| {
+        let opts = BuildOptions { threads, ..options() };
+        let plan = plan_build(&input, &opts).unwrap();
+        let mut done = Vec::new();
+        let built = build_bundle(&extractor(), &input, &plan, Cursor::new(Vec::new()), &mut |p| {
+            done.push(p.done);
+            Ok(())
+        })
+        .unwrap();
+        (built.sink.into_inner(), done)
+    };
+    let (one, done1) = with(1);
+    let (three, done3) = with(3);
+    assert_eq!(one, three, "1 and 3 threads must write the same bundle");
+    assert_eq!(done1, done3, "progress is reported per tile, in order, either way");
+    assert_eq!(done3, (1..=25).collect::<Vec<_>>());
+}
+
+#[test]
 fn a_geotiff_alone_is_decoded_and_cut_like_its_png_twin() {
     // The page's build decodes TIFF pixels too: the Brighton GeoTIFF holds the PNG's pixels.
     let mut tif = MemoryFiles::new("dropped files");

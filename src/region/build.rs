@@ -59,6 +59,9 @@ pub struct BuildOptions {
     pub max_keypoints: usize,
     /// Largest reference image decoded, pixels.
     pub max_image_pixels: u64,
+    /// Tiles described at once, one thread each (native; the WebAssembly
+    /// build uses one). The bundle is the same bytes whatever the count.
+    pub threads: usize,
 }
 
 impl Default for BuildOptions {
@@ -67,6 +70,7 @@ impl Default for BuildOptions {
             overlap: crate::region::tiling::DEFAULT_TILE_OVERLAP,
             max_keypoints: 512,
             max_image_pixels: MAX_REFERENCE_IMAGE_PIXELS,
+            threads: 1,
         }
     }
 }
@@ -108,6 +112,9 @@ pub struct BuildPlan {
     pub tiling: TilingInfo,
     /// Largest reference image decoded, pixels ([`BuildOptions::max_image_pixels`]).
     pub max_image_pixels: u64,
+    /// Tiles described at once ([`BuildOptions::threads`]).
+    #[serde(skip)]
+    pub threads: usize,
 }
 
 impl BuildPlan {
@@ -186,6 +193,7 @@ pub fn plan_build(regions: &[RegionInput], opts: &BuildOptions) -> Result<BuildP
         skipped,
         tiling: tiling_of(regions, opts),
         max_image_pixels: opts.max_image_pixels,
+        threads: opts.threads,
     })
 }
 
@@ -267,21 +275,22 @@ pub fn build_bundle<W: Write + Seek>(
             // Errors of the output and of `progress` are not the image's: they leave
             // without its name.
             let mut outside: Option<Error> = None;
-            let cut = describe_reference_tiles(extractor, &source, &tiling, &mut |tile| {
-                let step = match tile {
-                    Some(t) => writer.add_tile(&t).map(|_| at.written += 1),
-                    None => {
-                        left_out += 1;
-                        Ok(())
+            let cut =
+                describe_reference_tiles(extractor, &source, &tiling, plan.threads, &mut |tile| {
+                    let step = match tile {
+                        Some(t) => writer.add_tile(&t).map(|_| at.written += 1),
+                        None => {
+                            left_out += 1;
+                            Ok(())
+                        }
+                    };
+                    at.done += 1;
+                    if let Err(e) = step.and_then(|()| progress(&at)) {
+                        outside = Some(e);
+                        return Err(Error::internal("region build", "stopped"));
                     }
-                };
-                at.done += 1;
-                if let Err(e) = step.and_then(|()| progress(&at)) {
-                    outside = Some(e);
-                    return Err(Error::internal("region build", "stopped"));
-                }
-                Ok(())
-            });
+                    Ok(())
+                });
             if let Some(e) = outside {
                 return Err(e);
             }

@@ -251,7 +251,7 @@ pub fn describe_reference_image(
 ) -> Result<Vec<TileInput>> {
     let mut out = Vec::new();
     let source = ReferenceImage { image, nodata, georef, region, stem };
-    describe_reference_tiles(extractor, &source, tiling, &mut |t| {
+    describe_reference_tiles(extractor, &source, tiling, 1, &mut |t| {
         out.extend(t);
         Ok(())
     })?;
@@ -273,10 +273,15 @@ pub struct ReferenceImage<'a> {
     pub stem: &'a str,
 }
 
-/// Describes the tiles of `source` cut per `tiling` one at a time, handing
-/// each planned tile to `emit` as it is done: `Some(record)`, or `None` for a
-/// tile left out for its no-data share ([`MAX_TILE_NODATA_FRACTION`]). An
-/// error from `emit` (a cancel) stops the cut and is returned.
+/// Describes the tiles of `source` cut per `tiling`, handing each planned
+/// tile to `emit` in plan order: `Some(record)`, or `None` for a tile left
+/// out for its no-data share ([`MAX_TILE_NODATA_FRACTION`]). An error from
+/// `emit` (a cancel) stops the cut and is returned.
+///
+/// `threads` tiles are described at once, each on its own thread (native
+/// builds; the WebAssembly build has no threads and describes one at a
+/// time). The network is deterministic, so the records, and their order,
+/// are the same whatever the count.
 ///
 /// Errors: a size mismatch (image, mask, georeference) or an unusable
 /// georeference ([`Error::BadInput`]), network failures, `emit`'s errors.
@@ -284,6 +289,7 @@ pub fn describe_reference_tiles(
     extractor: &Extractor,
     source: &ReferenceImage,
     tiling: &TilingInfo,
+    threads: usize,
     emit: &mut dyn FnMut(Option<TileInput>) -> Result<()>,
 ) -> Result<()> {
     let ReferenceImage { image, nodata, georef, region, stem } = *source;
@@ -296,14 +302,35 @@ pub fn describe_reference_tiles(
         ));
     }
     let gsd = georef.ground_sample_distance_m().with_context(|| format!("{region}/{stem}"))?;
-    for rect in plan_tiles(image.dimensions(), gsd, tiling.tile_side_m, tiling.overlap)? {
-        if nodata.is_some_and(|m| m.fraction_in(&rect) > MAX_TILE_NODATA_FRACTION) {
-            emit(None)?;
-            continue;
+    let rects = plan_tiles(image.dimensions(), gsd, tiling.tile_side_m, tiling.overlap)?;
+    let one = |rect: &TileRect| -> Result<Option<TileInput>> {
+        if nodata.is_some_and(|m| m.fraction_in(rect) > MAX_TILE_NODATA_FRACTION) {
+            return Ok(None);
         }
-        emit(Some(describe_tile(extractor, source, &rect, gsd, tiling)?))?;
+        describe_tile(extractor, source, rect, gsd, tiling).map(Some)
+    };
+    let threads = if cfg!(target_arch = "wasm32") { 1 } else { threads.max(1) };
+    for group in rects.chunks(threads) {
+        for tile in in_parallel(group, &one) {
+            emit(tile?)?;
+        }
     }
     Ok(())
+}
+
+/// `f` of every item of `items`, each on its own scoped thread (one item:
+/// on this thread), in the items' order.
+fn in_parallel<T: Sync, R: Send>(items: &[T], f: &(dyn Fn(&T) -> R + Sync)) -> Vec<R> {
+    if items.len() <= 1 {
+        return items.iter().map(f).collect();
+    }
+    std::thread::scope(|s| {
+        let handles: Vec<_> = items.iter().map(|it| s.spawn(move || f(it))).collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+            .collect()
+    })
 }
 
 /// The record of the tile `rect` of `source` (ground sample distance `gsd` m).
