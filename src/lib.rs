@@ -43,6 +43,7 @@
 
 pub mod error;
 pub mod files;
+pub mod parallel;
 pub mod rng;
 
 pub mod geo;

@@ -168,6 +168,32 @@ fn brighton_bundle(dir: &std::path::Path) -> String {
     out.to_str().unwrap().to_owned()
 }
 
+/// `--threads` spreads the rerank over cores; the report (timings aside) is
+/// the same for any count: the tiles are scored independently and gathered
+/// in rank order.
+#[test]
+fn locate_gives_the_same_report_for_any_thread_count() {
+    let dir = temp_dir("threads");
+    let out = dir.join("b.skyb");
+    bundle(&data_dir().join("brighton-beach/reference"), &["--tile-side-m", "40"], &out);
+    let photo = data_dir().join("brighton-beach/images/DJI_0024.JPG");
+    let run = |threads: &str| {
+        let args = ["locate", photo.to_str().unwrap(), "--bundle", out.to_str().unwrap()];
+        let o = skyloc(
+            &[&args[..], &["--model", &model(), "--json", "--threads", threads]].concat(),
+            None,
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+        let mut v = json(&o);
+        v.as_object_mut().unwrap().remove("timings_ms");
+        v
+    };
+    let one = run("1");
+    assert_eq!(one["status"], "localized", "{one}");
+    assert_eq!(run("3"), one);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 #[test]
 fn bundle_then_locate_prints_the_documented_json_and_a_damaged_bundle_is_refused() {
     let dir = temp_dir("locate");

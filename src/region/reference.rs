@@ -309,28 +309,12 @@ pub fn describe_reference_tiles(
         }
         describe_tile(extractor, source, rect, gsd, tiling).map(Some)
     };
-    let threads = if cfg!(target_arch = "wasm32") { 1 } else { threads.max(1) };
-    for group in rects.chunks(threads) {
-        for tile in in_parallel(group, &one) {
+    for group in rects.chunks(threads.max(1)) {
+        for tile in crate::parallel::map_in_order(group, threads, &one) {
             emit(tile?)?;
         }
     }
     Ok(())
-}
-
-/// `f` of every item of `items`, each on its own scoped thread (one item:
-/// on this thread), in the items' order.
-fn in_parallel<T: Sync, R: Send>(items: &[T], f: &(dyn Fn(&T) -> R + Sync)) -> Vec<R> {
-    if items.len() <= 1 {
-        return items.iter().map(f).collect();
-    }
-    std::thread::scope(|s| {
-        let handles: Vec<_> = items.iter().map(|it| s.spawn(move || f(it))).collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
-            .collect()
-    })
 }
 
 /// The record of the tile `rect` of `source` (ground sample distance `gsd` m).

@@ -83,6 +83,10 @@ pub struct PipelineArgs {
     /// Tiles kept by global retrieval.
     #[arg(long, default_value_t = 50)]
     pub top_k: usize,
+    /// Tiles reranked at once, one thread each (default: every core). The result is the same
+    /// for any count.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1024))]
+    pub threads: Option<u64>,
     /// Query keypoints kept per view (per crop of a photo described whole).
     #[arg(long, default_value_t = skyloc::pipeline::localize::DEFAULT_QUERY_KEYPOINTS)]
     pub query_keypoints: usize,
@@ -143,6 +147,7 @@ impl PipelineArgs {
                 min_confirming_tiles: self.min_confirming_tiles,
             },
             global_top_k: self.top_k,
+            threads: self.threads.map_or_else(skyloc::parallel::available_threads, |t| t as usize),
             ..defaults
         })
     }

@@ -93,6 +93,11 @@ pub struct LocateOptions {
     pub position: PositionParams,
     /// RANSAC seed.
     pub seed: u64,
+    /// Retrieved tiles reranked at once, one thread each (native; the
+    /// WebAssembly build uses one). The report is the same whatever the
+    /// count, so it is not part of the serialized options.
+    #[serde(skip)]
+    pub threads: usize,
 }
 
 /// How the photo is turned into query views ([`LocateOptions::view`]).
@@ -199,6 +204,7 @@ impl Default for LocateOptions {
                 ..PositionParams::default()
             },
             seed: DEFAULT_SEED,
+            threads: 1,
         }
     }
 }

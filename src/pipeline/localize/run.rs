@@ -304,13 +304,22 @@ impl<'a> ViewsRun<'a> {
     ) -> Result<Reranked> {
         let mut ranked: Vec<(RankedCandidate, f64)> = Vec::with_capacity(hits.len());
         let mut ranking_view: HashMap<usize, RankingView> = HashMap::new();
-        for (rank, hit) in hits.iter().enumerate() {
-            clock.report(Stage::Rerank, rank, hits.len())?;
+        let indexed: Vec<(usize, &Retrieved)> = hits.iter().enumerate().collect();
+        // Tiles are scored independently; `threads` at a time, in rank order.
+        let one = |&(rank, hit): &(usize, &Retrieved)| -> Result<Option<(RankedCandidate, f64, RankingView)>> {
             let si = self.set_of(self.loc.level_of(hit.tile)?);
             let set = queries.get(si).ok_or_else(|| Error::internal("rerank", "no view set"))?;
-            if let Some((b, rotation_deg, r)) = self.rerank_tile(set, si, hit, rank)? {
-                ranking_view.insert(hit.tile, (si, r, rank));
-                ranked.push((b, rotation_deg));
+            Ok(self.rerank_tile(set, si, hit, rank)?.map(|(b, rot, r)| (b, rot, (si, r, rank))))
+        };
+        for group in indexed.chunks(self.opts.threads.max(1)) {
+            clock.report(Stage::Rerank, group[0].0, hits.len())?;
+            for ((_, hit), scored) in
+                group.iter().zip(crate::parallel::map_in_order(group, self.opts.threads, &one))
+            {
+                if let Some((b, rotation_deg, view)) = scored? {
+                    ranking_view.insert(hit.tile, view);
+                    ranked.push((b, rotation_deg));
+                }
             }
         }
         clock.report(Stage::Rerank, hits.len(), hits.len())?;

@@ -98,7 +98,7 @@ pub fn run(req: &BundleRequest) -> Result<()> {
     let mut inputs: Vec<Input> = dirs.iter().map(|d| Input::Folder(d)).collect();
     inputs.push(Input::File(&req.model));
     refuse_output_onto_inputs("--out", out, &inputs)?;
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = skyloc::parallel::available_threads();
     let opts = BuildOptions {
         overlap: req.overlap,
         max_keypoints: req.max_keypoints,
