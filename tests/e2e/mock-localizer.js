@@ -8,13 +8,24 @@
 // What it reports is derived deterministically from the photo's bytes (an FNV hash) and EXIF,
 // so a batch gives the page every kind of row: `captured` is the EXIF DateTimeOriginal, `photo_gps`
 // the EXIF GPS, the fix lies 0–2.8 m from it (`gps_error_m` is that distance), the covariance
-// varies with the hash, and one photo in four by the hash is refused (not_localized, saying it
-// is the mock's refusal) — on the 12 Brighton photos that is DJI_0030 alone.
+// varies with the hash, and one photo in four by the hash is refused (not_localized for too few
+// inliers, the engine's own wording, saying it is the mock's refusal) — on the 12 Brighton photos
+// that is DJI_0030 alone.
+//
+// Like the real engine it reports `camera` (intrinsics with the photo's width/height),
+// `photo_gsd_m`, the footprint, and `best_tile_matches` {tile_id, name, pairs: [[photo_x, photo_y,
+// tile_x, tile_y], …]}: points spread over the photo, carried through its footprint onto the best
+// tile's pixels (80 pairs for a fix, 9 for a refusal). Its tiles have `width_px`/`height_px`
+// 512 × 512 while their images are 128 px, as a bundle's display images are smaller than its tiles.
 
 import { readImageInfo, readExifGps, readExifCaptured } from '../../www/src/image-info.js';
 
 const REGION = { name: 'Brighton Beach (mock)', south: 46.8415, west: -91.9955, north: 46.8437, east: -91.9925 };
 const GRID = 8;
+/** The mock tiles' pixel size (their images are 128 px: a quarter of it). */
+const TILE_PX = 512;
+/** The mock camera's focal length for a 4000 px wide photo (DJI Phantom 4-like). */
+const FOCAL_4000 = 2340;
 const MAX_PIXELS = 100e6;
 
 let tileImages = null;
@@ -73,6 +84,33 @@ function hash32(bytes) {
   return h >>> 0;
 }
 
+/** `n` pairs [photo_x, photo_y, tile_x, tile_y]: photo points (a hash-seeded sequence) through the footprint (TL, TR, BR, BL) onto `tile`'s pixels. */
+function matchPairs(seed, n, w, h, footprint, tile) {
+  const [tl, tr, br, bl] = footprint;
+  const [[north, west], , [south, east]] = tile.corners;
+  const out = [];
+  let x = seed >>> 0 || 1;
+  const rnd = () => {
+    x ^= x << 13;
+    x ^= x >>> 17;
+    x ^= x << 5;
+    return (x >>> 0) / 4294967296;
+  };
+  for (let k = 0; k < 20000 && out.length < n; k++) {
+    const u = rnd();
+    const v = rnd();
+    // Bilinear through the four corners (exact for the mock's flat, rectangular footprint).
+    const lat = (1 - v) * ((1 - u) * tl[0] + u * tr[0]) + v * ((1 - u) * bl[0] + u * br[0]);
+    const lon = (1 - v) * ((1 - u) * tl[1] + u * tr[1]) + v * ((1 - u) * bl[1] + u * br[1]);
+    const tx = ((lon - west) / (east - west)) * TILE_PX;
+    const ty = ((north - lat) / (north - south)) * TILE_PX;
+    if (tx < 0 || ty < 0 || tx >= TILE_PX || ty >= TILE_PX) continue;
+    const r2 = (q) => Math.round(q * 100) / 100;
+    out.push([r2(u * w), r2(v * h), r2(tx), r2(ty)]);
+  }
+  return out;
+}
+
 function offset(lat, lon, east, north) {
   const R = 6378137;
   return [lat + (north / R) * (180 / Math.PI), lon + (east / (R * Math.cos((lat * Math.PI) / 180))) * (180 / Math.PI)];
@@ -111,6 +149,8 @@ export class MockLocalizer {
         corners: c,
         centre: [(c[0][0] + c[2][0]) / 2, (c[0][1] + c[2][1]) / 2],
         image_mime: 'image/png',
+        width_px: TILE_PX,
+        height_px: TILE_PX,
       });
     }
   }
@@ -162,30 +202,41 @@ export class MockLocalizer {
       .sort((a, b) => a.d - b.d);
     const global_top50 = ranked.slice(0, 50).map((r, i) => ({ tile_id: r.t.id, rank: i + 1, distance: 0.6 + i * 0.01 }));
     const refused = gps && (h >>> 16) % 4 === 0;
+    const focal = (FOCAL_4000 * info.width) / 4000;
+    const camera = { fx: focal, fy: focal, cx: (info.width - 1) / 2, cy: (info.height - 1) / 2, width: info.width, height: info.height };
+    const height = 40;
+    const photo_gsd_m = height / focal;
+    const e = ((h & 0xff) / 255 - 0.5) * 4;
+    const n = (((h >> 8) & 0xff) / 255 - 0.5) * 4;
+    const [lat, lon] = gps ? offset(gps.lat, gps.lon, e, n) : [null, null];
+    const heading = 45;
+    const hw = (height * info.width) / 2 / focal;
+    const hh = (height * info.height) / 2 / focal;
+    const th = (heading * Math.PI) / 180;
+    const footprint = gps
+      ? [[-hw, hh], [hw, hh], [hw, -hh], [-hw, -hh]].map(([x, y]) => {
+        const ee = x * Math.cos(th) + y * Math.sin(th);
+        const nn = -x * Math.sin(th) + y * Math.cos(th);
+        return offset(lat, lon, ee, nn);
+      })
+      : null;
+    const best = this._tiles[global_top50[0].tile_id];
+    const best_tile_matches = footprint
+      ? { tile_id: best.id, name: best.name, pairs: matchPairs(h, refused ? 9 : 80, info.width, info.height, footprint, best) }
+      : null;
     if (!gps || refused) {
       return {
         status: 'not_localized',
-        reason: gps ? 'mock engine: refused (one photo in four, chosen by a hash of its bytes)' : 'mock engine: the photo has no GPS to imitate a fix with',
-        lat: null, lon: null, height_m: null, heading_deg: null, inliers: 3,
+        reason: gps
+          ? 'the camera pose is not trustworthy: too few inliers: needed 12, got 9 (mock engine: refused one photo in four, chosen by a hash of its bytes)'
+          : 'mock engine: the photo has no GPS to imitate a fix with',
+        lat: null, lon: null, height_m: null, heading_deg: null, inliers: gps ? 9 : 3,
         covariance_m2: null, footprint: null,
-        top5: global_top50.slice(0, 5).map((g, i) => ({ tile_id: g.tile_id, rank: i + 1, global_rank: g.rank, score: 0.1, inliers: 3 })),
+        top5: global_top50.slice(0, 5).map((g, i) => ({ tile_id: g.tile_id, rank: i + 1, global_rank: g.rank, score: 0.1, inliers: i ? 3 : 9 })),
         global_top50, photo_gps: gps ? { lat: gps.lat, lon: gps.lon, alt_m: gps.alt_m } : null, gps_error_m: null,
-        captured, timings_ms: timings,
+        captured, camera, photo_gsd_m: gps ? photo_gsd_m : null, best_tile_matches, timings_ms: timings,
       };
     }
-    const e = ((h & 0xff) / 255 - 0.5) * 4;
-    const n = (((h >> 8) & 0xff) / 255 - 0.5) * 4;
-    const [lat, lon] = offset(gps.lat, gps.lon, e, n);
-    const heading = 45;
-    const height = 40;
-    const hw = (height * 2000) / 2340;
-    const hh = (height * 1125) / 2340;
-    const th = (heading * Math.PI) / 180;
-    const footprint = [[-hw, hh], [hw, hh], [hw, -hh], [-hw, -hh]].map(([x, y]) => {
-      const ee = x * Math.cos(th) + y * Math.sin(th);
-      const nn = -x * Math.sin(th) + y * Math.cos(th);
-      return offset(lat, lon, ee, nn);
-    });
     return {
       status: 'localized',
       reason: null,
@@ -197,6 +248,9 @@ export class MockLocalizer {
       photo_gps: { lat: gps.lat, lon: gps.lon, alt_m: gps.alt_m },
       gps_error_m: distanceM([lat, lon], [gps.lat, gps.lon]),
       captured,
+      camera,
+      photo_gsd_m,
+      best_tile_matches,
       timings_ms: timings,
     };
   }

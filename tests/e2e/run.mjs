@@ -401,6 +401,8 @@ async function e2eSteps(page, context, rec, origin) {
     const markers = await page.evaluate(() => document.querySelectorAll('.leaflet-overlay-pane path').length);
     note('map', `${markers} vector shapes drawn (top-50 markers, top-5 tiles, ellipse, footprint)`);
   }
+  if (fix1.status === 'localized') await photoOverlayChecks(page, fix1);
+  if (fix1.report) await matchesChecks(page, fix1, p1.name);
   fs.mkdirSync(OUT, { recursive: true });
   const shot = path.join(OUT, `brighton-${p1.name.replace(/\.[^.]+$/, '')}${args.mock ? '-mock' : ''}.png`);
   await page.screenshot({ path: shot, fullPage: false });
@@ -420,6 +422,18 @@ async function e2eSteps(page, context, rec, origin) {
       }
       check(`${label} gives valid JSON`, ok, dl.suggestedFilename());
     }
+  }
+
+  // 2b. (mock) a refused photo: the card says which step failed and what to try; its matches
+  if (args.mock) {
+    const refused = photo('DJI_0030.JPG');
+    id = await nextJobId(page);
+    await dropFiles(page, [refused]);
+    const fr = await waitFix(page, id);
+    const adv = await adviceShown(page);
+    check(`${refused.name} (refused by the mock for too few inliers): "What failed" names the pose check, "You can try" lists a sharper photo`, fr.status === 'not_localized' && /^What failed: checking the pose \(trust\)\. The best camera pose agreed with only 9 matched points; at least 12/.test(adv.step) && adv.tries.some((t) => /sharper/.test(t)), `"${adv.step}"; tries: ${adv.tries.join(' | ')}`);
+    check(`${refused.name}: no photo is drawn on the map for a photo that was not localized`, adv.overlays === 0 && adv.photo === 'none', `overlays ${adv.overlays}, data-photo ${adv.photo}`);
+    if (fr.report) await matchesChecks(page, fr, refused.name);
   }
 
   // 3. bad inputs: a clear message each, the worker survives
@@ -497,6 +511,8 @@ async function e2eSteps(page, context, rec, origin) {
       await dropFiles(page, [off]);
       const vetoed = await waitFix(page, id);
       check(`${off.name} (altitude tag 28 m for a 40 m flight): refused for its height`, vetoed.status === 'not_localized' && /take-off/.test(vetoed.reason || ''), `data-status=${vetoed.status}; reason "${vetoed.reason}"`);
+      const adv = await adviceShown(page);
+      check(`${off.name}: "What failed" names the pose check, "You can try" the take-off switch`, /^What failed: checking the pose \(trust\)\. The pose puts the camera \d+ m above the ground, but the photo records 28 m/.test(adv.step) && adv.tries.some((t) => /take-off was not at the photographed ground/.test(t)), `"${adv.step}"; tries: ${adv.tries.join(' | ')}`);
       await page.check('#off-ground');
       id = await nextJobId(page);
       await dropFiles(page, [off]);
@@ -546,6 +562,119 @@ async function finish(page, context, rec, _why) {
     if (tail) console.log(`console (last 30):\n    ${tail}`);
   }
   await context.close();
+}
+
+/** The shown result's advice: its "What failed" line, "You can try" items, and the photo overlay's state. */
+function adviceShown(page) {
+  return page.evaluate(() => ({
+    step: document.querySelector('#result-body .advice-step')?.textContent || '',
+    tries: [...document.querySelectorAll('#result-body .advice-tries li')].map((li) => li.textContent),
+    overlays: document.querySelectorAll('canvas.photo-overlay').length,
+    photo: document.getElementById('fix').dataset.photo,
+  }));
+}
+
+/**
+ * The photo overlay now: its element's transform, opacity, size, its on-screen box and the box of
+ * the footprint's four corners projected by the map (client pixels), the layer control's entries.
+ */
+function overlayState(page) {
+  return page.evaluate(() => {
+    const c = document.querySelector('.leaflet-photo-pane canvas.photo-overlay');
+    const map = window.__skyloc.map;
+    const job = window.__skyloc.shown;
+    const fp = job && job.report && job.report.footprint;
+    const rect = map.getContainer().getBoundingClientRect();
+    const pts = (fp || []).map((p) => map.latLngToContainerPoint(p)).map((p) => [p.x + rect.left, p.y + rect.top]);
+    const box = (xs, ys) => [Math.min(...xs), Math.min(...ys), Math.max(...xs), Math.max(...ys)];
+    const b = c && c.getBoundingClientRect();
+    return {
+      present: !!c,
+      transform: c ? c.style.transform : '',
+      opacity: c ? c.style.opacity : '',
+      size: c ? [c.width, c.height] : null,
+      box: b ? [b.left, b.top, b.right, b.bottom] : null,
+      expect: pts.length ? box(pts.map((p) => p[0]), pts.map((p) => p[1])) : null,
+      zoom: map.getZoom(),
+      control: [...document.querySelectorAll('.leaflet-control-layers-overlays label')].map((l) => ({ text: l.textContent.trim(), on: l.querySelector('input').checked })),
+      photo: document.getElementById('fix').dataset.photo,
+    };
+  });
+}
+
+const boxError = (s) => (s.box && s.expect ? Math.max(...s.box.map((v, i) => Math.abs(v - s.expect[i]))) : Infinity);
+
+/** The photo drawn onto its footprint: transform, moves with the map, opacity slider, show/hide, layer control. */
+async function photoOverlayChecks(page, fix) {
+  await page.waitForFunction(() => ['shown', 'none'].includes(document.getElementById('fix').dataset.photo), null, { timeout: 30000 }).catch(() => {});
+  const s0 = await overlayState(page);
+  const entry = s0.control.find((x) => /Photo at its fix/.test(x.text));
+  check(`${fix.name}: the photo is drawn at its fix (a canvas ≤ 1024 px with a CSS matrix3d transform onto the footprint)`, s0.present && /^matrix3d\(/.test(s0.transform) && Math.max(...s0.size) <= 1024 && boxError(s0) < 1.5, `data-photo ${s0.photo}; ${s0.size && s0.size.join(' × ')} px; box ${s0.box && s0.box.map((v) => v.toFixed(1)).join(',')} vs footprint ${s0.expect && s0.expect.map((v) => v.toFixed(1)).join(',')} (${boxError(s0).toFixed(2)} px)`);
+  check('the photo overlay has its entry in the layer control', entry && entry.on, JSON.stringify(entry || s0.control.map((x) => x.text)));
+  if (!s0.present) return;
+  // A zoom and a pan: the overlay follows the map.
+  await page.evaluate(() => new Promise((ok) => {
+    const map = window.__skyloc.map;
+    map.once('zoomend', () => requestAnimationFrame(() => ok()));
+    map.zoomIn(1);
+  }));
+  // Leaflet's zoom animation is a CSS transition of the overlay's transform: let it end.
+  await page.waitForFunction(() => {
+    const c = document.querySelector('canvas.photo-overlay');
+    return !c || getComputedStyle(c).transform === c.style.transform;
+  }, null, { timeout: 5000 }).catch(() => {});
+  const s1 = await overlayState(page);
+  await page.evaluate(() => new Promise((ok) => {
+    const map = window.__skyloc.map;
+    map.once('moveend', () => requestAnimationFrame(() => ok()));
+    map.panBy([120, -60], { animate: false });
+  }));
+  const s2 = await overlayState(page);
+  check('the photo overlay moves with the map (a zoom in, then a pan)', s1.zoom === s0.zoom + 1 && s1.transform !== s0.transform && boxError(s1) < 1.5 && boxError(s2) < 1.5 && Math.abs(s2.box[0] - s1.box[0] + 120) < 1.5, `zoom ${s0.zoom} → ${s1.zoom}; width on screen ${(s0.box[2] - s0.box[0]).toFixed(0)} → ${(s1.box[2] - s1.box[0]).toFixed(0)} px; box error after the zoom ${boxError(s1).toFixed(2)} px, after the pan ${boxError(s2).toFixed(2)} px`);
+  // The opacity slider.
+  await page.fill('#photo-opacity', '30');
+  const s3 = await overlayState(page);
+  const label = await page.evaluate(() => ({ out: document.getElementById('photo-opacity-value').textContent, label: document.querySelector('label[for="photo-opacity"]')?.textContent }));
+  check('the opacity slider sets the overlay\'s opacity', s3.opacity === '0.3' && label.out === '30 %' && /Opacity/.test(label.label || ''), `opacity ${s0.opacity} → ${s3.opacity}; shows "${label.out}"; label "${label.label}"`);
+  // Show/hide: the card's switch and the layer control agree.
+  await page.uncheck('#photo-show');
+  const s4 = await overlayState(page);
+  await page.check('#photo-show');
+  const s5 = await overlayState(page);
+  const on = (st) => st.control.find((x) => /Photo at its fix/.test(x.text))?.on;
+  check('the show/hide switch removes and restores the overlay (and the layer control follows)', !s4.present && on(s4) === false && s5.present && on(s5) === true && s5.opacity === '0.3', `hidden: overlay ${s4.present}, control ${on(s4)}; shown: overlay ${s5.present}, control ${on(s5)}`);
+  await page.fill('#photo-opacity', '80');
+}
+
+/** "Show matches": the dialog draws a line per inlier pair (≤ 300) and says how many, with which tile. */
+async function matchesChecks(page, fix, name) {
+  const m = fix.report.best_tile_matches;
+  const button = await page.$('#show-matches');
+  if (!m || !m.pairs || !m.pairs.length) {
+    check(`${name}: no "Show matches" button without inlier matches in the report`, !button, button ? 'button present' : `best_tile_matches ${JSON.stringify(m)}`);
+    return;
+  }
+  if (!check(`${name}: a "Show matches" button for the report's ${m.pairs.length} inlier matches`, !!button)) return;
+  // The tile's map image arrives after 'ready', in batches.
+  await page.waitForFunction((t) => window.__skyloc.tileImageUrls && window.__skyloc.tileImageUrls.has(t), m.tile_id, { timeout: 60000 }).catch(() => {});
+  await button.click();
+  await page.waitForSelector('#matches-canvas[data-lines]', { timeout: 30000, state: 'attached' }).catch(() => {});
+  const got = await page.evaluate(() => {
+    const cv = document.getElementById('matches-canvas');
+    const g = cv.getContext('2d');
+    // Pixels of the tile half that are not the placeholder's grey: the tile image was drawn.
+    const d = g.getImageData(Math.floor(cv.width * 0.6), 0, Math.floor(cv.width * 0.4), cv.height).data;
+    let other = 0;
+    for (let i = 0; i < d.length; i += 4 * 97) if (!(d[i] === 0xd6 && d[i + 1] === 0xdb && d[i + 2] === 0xe1)) other++;
+    return { open: document.getElementById('matches-dialog').open, lines: Number(cv.dataset.lines), total: Number(cv.dataset.total), legend: document.getElementById('matches-legend').textContent, size: [cv.width, cv.height], other };
+  });
+  const want = Math.min(300, m.pairs.length);
+  const tileName = m.name || '';
+  check(`${name}: the matches panel opens and draws ${want} lines, "N inlier matches with TILE"`, got.open && got.lines === want && got.total === m.pairs.length && got.legend === `${m.pairs.length} inlier matches with ${tileName}` && got.other > 20, `${got.lines} lines of ${got.total}; "${got.legend}"; canvas ${got.size.join(' × ')}`);
+  await page.screenshot({ path: path.join(OUT, `matches-${name.replace(/\.[^.]+$/, '')}${args.mock ? '-mock' : ''}.png`) }).catch(() => {});
+  await page.click('#matches-close');
+  const closed = await page.evaluate(() => !document.getElementById('matches-dialog').open);
+  check('the matches panel closes', closed);
 }
 
 function roundAll(o) {
@@ -608,8 +737,98 @@ function groundTruthRows() {
   }));
 }
 
+/** Node-side checks of the homography behind the photo overlay. */
+async function homographyChecks() {
+  const hm = await import('../../www/src/homography.js');
+  const cases = [
+    { name: 'a 1024 × 576 photo onto a skewed quad', src: [[0, 0], [1024, 0], [1024, 576], [0, 576]], dst: [[123.4, 56.7], [900.1, 12.3], [1000.5, 700.2], [80.9, 650.4]] },
+    { name: 'onto a rotated footprint far from the origin (map pixels)', src: [[0, 0], [768, 0], [768, 1024], [0, 1024]], dst: [[31204.25, -8812.5], [33010.75, -7001.0], [31250.0, -5194.5], [29443.5, -7006.0]] },
+    { name: 'a general quad onto another', src: [[3, 7], [410, -20], [380, 300], [-12, 280]], dst: [[-50, 10], [60, 4], [70, 90], [-40, 100]] },
+  ];
+  const meet = ([p1, p2], [p3, p4]) => {
+    // Intersection of the lines p1p2 and p3p4.
+    const d = (p1[0] - p2[0]) * (p3[1] - p4[1]) - (p1[1] - p2[1]) * (p3[0] - p4[0]);
+    const a = p1[0] * p2[1] - p1[1] * p2[0];
+    const b = p3[0] * p4[1] - p3[1] * p4[0];
+    return [(a * (p3[0] - p4[0]) - (p1[0] - p2[0]) * b) / d, (a * (p3[1] - p4[1]) - (p1[1] - p2[1]) * b) / d];
+  };
+  for (const c of cases) {
+    const H = hm.homography(c.src, c.dst);
+    const corner = Math.max(...c.src.map((p, i) => Math.hypot(...hm.applyHomography(H, p).map((v, k) => v - c.dst[i][k]))));
+    // A homography keeps incidence: the source's diagonal crossing lands on the target's.
+    const centre = Math.hypot(...hm.applyHomography(H, meet([c.src[0], c.src[2]], [c.src[1], c.src[3]])).map((v, k) => v - meet([c.dst[0], c.dst[2]], [c.dst[1], c.dst[3]])[k]));
+    // The CSS string read back as a column-major 4 × 4 matrix maps the corners too.
+    const css = hm.cssMatrix3d(H);
+    const m = /^matrix3d\((.*)\)$/.exec(css)[1].split(',').map(Number);
+    const viaCss = Math.max(...c.src.map(([x, y], i) => {
+      const w = m[3] * x + m[7] * y + m[15];
+      return Math.hypot((m[0] * x + m[4] * y + m[12]) / w - c.dst[i][0], (m[1] * x + m[5] * y + m[13]) / w - c.dst[i][1]);
+    }));
+    check(`homography (unit): ${c.name}: corners within 1e-9, the centre consistent, the matrix3d string agrees`, corner < 1e-9 && centre < 1e-9 && viaCss < 1e-9 && m.length === 16 && m[15] === 1, `corners ${corner.toExponential(1)}, centre ${centre.toExponential(1)}, via CSS ${viaCss.toExponential(1)}`);
+  }
+  let threw = false;
+  try {
+    hm.homography([[0, 0], [1, 1], [2, 2], [0, 1]], [[0, 0], [1, 0], [1, 1], [0, 1]]);
+  } catch {
+    threw = true;
+  }
+  check('homography (unit): three collinear points are refused', threw);
+}
+
+/** Node-side checks of the advice after a failed locate, on each of the engine's reasons. */
+async function adviceChecks() {
+  const { advise } = await import('../../www/src/advice.js');
+  const regions = [{ name: 'Brighton', bundle: 'r1', bounds: [[46.8415, -91.9955], [46.8437, -91.9925]] }];
+  const stored = [{ id: 'r1', name: 'Brighton', bounds: regions[0].bounds, sides_m: [150], active: true }];
+  const inside = { lat: 46.8425, lon: -91.994 };
+  const base = { status: 'not_localized', photo_gps: inside, photo_gsd_m: 0.0171, camera: { fx: 2340, fy: 2340, cx: 1999.5, cy: 1124.5, width: 4000, height: 2250 } };
+  const ctx = { regions, storedRegions: stored };
+  const T = 'the camera pose is not trustworthy: ';
+  const cases = [
+    ['no consistent matches', { ...base, reason: 'no reference tile shares enough consistent matches with the photo' }, ctx,
+      (a) => a.step === 'rerank' && a.label === 'matching points with tiles (rerank)' && a.tries.some((t) => /sharper/.test(t)) && a.tries.some((t) => /tile side near this photo's footprint \(about 38 m; its tiles are 150 m\)/.test(t))],
+    ['too few inliers', { ...base, reason: `${T}too few inliers: needed 12, got 9` }, ctx,
+      (a) => a.step === 'trust' && a.label === 'checking the pose (trust)' && /only 9 matched points; at least 12/.test(a.text) && a.tries.some((t) => /sharper/.test(t))],
+    ['too few confirming tiles', { ...base, reason: `${T}too few reference tiles confirm it: needed 2, got 1 (one tile alone can agree by chance or by repeated structure)` }, ctx,
+      (a) => a.step === 'trust' && /Only 1 reference tile confirmed the pose; 2 are needed/.test(a.text) && a.tries.some((t) => /about 38 m/.test(t))],
+    ['height veto', { ...base, reason: `${T}its height 39 m disagrees with the photo's recorded 28 m above take-off (if the ground here lies above or below the take-off point, turn the height veto off)` }, ctx,
+      (a) => a.step === 'trust' && /39 m above the ground, but the photo records 28 m/.test(a.text) && a.tries.length === 1 && /take-off was not at the photographed ground/.test(a.tries[0])],
+    ['no active region (an error)', null, { ...ctx, error: 'bad_input: bad input: regions: none is active: open, build or switch on a region' },
+      (a) => a.step === 'global' && a.label === 'finding similar tiles (global search)' && a.tries.some((t) => /Open, build or switch on a region/.test(t))],
+    ['photo outside every region', { ...base, photo_gps: { lat: 46.9, lon: -91.9 }, reason: 'no reference tile shares enough consistent matches with the photo' }, ctx,
+      (a) => a.step === 'global' && a.tries.some((t) => /Open or build a region that covers the photo: its own GPS lies 9\.4 km outside every active region/.test(t))],
+    ['a tile side near the footprint: no side advice', { ...base, reason: 'no reference tile shares enough consistent matches with the photo' }, { regions, storedRegions: [{ ...stored[0], sides_m: [50] }] },
+      (a) => a.step === 'rerank' && !a.tries.some((t) => /tile side/.test(t))],
+    ['the photo size from the page when the report has no camera', { ...base, camera: undefined, reason: `${T}too few inliers: needed 12, got 3` }, { ...ctx, photoSize: [4000, 3000] },
+      (a) => a.tries.some((t) => /about 51 m/.test(t))],
+    ['a file that is not a photo (an error)', null, { error: 'bad_input: bad input: photo: not a JPEG or PNG image' },
+      (a) => a.step === 'decode' && a.label === 'decoding the photo'],
+  ];
+  for (const [name, report, opts, ok] of cases) {
+    const a = advise(report, opts);
+    check(`advice (unit): ${name}`, a && ok(a), a ? `${a.step}: ${a.text} | ${a.tries.join(' | ')}` : 'null');
+  }
+  check('advice (unit): none for a fix', advise({ status: 'localized' }) === null);
+}
+
+/** Node-side checks of the matches panel's data helpers. */
+async function matchesUnitChecks() {
+  const mm = await import('../../www/src/matches.js');
+  const pairs = Array.from({ length: 1000 }, (_, i) => [i, i + 0.5, 2 * i, 3 * i]);
+  const packed = mm.packMatches({ tile_id: 4, name: 't', pairs });
+  const p = mm.matchPairs(packed);
+  const back = mm.unpackMatches(packed);
+  check('matches (unit): a batch job keeps at most 300 pairs, spread over all, packed and unpacked', p.total === 1000 && p.count === 300 && p.pair(0).join() === '0,0.5,0,0' && p.pair(299)[0] === Math.floor((299 * 1000) / 300) && back.pairs.length === 300 && back.pairs_total === 1000, `${p.count} of ${p.total}`);
+  const size = mm.tilePixelSize({ width_px: 512, height_px: 512 }, { pairs }, [128, 128]);
+  const fallback = mm.tilePixelSize({}, { pairs: [[0, 0, 400, 100]] }, [128, 128]);
+  check('matches (unit): tile pixels scale by the image width over the tile\'s width_px (fallback: the matches\' extent)', size.join() === '512,512' && fallback[0] === 400 && fallback[1] === 400, `${size} / ${fallback}`);
+}
+
 /** Node-side checks of the pure modules: export formats, folder walking, the EXIF capture time. */
 async function unitChecks() {
+  await homographyChecks();
+  await adviceChecks();
+  await matchesUnitChecks();
   const fx = await import('../../www/src/flight-export.js');
   const folder = await import('../../www/src/folder.js');
   const info = await import('../../www/src/image-info.js');
@@ -712,7 +931,7 @@ async function flightSteps(page, context, rec, origin) {
   await dropBrighton(page, names.length);
   await waitFinal(page, names.length);
   const table = await page.evaluate(() => ({
-    rows: [...document.querySelectorAll('#flight-rows tr')].map((tr) => ({ id: Number(tr.dataset.job), status: tr.dataset.status, cells: [...tr.children].map((c) => c.textContent), time: tr.querySelector('time')?.getAttribute('datetime') })),
+    rows: [...document.querySelectorAll('#flight-rows tr')].map((tr) => ({ id: Number(tr.dataset.job), status: tr.dataset.status, cells: [...tr.children].map((c) => c.textContent), time: tr.querySelector('time')?.getAttribute('datetime'), title: tr.querySelector('.reason-cell')?.title || '' })),
     summary: document.getElementById('flight-summary').textContent,
     hidden: document.getElementById('flight').hidden,
     localized: Number(document.getElementById('flight').dataset.localized),
@@ -729,6 +948,8 @@ async function flightSteps(page, context, rec, origin) {
   check('flight: the capture time column shows EXIF DateTimeOriginal', table.rows.every((r) => r.time === isoOfExif(gt.get(r.cells[0]).datetime_original) && r.cells[1] === r.time.slice(11)), table.rows.map((r) => r.time).slice(0, 3).join(', '));
   check('flight: the counts line says how many were localized', table.summary.startsWith(`${nLoc} of ${names.length} localized`) && table.localized === nLoc && (!args.mock || (nLoc > 0 && nLoc < names.length)), table.summary);
   check('flight: batch jobs keep a summary of their report (no global top-50, views)', table.reports.every((k) => !k || (k.includes('summary') && !k.includes('global_top50') && !k.includes('views'))), `${table.reports.filter(Boolean).length} reports`);
+  const failedRows = table.rows.filter((r) => r.status === 'not_localized' || r.status === 'error');
+  check('flight: a failed row keeps the engine\'s reason; its tooltip adds what failed and what to try', failedRows.every((r) => r.cells[4] && r.title.startsWith(r.cells[4]) && /\n\nWhat failed: .+/.test(r.title)) && (!args.mock || failedRows.length > 0), failedRows.map((r) => `${r.cells[0]}: ${JSON.stringify(r.title.slice(r.cells[4].length, r.cells[4].length + 90))}…`).join('; ') || 'no failed rows');
   check('flight: the map draws the track, a marker and a 95 % ellipse per fix, and the GNSS track', (nLoc < 2 || table.track === 1) && table.markers === nLoc && table.ellipses === nLoc && table.gnss === 1, `track ${table.track}, markers ${table.markers}, ellipses ${table.ellipses}, GNSS track ${table.gnss}`);
 
   fs.mkdirSync(OUT, { recursive: true });
@@ -866,6 +1087,8 @@ async function flightSteps(page, context, rec, origin) {
     check(`flight: memory stays flat (heap growth from 20 to ${MEMORY_JOBS} jobs < ${mb(MAX_HEAP_GROWTH_BYTES)} MiB)`, growth < MAX_HEAP_GROWTH_BYTES, `${mb(growth)} MiB`);
     const rowsNow = await page.evaluate(() => document.querySelectorAll('#flight-rows tr').length);
     check(`flight: the table holds every photo (${base + queued})`, rowsNow === base + queued, `${rowsNow} rows`);
+    const photos = await page.evaluate(() => ({ overlays: document.querySelectorAll('canvas.photo-overlay').length, canvases: document.querySelectorAll('canvas').length }));
+    check(`flight: after ${MEMORY_JOBS} jobs only the shown result has its photo on the map`, photos.overlays <= 1, `${photos.overlays} photo overlay(s), ${photos.canvases} canvases in the page`);
     await page.click('#flight-clear');
     await page.waitForFunction(() => document.getElementById('flight').hidden, null, { timeout: 5000 }).catch(() => {});
     const hClear = await heapAfterGc(cdp, page);

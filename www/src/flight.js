@@ -7,7 +7,8 @@
 
 import { $, el, fmt } from './dom.js';
 import { app } from './state.js';
-import { show } from './panel.js';
+import { adviceFor, adviceText, show } from './panel.js';
+import { packMatches } from './matches.js';
 import { drawFlight, fitFlight } from './map.js';
 import { FORMATS, fixesOf, ordered } from './flight-export.js';
 
@@ -16,13 +17,17 @@ const KEEP = [
   'status', 'reason', 'lat', 'lon', 'height_m', 'heading_deg', 'tilt_deg', 'pose_model', 'inliers',
   'correspondences', 'rmse_px', 'covariance_m2', 'footprint', 'approximate', 'top5', 'rival',
   'confirming_tiles', 'photo_gps', 'gps_error_m', 'captured', 'intrinsics', 'distortion', 'notes',
-  'photo_gsd_m', 'timings_ms',
+  'photo_gsd_m', 'camera', 'timings_ms',
 ];
 
-/** A report without its bulky parts (global top-50, views, places, …), marked `summary: true`. */
+/**
+ * A report without its bulky parts (global top-50, views, places, …), marked `summary: true`;
+ * its inlier matches packed (at most the pairs the matches panel draws, in a Float32Array).
+ */
 export function compactReport(r) {
   const out = { summary: true };
   for (const k of KEEP) if (k in r) out[k] = r[k];
+  if (r.best_tile_matches) out.best_tile_matches = packMatches(r.best_tile_matches);
   return out;
 }
 
@@ -99,12 +104,15 @@ export function updateFlightRow(job) {
   const r = job.report;
   tr.dataset.status = job.status;
   const reason = r ? r.reason || '' : job.error || '';
+  // The cell keeps the engine's reason; its tooltip adds what failed and what to try.
+  const advice = done && (job.status === 'not_localized' || job.status === 'error') ? adviceText(adviceFor(job)) : '';
+  const title = [reason, advice].filter(Boolean).join('\n\n');
   tr.replaceChildren(
     el('th', { scope: 'row' }, el('button', { type: 'button', class: 'linkish', disabled: !done, title: done ? 'Show this result' : undefined, text: job.name })),
     el('td', { class: 'mono' }, capturedOf(job) ? el('time', { datetime: capturedOf(job), title: capturedOf(job).replace('T', ' '), text: capturedOf(job).slice(11) }) : null),
     el('td', {}, el('span', { class: `badge status-${job.status}`, text: STATUS_TEXT[job.status] || job.status })),
     el('td', { class: 'num mono', text: r && r.status === 'localized' && Number.isFinite(r.gps_error_m) ? fmt(r.gps_error_m, 1) : '' }),
-    el('td', { class: 'reason-cell', title: reason || undefined, text: reason }),
+    el('td', { class: 'reason-cell', title: title || undefined, text: reason }),
   );
   scheduleRedraw();
 }

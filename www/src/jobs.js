@@ -166,7 +166,9 @@ export function finishJob(job, { report, error, wall_ms, cancelled }) {
     job.status = report.status;
     job.report = job.batch ? compactReport(report) : report;
   }
-  job.file = null;
+  // A result keeps its File handle (the photo drawn at its fix and in the matches panel is
+  // decoded from it while the result is shown; a file from disk holds no bytes in the page).
+  if (!report) job.file = null;
   if (report && report.timings_ms && $('fix').dataset.job === String(job.id)) {
     for (const li of $('stages').children) {
       const t = report.timings_ms[li.dataset.stage];

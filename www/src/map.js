@@ -1,12 +1,18 @@
 // The map (Leaflet, no online tiles): the bundle's own tiles as the basemap, region outlines, the
 // global top-50 and reranked top-5 of a result, the fix with its 95 % uncertainty ellipse, the
-// estimated footprint and the photo's own GPS; and a flight's track: its fixes in capture-time
+// estimated footprint and the photo's own GPS; the photo itself warped onto its footprint
+// (./photo-overlay.js; the shown result's only); and a flight's track: its fixes in capture-time
 // order with their ellipses, and (dashed) the photos' own GNSS track.
+//
+// Panes: the bundle's tile images in `basemap` (z 250), the photo in `photo` (z 300), vectors in
+// Leaflet's overlay pane (z 400) above both.
 
 import L from 'leaflet';
 import { ellipsePoints, offsetLatLon, distanceM, rankColour, CONFIDENCE } from './geo.js';
 import { $, el, fmt } from './dom.js';
 import { app } from './state.js';
+import { photoOverlay } from './photo-overlay.js';
+import { releasePhoto, shownPhoto } from './photo-image.js';
 
 /** The map fits the result's features within this distance of the fix or best tile (metres). */
 const FIT_RADIUS_M = 3000;
@@ -19,12 +25,23 @@ let top5Layer;
 let fixLayer;
 let storedLayer;
 let flightLayer;
+let photoLayer;
+let photoTimer = null;
+/** The photo overlay's opacity (0…1), kept from one result to the next. */
+let photoOpacity = 0.8;
+/** The photo is decoded once the result has been shown this long (ms): a batch's passing results get none. */
+const PHOTO_DELAY_MS = 150;
 
 /** Creates the map in `#map` with its layers and controls. */
 export function initMap() {
   map = L.map('map', { zoomSnap: 0.25, maxZoom: 23, attributionControl: true, preferCanvas: false });
   map.attributionControl.setPrefix('Leaflet · basemap: the region bundle’s own tiles');
   map.setView([20, 0], 2);
+  // For tests and integrations (window.__skyloc.map): the Leaflet map.
+  app.map = map;
+  // Through the CSSOM: the CSP forbids inline style attributes.
+  map.createPane('basemap').style.zIndex = '250';
+  map.createPane('photo').style.zIndex = '300';
   tileLayer = L.layerGroup().addTo(map);
   regionLayer = L.layerGroup().addTo(map);
   top50Layer = L.layerGroup().addTo(map);
@@ -32,8 +49,13 @@ export function initMap() {
   flightLayer = L.layerGroup().addTo(map);
   fixLayer = L.layerGroup().addTo(map);
   storedLayer = L.layerGroup().addTo(map);
+  photoLayer = L.layerGroup().addTo(map);
+  photoLayer.on('add remove', () => {
+    const box = $('photo-show');
+    if (box) box.checked = map.hasLayer(photoLayer);
+  });
   L.control
-    .layers(null, { 'Bundle tiles': tileLayer, Regions: regionLayer, 'Global top-50': top50Layer, 'Reranked top-5': top5Layer, Fix: fixLayer, Flight: flightLayer }, { collapsed: true })
+    .layers(null, { 'Bundle tiles': tileLayer, Regions: regionLayer, 'Photo at its fix': photoLayer, 'Global top-50': top50Layer, 'Reranked top-5': top5Layer, Fix: fixLayer, Flight: flightLayer }, { collapsed: true })
     .addTo(map);
   L.control.scale({ imperial: false }).addTo(map);
 }
@@ -50,6 +72,7 @@ export function drawBundle(tiles, regions, images) {
   regionLayer.clearLayers();
   for (const u of app.tileUrls || []) URL.revokeObjectURL(u);
   app.tileUrls = [];
+  app.tileImageUrls = new Map();
   app.tileOutlines = new Map();
   let all = null;
   for (const t of tiles) {
@@ -95,9 +118,10 @@ export function drawTileImages(images) {
     if (!outline || !t || !img.bytes) continue;
     const url = URL.createObjectURL(new Blob([img.bytes], { type: img.mime || t.image_mime }));
     app.tileUrls.push(url);
+    app.tileImageUrls.set(img.id, url);
     tileLayer.removeLayer(outline);
     app.tileOutlines.delete(img.id);
-    L.imageOverlay(url, cornersBounds(t.corners), { interactive: false, className: 'tile-img' }).addTo(tileLayer);
+    L.imageOverlay(url, cornersBounds(t.corners), { interactive: false, className: 'tile-img', pane: 'basemap' }).addTo(tileLayer);
   }
 }
 
@@ -106,6 +130,7 @@ export function drawResult(job, fit = true) {
   top50Layer.clearLayers();
   top5Layer.clearLayers();
   fixLayer.clearLayers();
+  drawPhoto(job);
   const r = job && job.report;
   if (!r) return;
   // Tile ids are those of the active set the photo ran against.
@@ -146,7 +171,7 @@ export function drawResult(job, fit = true) {
   if (r.status === 'localized' && Number.isFinite(r.lat) && Number.isFinite(r.lon)) {
     const fix = [r.lat, r.lon];
     if (Array.isArray(r.footprint) && r.footprint.length >= 3) {
-      L.polygon(r.footprint, { color: '#7b2cbf', weight: 2, fillOpacity: 0.08 }).bindTooltip('estimated photo footprint').addTo(fixLayer);
+      L.polygon(r.footprint, { color: '#7b2cbf', weight: 2, fillOpacity: 0.08, className: 'footprint' }).bindTooltip('estimated photo footprint').addTo(fixLayer);
       r.footprint.forEach(grow);
     }
     const ell = ellipsePoints(r.covariance_m2, CONFIDENCE.k95);
@@ -192,6 +217,57 @@ export function drawResult(job, fit = true) {
   if (fit && bounds && bounds.isValid()) map.fitBounds(bounds.pad(0.25), { maxZoom: 21 });
   else if (fit && app.bundleBounds) map.fitBounds(app.bundleBounds);
   showLegend(g.length > 0);
+}
+
+/** Whether a report can have its photo drawn at its fix (localized, with a four-corner footprint). */
+export function hasPhotoOverlay(r) {
+  return !!r && r.status === 'localized' && Array.isArray(r.footprint) && r.footprint.length === 4 && r.footprint.every((p) => Number.isFinite(p[0]) && Number.isFinite(p[1]));
+}
+
+/**
+ * Draws the shown job's photo onto its footprint (or none: clears it and frees the photo). The
+ * downscaled photo (./photo-image.js) is made from the job's File once the result has stayed
+ * shown for PHOTO_DELAY_MS; `#fix` data-photo says where it stands: pending / shown / none.
+ */
+function drawPhoto(job) {
+  clearTimeout(photoTimer);
+  photoLayer.clearLayers();
+  const fix = $('fix');
+  const r = job && job.report;
+  if (!hasPhotoOverlay(r) || !job.file) {
+    releasePhoto();
+    fix.dataset.photo = 'none';
+    return;
+  }
+  fix.dataset.photo = 'pending';
+  photoTimer = setTimeout(async () => {
+    const shot = await shownPhoto(job);
+    if (app.shown !== job) return;
+    photoLayer.clearLayers();
+    if (!shot) {
+      fix.dataset.photo = 'none';
+      return;
+    }
+    photoOverlay(shot.canvas, r.footprint, { pane: 'photo', opacity: photoOpacity, className: 'photo-overlay' }).addTo(photoLayer);
+    fix.dataset.photo = 'shown';
+  }, PHOTO_DELAY_MS);
+}
+
+/** The photo overlay's state: {visible, opacity (0…1)}. */
+export function photoView() {
+  return { visible: !!map && map.hasLayer(photoLayer), opacity: photoOpacity };
+}
+
+/** Shows or hides the photo overlay (the same switch as its entry in the layer control). */
+export function setPhotoVisible(on) {
+  if (on) map.addLayer(photoLayer);
+  else map.removeLayer(photoLayer);
+}
+
+/** Sets the photo overlay's opacity (0…1), for this result and the next. */
+export function setPhotoOpacity(o) {
+  photoOpacity = Math.min(1, Math.max(0, o));
+  photoLayer.eachLayer((l) => l.setOpacity(photoOpacity));
 }
 
 /**

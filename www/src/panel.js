@@ -1,10 +1,16 @@
-// The result panel (the `#fix` hook, the report, downloads) and the list of earlier photos.
+// The result panel (the `#fix` hook, the report, downloads) and the list of earlier photos. A
+// fix has the controls of its photo on the map (show/hide, opacity); a failed photo says which
+// step failed and what to try (./advice.js); a report with inlier matches has "Show matches"
+// (./matches.js).
 
 import { ellipsePoints, CONFIDENCE } from './geo.js';
 import { toGeoJSON } from './export.js';
 import { $, el, fmt } from './dom.js';
 import { app } from './state.js';
-import { drawResult } from './map.js';
+import { drawResult, hasPhotoOverlay, photoView, setPhotoOpacity, setPhotoVisible } from './map.js';
+import { advise } from './advice.js';
+import { matchPairs, openMatches, unpackMatches } from './matches.js';
+import { shownPhoto } from './photo-image.js';
 
 /** The pipeline stages the worker reports, in order, with their labels. */
 export const STAGES = [
@@ -23,7 +29,7 @@ const KIND_TEXT = {
   too_few_matches: 'Not enough matching features',
 };
 
-function explainError(msg) {
+export function explainError(msg) {
   const m = /^([a-z_]+):\s*(.*)$/s.exec(msg || '');
   if (m && KIND_TEXT[m[1]]) {
     // The engine's own text may repeat the kind ("bad_input: bad input: photo: photo: …").
@@ -74,6 +80,7 @@ export function show(job, { fit = true } = {}) {
     } else setFixError(job, job.error);
     const ex = explainError(job.error);
     body.append(el('h2', { text: job.name }), el('p', { class: `status status-${job.status}`, text: job.status === 'cancelled' ? 'Cancelled' : `Error (${ex.kind})` }), el('p', { class: 'reason', text: job.status === 'cancelled' ? 'The run was stopped; the engine was restarted.' : ex.text }));
+    if (job.status === 'error') body.append(...adviceNodes(adviceFor(job)));
     drawResult(null);
     return;
   }
@@ -115,10 +122,12 @@ export function show(job, { fit = true } = {}) {
           : []),
       ),
     );
+    if (hasPhotoOverlay(r) && job.file) body.append(photoControls());
   } else {
     body.append(
       el('p', { class: 'status status-not_localized', text: 'Not localized' }),
       el('p', { class: 'reason', text: plainReason(r.reason) }),
+      ...adviceNodes(adviceFor(job)),
       el(
         'dl',
         { class: 'kv' },
@@ -143,6 +152,7 @@ export function show(job, { fit = true } = {}) {
       { class: 'actions' },
       el('button', { type: 'button', onclick: () => download(job, 'json'), text: 'Download JSON' }),
       el('button', { type: 'button', onclick: () => download(job, 'geojson'), text: 'Download GeoJSON' }),
+      matchPairs(r.best_tile_matches)?.total > 0 ? el('button', { type: 'button', id: 'show-matches', onclick: () => openMatches(job, shownPhoto(job)), text: 'Show matches' }) : null,
     ),
   );
   drawResult(job, fit);
@@ -151,7 +161,51 @@ export function show(job, { fit = true } = {}) {
 function plainReason(reason) {
   const base = 'The photo could not be placed on the map';
   if (!reason) return `${base}.`;
-  return `${base}: ${reason}. It may show ground outside this region's tiles, or too little texture to match.`;
+  return `${base}: ${reason}.`;
+}
+
+/** The advice for a failed job (./advice.js), from its report or error and the page's regions. */
+export function adviceFor(job) {
+  const info = job.info && job.info.width > 0 ? [job.info.width, job.info.height] : null;
+  return advise(job.report || null, { error: job.error || null, regions: app.regions || [], storedRegions: app.storedRegions || [], photoSize: info });
+}
+
+/** The advice in words, for a tooltip: "What failed: … You can try: …". */
+export function adviceText(a) {
+  if (!a) return '';
+  return `What failed: ${a.label}. ${a.text}${a.tries.length ? `\nYou can try:\n${a.tries.map((t) => `• ${t}`).join('\n')}` : ''}`;
+}
+
+/** The advice as the card's "What failed" line and "You can try" list. */
+function adviceNodes(a) {
+  if (!a) return [];
+  const out = [el('p', { class: 'advice-step', 'data-step': a.step }, el('strong', { text: 'What failed: ' }), `${a.label}. ${a.text}`)];
+  if (a.tries.length) out.push(el('div', { class: 'advice-tries' }, el('strong', { text: 'You can try:' }), el('ul', {}, ...a.tries.map((t) => el('li', { text: t })))));
+  return out;
+}
+
+/** The show/hide switch and opacity slider of the photo drawn at its fix. */
+function photoControls() {
+  const v = photoView();
+  const pct = Math.round(v.opacity * 100);
+  const out = el('output', { id: 'photo-opacity-value', for: 'photo-opacity', text: `${pct} %` });
+  const range = el('input', { type: 'range', id: 'photo-opacity', min: 0, max: 100, step: 1, value: pct, 'aria-valuetext': `${pct} %` });
+  range.addEventListener('input', () => {
+    const p = Number(range.value);
+    setPhotoOpacity(p / 100);
+    out.textContent = `${p} %`;
+    range.setAttribute('aria-valuetext', `${p} %`);
+  });
+  const box = el('input', { type: 'checkbox', id: 'photo-show', checked: v.visible });
+  box.addEventListener('change', () => setPhotoVisible(box.checked));
+  return el(
+    'fieldset',
+    { class: 'photo-controls' },
+    el('legend', { text: 'Photo on the map' }),
+    el('label', {}, box, ' Show the photo at its fix'),
+    el('label', { for: 'photo-opacity' }, 'Opacity (0–100 %)'),
+    el('span', { class: 'photo-opacity-row' }, range, out),
+  );
 }
 
 function ellipseText(cov) {
@@ -183,7 +237,8 @@ function download(job, kind) {
   const meta = { file: job.name, engine: app.engine, generated: new Date().toISOString(), wall_ms: job.wall_ms };
   // A photo run in a batch keeps a summary of its report (no global top-50, views, places).
   if (job.report.summary) meta.report_summary_only = true;
-  const data = kind === 'json' ? { ...meta, report: job.report } : toGeoJSON(job.report, app.tiles, meta);
+  const report = job.report.best_tile_matches && job.report.best_tile_matches.packed ? { ...job.report, best_tile_matches: unpackMatches(job.report.best_tile_matches) } : job.report;
+  const data = kind === 'json' ? { ...meta, report } : toGeoJSON(report, app.tiles, meta);
   const blob = new Blob([JSON.stringify(data, null, 2)], { type: kind === 'json' ? 'application/json' : 'application/geo+json' });
   const url = URL.createObjectURL(blob);
   const a = el('a', { href: url, download: `${job.name.split('/').pop().replace(/\.[^.]*$/, '')}.skyloc.${kind}` });
