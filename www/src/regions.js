@@ -141,8 +141,8 @@ export async function onRegionAdded(m) {
     active: true, origin: p.origin, regions: m.info.regions.map((x) => x.name), sides_m: p.sides_m || null,
   };
   const r = { record, file: p.file };
+  // Listed at once (the worker's active set may arrive meanwhile); shown once its record is stored.
   state.regions.push(r);
-  render();
   try {
     await persist(r);
   } catch (e) {
@@ -153,6 +153,7 @@ export async function onRegionAdded(m) {
     render();
     return;
   }
+  render();
   note(`${p.name}: ${m.info.tiles} tiles, ${mib(p.file.size)} MiB — ${state.store.dir ? 'stored' : 'open for this session'}.`, 'ok');
   if (bounds) fitTo(bounds);
 }
@@ -272,7 +273,8 @@ async function openBundle(file, path) {
 /** Photos still queued (their files are read for their metadata) and the footprints of those
  * already located (`job.footprintM`, from their reports): they choose the tile side. */
 function photoFiles() {
-  return app.jobs.map((j) => j.file).filter((f) => f && /\.(jpe?g)$/i.test(f.name || '')).slice(0, 200);
+  const waiting = app.jobs.filter((j) => j.status === 'queued' || j.status === 'running');
+  return waiting.map((j) => j.file).filter((f) => f && /\.(jpe?g)$/i.test(f.name || '')).slice(0, 200);
 }
 
 function photoFootprints() {
