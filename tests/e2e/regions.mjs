@@ -23,6 +23,34 @@ export async function regionChecks(h) {
   }
   h.check('regions: no request left the origin', rec.offOrigin.length === 0, rec.offOrigin.join(', ') || 'none');
   await context.close();
+  if (h.cliBundle) await withoutStorage(h);
+}
+
+/** A window without an Origin Private File System (as some private modes are): the panel says
+ * regions last for the session, and an opened bundle still localizes. */
+async function withoutStorage(h) {
+  const { context, page } = await h.openPage(h.browser, h.origin);
+  try {
+    await page.addInitScript(() => {
+      navigator.storage.getDirectory = () => Promise.reject(new DOMException('The operation is insecure.', 'SecurityError'));
+    });
+    await page.goto(`${h.origin}/`, { waitUntil: 'load' });
+    await h.waitReady(page);
+    const warn = await regionNote(page);
+    await page.uncheck('#region-default-active');
+    await page.setInputFiles('#region-file', h.cliBundle);
+    await page.waitForFunction(() => (window.__skyloc.storedRegions || []).length === 1 && window.__skyloc.tiles.size > 0, null, { timeout: h.timeoutMs });
+    const meta = await page.evaluate(() => document.querySelector('#region-list li:not([data-id="default"]) .region-meta').textContent);
+    const p = h.photo('DJI_0033.JPG');
+    const id = await h.nextJobId(page);
+    await h.dropFiles(page, [p]);
+    const fix = await h.waitFix(page, id);
+    h.check('regions: without browser storage, an opened bundle works for the session and the panel says so', /last until this page is closed/.test(warn) && /this session only/.test(meta) && fix.status === 'localized', `${warn} — ${meta} — ${fix.status}`);
+  } catch (e) {
+    h.check('regions: the no-storage check ran to the end', false, String(e.message || e).split('\n')[0]);
+  } finally {
+    await context.close();
+  }
 }
 
 const stored = (page) => page.evaluate(() => window.__skyloc.storedRegions || []);
@@ -59,7 +87,26 @@ async function steps(h, page, rec) {
   await h.waitReady(page);
   const after = await stored(page);
   const tiles = await page.evaluate(() => window.__skyloc.tiles.size);
-  h.check('regions: the built region survives a reload, active', after.length === 1 && after[0].active && tiles === 30, `${after.length} stored, ${tiles} active tiles`);
+  const opfs = await page.evaluate(async () => {
+    const out = [];
+    const dir = await (await navigator.storage.getDirectory()).getDirectoryHandle('regions', { create: true });
+    for await (const [name, hd] of dir.entries()) out.push(`${name}:${(await hd.getFile()).size}`);
+    return out.join(', ');
+  });
+  if (!h.check('regions: the built region survives a reload, active', after.length === 1 && after[0].active && tiles === 30, `${after.length} stored, ${tiles} active tiles; storage: ${opfs}`)) {
+    console.log(`console (last 10):\n    ${rec.console.slice(-10).join('\n    ')}`);
+  }
+  // A record cut short (a reload during its write): the region is kept, its record made again.
+  await page.evaluate(async (rid) => {
+    const dir = await (await navigator.storage.getDirectory()).getDirectoryHandle('regions');
+    const w = await (await dir.getFileHandle(`${rid}.json`)).createWritable();
+    await w.close();
+  }, after[0].id);
+  await page.reload({ waitUntil: 'load' });
+  await h.waitReady(page);
+  await page.waitForFunction(() => (window.__skyloc.storedRegions || []).some((r) => r.tiles === 30), null, { timeout: h.timeoutMs });
+  const rec2 = await stored(page);
+  h.check('regions: a region whose record was cut short is kept and its record rebuilt', rec2.length === 1 && rec2[0].id === after[0].id && rec2[0].tiles === 30 && rec2[0].active, rec2.map((r) => `${r.name}: ${r.tiles} tiles, active ${r.active}`).join('; '));
   const p = h.photo('DJI_0033.JPG');
   let id = await h.nextJobId(page);
   await h.dropFiles(page, [p]);

@@ -29,7 +29,12 @@ export async function openStore() {
   }
 }
 
-/** The stored regions: `[{record, file}]` (file: the bundle's `File`), oldest first; partial ones removed. */
+/**
+ * The stored regions: `[{record, file}]` (file: the bundle's `File`), oldest first. A bundle
+ * without a record is an interrupted build or copy and is removed; a bundle whose record exists
+ * but cannot be read (a write cut short by a reload) is kept with a `recovered` record, which the
+ * page completes from the bundle when it opens it.
+ */
 export async function listRegions(dir) {
   const names = new Set();
   for await (const [name] of dir.entries()) names.add(name);
@@ -41,13 +46,20 @@ export async function listRegions(dir) {
       await dir.removeEntry(name).catch(() => {});
       continue;
     }
+    let file;
     try {
-      const record = JSON.parse(await (await (await dir.getFileHandle(`${id}.json`)).getFile()).text());
-      const file = await (await dir.getFileHandle(name)).getFile();
-      out.push({ record: { ...record, id, bytes: file.size }, file });
-    } catch {
-      /* an unreadable record: the region is listed by the page as damaged nowhere; skip it */
+      file = await (await dir.getFileHandle(name)).getFile();
+    } catch (e) {
+      console.warn(`stored region ${id}: its bundle cannot be read (${e.name}: ${e.message})`);
+      continue;
     }
+    let record;
+    try {
+      record = JSON.parse(await (await (await dir.getFileHandle(`${id}.json`)).getFile()).text());
+    } catch {
+      record = { id, name: `Recovered region ${id.slice(-6)}`, created: new Date(file.lastModified).toISOString(), active: true, recovered: true };
+    }
+    out.push({ record: { ...record, id, bytes: file.size }, file });
   }
   for (const name of names) {
     if (name.endsWith('.json') && !names.has(name.replace(/\.json$/, '.skyb'))) await dir.removeEntry(name).catch(() => {});

@@ -88,6 +88,11 @@ export function onReady(m) {
     const r = state.regions.find((x) => x.record.id === o.id);
     if (r) r.error = o.error || null;
     if (o.error) note(`${r ? r.record.name : 'A region'} could not be opened: ${o.error}`, 'error');
+    if (r && o.info && r.record.recovered) {
+      // Its record was lost (a write cut short): made again from the bundle.
+      Object.assign(r.record, recordFields(o.info), { recovered: false });
+      persist(r).catch(() => {});
+    }
   }
   if (m.active) syncActive(m.active);
   render();
@@ -123,6 +128,15 @@ function isActive(id) {
   return (state.activeNow || []).includes(id);
 }
 
+/** The record fields a bundle's `info` (from the worker) gives. */
+function recordFields(info) {
+  return {
+    tiles: info.tiles,
+    bounds: unionBounds(info.regions.map((x) => x.bounds).filter(Boolean)),
+    regions: info.regions.map((x) => x.name),
+  };
+}
+
 /** Writes region `r`'s record; writes of one region are queued (the store has no locking). */
 function persist(r) {
   if (!state.store.dir) return Promise.resolve();
@@ -135,10 +149,11 @@ export async function onRegionAdded(m) {
   const p = state.pending.get(m.id);
   if (!p) return;
   state.pending.delete(m.id);
-  const bounds = unionBounds(m.info.regions.map((x) => x.bounds).filter(Boolean));
+  const fields = recordFields(m.info);
+  const bounds = fields.bounds;
   const record = {
-    id: m.id, name: p.name, created: new Date().toISOString(), tiles: m.info.tiles, bytes: p.file.size, bounds,
-    active: true, origin: p.origin, regions: m.info.regions.map((x) => x.name), sides_m: p.sides_m || null,
+    id: m.id, name: p.name, created: new Date().toISOString(), bytes: p.file.size, ...fields,
+    active: true, origin: p.origin, sides_m: p.sides_m || null,
   };
   const r = { record, file: p.file };
   // Listed at once (the worker's active set may arrive meanwhile); shown once its record is stored.
