@@ -104,8 +104,10 @@ fn main() {
         o.trust.min_confirming_tiles = 1;
         o
     };
+    let cores = skyloc::parallel::available_threads();
     let mut settings = vec![
         ("default (yaw prior)", &loc, d()),
+        ("default, rerank on every core", &loc, with(&|o| o.threads = cores)),
         ("8 rotations (no yaw)", &loc, with(&|o| o.view.rotations = RotationSearch::Steps(8))),
         ("4 rotations", &loc, with(&|o| o.view.rotations = RotationSearch::Steps(4))),
         ("1 view (no search)", &loc, with(&|o| o.view.rotations = RotationSearch::Steps(1))),
