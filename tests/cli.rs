@@ -159,6 +159,47 @@ fn the_automatic_tile_side_follows_the_photos_footprint_or_cuts_several_sides() 
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// `--shard K/N` builds part K of the planned tiles; `--merge` joins the
+/// parts, in order, into the bytes one build writes.
+#[test]
+fn sharded_builds_merge_into_the_one_shot_bundle() {
+    let dir = temp_dir("shards");
+    let refs = data_dir().join("brighton-beach/reference");
+    let opts = ["--tile-side-m", "40", "--max-keypoints", "64"];
+    bundle(&refs, &opts, &dir.join("whole.skyb"));
+    let mut parts = Vec::new();
+    for k in 1..=3 {
+        let part = dir.join(format!("part{k}.skyb"));
+        let shard = format!("{k}/3");
+        let v = bundle(&refs, &[&opts[..], &["--shard", &shard]].concat(), &part);
+        assert_eq!(v["part"], shard.as_str(), "{v}");
+        parts.push(part.to_str().unwrap().to_owned());
+    }
+    let merged = dir.join("merged.skyb");
+    let mut args = vec!["bundle", "--merge"];
+    args.extend(parts.iter().map(String::as_str));
+    args.extend(["--out", merged.to_str().unwrap(), "--json"]);
+    let o = skyloc(&args, None);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    assert_eq!(json(&o)["tiles"], 25);
+    assert_eq!(std::fs::read(&merged).unwrap(), std::fs::read(dir.join("whole.skyb")).unwrap());
+    let (code, _, error) = error_of(&skyloc(
+        &[
+            "bundle",
+            refs.to_str().unwrap(),
+            "--shard",
+            "4/3",
+            "--out",
+            dir.join("x.skyb").to_str().unwrap(),
+            "--json",
+        ],
+        None,
+    ));
+    assert_eq!(code, Some(1), "{error}");
+    assert!(error.contains("--shard"), "{error}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// A Brighton bundle built by the CLI into `dir`.
 fn brighton_bundle(dir: &std::path::Path) -> String {
     let out = dir.join("brighton.skyb");

@@ -100,6 +100,35 @@ fn the_bundle_is_the_same_bytes_whatever_the_thread_count() {
 }
 
 #[test]
+fn shards_merged_in_order_are_the_one_shot_bundle() {
+    let files = brighton_in_memory();
+    let input = [RegionInput {
+        name: "b".into(),
+        files: &files,
+        options: RegionOptions::default(),
+        sides_m: vec![40.0, 100.0],
+    }];
+    let with = |shard: Option<(usize, usize)>| {
+        let plan = plan_build(&input, &BuildOptions { shard, ..options() }).unwrap();
+        let built =
+            build_bundle(&extractor(), &input, &plan, Cursor::new(Vec::new()), &mut |_| Ok(()));
+        (built.unwrap().sink.into_inner(), plan.tile_range())
+    };
+    let (whole, all) = with(None);
+    assert_eq!(all, 0..29);
+    let parts: Vec<(Vec<u8>, std::ops::Range<usize>)> =
+        (0..3).map(|k| with(Some((k, 3)))).collect();
+    assert_eq!(parts.iter().map(|p| p.1.clone()).collect::<Vec<_>>(), vec![0..9, 9..19, 19..29]);
+    let open = |b: &[u8]| Bundle::from_bytes(b, &BundleLimits::default()).unwrap();
+    let opened: Vec<Bundle> = parts.iter().map(|p| open(&p.0)).collect();
+    assert_eq!(opened.iter().map(Bundle::len).sum::<usize>(), 29);
+    let merged = skyloc::region::bundle::merge_into(&opened, Cursor::new(Vec::new())).unwrap();
+    assert_eq!(merged.into_inner(), whole, "the merged parts must be the one-shot bundle's bytes");
+    let e = plan_build(&input, &BuildOptions { shard: Some((3, 3)), ..options() }).unwrap_err();
+    assert!(e.to_string().contains("part 4 of 3"), "{e}");
+}
+
+#[test]
 fn a_geotiff_alone_is_decoded_and_cut_like_its_png_twin() {
     // The page's build decodes TIFF pixels too: the Brighton GeoTIFF holds the PNG's pixels.
     let mut tif = MemoryFiles::new("dropped files");

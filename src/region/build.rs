@@ -62,6 +62,11 @@ pub struct BuildOptions {
     /// Tiles described at once, one thread each (native; the WebAssembly
     /// build uses one). The bundle is the same bytes whatever the count.
     pub threads: usize,
+    /// `Some((k, n))`: build only part `k` of `n` (0-based): the `k`-th of
+    /// `n` equal runs of the planned tiles, in plan order. Merged in part
+    /// order ([`crate::region::bundle::merge_into`]) the parts give the bytes
+    /// of the whole build.
+    pub shard: Option<(usize, usize)>,
 }
 
 impl Default for BuildOptions {
@@ -71,6 +76,7 @@ impl Default for BuildOptions {
             max_keypoints: 512,
             max_image_pixels: MAX_REFERENCE_IMAGE_PIXELS,
             threads: 1,
+            shard: None,
         }
     }
 }
@@ -88,6 +94,8 @@ pub struct PlannedImage {
     /// Tiles it gives over all its region's sides (an upper bound: tiles
     /// mostly without data are left out when the pixels are read).
     pub tiles: usize,
+    /// The same per side, in the order of the region's sides.
+    pub per_side: Vec<usize>,
 }
 
 /// A file that a build does not use, and why.
@@ -115,12 +123,24 @@ pub struct BuildPlan {
     /// Tiles described at once ([`BuildOptions::threads`]).
     #[serde(skip)]
     pub threads: usize,
+    /// The part built ([`BuildOptions::shard`]).
+    pub shard: Option<(usize, usize)>,
 }
 
 impl BuildPlan {
     /// Tiles planned (an upper bound, see [`PlannedImage::tiles`]).
     pub fn tiles(&self) -> usize {
         self.images.iter().map(|i| i.tiles).sum()
+    }
+
+    /// The planned tiles (indices in plan order) this build makes: all, or
+    /// its part's run ([`BuildOptions::shard`]).
+    pub fn tile_range(&self) -> std::ops::Range<usize> {
+        let t = self.tiles();
+        match self.shard {
+            Some((k, n)) if n > 0 => k * t / n..(k + 1) * t / n,
+            _ => 0..t,
+        }
     }
 
     /// The bundle's size for `model`'s features, bytes, estimated: per tile,
@@ -165,6 +185,9 @@ fn tiling_of(regions: &[RegionInput], opts: &BuildOptions) -> TilingInfo {
 /// name, a region whose files hold no georeferenced image (discovery's
 /// errors, naming the file), a georeference unusable for tiling.
 pub fn plan_build(regions: &[RegionInput], opts: &BuildOptions) -> Result<BuildPlan> {
+    if let Some((k, n)) = opts.shard.filter(|&(k, n)| n == 0 || k >= n) {
+        return Err(Error::bad_input("shard", format!("part {} of {n} does not exist", k + 1)));
+    }
     let mut images = Vec::new();
     let mut skipped = Vec::new();
     for (ri, r) in regions.iter().enumerate() {
@@ -181,11 +204,19 @@ pub fn plan_build(regions: &[RegionInput], opts: &BuildOptions) -> Result<BuildP
         }
         for (file, georef) in found.tiles {
             let gsd = georef.ground_sample_distance_m().context(r.files.shown(&file))?;
-            let mut tiles = 0;
+            let mut per_side = Vec::with_capacity(r.sides_m.len());
             for &side in &r.sides_m {
-                tiles += plan_tiles((georef.width, georef.height), gsd, side, opts.overlap)?.len();
+                per_side.push(
+                    plan_tiles((georef.width, georef.height), gsd, side, opts.overlap)?.len(),
+                );
             }
-            images.push(PlannedImage { region: ri, file, georef, tiles });
+            images.push(PlannedImage {
+                region: ri,
+                file,
+                georef,
+                tiles: per_side.iter().sum(),
+                per_side,
+            });
         }
     }
     Ok(BuildPlan {
@@ -194,6 +225,7 @@ pub fn plan_build(regions: &[RegionInput], opts: &BuildOptions) -> Result<BuildP
         tiling: tiling_of(regions, opts),
         max_image_pixels: opts.max_image_pixels,
         threads: opts.threads,
+        shard: opts.shard,
     })
 }
 
@@ -223,8 +255,9 @@ pub struct BuiltBundle<W> {
 
 /// Builds the bundle of `plan` (made by [`plan_build`] from the same
 /// `regions` and `opts`) into `sink`, calling `progress` after every
-/// planned tile; an error it returns (a cancel) stops the build and is
-/// returned.
+/// planned tile of [`BuildPlan::tile_range`]; an error it returns (a cancel)
+/// stops the build and is returned. Images with no tile in the range are
+/// not read.
 ///
 /// # Errors
 /// An image over [`BuildOptions::max_image_pixels`] or
@@ -240,69 +273,122 @@ pub fn build_bundle<W: Write + Seek>(
     sink: W,
     progress: &mut dyn FnMut(&BuildProgress) -> Result<()>,
 ) -> Result<BuiltBundle<W>> {
-    let mut writer = BundleWriter::new(sink, extractor.model(), &plan.tiling)?;
-    let mut at = BuildProgress { done: 0, total: plan.tiles(), written: 0, image: String::new() };
-    let mut left_out = 0;
+    let range = plan.tile_range();
+    let mut run = Run {
+        writer: BundleWriter::new(sink, extractor.model(), &plan.tiling)?,
+        at: BuildProgress { done: 0, total: range.len(), written: 0, image: String::new() },
+        left_out: 0,
+        progress,
+    };
+    let mut first = 0;
     for planned in &plan.images {
         let region = regions
             .get(planned.region)
             .ok_or_else(|| Error::internal("build", "the plan names a region not given"))?;
-        at.image.clone_from(&planned.file);
-        let shown = region.files.shown(&planned.file);
-        let pixels = u64::from(planned.georef.width) * u64::from(planned.georef.height);
-        if pixels > plan.max_image_pixels {
-            let what = format!("{shown}: reference image pixels");
-            return Err(Error::limit(what, plan.max_image_pixels, pixels));
+        // Each side's tiles of this image that fall in the range, as indices within its cut.
+        let mut cuts = Vec::with_capacity(planned.per_side.len());
+        for (&side, &n) in region.sides_m.iter().zip(&planned.per_side) {
+            let clamp = |i: usize| i.clamp(first, first + n) - first;
+            cuts.push((side, clamp(range.start)..clamp(range.end)));
+            first += n;
         }
-        let bytes =
-            read_all(region.files, &planned.file, MAX_REFERENCE_IMAGE_BYTES, "reference image")?;
-        let (image, nodata) = decode_reference_image(&bytes, &shown)?;
-        drop(bytes);
-        let stem = planned.file.rsplit('/').next().unwrap_or(&planned.file);
-        let stem = stem.rsplit_once('.').map_or(stem, |(s, _)| s);
-        for &side in &region.sides_m {
-            // Several sides in one region: the side goes into the tile names.
-            let stem =
-                if region.sides_m.len() > 1 { format!("{stem}-{side}m") } else { stem.to_owned() };
+        if cuts.iter().all(|(_, r)| r.is_empty()) {
+            continue;
+        }
+        let (image, nodata) = load_image(region, planned, plan)?;
+        run.at.image.clone_from(&planned.file);
+        for (side, only) in cuts.into_iter().filter(|(_, r)| !r.is_empty()) {
             let source = ReferenceImage {
                 image: &image,
                 nodata: nodata.as_ref(),
                 georef: &planned.georef,
                 region: &region.name,
-                stem: &stem,
+                stem: &tile_stem(&planned.file, side, region.sides_m.len()),
             };
             let tiling = TilingInfo { tile_side_m: side, ..plan.tiling.clone() };
-            // Errors of the output and of `progress` are not the image's: they leave
-            // without its name.
-            let mut outside: Option<Error> = None;
-            let cut =
-                describe_reference_tiles(extractor, &source, &tiling, plan.threads, &mut |tile| {
-                    let step = match tile {
-                        Some(t) => writer.add_tile(&t).map(|_| at.written += 1),
-                        None => {
-                            left_out += 1;
-                            Ok(())
-                        }
-                    };
-                    at.done += 1;
-                    if let Err(e) = step.and_then(|()| progress(&at)) {
-                        outside = Some(e);
-                        return Err(Error::internal("region build", "stopped"));
-                    }
-                    Ok(())
-                });
-            if let Some(e) = outside {
-                return Err(e);
-            }
-            cut.with_context(|| &shown)?;
+            run.cut(extractor, &source, &tiling, plan.threads, only)?
+                .with_context(|| region.files.shown(&planned.file))?;
         }
     }
-    if at.written == 0 {
+    if run.at.written == 0 && plan.shard.is_none() {
         return Err(Error::bad_input(
             "region build",
             "no tile to write: every planned tile is mostly without data",
         ));
     }
-    let tiles = at.written;
-    Ok(BuiltBundle { sink: writer.finish()?, tiles, left_out })
+    let (tiles, left_out) = (run.at.written, run.left_out);
+    Ok(BuiltBundle { sink: run.writer.finish()?, tiles, left_out })
+}
+
+/// The decoded pixels and no-data mask of a planned image, its limits checked first.
+fn load_image(
+    region: &RegionInput,
+    planned: &PlannedImage,
+    plan: &BuildPlan,
+) -> Result<(image::RgbImage, Option<crate::region::reference::NoDataMask>)> {
+    let shown = region.files.shown(&planned.file);
+    let pixels = u64::from(planned.georef.width) * u64::from(planned.georef.height);
+    if pixels > plan.max_image_pixels {
+        let what = format!("{shown}: reference image pixels");
+        return Err(Error::limit(what, plan.max_image_pixels, pixels));
+    }
+    let bytes =
+        read_all(region.files, &planned.file, MAX_REFERENCE_IMAGE_BYTES, "reference image")?;
+    decode_reference_image(&bytes, &shown)
+}
+
+/// The stem naming an image's tiles: its file stem, with the side in a
+/// region cut at several sides.
+fn tile_stem(file: &str, side: f64, sides: usize) -> String {
+    let name = file.rsplit('/').next().unwrap_or(file);
+    let stem = name.rsplit_once('.').map_or(name, |(s, _)| s);
+    if sides > 1 {
+        format!("{stem}-{side}m")
+    } else {
+        stem.to_owned()
+    }
+}
+
+/// A build under way: the writer, the progress and its callback.
+struct Run<'p, W: Write + Seek> {
+    writer: BundleWriter<W>,
+    at: BuildProgress,
+    left_out: usize,
+    progress: &'p mut dyn FnMut(&BuildProgress) -> Result<()>,
+}
+
+impl<W: Write + Seek> Run<'_, W> {
+    /// Writes the tiles `only` (indices within the cut) of `source` at
+    /// `tiling`. The outer error is the output's or the progress callback's
+    /// (not the image's); the inner one is the cut's, for the caller to name.
+    fn cut(
+        &mut self,
+        extractor: &Extractor,
+        source: &ReferenceImage,
+        tiling: &TilingInfo,
+        threads: usize,
+        only: std::ops::Range<usize>,
+    ) -> Result<Result<()>> {
+        let mut outside: Option<Error> = None;
+        let cut =
+            describe_reference_tiles(extractor, source, tiling, threads, Some(only), &mut |tile| {
+                let step = match tile {
+                    Some(t) => self.writer.add_tile(&t).map(|_| self.at.written += 1),
+                    None => {
+                        self.left_out += 1;
+                        Ok(())
+                    }
+                };
+                self.at.done += 1;
+                if let Err(e) = step.and_then(|()| (self.progress)(&self.at)) {
+                    outside = Some(e);
+                    return Err(Error::internal("region build", "stopped"));
+                }
+                Ok(())
+            });
+        match outside {
+            Some(e) => Err(e),
+            None => Ok(cut),
+        }
+    }
 }

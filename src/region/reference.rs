@@ -251,7 +251,7 @@ pub fn describe_reference_image(
 ) -> Result<Vec<TileInput>> {
     let mut out = Vec::new();
     let source = ReferenceImage { image, nodata, georef, region, stem };
-    describe_reference_tiles(extractor, &source, tiling, 1, &mut |t| {
+    describe_reference_tiles(extractor, &source, tiling, 1, None, &mut |t| {
         out.extend(t);
         Ok(())
     })?;
@@ -281,7 +281,8 @@ pub struct ReferenceImage<'a> {
 /// `threads` tiles are described at once, each on its own thread (native
 /// builds; the WebAssembly build has no threads and describes one at a
 /// time). The network is deterministic, so the records, and their order,
-/// are the same whatever the count.
+/// are the same whatever the count. `only`: just these of the planned
+/// tiles (indices in plan order; a build's part).
 ///
 /// Errors: a size mismatch (image, mask, georeference) or an unusable
 /// georeference ([`Error::BadInput`]), network failures, `emit`'s errors.
@@ -290,6 +291,7 @@ pub fn describe_reference_tiles(
     source: &ReferenceImage,
     tiling: &TilingInfo,
     threads: usize,
+    only: Option<std::ops::Range<usize>>,
     emit: &mut dyn FnMut(Option<TileInput>) -> Result<()>,
 ) -> Result<()> {
     let ReferenceImage { image, nodata, georef, region, stem } = *source;
@@ -302,7 +304,11 @@ pub fn describe_reference_tiles(
         ));
     }
     let gsd = georef.ground_sample_distance_m().with_context(|| format!("{region}/{stem}"))?;
-    let rects = plan_tiles(image.dimensions(), gsd, tiling.tile_side_m, tiling.overlap)?;
+    let all = plan_tiles(image.dimensions(), gsd, tiling.tile_side_m, tiling.overlap)?;
+    let rects = match only {
+        Some(r) => all.get(r.start.min(all.len())..r.end.min(all.len())).unwrap_or(&[]),
+        None => &all[..],
+    };
     let one = |rect: &TileRect| -> Result<Option<TileInput>> {
         if nodata.is_some_and(|m| m.fraction_in(rect) > MAX_TILE_NODATA_FRACTION) {
             return Ok(None);

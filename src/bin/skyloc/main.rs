@@ -79,11 +79,19 @@ enum Command {
     /// Build a region bundle: cut the georeferenced imagery of each folder into tiles and precompute their features.
     Bundle {
         /// Folders of georeferenced reference imagery (one region each).
-        #[arg(required_unless_present = "upgrade")]
+        #[arg(required_unless_present_any = ["upgrade", "merge"])]
         dirs: Vec<PathBuf>,
         /// Rewrite this version-1 bundle in the current format into `--out` (no folders).
         #[arg(long, conflicts_with = "dirs")]
         upgrade: Option<PathBuf>,
+        /// Join the parts of a sharded build (`--shard 1/N` … `N/N`), given in part order, into
+        /// `--out` (no folders): the bundle one build would have written.
+        #[arg(long, num_args = 1.., conflicts_with_all = ["dirs", "upgrade"])]
+        merge: Vec<PathBuf>,
+        /// Build only part K of N (`K/N`, 1 ≤ K ≤ N): the K-th of N equal runs of the planned
+        /// tiles, a valid bundle of its own; `--merge` joins the N parts.
+        #[arg(long)]
+        shard: Option<String>,
         /// ONNX model (default: $SKYLOC_MODEL or models/skyloc.onnx).
         #[arg(long)]
         model: Option<PathBuf>,
@@ -237,18 +245,23 @@ fn dispatch(command: Command) -> Result<Option<ErrorKind>> {
         Command::Bundle { upgrade: Some(old), out, json, .. } => {
             cmd::bundle::upgrade(&old, &out, json)
         }
+        Command::Bundle { merge, out, json, .. } if !merge.is_empty() => {
+            cmd::bundle::merge(&merge, &out, json)
+        }
         Command::Bundle {
             dirs,
             model,
             out,
             tile_side_m,
             photos,
+            shard,
             overlap,
             max_keypoints,
             crs,
             json,
             ..
         } => cmd::bundle::run(&cmd::bundle::BundleRequest {
+            shard,
             dirs,
             model: io::model_or_default(model),
             out,

@@ -94,12 +94,14 @@
 //! at open among tiles with identical georeferences.
 
 pub mod cache;
+mod merge;
 pub mod source;
 mod union;
 pub mod v1;
 pub mod v2;
 
 pub use cache::CacheStats;
+pub use merge::merge_into;
 #[cfg(not(target_arch = "wasm32"))]
 pub use source::FileSource;
 pub use source::{ByteSource, Counting};

@@ -634,6 +634,11 @@ impl Blocks {
         )
     }
 
+    /// Tile `id`'s features block as stored (checked, not decoded).
+    pub(crate) fn raw_features(&self, id: usize, entry: &TileEntry) -> Result<Vec<u8>> {
+        self.read_block(id, entry, self.spans(id)?.0, "features")
+    }
+
     /// Tile `id`'s image bytes, read and checked now.
     pub(crate) fn image(&self, id: usize, entry: &TileEntry) -> Result<Vec<u8>> {
         self.read_block(id, entry, self.spans(id)?.1, "image")

@@ -48,6 +48,8 @@ pub struct BundleRequest {
     /// `--photos`: photos (files or folders) whose footprints choose an
     /// `auto` tile side.
     pub photos: Vec<PathBuf>,
+    /// `--shard K/N`: build only that part.
+    pub shard: Option<String>,
     /// Overlap of neighbouring tiles, fraction of the side.
     pub overlap: f64,
     /// Keypoints kept per tile.
@@ -103,6 +105,7 @@ pub fn run(req: &BundleRequest) -> Result<()> {
         overlap: req.overlap,
         max_keypoints: req.max_keypoints,
         threads,
+        shard: req.shard.as_deref().map(parse_shard).transpose()?,
         ..BuildOptions::default()
     };
     let plan = plan_build(&regions, &opts)?;
@@ -130,7 +133,7 @@ pub fn run(req: &BundleRequest) -> Result<()> {
     if req.json {
         println!(
             "{}",
-            json!({"bundle": out.display().to_string(), "tiles": built.tiles, "left_out": built.left_out, "bytes": bytes, "model": extractor.model(), "tiling": plan.tiling, "tile_sides": sides_json(&regions, &is_auto, &auto), "skipped": plan.skipped, "seconds": secs})
+            json!({"bundle": out.display().to_string(), "tiles": built.tiles, "left_out": built.left_out, "bytes": bytes, "model": extractor.model(), "tiling": plan.tiling, "tile_sides": sides_json(&regions, &is_auto, &auto), "skipped": plan.skipped, "part": plan.shard.map(|(k, n)| format!("{}/{n}", k + 1)), "seconds": secs})
         );
     } else {
         println!(
@@ -352,6 +355,53 @@ fn per_folder<T: Clone>(
         .iter()
         .map(|d| one.iter().find(|(x, _)| same(x, d)).map(|(_, v)| v.clone()).or(all.clone()))
         .collect())
+}
+
+/// `--shard K/N` (1 ≤ K ≤ N) as the 0-based `(K − 1, N)`.
+fn parse_shard(text: &str) -> Result<(usize, usize)> {
+    let bad = || Error::bad_input("--shard", format!("{text:?} is not K/N with 1 ≤ K ≤ N"));
+    let (k, n) = text.split_once('/').ok_or_else(bad)?;
+    let (k, n): (usize, usize) =
+        (k.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
+    if k == 0 || k > n {
+        return Err(bad());
+    }
+    Ok((k - 1, n))
+}
+
+/// `skyloc bundle --merge PART... --out M`: the parts of a sharded build
+/// joined in the order given.
+///
+/// # Errors
+/// An output onto an input, unreadable or damaged parts, parts of different
+/// models or tiling options, the same imagery twice.
+pub fn merge(parts: &[PathBuf], out: &Path, json: bool) -> Result<()> {
+    let inputs: Vec<Input> = parts.iter().map(|p| Input::File(p)).collect();
+    refuse_output_onto_inputs("--out", out, &inputs)?;
+    let opened = parts
+        .iter()
+        .map(|p| Bundle::open_path(p, &BundleLimits::default()))
+        .collect::<Result<Vec<_>>>()?;
+    let merged = write_streaming(out, |sink| {
+        let sink = skyloc::region::bundle::merge_into(&opened, sink)?;
+        Ok(BuiltBundle { sink, tiles: opened.iter().map(Bundle::len).sum(), left_out: 0 })
+    })?;
+    let bytes = std::fs::metadata(out).map(|m| m.len()).unwrap_or(0);
+    if json {
+        println!(
+            "{}",
+            json!({"bundle": out.display().to_string(), "parts": parts.len(), "tiles": merged.tiles, "bytes": bytes})
+        );
+    } else {
+        println!(
+            "{}: {} tiles from {} parts, {:.1} MB",
+            out.display(),
+            merged.tiles,
+            parts.len(),
+            bytes as f64 / 1e6
+        );
+    }
+    Ok(())
 }
 
 /// A `--tile-side-m` value: `auto`, or sides as [`parse_sides`] reads them.
