@@ -437,6 +437,39 @@ impl Localizer {
 }
 
 #[derive(Serialize)]
+struct RetrievalTimes {
+    run_ms: Vec<f64>,
+    tiles: usize,
+    dim: usize,
+    views: usize,
+}
+
+/// Times the exact global top-50 ([`crate::pipeline::retrieval::top_k`]) on
+/// `tiles` synthetic unit descriptors of `dim` values (seeded) against
+/// `views` query views, `runs` times: the page's retrieval at a region's
+/// scale, without a bundle of that size. Returns `{run_ms, tiles, dim, views}`.
+#[wasm_bindgen]
+pub fn bench_retrieval(tiles: u32, dim: u32, views: u32, runs: u32) -> Result<JsValue, JsError> {
+    let (n, d) = (tiles as usize, dim.max(1) as usize);
+    let mut rng = crate::rng::SplitMix64::new(11);
+    let mut unit = |len: usize| -> Vec<f32> {
+        let v: Vec<f32> =
+            (0..len).map(|_| (rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32 - 0.5).collect();
+        let norm = v.iter().map(|x| x * x).sum::<f32>().sqrt().max(1e-12);
+        v.into_iter().map(|x| x / norm).collect()
+    };
+    let rows: Vec<f32> = (0..n).flat_map(|_| unit(d)).collect();
+    let queries: Vec<Vec<f32>> = (0..views.max(1)).map(|_| unit(d)).collect();
+    let mut run_ms = Vec::new();
+    for _ in 0..runs.max(1) {
+        let t = now_ms();
+        crate::pipeline::retrieval::top_k(&queries, &rows, d, 50).map_err(|e| js_error(&e))?;
+        run_ms.push(now_ms() - t);
+    }
+    to_js(&RetrievalTimes { run_ms, tiles: n, dim: d, views: queries.len() })
+}
+
+#[derive(Serialize)]
 struct BenchOutputs {
     load_ms: f64,
     run_ms: Vec<f64>,

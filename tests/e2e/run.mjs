@@ -6,6 +6,7 @@
 //   node tests/e2e/run.mjs --bench N    benchmark: N timed runs of one photo, cold starts, sizes
 //   node tests/e2e/run.mjs --bench-ort N bench.html: tract (WASM) vs onnxruntime-web, same ONNX, N runs
 //   node tests/e2e/run.mjs --bench-build N  a region built in the page vs `skyloc bundle`, N runs each
+//   node tests/e2e/run.mjs --bench-retrieval N  the global top-50 in WASM at 10³–10⁵ tiles, N runs
 //   options: --mock (page ?mock=1 with the test double ./mock-localizer.js; needs a
 //            SKYLOC_WEB_MOCK=1 build), --photo NAME, --headed,
 //            --dist DIR, --chromium PATH, --cli-bundle B --cli-fix J (a Brighton bundle made by
@@ -26,6 +27,7 @@ import { chromium } from 'playwright-core';
 import { startServer } from '../../scripts/web-serve.mjs';
 import { regionChecks } from './regions.mjs';
 import { benchBuild } from './bench-build.mjs';
+import { benchRetrieval } from './bench-retrieval.mjs';
 
 const REPO = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '..', '..');
 /** A localized fix must be this close to the photo's EXIF GNSS position (metres; issue 5). */
@@ -47,6 +49,7 @@ function parseArgs(argv) {
     if (k === '--bench') a.bench = Number(argv[++i] || 5);
     else if (k === '--bench-ort') a.benchOrt = Number(argv[++i] || 10);
     else if (k === '--bench-build') a.benchBuild = Number(argv[++i] || 3);
+    else if (k === '--bench-retrieval') a.benchRetrieval = Number(argv[++i] || 5);
     else if (k === '--mock') a.mock = true;
     else if (k === '--flight') a.flight = true;
     else if (k === '--flight-only') a.flightOnly = true;
@@ -1238,6 +1241,7 @@ async function main() {
   const browser = await launch();
   try {
     if (args.benchOrt) await benchOrt(browser, origin, args.benchOrt);
+    else if (args.benchRetrieval) await benchRetrieval({ browser, origin, openPage, out: OUT }, args.benchRetrieval);
     else if (args.benchBuild) await benchBuild({ browser, origin, openPage, waitReady, brighton: BRIGHTON, repo: REPO, out: OUT, timeoutMs: TIMEOUT_MS }, args.benchBuild);
     else if (args.bench) await bench(browser, origin, args.bench);
     else {
@@ -1256,7 +1260,7 @@ async function main() {
     await browser.close();
     server.close();
   }
-  if (!args.bench && !args.benchOrt && !args.benchBuild) {
+  if (!args.bench && !args.benchOrt && !args.benchBuild && !args.benchRetrieval) {
     const failed = results.filter((r) => !r.ok);
     console.log(`\n${results.length - failed.length}/${results.length} checks passed${failed.length ? `; FAILED: ${failed.map((f) => f.name).join('; ')}` : ''}`);
     process.exit(failed.length ? 1 : 0);
