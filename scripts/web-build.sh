@@ -5,6 +5,8 @@
 #      `wasm-bindgen --target web` for the JS glue
 #   2. the page (Vite) → www/dist
 #   3. copies next to it: pkg/skyloc.js + pkg/skyloc_bg.wasm, models/skyloc.onnx, bundle/default.skyb
+#   4. brotli and gzip copies of the compressible assets (scripts/precompress.mjs), for the bundled
+#      server
 #
 # Environment:
 #   SKYLOC_WEB_MOCK=1       also build the mock engine, tests/e2e/mock-localizer.js (page URL ?mock=1);
@@ -90,4 +92,6 @@ const info = { commit: rev, built: new Date().toISOString(), mock: process.argv[
 fs.writeFileSync(path.join(dist, "build-info.json"), JSON.stringify(info, null, 2) + "\n");
 for (const [f, s] of Object.entries(sizes)) console.log(`    ${f}: ${(s.bytes / 1048576).toFixed(2)} MiB (gzip ${(s.gzip / 1048576).toFixed(2)} MiB)`);
 ' "$DIST" "$MOCK" "$MODEL"
+# Precompressed copies for the bundled server (Content-Encoding); any other server sends the raw files.
+node scripts/precompress.mjs "$DIST"
 say "done: www/dist (serve it with: npm run serve, or any static server — see www/README.md)"

@@ -82,6 +82,32 @@ export function byteRange(header, size) {
   return [start, end];
 }
 
+/**
+ * The precompressed copy of `file` (`FILE.br`, else `FILE.gz`, made by scripts/precompress.mjs)
+ * that an `Accept-Encoding` header admits: `{path, encoding, size}`, or null. A range request
+ * always gets the raw bytes (ranges are of the decoded file).
+ */
+export function precompressed(file, acceptEncoding) {
+  const accepts = (enc) =>
+    String(acceptEncoding || '')
+      .split(',')
+      .map((part) => part.trim().split(/\s*;\s*/))
+      .some(([token, ...params]) => {
+        const q = params.find((p) => p.startsWith('q='));
+        return token.toLowerCase() === enc && (q === undefined || Number(q.slice(2)) > 0);
+      });
+  for (const [ext, encoding] of [['.br', 'br'], ['.gz', 'gzip']]) {
+    if (!accepts(encoding)) continue;
+    try {
+      const st = fs.statSync(file + ext);
+      if (st.isFile()) return { path: file + ext, encoding, size: st.size };
+    } catch {
+      /* no such copy */
+    }
+  }
+  return null;
+}
+
 /** Starts serving `root`; resolves once listening. `port: 0` picks a free port. */
 export function startServer({ root, port = 8080, host = '127.0.0.1', log = false } = {}) {
   const absRoot = path.resolve(root);
@@ -114,6 +140,20 @@ export function startServer({ root, port = 8080, host = '127.0.0.1', log = false
         'Cross-Origin-Resource-Policy': 'same-origin',
         'Cache-Control': 'no-cache',
       };
+      const encoded = req.headers.range === undefined ? precompressed(file, req.headers['accept-encoding']) : null;
+      if (encoded) {
+        res.writeHead(200, {
+          ...headers,
+          'Content-Encoding': encoded.encoding,
+          'Content-Length': encoded.size,
+          'X-Decoded-Length': st.size,
+          Vary: 'Accept-Encoding',
+        });
+        if (log) console.log(`200 ${req.url} ${encoded.encoding} ${encoded.size} of ${st.size}`);
+        if (req.method === 'HEAD') res.end();
+        else fs.createReadStream(encoded.path).pipe(res);
+        return;
+      }
       const range = req.headers.range === undefined ? null : byteRange(req.headers.range, st.size);
       if (range === 'unsatisfiable') {
         res.writeHead(416, { ...headers, 'Content-Range': `bytes */${st.size}` }).end();

@@ -831,7 +831,20 @@ async function matchesUnitChecks() {
 }
 
 /** Node-side checks of the pure modules: export formats, folder walking, the EXIF capture time. */
+/** The bundled server's choice of a precompressed copy by Accept-Encoding (q-values honoured). */
+async function serverChecks() {
+  const { precompressed } = await import('../../scripts/web-serve.mjs');
+  const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'skyloc-serve-'));
+  const f = path.join(dir, 'a.js');
+  for (const [p, b] of [[f, 'raw'], [`${f}.br`, 'b'], [`${f}.gz`, 'gz']]) fs.writeFileSync(p, b);
+  const enc = (h) => precompressed(f, h)?.encoding ?? null;
+  const got = ['gzip, deflate, br', 'gzip', 'br;q=0, gzip', '', 'identity', 'br;q=0.5'].map(enc);
+  fs.rmSync(dir, { recursive: true, force: true });
+  check('server (unit): precompressed copies by Accept-Encoding', JSON.stringify(got) === JSON.stringify(['br', 'gzip', 'gzip', null, null, 'br']), JSON.stringify(got));
+}
+
 async function unitChecks() {
+  await serverChecks();
   await homographyChecks();
   await adviceChecks();
   await matchesUnitChecks();

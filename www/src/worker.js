@@ -43,7 +43,9 @@ async function fetchWithProgress(asset, url) {
   if (!res.ok) {
     throw new Error(`${asset}: ${url} answered HTTP ${res.status}${res.status === 404 ? ' (not built? run `npm run build`)' : ''}`);
   }
-  const total = Number(res.headers.get('Content-Length')) || 0;
+  // A precompressed response's Content-Length is of the encoded bytes; the bundled server also
+  // sends the decoded length, which the streamed (decoded) body is counted against.
+  const total = Number(res.headers.get('X-Decoded-Length') || (res.headers.get('Content-Encoding') ? 0 : res.headers.get('Content-Length'))) || 0;
   if (!res.body) {
     const buf = await res.arrayBuffer();
     post({ type: 'load', asset, loaded: buf.byteLength, total: buf.byteLength });
