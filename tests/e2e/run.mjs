@@ -7,6 +7,8 @@
 //   node tests/e2e/run.mjs --bench-ort N bench.html: tract (WASM) vs onnxruntime-web, same ONNX, N runs
 //   node tests/e2e/run.mjs --bench-build N  a region built in the page vs `skyloc bundle`, N runs each
 //   node tests/e2e/run.mjs --bench-retrieval N  the global top-50 in WASM at 10³–10⁵ tiles, N runs
+//   node tests/e2e/run.mjs --soak N   N real photos in one page (a long day): errors, restarts, same
+//                                     fixes, memory growth
 //   options: --mock (page ?mock=1 with the test double ./mock-localizer.js; needs a
 //            SKYLOC_WEB_MOCK=1 build), --photo NAME, --headed,
 //            --dist DIR, --chromium PATH, --cli-bundle B --cli-fix J (a Brighton bundle made by
@@ -28,6 +30,7 @@ import { startServer } from '../../scripts/web-serve.mjs';
 import { regionChecks } from './regions.mjs';
 import { benchBuild } from './bench-build.mjs';
 import { benchRetrieval } from './bench-retrieval.mjs';
+import { soak } from './soak.mjs';
 
 const REPO = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '..', '..');
 /** A localized fix must be this close to the photo's EXIF GNSS position (metres; issue 5). */
@@ -54,6 +57,7 @@ function parseArgs(argv) {
     else if (k === '--flight') a.flight = true;
     else if (k === '--flight-only') a.flightOnly = true;
     else if (k === '--regions-only') a.regionsOnly = true;
+    else if (k === '--soak') a.soak = Number(argv[++i] || 200);
     else if (k === '--photo') a.photo = argv[++i];
     else if (k === '--lens-photo') a.lensPhoto = argv[++i];
     else if (k === '--cli-bundle') a.cliBundle = argv[++i];
@@ -1254,6 +1258,7 @@ async function main() {
   const browser = await launch();
   try {
     if (args.benchOrt) await benchOrt(browser, origin, args.benchOrt);
+    else if (args.soak) await soak({ browser, origin, openPage, waitReady, check, note, brighton: BRIGHTON, timeoutMs: TIMEOUT_MS }, args.soak);
     else if (args.benchRetrieval) await benchRetrieval({ browser, origin, openPage, out: OUT }, args.benchRetrieval);
     else if (args.benchBuild) await benchBuild({ browser, origin, openPage, waitReady, brighton: BRIGHTON, repo: REPO, out: OUT, timeoutMs: TIMEOUT_MS }, args.benchBuild);
     else if (args.bench) await bench(browser, origin, args.bench);
@@ -1274,6 +1279,7 @@ async function main() {
     server.close();
   }
   if (!args.bench && !args.benchOrt && !args.benchBuild && !args.benchRetrieval) {
+    // --soak reports its checks as the e2e test does.
     const failed = results.filter((r) => !r.ok);
     console.log(`\n${results.length - failed.length}/${results.length} checks passed${failed.length ? `; FAILED: ${failed.map((f) => f.name).join('; ')}` : ''}`);
     process.exit(failed.length ? 1 : 0);

@@ -126,6 +126,7 @@ function onWorkerMessage(w, m) {
         app.current = null;
         job.tiles = app.tiles;
         job.footprintM = footprintOf(m.report);
+        app.wasmBytes = m.wasm_bytes;
         finishJob(job, { report: m.report, wall_ms: m.wall_ms });
       }
       pump();

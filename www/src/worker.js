@@ -17,7 +17,7 @@
 //   {type:'images', images: [{id, mime, bytes}], done, total}   map images, in batches after ready
 //   {type:'init-error', message}
 //   {type:'progress', job, ev}                          a pipeline stage reports
-//   {type:'result', job, report, wall_ms}
+//   {type:'result', job, report, wall_ms, wasm_bytes}   wasm_bytes: the instance's memory
 //   {type:'error', job, message, fatal}                 fatal: the WASM instance is unusable
 //   {type:'ready', …, opened: [{id, info}|{id, error}], active}   regions reopened at init
 //   {type:'region-added', id, info} / {type:'region-error', id, message}
@@ -33,6 +33,8 @@ const ASSETS = {
 
 let localizer = null;
 let broken = false;
+/** The WebAssembly instance's memory: its size is reported with each result (it only grows). */
+let wasmMemory = null;
 
 function post(msg, transfer) {
   self.postMessage(msg, transfer || []);
@@ -90,7 +92,8 @@ async function loadEngine(base, mock, wasmSource) {
   } catch (e) {
     throw new Error(`wasm package: cannot load ${url} (${e.message}); run \`npm run build\``);
   }
-  await mod.default({ module_or_path: wasmSource });
+  const exports = await mod.default({ module_or_path: wasmSource });
+  wasmMemory = exports && exports.memory ? exports.memory : null;
   if (typeof mod.Localizer !== 'function') throw new Error('wasm package: no Localizer export');
   return { engine: 'wasm', Localizer: mod.Localizer, prepare: null };
 }
@@ -309,7 +312,7 @@ function locate({ job, bytes, heightVeto }) {
   };
   try {
     const report = localizer.locate(new Uint8Array(bytes), progress, heightVeto !== false);
-    post({ type: 'result', job, report: plain(report), wall_ms: performance.now() - t0 });
+    post({ type: 'result', job, report: plain(report), wall_ms: performance.now() - t0, wasm_bytes: wasmMemory ? wasmMemory.buffer.byteLength : null });
   } catch (e) {
     const message = errMessage(e);
     const deliberate = e instanceof Error && !(e instanceof WebAssembly.RuntimeError) && KINDS.test(message);
