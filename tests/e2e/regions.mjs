@@ -192,9 +192,32 @@ async function steps(h, page, rec) {
   const gap = web.report && native.lat ? h.haversineM({ lat: web.report.lat, lon: web.report.lon }, { lat: native.lat, lon: native.lon }) : NaN;
   h.check('regions: a .skyb made by the CLI gives the CLI’s fix in the page', web.status === native.status && gap <= MAX_NATIVE_GAP_M, `page ${web.status}, native ${native.status}, ${gap.toFixed(3)} m apart`);
 
+  // 5b. download it: the same bytes as the file opened; rename it: the name is kept.
+  const cliId = (await stored(page)).find((r) => r.id !== after[0].id).id;
+  const [dl] = await Promise.all([page.waitForEvent('download', { timeout: 10000 }), page.click(`li[data-id="${cliId}"] button[aria-label^="Download"]`)]);
+  const same = fs.readFileSync(await dl.path()).equals(fs.readFileSync(h.cliBundle));
+  h.check('regions: Download gives the stored bundle, byte for byte', same && /\.skyb$/.test(dl.suggestedFilename()), dl.suggestedFilename());
+  page.once('dialog', (d) => d.accept('Brighton from the CLI'));
+  await page.click(`li[data-id="${cliId}"] button[aria-label^="Rename"]`);
+  await page.waitForFunction((rid) => (window.__skyloc.storedRegions || []).some((r) => r.id === rid && r.name === 'Brighton from the CLI'), cliId, { timeout: h.timeoutMs });
+  await page.reload({ waitUntil: 'load' });
+  await h.waitReady(page);
+  const renamed = (await stored(page)).find((r) => r.id === cliId);
+  h.check('regions: a new name is kept across a reload', renamed && renamed.name === 'Brighton from the CLI', renamed ? renamed.name : 'gone');
+
+  // 5c. a build cancelled half way: nothing stored, no file left behind.
+  const beforeCancel = await files();
+  await page.setInputFiles('#region-file', tif);
+  await page.waitForSelector('#region-plan:not([hidden])', { timeout: h.timeoutMs });
+  await page.click('#region-build');
+  await page.waitForFunction(() => Number(document.getElementById('region-bar').value) >= 3, null, { timeout: h.timeoutMs });
+  await page.click('#region-cancel');
+  for (let k = 0; k < 40 && (await files()).join() !== beforeCancel.join(); k++) await page.waitForTimeout(250);
+  const afterCancel = await files();
+  h.check('regions: Cancel stops a build and leaves nothing behind', afterCancel.join() === beforeCancel.join() && (await stored(page)).length === 2, `files before ${beforeCancel.join(', ')}, after ${afterCancel.join(', ')}`);
+
   // 6. delete it: gone, also after a reload; the built region kept.
   page.once('dialog', (d) => d.accept());
-  const cliId = (await stored(page)).find((r) => r.id !== after[0].id).id;
   await page.click(`li[data-id="${cliId}"] button[aria-label^="Delete"]`);
   await page.waitForFunction(() => (window.__skyloc.storedRegions || []).length === 1, null, { timeout: h.timeoutMs });
   await page.reload({ waitUntil: 'load' });

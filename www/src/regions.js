@@ -465,14 +465,15 @@ async function abortBuild() {
   const b = state.build;
   endBuild();
   if (b && b.id && state.store.dir) {
-    // The terminated worker's access handle is released asynchronously: retry the removal.
-    for (let k = 0; k < 5; k++) {
+    // The terminated worker's access handle is released asynchronously: retry the removal for
+    // a while (a file still left is an unrecorded bundle, removed when the store next opens).
+    for (let k = 0; k < 40; k++) {
       try {
         await state.store.dir.removeEntry(`${b.id}.skyb`);
         break;
       } catch (e) {
         if (e.name === 'NotFoundError') break;
-        await new Promise((r) => setTimeout(r, 200));
+        await new Promise((r) => setTimeout(r, 250));
       }
     }
   }

@@ -75,36 +75,17 @@ enum SideArg {
 /// Bad flags, an output onto an input, unreadable imagery or model.
 pub fn run(req: &BundleRequest) -> Result<()> {
     let t0 = Instant::now();
-    let (dirs, out) = (&req.dirs, req.out.as_path());
-    let overrides = per_folder("--crs", &req.crs, dirs, |c| Crs::parse(c).context("--crs"))?;
-    let side_args = per_folder("--tile-side-m", &req.tile_side_m, dirs, parse_side_arg)?;
+    let out = req.out.as_path();
     let auto = auto_sides_of_photos(&req.photos)?;
-    let folders = dirs.iter().map(|d| DiskFolder::open(d)).collect::<Result<Vec<_>>>()?;
-    let is_auto: Vec<bool> =
-        side_args.iter().map(|s| s.as_ref().is_none_or(|s| *s == SideArg::Auto)).collect();
-    let regions: Vec<RegionInput> = folders
-        .iter()
-        .zip(dirs)
-        .zip(overrides)
-        .zip(side_args)
-        .map(|(((files, dir), crs_override), side)| RegionInput {
-            name: region_name(dir),
-            files,
-            options: RegionOptions { crs_override },
-            sides_m: match side {
-                Some(SideArg::Sides(s)) => s,
-                _ => auto.sides_m.clone(),
-            },
-        })
-        .collect();
-    let mut inputs: Vec<Input> = dirs.iter().map(|d| Input::Folder(d)).collect();
+    let folders = req.dirs.iter().map(|d| DiskFolder::open(d)).collect::<Result<Vec<_>>>()?;
+    let (regions, is_auto) = regions_of(req, &folders, &auto)?;
+    let mut inputs: Vec<Input> = req.dirs.iter().map(|d| Input::Folder(d)).collect();
     inputs.push(Input::File(&req.model));
     refuse_output_onto_inputs("--out", out, &inputs)?;
-    let threads = skyloc::parallel::available_threads();
     let opts = BuildOptions {
         overlap: req.overlap,
         max_keypoints: req.max_keypoints,
-        threads,
+        threads: skyloc::parallel::available_threads(),
         shard: req.shard.as_deref().map(parse_shard).transpose()?,
         ..BuildOptions::default()
     };
@@ -120,7 +101,7 @@ pub fn run(req: &BundleRequest) -> Result<()> {
         describe_plan(&plan, &regions, &is_auto, &auto, extractor.model());
     }
     let built = write_streaming(out, |sink| {
-        let mut bar = ProgressLine::new(plan.tiles());
+        let mut bar = ProgressLine::new(plan.tile_range().len());
         let built = build_bundle(&extractor, &regions, &plan, sink, &mut |p| {
             bar.update(p);
             Ok(())
@@ -131,21 +112,52 @@ pub fn run(req: &BundleRequest) -> Result<()> {
     let bytes = std::fs::metadata(out).map(|m| m.len()).unwrap_or(0);
     let secs = t0.elapsed().as_secs_f64();
     if req.json {
+        let sides = sides_json(&regions, &is_auto, &auto);
+        let part = plan.shard.map(|(k, n)| format!("{}/{n}", k + 1));
         println!(
             "{}",
-            json!({"bundle": out.display().to_string(), "tiles": built.tiles, "left_out": built.left_out, "bytes": bytes, "model": extractor.model(), "tiling": plan.tiling, "tile_sides": sides_json(&regions, &is_auto, &auto), "skipped": plan.skipped, "part": plan.shard.map(|(k, n)| format!("{}/{n}", k + 1)), "seconds": secs})
+            json!({"bundle": out.display().to_string(), "tiles": built.tiles, "left_out": built.left_out, "bytes": bytes, "model": extractor.model(), "tiling": plan.tiling, "tile_sides": sides, "skipped": plan.skipped, "part": part, "seconds": secs})
         );
     } else {
+        let model = &extractor.model().name;
+        let mb = bytes as f64 / 1e6;
         println!(
-            "{}: {} tiles, {:.1} MB, model {} ({:.1} s)",
+            "{}: {} tiles, {mb:.1} MB, model {model} ({secs:.1} s)",
             out.display(),
-            built.tiles,
-            bytes as f64 / 1e6,
-            extractor.model().name,
-            secs
+            built.tiles
         );
     }
     Ok(())
+}
+
+/// The regions of `req`'s folders (`folders`, in order), each with its CRS
+/// override and sides (`auto` ones from `auto`), and which sides are automatic.
+fn regions_of<'f>(
+    req: &BundleRequest,
+    folders: &'f [DiskFolder],
+    auto: &AutoSides,
+) -> Result<(Vec<RegionInput<'f>>, Vec<bool>)> {
+    let dirs = &req.dirs;
+    let overrides = per_folder("--crs", &req.crs, dirs, |c| Crs::parse(c).context("--crs"))?;
+    let side_args = per_folder("--tile-side-m", &req.tile_side_m, dirs, parse_side_arg)?;
+    let is_auto =
+        side_args.iter().map(|s| s.as_ref().is_none_or(|s| *s == SideArg::Auto)).collect();
+    let regions = folders
+        .iter()
+        .zip(dirs)
+        .zip(overrides)
+        .zip(side_args)
+        .map(|(((files, dir), crs_override), side)| RegionInput {
+            name: region_name(dir),
+            files: files as &dyn skyloc::geo::georef::FileSet,
+            options: RegionOptions { crs_override },
+            sides_m: match side {
+                Some(SideArg::Sides(s)) => s,
+                _ => auto.sides_m.clone(),
+            },
+        })
+        .collect();
+    Ok((regions, is_auto))
 }
 
 /// The sides `--tile-side-m auto` stands for: from the footprints of the
