@@ -6,10 +6,12 @@
 
 #[path = "common/data.rs"]
 mod data;
+#[path = "common/model.rs"]
+mod model;
 
 use std::sync::{Arc, OnceLock};
 
-use skyloc::features::extractor::Extractor;
+use model::extractor;
 use skyloc::geo::georef::{parse_sidecar_json, TileGeoref};
 use skyloc::imagery::photo::Limits;
 use skyloc::pipeline::localize::{Localizer, LocateOptions, Silent};
@@ -18,15 +20,6 @@ use skyloc::region::bundle::{
     TilingInfo,
 };
 use skyloc::region::reference::{decode_reference_image, describe_reference_image};
-
-fn extractor() -> Extractor {
-    static M: OnceLock<Vec<u8>> = OnceLock::new();
-    let model = M.get_or_init(|| {
-        std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/models/skyloc.onnx"))
-            .expect("models/skyloc.onnx")
-    });
-    Extractor::from_onnx_bytes(model, "skyloc").expect("model loads")
-}
 
 fn tiling() -> TilingInfo {
     TilingInfo::new(100.0, 0.5, 512)

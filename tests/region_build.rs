@@ -5,11 +5,12 @@
 
 #[path = "common/data.rs"]
 mod data;
+#[path = "common/model.rs"]
+mod model;
 
 use std::io::Cursor;
-use std::sync::OnceLock;
 
-use skyloc::features::extractor::Extractor;
+use model::extractor;
 use skyloc::geo::georef::{DiskFolder, FileSet, MemoryFiles, RegionOptions};
 use skyloc::imagery::photo::Limits;
 use skyloc::pipeline::localize::{Localizer, LocateOptions, LocateStatus, Silent};
@@ -17,27 +18,23 @@ use skyloc::region::build::{build_bundle, plan_build, BuildOptions, BuildProgres
 use skyloc::region::bundle::{Bundle, BundleLimits};
 use skyloc::ErrorKind;
 
-fn extractor() -> Extractor {
-    static M: OnceLock<Vec<u8>> = OnceLock::new();
-    let model = M.get_or_init(|| {
-        std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/models/skyloc.onnx"))
-            .expect("models/skyloc.onnx")
-    });
-    Extractor::from_onnx_bytes(model, "skyloc").expect("model loads")
-}
-
 fn options() -> BuildOptions {
     BuildOptions { max_keypoints: 128, ..BuildOptions::default() }
 }
 
-/// The bundle of one region of `files` cut at `sides`, and the progress seen.
-fn build(name: &str, files: &dyn FileSet, sides: &[f64]) -> (Vec<u8>, Vec<BuildProgress>) {
-    let input = [RegionInput {
+/// One region named `name` of `files`, cut at `sides` (metres).
+fn region<'a>(name: &str, files: &'a dyn FileSet, sides: &[f64]) -> [RegionInput<'a>; 1] {
+    [RegionInput {
         name: name.into(),
         files,
         options: RegionOptions::default(),
         sides_m: sides.to_vec(),
-    }];
+    }]
+}
+
+/// The bundle of one region of `files` cut at `sides`, and the progress seen.
+fn build(name: &str, files: &dyn FileSet, sides: &[f64]) -> (Vec<u8>, Vec<BuildProgress>) {
+    let input = region(name, files, sides);
     let plan = plan_build(&input, &options()).expect("plan");
     let mut seen = Vec::new();
     let built = build_bundle(&extractor(), &input, &plan, Cursor::new(Vec::new()), &mut |p| {
@@ -75,12 +72,7 @@ fn files_in_memory_build_the_same_bundle_as_the_folder_on_disk() {
 #[test]
 fn the_bundle_is_the_same_bytes_whatever_the_thread_count() {
     let files = brighton_in_memory();
-    let input = [RegionInput {
-        name: "b".into(),
-        files: &files,
-        options: RegionOptions::default(),
-        sides_m: vec![40.0],
-    }];
+    let input = region("b", &files, &[40.0]);
     let with = |threads: usize| {
         let opts = BuildOptions { threads, ..options() };
         let plan = plan_build(&input, &opts).unwrap();
@@ -102,12 +94,7 @@ fn the_bundle_is_the_same_bytes_whatever_the_thread_count() {
 #[test]
 fn shards_merged_in_order_are_the_one_shot_bundle() {
     let files = brighton_in_memory();
-    let input = [RegionInput {
-        name: "b".into(),
-        files: &files,
-        options: RegionOptions::default(),
-        sides_m: vec![40.0, 100.0],
-    }];
+    let input = region("b", &files, &[40.0, 100.0]);
     let with = |shard: Option<(usize, usize)>| {
         let plan = plan_build(&input, &BuildOptions { shard, ..options() }).unwrap();
         let built =
@@ -149,12 +136,7 @@ fn a_geotiff_alone_is_decoded_and_cut_like_its_png_twin() {
 #[test]
 fn a_cancel_stops_the_build_and_an_oversized_image_is_refused_before_decoding() {
     let files = brighton_in_memory();
-    let input = [RegionInput {
-        name: "b".into(),
-        files: &files,
-        options: RegionOptions::default(),
-        sides_m: vec![40.0],
-    }];
+    let input = region("b", &files, &[40.0]);
     let plan = plan_build(&input, &options()).unwrap();
     assert_eq!(plan.tiles(), 25);
     assert!(plan.skipped.iter().any(|s| s.file == "orthophoto.tif"), "{:?}", plan.skipped);
@@ -182,12 +164,7 @@ fn a_cancel_stops_the_build_and_an_oversized_image_is_refused_before_decoding() 
 fn files_without_a_georeference_are_a_clear_error_naming_what_was_looked_for() {
     let mut files = MemoryFiles::new("dropped files");
     files.insert("holiday.jpg", data::read("brighton-beach/images/DJI_0019.JPG"));
-    let input = [RegionInput {
-        name: "x".into(),
-        files: &files,
-        options: RegionOptions::default(),
-        sides_m: vec![100.0],
-    }];
+    let input = region("x", &files, &[100.0]);
     let e = plan_build(&input, &options()).unwrap_err();
     assert_eq!(e.kind(), ErrorKind::BadInput);
     assert!(e.to_string().contains("no georeferenced image found"), "{e}");

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use wasm_bindgen::prelude::*;
 
 use super::sources::{describe_js, BlobFiles, SyncHandleSink};
-use super::{js_error, now_ms, to_js, Localizer};
+use super::{grow_bounds, js_error, now_ms, to_js, Localizer, EMPTY_BOUNDS};
 use crate::error::Error;
 use crate::geo::georef::{Crs, FileSet, RegionOptions};
 use crate::imagery::photo::{read_metadata, Limits};
@@ -95,17 +95,12 @@ impl Request {
 
 /// The lat/lon bounds of a plan's images (`None` when one is in a local frame).
 fn plan_bounds(plan: &BuildPlan) -> Result<Option<[[f64; 2]; 2]>, Error> {
-    let mut b = [[90.0f64, 180.0f64], [-90.0f64, -180.0f64]];
+    let mut b = EMPTY_BOUNDS;
     for i in &plan.images {
         if i.georef.transform.crs == Crs::LocalMetric {
             return Ok(None);
         }
-        for p in i.georef.corners_latlon()? {
-            b[0][0] = b[0][0].min(p.lat_deg);
-            b[0][1] = b[0][1].min(p.lon_deg);
-            b[1][0] = b[1][0].max(p.lat_deg);
-            b[1][1] = b[1][1].max(p.lon_deg);
-        }
+        grow_bounds(&mut b, &i.georef)?;
     }
     Ok((!plan.images.is_empty()).then_some(b))
 }

@@ -146,6 +146,20 @@ struct BundleInfo {
     tiling: crate::region::bundle::TilingInfo,
 }
 
+/// `[[south, west], [north, east]]` that any point extends.
+const EMPTY_BOUNDS: [[f64; 2]; 2] = [[90.0, 180.0], [-90.0, -180.0]];
+
+/// Extends `b` (`[[south, west], [north, east]]`, degrees) over the corners of `g`.
+fn grow_bounds(b: &mut [[f64; 2]; 2], g: &crate::geo::georef::TileGeoref) -> Result<(), Error> {
+    for p in g.corners_latlon()? {
+        b[0][0] = b[0][0].min(p.lat_deg);
+        b[0][1] = b[0][1].min(p.lon_deg);
+        b[1][0] = b[1][0].max(p.lat_deg);
+        b[1][1] = b[1][1].max(p.lon_deg);
+    }
+    Ok(())
+}
+
 /// The regions of `bundle` (id `id`): tile counts and lat/lon bounds.
 fn regions_of<'a>(
     id: &str,
@@ -170,13 +184,7 @@ fn regions_of<'a>(
         if t.georef.transform.crs == Crs::LocalMetric {
             continue;
         }
-        let b = r.bounds.get_or_insert([[90.0, 180.0], [-90.0, -180.0]]);
-        for p in t.georef.corners_latlon()? {
-            b[0][0] = b[0][0].min(p.lat_deg);
-            b[0][1] = b[0][1].min(p.lon_deg);
-            b[1][0] = b[1][0].max(p.lat_deg);
-            b[1][1] = b[1][1].max(p.lon_deg);
-        }
+        grow_bounds(r.bounds.get_or_insert(EMPTY_BOUNDS), &t.georef)?;
     }
     Ok(out)
 }

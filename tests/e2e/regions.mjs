@@ -45,7 +45,7 @@ async function withoutStorage(h) {
     const id = await h.nextJobId(page);
     await h.dropFiles(page, [p]);
     const fix = await h.waitFix(page, id);
-    h.check('regions: without browser storage, an opened bundle works for the session and the panel says so', /last until this page is closed/.test(warn) && /this session only/.test(meta) && fix.status === 'localized', `${warn} — ${meta} — ${fix.status}`);
+    h.check('regions: without browser storage, an opened bundle works until the page is closed and the panel says so', /last until this page is closed/.test(warn) && /not stored/.test(meta) && fix.status === 'localized', `${warn} — ${meta} — ${fix.status}`);
   } catch (e) {
     h.check('regions: the no-storage check ran to the end', false, String(e.message || e).split('\n')[0]);
   } finally {

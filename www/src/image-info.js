@@ -66,21 +66,9 @@ export function readImageInfo(b) {
 /** EXIF GPS from a JPEG's APP1 segment: {lat, lon, alt_m|null} in WGS84 degrees, or null. */
 export function readExifGps(b) {
   try {
-    const tiff = findExifTiff(b);
-    if (!tiff) return null;
-    const dv = new DataView(b.buffer, b.byteOffset + tiff.start, tiff.length);
-    const le = dv.getUint16(0) === 0x4949;
-    const u16 = (o) => dv.getUint16(o, le);
-    const u32 = (o) => dv.getUint32(o, le);
-    const ifd = (off) => {
-      const tags = new Map();
-      const n = u16(off);
-      for (let k = 0; k < n; k++) {
-        const e = off + 2 + k * 12;
-        tags.set(u16(e), { type: u16(e + 2), count: u32(e + 4), valueOff: e + 8 });
-      }
-      return tags;
-    };
+    const x = exifReader(b);
+    if (!x) return null;
+    const { dv, u32, ifd } = x;
     const ifd0 = ifd(u32(4));
     const gpsPtr = ifd0.get(0x8825);
     if (!gpsPtr) return null;
@@ -122,23 +110,12 @@ export function readExifGps(b) {
  */
 export function readExifCaptured(b) {
   try {
-    const tiff = findExifTiff(b);
-    if (!tiff) return null;
-    const dv = new DataView(b.buffer, b.byteOffset + tiff.start, tiff.length);
-    const le = dv.getUint16(0) === 0x4949;
-    const u16 = (o) => dv.getUint16(o, le);
-    const u32 = (o) => dv.getUint32(o, le);
-    const find = (off, tag) => {
-      const n = u16(off);
-      for (let k = 0; k < n; k++) {
-        const e = off + 2 + k * 12;
-        if (u16(e) === tag) return { type: u16(e + 2), count: u32(e + 4), valueOff: e + 8 };
-      }
-      return null;
-    };
-    const exifPtr = find(u32(4), 0x8769);
+    const x = exifReader(b);
+    if (!x) return null;
+    const { dv, u32, ifd } = x;
+    const exifPtr = ifd(u32(4)).get(0x8769);
     if (!exifPtr) return null;
-    const t = find(u32(exifPtr.valueOff), 0x9003);
+    const t = ifd(u32(exifPtr.valueOff)).get(0x9003);
     if (!t || t.type !== 2 || t.count < 19) return null;
     const at = t.count > 4 ? u32(t.valueOff) : t.valueOff;
     let s = '';
@@ -149,6 +126,29 @@ export function readExifCaptured(b) {
   } catch {
     return null;
   }
+}
+
+/**
+ * A reader of a JPEG's EXIF TIFF block, or null without one: its DataView, `u16`/`u32` in its
+ * byte order, and `ifd(offset)`, the tags of the IFD there ({type, count, valueOff} by tag).
+ */
+function exifReader(b) {
+  const tiff = findExifTiff(b);
+  if (!tiff) return null;
+  const dv = new DataView(b.buffer, b.byteOffset + tiff.start, tiff.length);
+  const le = dv.getUint16(0) === 0x4949;
+  const u16 = (o) => dv.getUint16(o, le);
+  const u32 = (o) => dv.getUint32(o, le);
+  const ifd = (off) => {
+    const tags = new Map();
+    const n = u16(off);
+    for (let k = 0; k < n; k++) {
+      const e = off + 2 + k * 12;
+      if (!tags.has(u16(e))) tags.set(u16(e), { type: u16(e + 2), count: u32(e + 4), valueOff: e + 8 });
+    }
+    return tags;
+  };
+  return { dv, u16, u32, ifd };
 }
 
 function findExifTiff(b) {

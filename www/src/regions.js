@@ -169,7 +169,7 @@ export async function onRegionAdded(m) {
     return;
   }
   render();
-  note(`${p.name}: ${m.info.tiles} tiles, ${mib(p.file.size)} MiB — ${state.store.dir ? 'stored' : 'open for this session'}.`, 'ok');
+  note(`${p.name}: ${m.info.tiles} tiles, ${mib(p.file.size)} MiB — ${state.store.dir ? 'stored' : 'open until the page is closed'}.`, 'ok');
   if (bounds) fitTo(bounds);
 }
 
@@ -530,7 +530,7 @@ function regionRow(r) {
   box.checked = !!r.record.active && !r.error;
   box.disabled = !!r.error;
   box.addEventListener('change', () => toggle(r, box.checked));
-  const meta = [`${r.record.tiles} tiles`, `${mib(r.record.bytes || r.file.size)} MiB`, r.record.origin === 'built' ? 'built here' : 'opened', state.store.dir ? 'stored' : 'this session only'];
+  const meta = [`${r.record.tiles} tiles`, `${mib(r.record.bytes || r.file.size)} MiB`, r.record.origin === 'built' ? 'built here' : 'opened', state.store.dir ? 'stored' : 'not stored'];
   const li = el('li', { class: 'region', 'data-id': id, 'data-active': String(isActive(id)) },
     box,
     el('label', { for: `region-on-${id}`, class: 'region-name' }, r.record.name),

@@ -1,6 +1,7 @@
 //! Files in and out: bounded reads (`-` is standard input), the refusal to
 //! write an output over an input, atomic writes, the model, the clock.
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -158,17 +159,35 @@ fn same_inode(_: &Path, _: &Path) -> bool {
 /// any earlier `out` whole.
 pub fn write_atomically(out: &Path, bytes: &[u8]) -> Result<()> {
     let shown = out.display().to_string();
+    write_streaming(out, |w| w.write_all(bytes).map_err(|e| Error::io(&shown, &e)))
+}
+
+/// [`write_atomically`] of what `write` writes into the temporary file (as
+/// it goes, not held in memory), synced before the rename; removed when
+/// `write` fails. Returns `write`'s value.
+pub fn write_streaming<T>(
+    out: &Path,
+    write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> Result<T>,
+) -> Result<T> {
+    let shown = out.display().to_string();
     let name = out
         .file_name()
         .ok_or_else(|| Error::bad_input(shown.clone(), "is not a file name"))?
         .to_string_lossy();
     let dir = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    let written = std::fs::write(&tmp, bytes).and_then(|()| std::fs::rename(&tmp, out));
-    written.map_err(|e| {
+    let file = std::fs::File::create(&tmp).map_err(|e| Error::io(&shown, &e))?;
+    let mut w = std::io::BufWriter::new(file);
+    let finished = write(&mut w).and_then(|value| {
+        let file = w.into_inner().map_err(|e| Error::io(&shown, e.error()))?;
+        file.sync_all().map_err(|e| Error::io(&shown, &e))?;
+        std::fs::rename(&tmp, out).map_err(|e| Error::io(&shown, &e))?;
+        Ok(value)
+    });
+    if finished.is_err() {
         let _ = std::fs::remove_file(&tmp);
-        Error::io(shown, &e)
-    })
+    }
+    finished
 }
 
 /// The feature extractor of the ONNX model at `path`.

@@ -1,8 +1,7 @@
 //! `skyloc bundle`: reference imagery cut into tiles and described into one
 //! region bundle ([`skyloc::region::build`]), or a version-1 bundle upgraded.
 
-use std::fs::File;
-use std::io::{BufWriter, IsTerminal};
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -11,7 +10,7 @@ use skyloc::geo::georef::{Crs, DiskFolder, RegionOptions};
 use skyloc::imagery::photo::{read_metadata, Limits};
 use skyloc::pipeline::localize::footprint_short_side_m;
 use skyloc::region::build::{
-    build_bundle, plan_build, BuildOptions, BuildPlan, BuildProgress, BuiltBundle, RegionInput,
+    build_bundle, plan_build, BuildOptions, BuildPlan, BuildProgress, RegionInput,
 };
 use skyloc::region::bundle::{Bundle, BundleLimits, ModelIdentity};
 use skyloc::region::tile_side::{auto_sides, AutoSides, SideBasis};
@@ -20,7 +19,7 @@ use skyloc::{Error, Result, ResultExt};
 
 use crate::io::{
     expand_photo_folders, load_extractor, read_file, read_photo, refuse_output_onto_inputs,
-    write_atomically, Input,
+    write_atomically, write_streaming, Input,
 };
 
 /// The region name of folder `dir`: its name, or its parent's for a
@@ -100,14 +99,15 @@ pub fn run(req: &BundleRequest) -> Result<()> {
     if !req.json {
         describe_plan(&plan, &regions, &is_auto, &auto, extractor.model());
     }
-    let built = write_streaming(out, |sink| {
+    create_parent(out)?;
+    let (tiles, left_out) = write_streaming(out, |sink| {
         let mut bar = ProgressLine::new(plan.tile_range().len());
         let built = build_bundle(&extractor, &regions, &plan, sink, &mut |p| {
             bar.update(p);
             Ok(())
         });
         bar.finish();
-        built
+        built.map(|b| (b.tiles, b.left_out))
     })?;
     let bytes = std::fs::metadata(out).map(|m| m.len()).unwrap_or(0);
     let secs = t0.elapsed().as_secs_f64();
@@ -116,16 +116,12 @@ pub fn run(req: &BundleRequest) -> Result<()> {
         let part = plan.shard.map(|(k, n)| format!("{}/{n}", k + 1));
         println!(
             "{}",
-            json!({"bundle": out.display().to_string(), "tiles": built.tiles, "left_out": built.left_out, "bytes": bytes, "model": extractor.model(), "tiling": plan.tiling, "tile_sides": sides, "skipped": plan.skipped, "part": part, "seconds": secs})
+            json!({"bundle": out.display().to_string(), "tiles": tiles, "left_out": left_out, "bytes": bytes, "model": extractor.model(), "tiling": plan.tiling, "tile_sides": sides, "skipped": plan.skipped, "part": part, "seconds": secs})
         );
     } else {
         let model = &extractor.model().name;
         let mb = bytes as f64 / 1e6;
-        println!(
-            "{}: {} tiles, {mb:.1} MB, model {model} ({secs:.1} s)",
-            out.display(),
-            built.tiles
-        );
+        println!("{}: {} tiles, {mb:.1} MB, model {model} ({secs:.1} s)", out.display(), tiles);
     }
     Ok(())
 }
@@ -224,29 +220,14 @@ fn describe_plan(
     );
 }
 
-/// Writes a file through `write` into a temporary beside `out`, renamed
-/// onto `out` when `write` succeeds and removed when it fails.
-fn write_streaming(
-    out: &Path,
-    write: impl FnOnce(BufWriter<File>) -> Result<BuiltBundle<BufWriter<File>>>,
-) -> Result<BuiltBundle<()>> {
-    let shown = out.display().to_string();
-    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).map_err(|e| Error::io(parent.display().to_string(), &e))?;
+/// Creates the folder `out` is written into.
+fn create_parent(out: &Path) -> Result<()> {
+    match out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        Some(parent) => {
+            std::fs::create_dir_all(parent).map_err(|e| Error::io(parent.display().to_string(), &e))
+        }
+        None => Ok(()),
     }
-    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = out.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
-    let file = File::create(&tmp).map_err(|e| Error::io(tmp.display().to_string(), &e))?;
-    let finished = write(BufWriter::new(file)).and_then(|b| {
-        let file = b.sink.into_inner().map_err(|e| Error::io(&shown, e.error()))?;
-        file.sync_all().map_err(|e| Error::io(&shown, &e))?;
-        std::fs::rename(&tmp, out).map_err(|e| Error::io(&shown, &e))?;
-        Ok(BuiltBundle { sink: (), tiles: b.tiles, left_out: b.left_out })
-    });
-    if finished.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    finished
 }
 
 /// Build progress on stderr: one line redrawn in place on a terminal
@@ -394,21 +375,20 @@ pub fn merge(parts: &[PathBuf], out: &Path, json: bool) -> Result<()> {
         .iter()
         .map(|p| Bundle::open_path(p, &BundleLimits::default()))
         .collect::<Result<Vec<_>>>()?;
-    let merged = write_streaming(out, |sink| {
-        let sink = skyloc::region::bundle::merge_into(&opened, sink)?;
-        Ok(BuiltBundle { sink, tiles: opened.iter().map(Bundle::len).sum(), left_out: 0 })
-    })?;
+    create_parent(out)?;
+    write_streaming(out, |sink| skyloc::region::bundle::merge_into(&opened, sink).map(drop))?;
+    let tiles: usize = opened.iter().map(Bundle::len).sum();
     let bytes = std::fs::metadata(out).map(|m| m.len()).unwrap_or(0);
     if json {
         println!(
             "{}",
-            json!({"bundle": out.display().to_string(), "parts": parts.len(), "tiles": merged.tiles, "bytes": bytes})
+            json!({"bundle": out.display().to_string(), "parts": parts.len(), "tiles": tiles, "bytes": bytes})
         );
     } else {
         println!(
             "{}: {} tiles from {} parts, {:.1} MB",
             out.display(),
-            merged.tiles,
+            tiles,
             parts.len(),
             bytes as f64 / 1e6
         );
