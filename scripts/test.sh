@@ -7,8 +7,8 @@
 #   4. Python oracle tests: OpenCV / pyproj against our answers on the same inputs
 #   5. the browser demo end to end (scripts/web-test.sh): page build (WASM + default bundle),
 #      Playwright driving headless Chromium, real photo, bad files, a photo to dewarp, a whole
-#      flight with its exports, a region built and opened in the page, no
-#      off-origin request
+#      flight with its exports, a region built and opened in the page, the hostile table's photo
+#      and bundle cases, no off-origin request
 # Every wasm32 artifact comes from one compilation (profile `web`, flags in .cargo/config.toml):
 # the browser tests build the library, and the page reuses it.
 set -euo pipefail
@@ -26,7 +26,11 @@ SECONDS=0
 bash scripts/setup-tests.sh
 
 step "native tests (cargo test)"
-cargo test --all-features
+# The hostile-input test also keeps its photo and bundle inputs here, for the page's run (step 5).
+HOSTILE_DIR="$(mktemp -d)"
+LENS_DIR="$(mktemp -d)"
+trap 'rm -rf "$HOSTILE_DIR" "$LENS_DIR"' EXIT
+SKYLOC_HOSTILE_EXPORT="$HOSTILE_DIR" cargo test --all-features
 
 step "API docs build without broken links (cargo doc)"
 RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --lib --quiet
@@ -43,8 +47,6 @@ step "browser demo end to end (Playwright, headless Chromium)"
 # (SKYLOC_E2E_REQUIRE_FIX=0 relaxes that to "a status is shown", e.g. while trying a weaker model).
 # One of them is also seen through a barrel lens whose coefficients are in its XMP (made by OpenCV
 # into a temporary folder, never the repository): the worker must dewarp it.
-LENS_DIR="$(mktemp -d)"
-trap 'rm -rf "$LENS_DIR"' EXIT
 "$VENV/bin/python" tests/oracle/lens_photo.py "$SKYLOC_DATA/brighton-beach/images/DJI_0033.JPG" "$LENS_DIR/DJI_0033-barrel.jpg"
 # A Brighton bundle made by the CLI, and the CLI's fix of DJI_0033 against it: the page must open
 # the bundle in its Regions panel and give the same fix.
@@ -54,5 +56,6 @@ SKYLOC="$CARGO_TARGET_DIR/debug/skyloc"
 "$SKYLOC" locate "$SKYLOC_DATA/brighton-beach/images/DJI_0033.JPG" --bundle "$LENS_DIR/brighton-cli.skyb" \
   --json > "$LENS_DIR/brighton-cli-fix.json"
 bash scripts/web-test.sh --flight --lens-photo "$LENS_DIR/DJI_0033-barrel.jpg" \
-  --cli-bundle "$LENS_DIR/brighton-cli.skyb" --cli-fix "$LENS_DIR/brighton-cli-fix.json"
+  --cli-bundle "$LENS_DIR/brighton-cli.skyb" --cli-fix "$LENS_DIR/brighton-cli-fix.json" \
+  --hostile "$HOSTILE_DIR"
 step "all suites passed in $((SECONDS / 60)) min $((SECONDS % 60)) s"

@@ -9,6 +9,9 @@
 //! `SKYLOC_HOSTILE_ONLY=id,id` runs only those cases;
 //! `SKYLOC_HOSTILE_MARKDOWN=docs/hostile-inputs.md` also writes the table
 //! with this run's results as Markdown.
+//! `SKYLOC_HOSTILE_EXPORT=DIR` also keeps, in `DIR`, the input of every photo
+//! and bundle case that is a file, the shared bundle and a `manifest.json`
+//! of them, for the page's run of the same cases (`tests/e2e/hostile.mjs`).
 
 #[path = "common/data.rs"]
 mod data;
@@ -764,6 +767,55 @@ fn substitute(arg: &str, input: &Path, bundle: &Path, out: &Path) -> String {
         .replace("{out}", &s(out))
 }
 
+/// The photo and bundle cases' inputs kept for the page ([`SKYLOC_HOSTILE_EXPORT`](self)).
+struct Export {
+    dir: PathBuf,
+    cases: Vec<Value>,
+}
+
+impl Export {
+    fn new(dir: PathBuf, bundle: &Path) -> Export {
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("export dir");
+        std::fs::copy(bundle, dir.join("brighton.skyb")).expect("copy the shared bundle");
+        Export { dir, cases: Vec::new() }
+    }
+
+    /// Keeps `input` of a photo or bundle case when it is a regular file
+    /// (not `/dev/zero`, which a page cannot be given).
+    fn add(&mut self, case: &Value, input: &Path) {
+        let kind = case["kind"].as_str().unwrap_or("");
+        let is_file = std::fs::metadata(input).is_ok_and(|m| m.is_file());
+        if !matches!(kind, "photo" | "bundle") || !is_file {
+            return;
+        }
+        let id = case["id"].as_str().expect("id");
+        let name = input.file_name().and_then(|n| n.to_str()).expect("utf-8 name");
+        std::fs::create_dir_all(self.dir.join(id)).expect("case dir");
+        std::fs::copy(input, self.dir.join(id).join(name)).expect("copy the input");
+        let gnss = case["input"]["base"].as_str().map(|stem| {
+            let g = exif_gnss(stem);
+            serde_json::json!({ "lat": g.lat_deg, "lon": g.lon_deg })
+        });
+        self.cases.push(serde_json::json!({
+            "id": id,
+            "kind": kind,
+            "what": case["what"],
+            "file": format!("{id}/{name}"),
+            "expect": case["expect"],
+            "gnss": gnss,
+            "photo": base_photo("DJI_0033"),
+            "photo_gnss": { "lat": exif_gnss("DJI_0033").lat_deg, "lon": exif_gnss("DJI_0033").lon_deg },
+        }));
+    }
+
+    fn finish(self) {
+        let manifest = serde_json::json!({ "bundle": "brighton.skyb", "cases": self.cases });
+        let text = serde_json::to_string_pretty(&manifest).expect("manifest");
+        std::fs::write(self.dir.join("manifest.json"), text).expect("write the manifest");
+    }
+}
+
 fn describe_expect(e: &Value) -> String {
     if let Some(m) = e["honest"].as_f64() {
         return format!("not_localized, or within {m} m of the EXIF GNSS");
@@ -813,6 +865,11 @@ fn markdown(cases: &[Value], results: &[(String, Result<String, String>)]) -> St
          Brighton data (`../shared/data`, or `$SKYLOC_DATA`); photo and bundle cases locate against a \
          Brighton-only bundle built once (`--tile-side-m 40 --max-keypoints 512`). An internal error (exit 3), a \
          panic or a run past its time limit (120 s unless stated) always fails a case.\n\n\
+         The photo and bundle cases whose input is a file (all but `/dev/zero`) also run in the page, in \
+         `scripts/test.sh`'s browser step (`tests/e2e/hostile.mjs`, fed by `SKYLOC_HOSTILE_EXPORT`): each \
+         photo is dropped and each bundle opened in one page with that same bundle as its only region, with \
+         the same expectation; the worker must never restart, every result must stay listed, and the stored \
+         region must still localize at the end.\n\n\
          | id | kind | input | expected | result of the last run |\n|---|---|---|---|---|\n",
     );
     for (case, (id, r)) in cases.iter().zip(results) {
@@ -857,12 +914,17 @@ fn hostile_inputs_fail_clearly() {
     let tmp = std::env::temp_dir().join(format!("skyloc-hostile-{}", std::process::id()));
     std::fs::create_dir_all(&tmp).expect("temp dir");
     let bundle = shared_bundle(&tmp);
+    let mut export =
+        std::env::var_os("SKYLOC_HOSTILE_EXPORT").map(|d| Export::new(d.into(), &bundle));
     let mut results = Vec::new();
     for case in &cases {
         let id = case["id"].as_str().expect("id").to_owned();
         let dir = tmp.join(&id);
         std::fs::create_dir_all(&dir).expect("case dir");
         let input = make_input(&case["input"], &dir, &bundle);
+        if let Some(e) = export.as_mut() {
+            e.add(case, &input);
+        }
         let out = dir.join("out.skyloc");
         let args: Vec<String> = case["args"]
             .as_array()
@@ -884,6 +946,9 @@ fn hostile_inputs_fail_clearly() {
         let _ = std::fs::remove_dir_all(&dir);
     }
     let _ = std::fs::remove_dir_all(&tmp);
+    if let Some(e) = export {
+        e.finish();
+    }
     if let Ok(path) = std::env::var("SKYLOC_HOSTILE_MARKDOWN") {
         // Paths of this run read as `$TMP/…` and `./…` so the file only changes with the results.
         let md = markdown(&cases, &results)

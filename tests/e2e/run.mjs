@@ -14,7 +14,9 @@
 //            --dist DIR, --chromium PATH, --cli-bundle B --cli-fix J (a Brighton bundle made by
 //            `skyloc bundle` and `skyloc locate --json` of DJI_0033 against it: the Regions checks),
 //            --flight (also run the flight test with the real engine: 12 photos + a folder; the
-//            mock runs it always, with a 200-job memory check), --flight-only (only that test)
+//            mock runs it always, with a 200-job memory check), --flight-only (only that test),
+//            --hostile DIR (the hostile table's photo and bundle cases, exported to DIR by
+//            `SKYLOC_HOSTILE_EXPORT=DIR cargo test --test hostile`), --hostile-only
 // Environment:
 //   SKYLOC_DATA                 real data (default <repo>/../shared/data, else /work/shared/data)
 //   SKYLOC_E2E_REQUIRE_FIX=0    do not require a localized fix within 10 m (still reported)
@@ -27,6 +29,7 @@ import zlib from 'node:zlib';
 import { fileURLToPath } from 'node:url';
 import { chromium } from 'playwright-core';
 import { startServer } from '../../scripts/web-serve.mjs';
+import { hostileChecks } from './hostile.mjs';
 import { regionChecks } from './regions.mjs';
 import { benchBuild } from './bench-build.mjs';
 import { benchRetrieval } from './bench-retrieval.mjs';
@@ -61,6 +64,8 @@ function parseArgs(argv) {
     else if (k === '--photo') a.photo = argv[++i];
     else if (k === '--lens-photo') a.lensPhoto = argv[++i];
     else if (k === '--cli-bundle') a.cliBundle = argv[++i];
+    else if (k === '--hostile') a.hostile = argv[++i];
+    else if (k === '--hostile-only') a.hostileOnly = true;
     else if (k === '--cli-fix') a.cliFix = argv[++i];
     else if (k === '--headed') a.headed = true;
     else if (k === '--dist') a.dist = path.resolve(argv[++i]);
@@ -1264,15 +1269,16 @@ async function main() {
     else if (args.bench) await bench(browser, origin, args.bench);
     else {
       await unitChecks();
-      if (!args.flightOnly && !args.regionsOnly) await e2e(browser, origin);
-      if (args.mock || args.flight || args.flightOnly) await flightE2E(browser, origin);
-      if (!args.mock && !args.flightOnly) {
-        await regionChecks({
-          browser, origin, openPage, waitReady, waitFix, nextJobId, dropFiles, photo, check, note, haversineM,
-          gt: groundTruth(), brighton: BRIGHTON, maxFixErrorM: MAX_FIX_ERROR_M, timeoutMs: TIMEOUT_MS,
-          cliBundle: args.cliBundle, cliFix: args.cliFix,
-        });
-      }
+      const only = args.flightOnly || args.regionsOnly || args.hostileOnly;
+      const helpers = {
+        browser, origin, openPage, waitReady, waitFix, nextJobId, dropFiles, photo, check, note, haversineM,
+        gt: groundTruth(), brighton: BRIGHTON, maxFixErrorM: MAX_FIX_ERROR_M, timeoutMs: TIMEOUT_MS,
+        cliBundle: args.cliBundle, cliFix: args.cliFix, hostileDir: args.hostile,
+      };
+      if (!only) await e2e(browser, origin);
+      if (!args.hostileOnly && (args.mock || args.flight || args.flightOnly)) await flightE2E(browser, origin);
+      if (!args.mock && (!only || args.regionsOnly)) await regionChecks(helpers);
+      if (!args.mock && args.hostile && (!only || args.hostileOnly)) await hostileChecks(helpers);
     }
   } finally {
     await browser.close();

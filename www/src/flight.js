@@ -16,8 +16,8 @@ import { FORMATS, fixesOf, ordered } from './flight-export.js';
 const KEEP = [
   'status', 'reason', 'lat', 'lon', 'height_m', 'heading_deg', 'tilt_deg', 'pose_model', 'inliers',
   'correspondences', 'rmse_px', 'covariance_m2', 'footprint', 'approximate', 'top5', 'rival',
-  'confirming_tiles', 'photo_gps', 'gps_error_m', 'captured', 'intrinsics', 'distortion', 'notes',
-  'photo_gsd_m', 'camera', 'timings_ms',
+  'confirming_tiles', 'competing_tiles', 'photo_gps', 'gps_error_m', 'captured', 'intrinsics',
+  'distortion', 'notes', 'photo_gsd_m', 'camera', 'timings_ms',
 ];
 
 /**

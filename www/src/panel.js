@@ -114,7 +114,7 @@ export function show(job, { fit = true } = {}) {
         ...(Number.isFinite(r.tilt_deg) ? [el('dt', { text: 'Tilt from nadir' }), el('dd', { text: `${fmt(r.tilt_deg, 1)}°` })] : []),
         el('dt', { text: 'Inliers' }),
         el('dd', { text: `${r.inliers ?? '—'}${Number.isFinite(r.correspondences) ? ` of ${r.correspondences} correspondences` : ''}${Number.isFinite(r.rmse_px) ? `, RMSE ${fmt(r.rmse_px, 2)} px` : ''}` }),
-        ...(Number.isFinite(r.confirming_tiles) ? [el('dt', { text: 'Confirmed by' }), el('dd', { text: `${r.confirming_tiles} reference tiles${r.rival ? ` (strongest disagreeing tile: ${r.rival.inliers} inliers)` : ''}` })] : []),
+        ...(Number.isFinite(r.confirming_tiles) ? [el('dt', { text: 'Confirmed by' }), el('dd', { text: `${r.confirming_tiles} reference tiles${r.rival ? ` (strongest disagreeing tile: ${r.rival.inliers} inliers)` : ''}${r.competing_tiles > 0 ? `; ${r.competing_tiles} tile${r.competing_tiles > 1 ? 's' : ''} put the photo elsewhere, and the ellipse spans ${r.competing_tiles > 1 ? 'them' : 'it'}` : ''}` })] : []),
         el('dt', { text: 'Uncertainty (95 %)' }),
         el('dd', { text: ellipseText(r.covariance_m2) }),
         ...(r.photo_gps

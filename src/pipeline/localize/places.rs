@@ -25,6 +25,21 @@ pub const POOL_RADIUS_M: f64 = 1000.0;
 /// ([`crate::pipeline::position::merge_duplicates`]).
 pub const DUPLICATE_RADIUS_CELLS: f64 = 1.0;
 
+/// How the reranked tiles stand to a fix ([`Localizer::support_for`]).
+#[derive(Clone, Debug, Default)]
+pub(super) struct Support {
+    /// The strongest rival, see [`RivalReport`].
+    pub rival: Option<RivalReport>,
+    /// Tiles that confirm the fix on their own ([`super::MIN_CONFIRMING_TILES`]).
+    pub confirming: usize,
+    /// The most RANSAC inliers of a tile that mostly agrees with the fix.
+    pub strongest_agreeing: usize,
+    /// `(inliers, [east, north] m)` of every tile whose RANSAC inliers
+    /// mostly contradict the fix: its consensus size, and how far from the
+    /// fix it puts the photo.
+    pub competing: Vec<(usize, [f64; 2])>,
+}
+
 impl Localizer {
     /// Whether tile `b` lies within [`POOL_RADIUS_M`] of tile `a` (tiles of
     /// frames that cannot be compared are not).
@@ -56,10 +71,11 @@ impl Localizer {
     /// the number of tiles that confirm it — the pose reprojects at least
     /// `min_agreeing` of the tile's RANSAC inliers and at least half of them
     /// ([`PositionEstimate::agreeing_inliers`]), or, failing that, does so for the tile's
-    /// consensus under the priors in `confirmers` ([`super::RerankPrior`]) — and the
+    /// consensus under the priors in `confirmers` ([`super::RerankPrior`]) — the
     /// strongest rival, the tile with the most (free) RANSAC inliers of which
-    /// fewer than half agree (evidence for another place or orientation). A
-    /// fix without a pose has neither.
+    /// fewer than half agree (evidence for another place or orientation), and
+    /// every such tile with at least `min_agreeing` inliers and where it puts
+    /// the photo ([`Support::competing`]). A fix without a pose has none of them.
     pub(super) fn support_for(
         &self,
         fix: &PositionEstimate,
@@ -67,12 +83,11 @@ impl Localizer {
         confirmers: &HashMap<usize, RankedCandidate>,
         camera: &Camera,
         min_agreeing: usize,
-    ) -> Result<(Option<RivalReport>, usize)> {
+    ) -> Result<Support> {
+        let mut support = Support::default();
         if fix.solved.is_none() {
-            return Ok((None, 0));
+            return Ok(support);
         }
-        let mut rival: Option<RivalReport> = None;
-        let mut confirming = 0;
         // (agreeing, mostly): the pose reprojects `agreeing` of `k`'s inliers, at least half.
         let agreement = |k: &RankedCandidate| -> Result<(usize, bool)> {
             let agreeing = fix.agreeing_inliers(k, &self.georefs, camera)?.unwrap_or(0);
@@ -85,20 +100,27 @@ impl Localizer {
                 let (a, m) = agreement(k)?;
                 confirms = m && a >= min_agreeing;
             }
-            confirming += usize::from(confirms);
-            if c.inliers.is_empty() {
+            support.confirming += usize::from(confirms);
+            if mostly {
+                support.strongest_agreeing = support.strongest_agreeing.max(c.inliers.len());
+            }
+            if c.inliers.is_empty() || mostly {
                 continue;
             }
-            let stronger = rival.as_ref().is_none_or(|r| c.inliers.len() > r.inliers);
-            if !mostly && stronger {
-                rival = Some(RivalReport {
+            let offset_m = fix.candidate_offset_m(c, &self.georefs, camera)?;
+            if let Some(d) = offset_m.filter(|_| c.inliers.len() >= min_agreeing) {
+                support.competing.push((c.inliers.len(), d));
+            }
+            if support.rival.as_ref().is_none_or(|r| c.inliers.len() > r.inliers) {
+                support.rival = Some(RivalReport {
                     name: self.tile_name(c.tile),
                     inliers: c.inliers.len(),
                     agreeing,
+                    offset_m,
                 });
             }
         }
-        Ok((rival, confirming))
+        Ok(support)
     }
 
     /// `top` with the inliers of every candidate whose tile lies more than

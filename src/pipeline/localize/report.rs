@@ -98,6 +98,10 @@ pub struct RivalReport {
     pub inliers: usize,
     /// How many of them the pose reprojects within its PnP threshold.
     pub agreeing: usize,
+    /// `[east, north]` metres from the fix to where this tile's inliers put
+    /// the photo (the ground under its principal point); `None` when they
+    /// cannot say (too few, in a line, another region).
+    pub offset_m: Option<[f64; 2]>,
 }
 
 /// A query view as used.
@@ -198,6 +202,10 @@ pub struct LocateReport {
     pub correspondences: usize,
     /// RMS reprojection error of the inliers, photo pixels.
     pub rmse_px: Option<f64>,
+    /// The PnP inlier threshold the fix's inliers met, photo pixels
+    /// (localized only): `rmse_px` near 0.7 of it is what inliers scattered
+    /// uniformly within it give.
+    pub pnp_threshold_px: Option<f64>,
     /// East/north position covariance, m² ([`crate::pipeline::position::PositionEstimate::covariance_en_m2`]:
     /// pixel noise, or its jackknife over photo regions where larger, plus a
     /// floor of one reference pixel per axis).
@@ -219,6 +227,10 @@ pub struct LocateReport {
     /// Reranked tiles that confirm the pose of the reported place on their
     /// own (see [`super::MIN_CONFIRMING_TILES`]); 0 when that place had no pose.
     pub confirming_tiles: usize,
+    /// Tiles whose consensus contradicts the fix yet is strong enough to be
+    /// another place the photo may show ([`super::COMPETING_INLIER_FRACTION`]);
+    /// `covariance_m2` spans them.
+    pub competing_tiles: usize,
     /// Global top-K.
     pub global_top50: Vec<GlobalHit>,
     /// When the photo was taken, `YYYY-MM-DDTHH:MM:SS`: its EXIF

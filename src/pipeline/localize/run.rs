@@ -29,7 +29,9 @@ use super::report::{
     TileMatches, TopCandidate, ViewReport, MAX_REPORTED_MATCHES,
 };
 use super::trust::HEADING_PRIOR_TOLERANCE_DEG;
-use super::trust::{check_confirmation, check_heading, check_height, plausible_heights_m};
+use super::trust::{
+    check_confirmation, check_heading, check_height, plausible_heights_m, widen_for_competitors,
+};
 use super::Localizer;
 
 /// The views of one view set (one scale), each with its network features;
@@ -65,12 +67,18 @@ struct Reranked {
     ranking_view: HashMap<usize, RankingView>,
 }
 
-/// The pose stage's answer: the winning place's estimate, its strongest
-/// rival, its confirming tiles, and every place's pose.
-struct Solved {
+/// One place's pose after the trust checks, with its strongest rival, its
+/// confirming tiles and the competing tiles that widened its covariance.
+struct PlaceFix {
     estimate: PositionEstimate,
     rival: Option<RivalReport>,
     confirming_tiles: usize,
+    competing_tiles: usize,
+}
+
+/// The pose stage's answer: the winning place's fix and every place's pose.
+struct Solved {
+    fix: PlaceFix,
     places: Vec<PlaceReport>,
     pose_model: PoseModel,
 }
@@ -425,37 +433,39 @@ impl<'a> ViewsRun<'a> {
             .take(self.opts.position.candidates)
             .map(|(c, _)| c.clone())
             .collect();
-        let mut best: Option<(PositionEstimate, Option<RivalReport>, usize)> = None;
+        let mut best: Option<PlaceFix> = None;
         let mut places = Vec::new();
         let mut confirmers: HashMap<usize, RankedCandidate> = HashMap::new();
         for anchor in self.loc.place_anchors(&top)? {
-            let (f, rival, confirming) =
-                self.solve_place(anchor, &top, queries, reranked, &mut confirmers, &base)?;
-            places.push(self.place_report(anchor, &f));
-            let wins = match &best {
-                None => true,
-                Some((b, ..)) => {
-                    f.status == EstimateStatus::Localized
-                        && (b.status != EstimateStatus::Localized || f.inliers > b.inliers)
-                }
-            };
+            let p = self.solve_place(anchor, &top, queries, reranked, &mut confirmers, &base)?;
+            places.push(self.place_report(anchor, &p.estimate));
+            let (f, b) = (&p.estimate, best.as_ref().map(|b| &b.estimate));
+            let wins = b.is_none_or(|b| {
+                f.status == EstimateStatus::Localized
+                    && (b.status != EstimateStatus::Localized || f.inliers > b.inliers)
+            });
             if wins {
-                best = Some((f, rival, confirming));
+                best = Some(p);
             }
         }
         let camera = &self.geometry.camera;
-        let (estimate, rival, confirming_tiles) = match best {
+        let fix = match best {
             Some(f) => f,
             None => {
                 let params = self.params_for(&top, &base)?;
-                (estimate_position(&top, &self.loc.georefs, camera, &params)?, None, 0)
+                PlaceFix {
+                    estimate: estimate_position(&top, &self.loc.georefs, camera, &params)?,
+                    rival: None,
+                    confirming_tiles: 0,
+                    competing_tiles: 0,
+                }
             }
         };
-        Ok(Solved { estimate, rival, confirming_tiles, places, pose_model: base.pose_model })
+        Ok(Solved { fix, places, pose_model: base.pose_model })
     }
 
     /// The pose of the place of tile `anchor` among `top`, after the trust
-    /// checks, with its strongest rival and its confirming tiles;
+    /// checks and with its covariance widened by the competing tiles;
     /// `confirmers` caches the tiles' consensus under the priors.
     fn solve_place(
         &self,
@@ -465,7 +475,7 @@ impl<'a> ViewsRun<'a> {
         reranked: &Reranked,
         confirmers: &mut HashMap<usize, RankedCandidate>,
         base: &PositionParams,
-    ) -> Result<(PositionEstimate, Option<RivalReport>, usize)> {
+    ) -> Result<PlaceFix> {
         let (loc, opts, camera) = (self.loc, self.opts, &self.geometry.camera);
         let ranked = &reranked.ranked;
         let min_agreeing = opts.trust.min_candidate_inliers;
@@ -474,10 +484,9 @@ impl<'a> ViewsRun<'a> {
         let mut f = estimate_position(&candidates, &loc.georefs, camera, &params)?;
         check_height(&mut f, self.priors.recorded.filter(|_| opts.trust.height_veto));
         check_heading(&mut f, self.priors.heading_axis);
-        let (rival, mut confirming) =
-            loc.support_for(&f, ranked, confirmers, camera, min_agreeing)?;
-        let short =
-            f.status == EstimateStatus::Localized && confirming < opts.trust.min_confirming_tiles;
+        let mut support = loc.support_for(&f, ranked, confirmers, camera, min_agreeing)?;
+        let short = f.status == EstimateStatus::Localized
+            && support.confirming < opts.trust.min_confirming_tiles;
         if short && opts.prior.pose_prior && opts.prior.rerank_prior == RerankPrior::Confirmation {
             for (c, _) in ranked {
                 if loc.same_place(anchor, c.tile)? && !confirmers.contains_key(&c.tile) {
@@ -486,10 +495,17 @@ impl<'a> ViewsRun<'a> {
                     }
                 }
             }
-            confirming = loc.support_for(&f, ranked, confirmers, camera, min_agreeing)?.1;
+            support.confirming =
+                loc.support_for(&f, ranked, confirmers, camera, min_agreeing)?.confirming;
         }
-        check_confirmation(&mut f, confirming, opts.trust.min_confirming_tiles);
-        Ok((f, rival, confirming))
+        check_confirmation(&mut f, support.confirming, opts.trust.min_confirming_tiles);
+        let competing_tiles = widen_for_competitors(&mut f, &support);
+        Ok(PlaceFix {
+            estimate: f,
+            rival: support.rival,
+            confirming_tiles: support.confirming,
+            competing_tiles,
+        })
     }
 
     /// The report line of the place of tile `anchor`, whose pose is `f`.
@@ -515,7 +531,8 @@ impl<'a> ViewsRun<'a> {
         hits: &[Retrieved],
         timings_ms: StageTimings,
     ) -> LocateReport {
-        let Solved { estimate: fix, rival, confirming_tiles, places, pose_model } = solved;
+        let Solved { fix: place, places, pose_model } = solved;
+        let PlaceFix { estimate: fix, rival, confirming_tiles, competing_tiles } = place;
         let PhotoGeometry { camera, intrinsics, lens, photo_gsd_m } = *self.geometry;
         let localized = fix.status == EstimateStatus::Localized;
         let (lat, lon) = if localized { (fix.lat_deg, fix.lon_deg) } else { (None, None) };
@@ -542,6 +559,7 @@ impl<'a> ViewsRun<'a> {
             inliers: fix.inliers,
             correspondences: fix.correspondences,
             rmse_px: fix.rmse_px,
+            pnp_threshold_px: fix.solved.as_ref().map(|s| s.threshold_px).filter(|_| localized),
             covariance_m2: fix.covariance_en_m2.filter(|_| localized),
             footprint: fix.footprint_latlon.clone().filter(|_| localized),
             approximate,
@@ -550,6 +568,7 @@ impl<'a> ViewsRun<'a> {
             places,
             rival,
             confirming_tiles,
+            competing_tiles,
             global_top50: hits
                 .iter()
                 .enumerate()

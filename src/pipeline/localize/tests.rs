@@ -1,6 +1,7 @@
 use super::levels::scale_levels;
 use super::photo::{camera_of, wrap};
-use super::trust::check_confirmation;
+use super::places::Support;
+use super::trust::{check_confirmation, widen_for_competitors};
 use super::*;
 use crate::geo::projection::LatLon;
 use crate::imagery::camera::{Camera, IntrinsicsSource};
@@ -131,9 +132,9 @@ fn distances_beyond_a_utm_zone_are_great_circle_metres() {
     assert_eq!(horizontal_distance_m(brighton, LatLon { lat_deg: 95.0, lon_deg: 0.0 }), None);
 }
 
-#[test]
-fn a_fix_needs_the_confirming_tiles() {
-    let mut f = PositionEstimate {
+/// A localized fix at (46.8, −92.0) with a unit covariance.
+fn localized_fix() -> PositionEstimate {
+    PositionEstimate {
         status: EstimateStatus::Localized,
         lat_deg: Some(46.8),
         lon_deg: Some(-92.0),
@@ -150,12 +151,53 @@ fn a_fix_needs_the_confirming_tiles() {
         rotation_w2c: None,
         top_tiles: vec![0, 1],
         solved: None,
-    };
+    }
+}
+
+#[test]
+fn a_fix_needs_the_confirming_tiles() {
+    let mut f = localized_fix();
     check_confirmation(&mut f, 2, MIN_CONFIRMING_TILES);
     assert_eq!(f.status, EstimateStatus::Localized);
     check_confirmation(&mut f, 1, MIN_CONFIRMING_TILES);
     assert_eq!((f.status, f.lat_deg, f.solved), (EstimateStatus::Fallback, None, None));
     assert!(f.reason.as_deref().is_some_and(|r| r.contains("needed 2, got 1")), "{f:?}");
+}
+
+#[test]
+fn a_competing_tile_widens_the_ellipse_to_reach_it() {
+    // The agreeing tile has 20 inliers; one contradicting tile with 18 puts
+    // the photo 30 m east, one with 9 (under half of 20: chance) 500 m north.
+    let support = Support {
+        strongest_agreeing: 20,
+        competing: vec![(18, [30.0, 0.0]), (9, [0.0, 500.0])],
+        ..Support::default()
+    };
+    let mut f = localized_fix();
+    assert_eq!(widen_for_competitors(&mut f, &support), 1);
+    let [[ee, en], [ne, nn]] = f.covariance_en_m2.unwrap();
+    let w = 18.0 / 38.0;
+    assert!((ee - (1.0 + w * 900.0)).abs() < 1e-9 && (nn - 1.0).abs() < 1e-9, "{ee} {nn}");
+    assert!(en.abs() < 1e-12 && ne.abs() < 1e-12);
+    // The competing place lies inside the 95 % ellipse (2.45 σ) of the fix.
+    let m = crate::pipeline::metrics::mahalanobis_2d([30.0, 0.0], f.covariance_en_m2.unwrap());
+    assert!(m.is_some_and(|m| m < 2.45), "{m:?}");
+}
+
+#[test]
+fn without_competing_tiles_the_ellipse_is_unchanged() {
+    let weak = Support {
+        strongest_agreeing: 60,
+        competing: vec![(20, [40.0, 40.0])],
+        ..Support::default()
+    };
+    let mut f = localized_fix();
+    assert_eq!(widen_for_competitors(&mut f, &weak), 0);
+    assert_eq!(f.covariance_en_m2, Some([[1.0, 0.0], [0.0, 1.0]]));
+    let strong = Support { strongest_agreeing: 10, ..weak };
+    let mut not_localized = PositionEstimate { status: EstimateStatus::Fallback, ..f };
+    assert_eq!(widen_for_competitors(&mut not_localized, &strong), 0);
+    assert_eq!(not_localized.covariance_en_m2, Some([[1.0, 0.0], [0.0, 1.0]]));
 }
 
 #[test]

@@ -5,6 +5,8 @@
 use crate::geometry::pnp::nadir::axis_difference_deg;
 use crate::pipeline::position::{EstimateStatus, PositionEstimate};
 
+use super::places::Support;
+
 /// A reranked candidate needs at least this many RANSAC inliers to take part
 /// in the pose: fewer are what random matches give an affine RANSAC.
 pub const MIN_CANDIDATE_INLIERS: usize = 8;
@@ -49,6 +51,18 @@ pub const HEADING_PRIOR_TOLERANCE_DEG: f64 = 15.0;
 /// matches on the shared ground. Set it to 1 for a bundle of non-overlapping
 /// tiles.
 pub const MIN_CONFIRMING_TILES: usize = 2;
+
+/// A tile whose RANSAC consensus mostly contradicts a fix is a competing
+/// hypothesis of where the photo was taken, rather than the chance
+/// consensus every rerank also produces, when it has at least this fraction
+/// of the inliers of the strongest tile that agrees with the fix
+/// ([`widen_for_competitors`]). Measured on the Brighton photos against the
+/// default bundle: where the photo lies well inside the map, the strongest
+/// contradicting tile has 16–42 % of the agreeing tile's inliers (19–24
+/// inliers, the chance level of 50 tiles × the rotations tried); the photos
+/// at the map's edge, and every fix more than 5 m off that any evaluated
+/// setting produced, have a contradicting tile at 70–100 %.
+pub const COMPETING_INLIER_FRACTION: f64 = 0.5;
 
 /// Camera heights, `[lowest, highest]` metres above the ground, that agree
 /// with a recorded height above take-off `alt_m`: within
@@ -107,6 +121,35 @@ pub(super) fn check_confirmation(fix: &mut PositionEstimate, confirming: usize, 
             ),
         );
     }
+}
+
+/// Widens a localized `fix`'s covariance by the competing hypotheses in
+/// `support` ([`COMPETING_INLIER_FRACTION`]): each is a place the photo
+/// may be instead, weighted by its inliers against the strongest agreeing
+/// tile's, and the covariance gains their second moment about the fix,
+/// `Σ wᵢ dᵢ dᵢᵀ` with `wᵢ = nᵢ / (n₀ + Σ nⱼ)`. The fix stays where its pose
+/// puts it; its ellipse now spans the places the evidence cannot rule out.
+/// Returns how many competing tiles widened it.
+pub(super) fn widen_for_competitors(fix: &mut PositionEstimate, support: &Support) -> usize {
+    if fix.status != EstimateStatus::Localized {
+        return 0;
+    }
+    let Some(cov) = fix.covariance_en_m2.as_mut() else { return 0 };
+    let n0 = support.strongest_agreeing as f64;
+    let floor = COMPETING_INLIER_FRACTION * n0;
+    let strong: Vec<&(usize, [f64; 2])> =
+        support.competing.iter().filter(|(n, _)| *n as f64 >= floor).collect();
+    let total = n0 + strong.iter().map(|(n, _)| *n as f64).sum::<f64>();
+    let count = strong.len();
+    for (n, d) in strong {
+        let w = *n as f64 / total;
+        for (a, row) in cov.iter_mut().enumerate() {
+            for (b, v) in row.iter_mut().enumerate() {
+                *v += w * d[a] * d[b];
+            }
+        }
+    }
+    count
 }
 
 /// `fix` made a fallback without a position, because its pose is not

@@ -19,11 +19,13 @@
 //! * `params.rs`: [`PositionParams`] and the [`PoseModel`].
 //! * `estimate.rs`: the answer, [`PositionEstimate`], and how far to trust it.
 //! * `frame.rs`: the [`GroundFrame`] the pose is solved in.
+//! * `hypothesis.rs`: where a tile on its own puts the photo, against a fix.
 //! * `pool.rs`: the pooled, lifted inlier pairs.
 //! * `solve.rs`: [`estimate_position`] and [`position_from_correspondences`].
 
 mod estimate;
 mod frame;
+mod hypothesis;
 mod params;
 mod pool;
 mod solve;
