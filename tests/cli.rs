@@ -159,6 +159,60 @@ fn the_automatic_tile_side_follows_the_photos_footprint_or_cuts_several_sides() 
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A build of more than `--part-tiles` tiles is made in parts kept in
+/// `OUT.parts/`: killed after its second part, the same command resumes from
+/// the parts and writes the bytes of a one-pass build; parts made for
+/// another plan (other options) are not reused.
+#[test]
+fn an_interrupted_build_resumes_from_its_parts() {
+    let dir = temp_dir("resume");
+    let refs = data_dir().join("brighton-beach/reference");
+    let opts = ["--tile-side-m", "40", "--max-keypoints", "64", "--part-tiles", "8"];
+    bundle(
+        &refs,
+        &["--tile-side-m", "40", "--max-keypoints", "64", "--part-tiles", "0"],
+        &dir.join("one.skyb"),
+    );
+    let out = dir.join("parts.skyb");
+    let parts = dir.join("parts.skyb.parts");
+    let m = model();
+    let mut args = vec!["bundle", refs.to_str().unwrap()];
+    args.extend_from_slice(&opts);
+    args.extend(["--model", m.as_str(), "--out", out.to_str().unwrap()]);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_skyloc"))
+        .args(&args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let second = parts.join("part-00002-of-00004.skyb");
+    let start = std::time::Instant::now();
+    while !second.exists() && start.elapsed().as_secs() < 120 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(second.exists() && !out.exists(), "the build was not cut short after its second part");
+    let run = || Command::new(env!("CARGO_BIN_EXE_skyloc")).args(&args).output().unwrap();
+    let o = run();
+    let said = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success());
+    assert!(
+        said.contains("resuming: ") && said.contains(" of 4 parts are already built"),
+        "{said}"
+    );
+    assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(dir.join("one.skyb")).unwrap());
+    assert!(!parts.exists(), "the parts folder is removed once merged");
+    // Parts of another plan are built again, not reused.
+    std::fs::create_dir_all(&parts).unwrap();
+    std::fs::write(parts.join("plan.json"), "another plan").unwrap();
+    let o = run();
+    let said = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success() && !said.contains("resuming"), "{said}");
+    assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(dir.join("one.skyb")).unwrap());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// `--shard K/N` builds part K of the planned tiles; `--merge` joins the
 /// parts, in order, into the bytes one build writes.
 #[test]

@@ -92,6 +92,11 @@ enum Command {
         /// tiles, a valid bundle of its own; `--merge` joins the N parts.
         #[arg(long)]
         shard: Option<String>,
+        /// A build of more tiles than this is made in parts of this many, kept in `OUT.parts/`
+        /// until merged: run the same command again after an interruption and it resumes from
+        /// the parts already built (0: one pass, not resumable).
+        #[arg(long, default_value_t = cmd::bundle::DEFAULT_PART_TILES)]
+        part_tiles: usize,
         /// ONNX model (default: $SKYLOC_MODEL or models/skyloc.onnx).
         #[arg(long)]
         model: Option<PathBuf>,
@@ -255,6 +260,7 @@ fn dispatch(command: Command) -> Result<Option<ErrorKind>> {
             tile_side_m,
             photos,
             shard,
+            part_tiles,
             overlap,
             max_keypoints,
             crs,
@@ -262,6 +268,7 @@ fn dispatch(command: Command) -> Result<Option<ErrorKind>> {
             ..
         } => cmd::bundle::run(&cmd::bundle::BundleRequest {
             shard,
+            part_tiles,
             dirs,
             model: io::model_or_default(model),
             out,

@@ -1,7 +1,15 @@
 //! `skyloc bundle`: reference imagery cut into tiles and described into one
 //! region bundle ([`skyloc::region::build`]), or a version-1 bundle upgraded.
+//!
+//! * `parts.rs`: a large build made in resumable parts, merged at the end.
+//! * `progress.rs`: the progress line on stderr.
 
-use std::io::IsTerminal;
+mod parts;
+mod progress;
+
+pub use parts::DEFAULT_PART_TILES;
+use progress::ProgressLine;
+
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -9,9 +17,7 @@ use serde_json::json;
 use skyloc::geo::georef::{Crs, DiskFolder, RegionOptions};
 use skyloc::imagery::photo::{read_metadata, Limits};
 use skyloc::pipeline::localize::footprint_short_side_m;
-use skyloc::region::build::{
-    build_bundle, plan_build, BuildOptions, BuildPlan, BuildProgress, RegionInput,
-};
+use skyloc::region::build::{build_bundle, plan_build, BuildOptions, BuildPlan, RegionInput};
 use skyloc::region::bundle::{Bundle, BundleLimits, ModelIdentity};
 use skyloc::region::tile_side::{auto_sides, AutoSides, SideBasis};
 use skyloc::region::tiling::{MAX_TILE_SIDE_M, MIN_TILE_SIDE_M};
@@ -49,6 +55,9 @@ pub struct BundleRequest {
     pub photos: Vec<PathBuf>,
     /// `--shard K/N`: build only that part.
     pub shard: Option<String>,
+    /// `--part-tiles`: a build of more tiles is made in resumable parts of
+    /// this many ([`parts`]); 0 builds in one pass.
+    pub part_tiles: usize,
     /// Overlap of neighbouring tiles, fraction of the side.
     pub overlap: f64,
     /// Keypoints kept per tile.
@@ -89,26 +98,32 @@ pub fn run(req: &BundleRequest) -> Result<()> {
         ..BuildOptions::default()
     };
     let plan = plan_build(&regions, &opts)?;
-    let tiles: Vec<PathBuf> = plan.images.iter().map(|i| folders[i.region].path(&i.file)).collect();
+    let images: Vec<PathBuf> =
+        plan.images.iter().map(|i| folders[i.region].path(&i.file)).collect();
     refuse_output_onto_inputs(
         "--out",
         out,
-        &tiles.iter().map(|p| Input::File(p)).collect::<Vec<_>>(),
+        &images.iter().map(|p| Input::File(p)).collect::<Vec<_>>(),
     )?;
     let extractor = load_extractor(&req.model)?;
     if !req.json {
         describe_plan(&plan, &regions, &is_auto, &auto, extractor.model());
     }
     create_parent(out)?;
-    let (tiles, left_out) = write_streaming(out, |sink| {
-        let mut bar = ProgressLine::new(plan.tile_range().len());
-        let built = build_bundle(&extractor, &regions, &plan, sink, &mut |p| {
-            bar.update(p);
-            Ok(())
-        });
-        bar.finish();
-        built.map(|b| (b.tiles, b.left_out))
-    })?;
+    let in_parts = plan.shard.is_none() && req.part_tiles > 0 && plan.tiles() > req.part_tiles;
+    let (tiles, left_out) = if in_parts {
+        parts::build_in_parts(&extractor, &regions, &plan, &images, out, req.part_tiles, req.json)?
+    } else {
+        write_streaming(out, |sink| {
+            let mut bar = ProgressLine::new(plan.tile_range().len());
+            let built = build_bundle(&extractor, &regions, &plan, sink, &mut |p| {
+                bar.update(p);
+                Ok(())
+            });
+            bar.finish();
+            built.map(|b| (b.tiles, b.left_out))
+        })?
+    };
     let bytes = std::fs::metadata(out).map(|m| m.len()).unwrap_or(0);
     let secs = t0.elapsed().as_secs_f64();
     if req.json {
@@ -227,66 +242,6 @@ fn create_parent(out: &Path) -> Result<()> {
             std::fs::create_dir_all(parent).map_err(|e| Error::io(parent.display().to_string(), &e))
         }
         None => Ok(()),
-    }
-}
-
-/// Build progress on stderr: one line redrawn in place on a terminal
-/// (tiles done / planned, rate, ETA), plain lines every 10 % otherwise.
-struct ProgressLine {
-    total: usize,
-    start: Instant,
-    tty: bool,
-    last_decile: usize,
-    last_draw: Option<Instant>,
-}
-
-impl ProgressLine {
-    fn new(total: usize) -> Self {
-        let tty = std::io::stderr().is_terminal();
-        ProgressLine { total, start: Instant::now(), tty, last_decile: 0, last_draw: None }
-    }
-
-    fn update(&mut self, p: &BuildProgress) {
-        let secs = self.start.elapsed().as_secs_f64();
-        let rate = p.done as f64 / secs.max(1e-9);
-        let eta = (self.total.saturating_sub(p.done)) as f64 / rate.max(1e-9);
-        let line = format!(
-            "tiles {}/{} ({:.1} tiles/s, ETA {}) {}",
-            p.done,
-            self.total,
-            rate,
-            clock(eta),
-            p.image
-        );
-        if self.tty {
-            if self.last_draw.is_none_or(|t| t.elapsed().as_millis() >= 100) || p.done == self.total
-            {
-                eprint!("\r\x1b[2K{line}");
-                self.last_draw = Some(Instant::now());
-            }
-        } else {
-            let decile = p.done * 10 / self.total.max(1);
-            if decile > self.last_decile {
-                self.last_decile = decile;
-                eprintln!("{line}");
-            }
-        }
-    }
-
-    fn finish(&self) {
-        if self.tty && self.last_draw.is_some() {
-            eprintln!();
-        }
-    }
-}
-
-/// `secs` as `m:ss` (or `h:mm:ss`).
-fn clock(secs: f64) -> String {
-    let s = secs.clamp(0.0, 1e7).round() as u64;
-    if s >= 3600 {
-        format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
-    } else {
-        format!("{}:{:02}", s / 60, s % 60)
     }
 }
 
