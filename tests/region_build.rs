@@ -207,3 +207,158 @@ fn a_union_searches_both_bundles_and_refuses_the_same_imagery_twice() {
     let d = skyloc::pipeline::localize::horizontal_distance_m(at(&alone), at(&both)).unwrap();
     assert!(d < 3.0, "the union's fix is {d} m from the 40 m bundle's");
 }
+
+/// The bundle of the TIFF `name` alone (from `dir` of the shared data, with
+/// `crs`), cut at `side` with `threads`, read whole or by window.
+fn tiff_bundle(dir: &str, name: &str, crs: Option<&str>, side: f64, windowed: bool) -> Vec<u8> {
+    let mut files = MemoryFiles::new("dropped files");
+    files.insert(name, data::read(&format!("{dir}/{name}")));
+    let mut input = region("r", &files, &[side]);
+    input[0].options.crs_override = crs.map(|c| skyloc::geo::georef::Crs::parse(c).unwrap());
+    let window_above_pixels = if windowed { 0 } else { u64::MAX };
+    let opts = BuildOptions { window_above_pixels, threads: 2, ..options() };
+    let plan = plan_build(&input, &opts).unwrap();
+    build_bundle(&extractor(), &input, &plan, Cursor::new(Vec::new()), &mut |_| Ok(()))
+        .unwrap()
+        .sink
+        .into_inner()
+}
+
+/// A TIFF read one row of tiles at a time gives the bytes of the whole
+/// decode: the Brighton GeoTIFF (RGBA with transparent pixels, uncompressed
+/// strips of 9 rows) and an OrthoLoC DOP (JPEG-compressed strips of 16 rows).
+#[test]
+fn a_tiff_read_by_window_gives_the_bundle_of_the_whole_image() {
+    let brighton = |w| tiff_bundle("brighton-beach/reference", "orthophoto.tif", None, 40.0, w);
+    let whole = brighton(false);
+    assert_eq!(Bundle::from_bytes(&whole, &BundleLimits::default()).unwrap().len(), 25);
+    assert!(whole == brighton(true), "the Brighton GeoTIFF by window differs");
+    let dop = |w| {
+        let name = "urban_residential_DOP.tif";
+        tiff_bundle("ortholoc-demo/reference", name, Some("LOCAL"), 100.0, w)
+    };
+    assert!(dop(false) == dop(true), "the OrthoLoC DOP by window differs");
+}
+
+/// An uncompressed RGBA GeoTIFF in `tile × tile` tiles (a COG's layout),
+/// UTM 15N at 0.5 m per pixel over Brighton, written by hand: seeded noise
+/// with transparent rows `clear` (no data, alpha 0).
+fn tiled_geotiff(width: u32, height: u32, tile: u32, clear: std::ops::Range<u32>) -> Vec<u8> {
+    // Noise in blocks of 4 × 4 pixels, so that the network sees texture.
+    let noise = |x: u32, y: u32| {
+        let mut h = u64::from(x / 4).wrapping_mul(0x9e37_79b9_7f4a_7c15)
+            ^ u64::from(y / 4).wrapping_mul(0xc2b2_ae3d_27d4_eb4f);
+        h ^= h >> 29;
+        h = h.wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        (h >> 56) as u8
+    };
+    let (across, down) = (width.div_ceil(tile), height.div_ceil(tile));
+    let mut pixels = vec![0u8; (width * height * 4) as usize];
+    for (i, px) in pixels.chunks_exact_mut(4).enumerate() {
+        let (x, y) = (i as u32 % width, i as u32 / width);
+        let v = noise(x, y);
+        px.copy_from_slice(&[v, v / 2 + 40, 255 - v, if clear.contains(&y) { 0 } else { 255 }]);
+    }
+    let mut tiles = Vec::new();
+    for ty in 0..down {
+        for tx in 0..across {
+            let mut t = vec![0u8; (tile * tile * 4) as usize];
+            for r in 0..tile {
+                for c in 0..tile {
+                    let (x, y) = (tx * tile + c, ty * tile + r);
+                    if x < width && y < height {
+                        let s = ((y * width + x) * 4) as usize;
+                        let d = ((r * tile + c) * 4) as usize;
+                        t[d..d + 4].copy_from_slice(&pixels[s..s + 4]);
+                    }
+                }
+            }
+            tiles.push(t);
+        }
+    }
+    // Layout: header, tile data, then the IFD and its out-of-line values.
+    let mut out = b"II*\0\0\0\0\0".to_vec();
+    let mut offsets = Vec::new();
+    for t in &tiles {
+        offsets.push(out.len() as u32);
+        out.extend_from_slice(t);
+    }
+    let n = tiles.len() as u32;
+    let keys: [u16; 16] = [1, 1, 0, 3, 1024, 0, 1, 1, 1025, 0, 1, 1, 3072, 0, 1, 32615];
+    let doubles = |v: &[f64]| v.iter().flat_map(|d| d.to_le_bytes()).collect::<Vec<u8>>();
+    let longs = |v: &[u32]| v.iter().flat_map(|d| d.to_le_bytes()).collect::<Vec<u8>>();
+    let shorts = |v: &[u16]| v.iter().flat_map(|d| d.to_le_bytes()).collect::<Vec<u8>>();
+    // (tag, type, count, value bytes): type 3 SHORT, 4 LONG, 12 DOUBLE.
+    let entries: Vec<(u16, u16, u32, Vec<u8>)> = vec![
+        (256, 4, 1, longs(&[width])),
+        (257, 4, 1, longs(&[height])),
+        (258, 3, 4, shorts(&[8, 8, 8, 8])),
+        (259, 3, 1, shorts(&[1])),
+        (262, 3, 1, shorts(&[2])),
+        (277, 3, 1, shorts(&[4])),
+        (284, 3, 1, shorts(&[1])),
+        (322, 4, 1, longs(&[tile])),
+        (323, 4, 1, longs(&[tile])),
+        (324, 4, n, longs(&offsets)),
+        (325, 4, n, longs(&vec![tile * tile * 4; n as usize])),
+        (338, 3, 1, shorts(&[2])),
+        (33550, 12, 3, doubles(&[0.5, 0.5, 0.0])),
+        (33922, 12, 6, doubles(&[0.0, 0.0, 0.0, 576_667.262_871, 5_188_223.147_7, 0.0])),
+        (34735, 3, 16, shorts(&keys)),
+    ];
+    let ifd = out.len() as u32;
+    out[4..8].copy_from_slice(&ifd.to_le_bytes());
+    let mut extra = (ifd as usize + 2 + 12 * entries.len() + 4) as u32;
+    let mut tail = Vec::new();
+    out.extend_from_slice(&(entries.len() as u16).to_le_bytes());
+    for (tag, kind, count, bytes) in &entries {
+        out.extend_from_slice(&tag.to_le_bytes());
+        out.extend_from_slice(&kind.to_le_bytes());
+        out.extend_from_slice(&count.to_le_bytes());
+        if bytes.len() <= 4 {
+            let mut v = bytes.clone();
+            v.resize(4, 0);
+            out.extend_from_slice(&v);
+        } else {
+            out.extend_from_slice(&extra.to_le_bytes());
+            tail.extend_from_slice(bytes);
+            extra += bytes.len() as u32;
+        }
+    }
+    out.extend_from_slice(&0u32.to_le_bytes());
+    out.extend_from_slice(&tail);
+    out
+}
+
+/// A tiled GeoTIFF (edge tiles cut short, no-data rows just above the
+/// second row of tiles) read by window: its rows are the whole decode's, and
+/// its bundle is the whole image's, keypoints near the no-data rows included.
+#[test]
+fn a_tiled_geotiff_read_by_window_gives_the_whole_image_and_its_bundle() {
+    let tif = tiled_geotiff(300, 260, 64, 37..40);
+    let whole = image::load_from_memory(&tif).unwrap().to_rgba8();
+    let mut w = skyloc::region::window::Windows::open(Cursor::new(tif.clone()), "tiled")
+        .unwrap()
+        .expect("an RGBA tiled TIFF is read by window");
+    assert_eq!(w.dimensions(), (300, 260));
+    for (y0, y1) in [(0, 260), (30, 130), (250, 260), (63, 65)] {
+        let rows = w.rows(y0, y1).unwrap().to_rgba8();
+        let want = image::imageops::crop_imm(&whole, 0, y0, 300, y1 - y0).to_image();
+        assert!(rows == want, "rows {y0}..{y1} differ from the whole decode");
+    }
+    assert!(w.rows(10, 261).is_err() && w.rows(5, 5).is_err());
+    let mut files = MemoryFiles::new("dropped files");
+    files.insert("tiled.tif", tif);
+    let input = region("r", &files, &[40.0]);
+    let bundle = |window_above_pixels| {
+        let opts = BuildOptions { window_above_pixels, ..options() };
+        let plan = plan_build(&input, &opts).unwrap();
+        build_bundle(&extractor(), &input, &plan, Cursor::new(Vec::new()), &mut |_| Ok(()))
+            .unwrap()
+            .sink
+            .into_inner()
+    };
+    let by_window = bundle(0);
+    assert!(by_window == bundle(u64::MAX), "the tiled GeoTIFF's bundle by window differs");
+    assert!(Bundle::from_bytes(&by_window, &BundleLimits::default()).unwrap().len() > 10);
+}

@@ -10,7 +10,8 @@
 //!    with why.
 //! 2. [`build_bundle`] decodes one image at a time, describes its tiles and
 //!    streams each into a [`BundleWriter`], reporting every tile to a
-//!    progress callback that can cancel. Memory holds one decoded image and
+//!    progress callback that can cancel. Memory holds one decoded image (a
+//!    large TIFF: one row of tiles of it, [`crate::region::window`]) and
 //!    the index, never the bundle's blocks.
 //!
 //! The library reads no clock: the caller turns the progress into an ETA.
@@ -19,18 +20,37 @@ use std::io::{Seek, Write};
 
 use crate::error::{Error, Result, ResultExt};
 use crate::features::extractor::Extractor;
-use crate::geo::georef::{discover_region, read_all, FileSet, RegionOptions, TileGeoref};
+use crate::geo::georef::{
+    discover_region, geotiff_nodata_reader, read_all, tiff_has_mask_image_reader, FileReader,
+    FileSet, RegionOptions, TileGeoref,
+};
 use crate::region::bundle::{BundleWriter, ModelIdentity, TilingInfo};
 use crate::region::reference::{
-    decode_reference_image, describe_reference_tiles, ReferenceImage, MAX_REFERENCE_IMAGE_BYTES,
+    decode_reference_image, describe_reference_tiles, masked_tiff_error, NoDataMask,
+    ReferenceImage, MAX_REFERENCE_IMAGE_BYTES, NODATA_MARGIN_NET_PX,
 };
-use crate::region::tiling::{plan_tiles, DEFAULT_TILE_SIDE_M, MAX_TILE_SIDE_M, MIN_TILE_SIDE_M};
+use crate::region::tiling::{
+    plan_tiles, TileRect, DEFAULT_TILE_SIDE_M, MAX_TILE_SIDE_M, MIN_TILE_SIDE_M,
+};
+use crate::region::window::Windows;
 
-/// Largest reference image decoded, pixels (width × height, from its
+/// Largest reference image decoded whole, pixels (width × height, from its
 /// georeference before decoding): 16 384 × 16 384. Decoded as RGB it takes
 /// 768 MiB, within a browser worker's 4 GiB address space with room for the
-/// network; larger rasters must be cut into several files first.
+/// network. A larger TIFF is read by window ([`WINDOW_ABOVE_PIXELS`]); other
+/// larger rasters must be cut into several files first.
 pub const MAX_REFERENCE_IMAGE_PIXELS: u64 = 16_384 * 16_384;
+
+/// A TIFF of more pixels than this is read one row of tiles at a time
+/// ([`crate::region::window`]) instead of whole: 4096 × 4096, 48 MiB as RGB.
+/// The bundle is the same bytes either way.
+pub const WINDOW_ABOVE_PIXELS: u64 = 4096 * 4096;
+
+/// Largest TIFF read by window, pixels: 2¹⁶ × 2¹⁶ (a 13 km square at 0.2 m).
+pub const MAX_WINDOWED_IMAGE_PIXELS: u64 = 1 << 32;
+
+/// The first bytes of a TIFF (little / big endian) and of a BigTIFF.
+const TIFF_MAGICS: [[u8; 4]; 4] = [*b"II*\0", *b"MM\0*", *b"II+\0", *b"MM\0+"];
 
 /// Bytes of a tile's map JPEG assumed by [`BuildPlan::estimated_bytes`]
 /// (the default region's tiles average about 14 KB at
@@ -57,8 +77,11 @@ pub struct BuildOptions {
     pub overlap: f64,
     /// Most keypoints kept per tile (0 = all).
     pub max_keypoints: usize,
-    /// Largest reference image decoded, pixels.
+    /// Largest reference image decoded whole, pixels.
     pub max_image_pixels: u64,
+    /// A TIFF of more pixels is read by window ([`WINDOW_ABOVE_PIXELS`]; 0:
+    /// every TIFF whose layout allows it).
+    pub window_above_pixels: u64,
     /// Tiles described at once, one thread each (native; the WebAssembly
     /// build uses one). The bundle is the same bytes whatever the count.
     pub threads: usize,
@@ -75,6 +98,7 @@ impl Default for BuildOptions {
             overlap: crate::region::tiling::DEFAULT_TILE_OVERLAP,
             max_keypoints: 512,
             max_image_pixels: MAX_REFERENCE_IMAGE_PIXELS,
+            window_above_pixels: WINDOW_ABOVE_PIXELS,
             threads: 1,
             shard: None,
         }
@@ -118,8 +142,10 @@ pub struct BuildPlan {
     pub skipped: Vec<SkippedFile>,
     /// The bundle's tiling record.
     pub tiling: TilingInfo,
-    /// Largest reference image decoded, pixels ([`BuildOptions::max_image_pixels`]).
+    /// Largest reference image decoded whole, pixels ([`BuildOptions::max_image_pixels`]).
     pub max_image_pixels: u64,
+    /// A TIFF of more pixels is read by window ([`BuildOptions::window_above_pixels`]).
+    pub window_above_pixels: u64,
     /// Tiles described at once ([`BuildOptions::threads`]).
     #[serde(skip)]
     pub threads: usize,
@@ -224,6 +250,7 @@ pub fn plan_build(regions: &[RegionInput], opts: &BuildOptions) -> Result<BuildP
         skipped,
         tiling: tiling_of(regions, opts),
         max_image_pixels: opts.max_image_pixels,
+        window_above_pixels: opts.window_above_pixels,
         threads: opts.threads,
         shard: opts.shard,
     })
@@ -295,16 +322,28 @@ pub fn build_bundle<W: Write + Seek>(
         if cuts.iter().all(|(_, r)| r.is_empty()) {
             continue;
         }
-        let (image, nodata) = load_image(region, planned, plan)?;
         run.at.image.clone_from(&planned.file);
-        for (side, only) in cuts.into_iter().filter(|(_, r)| !r.is_empty()) {
-            let source = ReferenceImage {
-                image: &image,
-                nodata: nodata.as_ref(),
-                georef: &planned.georef,
-                region: &region.name,
-                stem: &tile_stem(&planned.file, side, region.sides_m.len()),
-            };
+        let cuts = cuts.into_iter().filter(|(_, r)| !r.is_empty());
+        if let Some((mut windows, nodata_value)) = windows_of(region, planned, plan)? {
+            for (side, only) in cuts {
+                let stem = tile_stem(&planned.file, side, region.sides_m.len());
+                let tiling = TilingInfo { tile_side_m: side, ..plan.tiling.clone() };
+                let image = Windowed { windows: &mut windows, nodata_value, planned, extractor };
+                run.cut_by_rows(image, &region.name, &stem, &tiling, plan.threads, only)?
+                    .with_context(|| region.files.shown(&planned.file))?;
+            }
+            continue;
+        }
+        let (image, nodata) = load_image(region, planned, plan)?;
+        for (side, only) in cuts {
+            let stem = tile_stem(&planned.file, side, region.sides_m.len());
+            let source = ReferenceImage::whole(
+                &image,
+                nodata.as_ref(),
+                &planned.georef,
+                &region.name,
+                &stem,
+            );
             let tiling = TilingInfo { tile_side_m: side, ..plan.tiling.clone() };
             run.cut(extractor, &source, &tiling, plan.threads, only)?
                 .with_context(|| region.files.shown(&planned.file))?;
@@ -337,6 +376,71 @@ fn load_image(
     decode_reference_image(&bytes, &shown)
 }
 
+/// The window reader of a planned image read by window: a TIFF of more
+/// than [`BuildPlan::window_above_pixels`] pixels in a layout [`Windows`]
+/// reads, with its lossless no-data value; `None` for an image decoded whole.
+fn windows_of<'f>(
+    region: &RegionInput<'f>,
+    planned: &PlannedImage,
+    plan: &BuildPlan,
+) -> Result<Option<(Windows<Buffered<'f>>, Option<f64>)>> {
+    let (files, name) = (region.files, planned.file.as_str());
+    let pixels = u64::from(planned.georef.width) * u64::from(planned.georef.height);
+    if pixels <= plan.window_above_pixels || files.size(name)? < 8 {
+        return Ok(None);
+    }
+    let mut magic = [0u8; 4];
+    files.read_at(name, 0, &mut magic)?;
+    if !TIFF_MAGICS.contains(&magic) {
+        return Ok(None);
+    }
+    let shown = files.shown(name);
+    if tiff_has_mask_image_reader(FileReader::open(files, name)?).context(&shown)? {
+        return Err(masked_tiff_error(&shown));
+    }
+    let nodata = geotiff_nodata_reader(FileReader::open(files, name)?).context(&shown)?;
+    let reader =
+        std::io::BufReader::with_capacity(WINDOW_READ_BUFFER, FileReader::open(files, name)?);
+    let Some(windows) = Windows::open(reader, &shown)? else {
+        return Ok(None);
+    };
+    if windows.dimensions() != (planned.georef.width, planned.georef.height) {
+        return Err(Error::bad_input(shown, "image size differs from its georeference"));
+    }
+    if pixels > MAX_WINDOWED_IMAGE_PIXELS {
+        let what = format!("{shown}: reference image pixels");
+        return Err(Error::limit(what, MAX_WINDOWED_IMAGE_PIXELS, pixels));
+    }
+    Ok(Some((windows, nodata.filter(|n| !n.lossy).map(|n| n.value))))
+}
+
+/// Bytes read at once from a windowed TIFF: its tags come in many small reads
+/// (each a `Blob` slice in the page), its chunks in one read each.
+const WINDOW_READ_BUFFER: usize = 64 * 1024;
+
+/// A windowed TIFF's reader.
+type Buffered<'f> = std::io::BufReader<FileReader<'f>>;
+
+/// A planned image read by window, for [`Run::cut_by_rows`].
+struct Windowed<'w, 'f> {
+    windows: &'w mut Windows<Buffered<'f>>,
+    nodata_value: Option<f64>,
+    planned: &'w PlannedImage,
+    extractor: &'w Extractor,
+}
+
+/// Runs of `rects` (indices `only` of them) that share a row: `(start, end)`.
+fn rows_of(rects: &[TileRect], only: std::ops::Range<usize>) -> Vec<std::ops::Range<usize>> {
+    let mut rows: Vec<std::ops::Range<usize>> = Vec::new();
+    for i in only {
+        match rows.last_mut() {
+            Some(r) if rects[r.start].y0 == rects[i].y0 => r.end = i + 1,
+            _ => rows.push(i..i + 1),
+        }
+    }
+    rows
+}
+
 /// The stem naming an image's tiles: its file stem, with the side in a
 /// region cut at several sides.
 fn tile_stem(file: &str, side: f64, sides: usize) -> String {
@@ -358,6 +462,53 @@ struct Run<'p, W: Write + Seek> {
 }
 
 impl<W: Write + Seek> Run<'_, W> {
+    /// [`Run::cut`] of the tiles `only` of a windowed image, one row of
+    /// tiles at a time: each row's pixels (with the no-data margin above and
+    /// below, so that keypoints are kept or dropped as from the whole image)
+    /// decoded, cut, and dropped before the next.
+    fn cut_by_rows(
+        &mut self,
+        image: Windowed,
+        region: &str,
+        stem: &str,
+        tiling: &TilingInfo,
+        threads: usize,
+        only: std::ops::Range<usize>,
+    ) -> Result<Result<()>> {
+        let Windowed { windows, nodata_value, planned, extractor } = image;
+        let georef = &planned.georef;
+        let (w, h) = (georef.width, georef.height);
+        let planned_rects = georef
+            .ground_sample_distance_m()
+            .and_then(|gsd| plan_tiles((w, h), gsd, tiling.tile_side_m, tiling.overlap));
+        let rects = match planned_rects {
+            Ok(r) => r,
+            Err(e) => return Ok(Err(e)),
+        };
+        let input_px = f64::from(extractor.input_size().0.max(1));
+        for row in rows_of(&rects, only.start.min(rects.len())..only.end.min(rects.len())) {
+            let (top, bottom) = row.clone().fold((u32::MAX, 0), |(t, b), i| {
+                (t.min(rects[i].y0), b.max(rects[i].y0 + rects[i].height))
+            });
+            let side = rects[row.start].width.max(rects[row.start].height);
+            let margin = (NODATA_MARGIN_NET_PX * f64::from(side) / input_px).ceil() as u32 + 2;
+            let band = match windows.rows(top.saturating_sub(margin), (bottom + margin).min(h)) {
+                Ok(b) => b,
+                Err(e) => return Ok(Err(e)),
+            };
+            let nodata = NoDataMask::of_image(&band, nodata_value);
+            let rgb = band.into_rgb8();
+            let source = ReferenceImage {
+                origin: [0, top.saturating_sub(margin)],
+                ..ReferenceImage::whole(&rgb, nodata.as_ref(), georef, region, stem)
+            };
+            if let Err(e) = self.cut(extractor, &source, tiling, threads, row)? {
+                return Ok(Err(e));
+            }
+        }
+        Ok(Ok(()))
+    }
+
     /// Writes the tiles `only` (indices within the cut) of `source` at
     /// `tiling`. The outer error is the output's or the progress callback's
     /// (not the image's); the inner one is the cut's, for the caller to name.

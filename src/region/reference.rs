@@ -177,20 +177,25 @@ pub fn decode_reference_image(bytes: &[u8], what: &str) -> Result<(RgbImage, Opt
         .map_err(|e| Error::bad_input(what, format!("cannot decode: {e}")))?;
     let is_tiff = [b"II*\0", b"MM\0*", b"II+\0", b"MM\0+"].iter().any(|m| bytes.starts_with(*m));
     if is_tiff && crate::geo::georef::tiff_has_mask_image(bytes).context(what)? {
-        return Err(Error::unsupported(
-            what,
-            format!(
-                "it holds an internal no-data mask (a TIFF mask image, as GDAL writes), which is \
-                 not read: its pixels without data would be described as ground. {}",
-                crate::geo::georef::MASK_TO_ALPHA_HINT
-            ),
-        ));
+        return Err(masked_tiff_error(what));
     }
     let declared =
         if is_tiff { crate::geo::georef::geotiff_nodata(bytes).context(what)? } else { None };
     let nodata_value = declared.filter(|n| !n.lossy).map(|n| n.value);
     let mask = NoDataMask::of_image(&dynamic, nodata_value);
     Ok((dynamic.to_rgb8(), mask))
+}
+
+/// The refusal of a TIFF with an internal mask image (`what` names it).
+pub(crate) fn masked_tiff_error(what: &str) -> Error {
+    Error::unsupported(
+        what,
+        format!(
+            "it holds an internal no-data mask (a TIFF mask image, as GDAL writes), which is \
+             not read: its pixels without data would be described as ground. {}",
+            crate::geo::georef::MASK_TO_ALPHA_HINT
+        ),
+    )
 }
 
 /// The crop `rect` of `image` with its no-data pixels painted black.
@@ -250,7 +255,7 @@ pub fn describe_reference_image(
     tiling: &TilingInfo,
 ) -> Result<Vec<TileInput>> {
     let mut out = Vec::new();
-    let source = ReferenceImage { image, nodata, georef, region, stem };
+    let source = ReferenceImage::whole(image, nodata, georef, region, stem);
     describe_reference_tiles(extractor, &source, tiling, 1, None, &mut |t| {
         out.extend(t);
         Ok(())
@@ -258,19 +263,45 @@ pub fn describe_reference_image(
     Ok(out)
 }
 
-/// One georeferenced reference image to be cut into tiles.
+/// One georeferenced reference image to be cut into tiles: the whole of
+/// it, or a window of its rows ([`crate::region::window`]).
 #[derive(Clone, Copy)]
 pub struct ReferenceImage<'a> {
-    /// Its pixels.
+    /// Its pixels: the whole image, or the window at `origin`.
     pub image: &'a RgbImage,
-    /// Its pixels without data (see the module docs).
+    /// The pixels of `image` without data (see the module docs).
     pub nodata: Option<&'a NoDataMask>,
-    /// Its georeference (same size as `image`).
+    /// The whole image's georeference.
     pub georef: &'a TileGeoref,
     /// The region it belongs to.
     pub region: &'a str,
     /// The file stem that names its tiles.
     pub stem: &'a str,
+    /// Where `image`'s top-left pixel lies in the whole image, `[x, y]`.
+    pub origin: [u32; 2],
+}
+
+impl<'a> ReferenceImage<'a> {
+    /// The whole of `image` (georeferenced by `georef`).
+    pub fn whole(
+        image: &'a RgbImage,
+        nodata: Option<&'a NoDataMask>,
+        georef: &'a TileGeoref,
+        region: &'a str,
+        stem: &'a str,
+    ) -> ReferenceImage<'a> {
+        ReferenceImage { image, nodata, georef, region, stem, origin: [0, 0] }
+    }
+
+    /// `rect` (whole-image pixels) in the pixels of `image`; `None` when it
+    /// does not lie inside the window.
+    fn local(&self, rect: &TileRect) -> Option<TileRect> {
+        let [ox, oy] = self.origin;
+        let (x0, y0) = (rect.x0.checked_sub(ox)?, rect.y0.checked_sub(oy)?);
+        let inside =
+            x0 + rect.width <= self.image.width() && y0 + rect.height <= self.image.height();
+        inside.then_some(TileRect { x0, y0, ..*rect })
+    }
 }
 
 /// Describes the tiles of `source` cut per `tiling`, handing each planned
@@ -294,9 +325,14 @@ pub fn describe_reference_tiles(
     only: Option<std::ops::Range<usize>>,
     emit: &mut dyn FnMut(Option<TileInput>) -> Result<()>,
 ) -> Result<()> {
-    let ReferenceImage { image, nodata, georef, region, stem } = *source;
-    let sizes_agree = image.dimensions() == (georef.width, georef.height)
-        && nodata.is_none_or(|m| (m.width, m.height) == image.dimensions());
+    let ReferenceImage { image, nodata, georef, region, stem, origin } = *source;
+    let (w, h) = image.dimensions();
+    let fits = u64::from(origin[0]) + u64::from(w) <= u64::from(georef.width)
+        && u64::from(origin[1]) + u64::from(h) <= u64::from(georef.height);
+    let whole = origin == [0, 0] && (w, h) == (georef.width, georef.height);
+    let sizes_agree = fits
+        && (whole || w == georef.width)
+        && nodata.is_none_or(|m| (m.width, m.height) == (w, h));
     if !sizes_agree {
         return Err(Error::bad_input(
             format!("{region}/{stem}"),
@@ -304,16 +340,19 @@ pub fn describe_reference_tiles(
         ));
     }
     let gsd = georef.ground_sample_distance_m().with_context(|| format!("{region}/{stem}"))?;
-    let all = plan_tiles(image.dimensions(), gsd, tiling.tile_side_m, tiling.overlap)?;
+    let all = plan_tiles((georef.width, georef.height), gsd, tiling.tile_side_m, tiling.overlap)?;
     let rects = match only {
         Some(r) => all.get(r.start.min(all.len())..r.end.min(all.len())).unwrap_or(&[]),
         None => &all[..],
     };
     let one = |rect: &TileRect| -> Result<Option<TileInput>> {
-        if nodata.is_some_and(|m| m.fraction_in(rect) > MAX_TILE_NODATA_FRACTION) {
+        let local = source.local(rect).ok_or_else(|| {
+            Error::internal(format!("{region}/{stem}"), "a planned tile outside the window read")
+        })?;
+        if nodata.is_some_and(|m| m.fraction_in(&local) > MAX_TILE_NODATA_FRACTION) {
             return Ok(None);
         }
-        describe_tile(extractor, source, rect, gsd, tiling).map(Some)
+        describe_tile(extractor, source, rect, &local, gsd, tiling).map(Some)
     };
     for group in rects.chunks(threads.max(1)) {
         for tile in crate::parallel::map_in_order(group, threads, &one) {
@@ -323,21 +362,23 @@ pub fn describe_reference_tiles(
     Ok(())
 }
 
-/// The record of the tile `rect` of `source` (ground sample distance `gsd` m).
+/// The record of the tile `rect` of `source` (whole-image pixels; `local`:
+/// the same in the pixels of `source.image`; ground sample distance `gsd` m).
 fn describe_tile(
     extractor: &Extractor,
     source: &ReferenceImage,
     rect: &TileRect,
+    local: &TileRect,
     gsd: f64,
     tiling: &TilingInfo,
 ) -> Result<TileInput> {
     let name = format!("{}/{}@{},{}", source.region, source.stem, rect.x0, rect.y0);
-    let crop = crop_painted(source.image, source.nodata, rect);
+    let crop = crop_painted(source.image, source.nodata, local);
     let mut f = extractor.describe_tile(&crop, 0).with_context(|| &name)?;
     let input_px = f64::from(extractor.input_size().0.max(1));
     let radius = NODATA_MARGIN_NET_PX * f64::from(rect.width.max(rect.height)) / input_px;
     f.keypoints =
-        keep_away_from_nodata(f.keypoints, source.nodata, rect, radius, tiling.max_keypoints);
+        keep_away_from_nodata(f.keypoints, source.nodata, local, radius, tiling.max_keypoints);
     let side_m = f64::from(rect.width.max(rect.height)) * gsd;
     Ok(TileInput {
         region: source.region.to_owned(),

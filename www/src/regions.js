@@ -47,6 +47,11 @@ export function isRegionDrop(paths) {
   return paths.some((p) => REGION_EXT.test(p));
 }
 
+/** Largest PNG / JPEG reference image, bytes (decoded whole; the engine's own limit). */
+const MAX_DECODED_IMAGE_BYTES = 1024 ** 3;
+/** Largest GeoTIFF, bytes: read by window, through slices of the file. */
+const MAX_TIFF_BYTES = 64 * 1024 ** 3;
+
 function note(text, kind = 'info') {
   const n = $('region-note');
   n.textContent = text;
@@ -146,6 +151,8 @@ function persist(r) {
 
 /** A bundle opened in the worker: it becomes a stored region (its record written last). */
 export async function onRegionAdded(m) {
+  app.lastRegionOpen = { id: m.id, open_ms: m.open_ms, wasm_bytes: m.wasm_bytes };
+  if (Number.isFinite(m.wasm_bytes)) app.wasmBytes = m.wasm_bytes;
   const p = state.pending.get(m.id);
   if (!p) return;
   state.pending.delete(m.id);
@@ -330,9 +337,12 @@ async function planBuild(items) {
   const inOne = top !== null && items.every((i) => i.path.startsWith(`${top}/`));
   const names = items.map((i) => (inOne ? i.path.slice(top.length + 1) : i.path));
   const files = items.map((i) => i.file);
-  const big = items.find((i) => i.file.size > 1024 ** 3);
+  // A GeoTIFF is read by window (one row of tiles at a time), so only its size on disk is bounded;
+  // other images are decoded whole.
+  const limit = (i) => (/\.tiff?$/i.test(i.path) ? MAX_TIFF_BYTES : MAX_DECODED_IMAGE_BYTES);
+  const big = items.find((i) => i.file.size > limit(i));
   if (big) {
-    note(`${big.path}: ${mib(big.file.size)} MiB is more than the 1024 MiB a reference image may be; cut it into several files (e.g. gdal_retile.py).`, 'error');
+    note(`${big.path}: ${mib(big.file.size)} MiB is more than the ${mib(limit(big))} MiB a reference image may be; cut it into several files (e.g. gdal_retile.py).`, 'error');
     return;
   }
   const generic = /^(map|reference|tiles|ortho)$/i;

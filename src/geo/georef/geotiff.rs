@@ -64,7 +64,17 @@ pub struct NoDataValue {
 /// (`UNIFIED_SRC_NODATA`), so a black pixel of an RGB image with nodata 0
 /// is no data and a dark red one is not.
 pub fn geotiff_nodata(bytes: &[u8]) -> Result<Option<NoDataValue>> {
-    let mut dec = tiff::decoder::Decoder::new(std::io::Cursor::new(bytes)).map_err(tiff_err)?;
+    geotiff_nodata_reader(std::io::Cursor::new(bytes))
+}
+
+/// [`geotiff_nodata`] of the TIFF `reader` (only its tags are read).
+///
+/// # Errors
+/// As [`geotiff_nodata`].
+pub fn geotiff_nodata_reader<R: std::io::Read + std::io::Seek>(
+    reader: R,
+) -> Result<Option<NoDataValue>> {
+    let mut dec = tiff::decoder::Decoder::new(reader).map_err(tiff_err)?;
     read_nodata(&mut dec)
 }
 
@@ -105,8 +115,16 @@ pub const MAX_TIFF_IMAGES_SCANNED: usize = 64;
 /// answering `false`, at the first image the decoder cannot parse (the first
 /// image's own errors are reported).
 pub fn tiff_has_mask_image(bytes: &[u8]) -> Result<bool> {
+    tiff_has_mask_image_reader(std::io::Cursor::new(bytes))
+}
+
+/// [`tiff_has_mask_image`] of the TIFF `reader` (only its tags are read).
+///
+/// # Errors
+/// As [`tiff_has_mask_image`].
+pub fn tiff_has_mask_image_reader<R: std::io::Read + std::io::Seek>(reader: R) -> Result<bool> {
     use tiff::tags::Tag;
-    let mut dec = tiff::decoder::Decoder::new(std::io::Cursor::new(bytes)).map_err(tiff_err)?;
+    let mut dec = tiff::decoder::Decoder::new(reader).map_err(tiff_err)?;
     for _ in 0..MAX_TIFF_IMAGES_SCANNED {
         let kind = dec.find_tag_unsigned::<u32>(Tag::NewSubfileType).unwrap_or(None);
         if kind.is_some_and(|k| k & TIFF_SUBFILE_MASK != 0) {

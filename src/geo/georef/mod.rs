@@ -41,9 +41,9 @@ pub use discovery::{load_region_folder, load_region_folder_with, RegionFolder};
 pub use file_set::DiskFolder;
 pub use file_set::{is_plain_relative, read_all, read_text, FileReader, FileSet, MemoryFiles};
 pub use geotiff::{
-    geotiff_nodata, parse_geotiff, parse_geotiff_with, tiff_has_mask_image, GeoTiffGeoref,
-    NoDataValue, RasterType, LOSSY_TIFF_COMPRESSIONS, MASK_TO_ALPHA_HINT, MAX_TIFF_IMAGES_SCANNED,
-    TIFF_SUBFILE_MASK,
+    geotiff_nodata, geotiff_nodata_reader, parse_geotiff, parse_geotiff_with, tiff_has_mask_image,
+    tiff_has_mask_image_reader, GeoTiffGeoref, NoDataValue, RasterType, LOSSY_TIFF_COMPRESSIONS,
+    MASK_TO_ALPHA_HINT, MAX_TIFF_IMAGES_SCANNED, TIFF_SUBFILE_MASK,
 };
 pub use index::{
     parse_map_csv, parse_map_csv_index, parse_map_metadata_txt, tile_from_corners, TileIndex,
