@@ -7,6 +7,7 @@
 //   node tests/e2e/run.mjs --bench-ort N bench.html: tract (WASM) vs onnxruntime-web, same ONNX, N runs
 //   node tests/e2e/run.mjs --bench-build N  a region built in the page vs `skyloc bundle`, N runs each
 //   node tests/e2e/run.mjs --bench-retrieval N  the global top-50 in WASM at 10³–10⁵ tiles, N runs
+//   node tests/e2e/run.mjs --bench-open DIR  each DIR/scale-N.skyb opened in the page: time, memory
 //   node tests/e2e/run.mjs --soak N   N real photos in one page (a long day): errors, restarts, same
 //                                     fixes, memory growth
 //   options: --mock (page ?mock=1 with the test double ./mock-localizer.js; needs a
@@ -32,6 +33,7 @@ import { startServer } from '../../scripts/web-serve.mjs';
 import { hostileChecks } from './hostile.mjs';
 import { regionChecks } from './regions.mjs';
 import { benchBuild } from './bench-build.mjs';
+import { benchOpen } from './bench-open.mjs';
 import { benchRetrieval } from './bench-retrieval.mjs';
 import { soak } from './soak.mjs';
 
@@ -56,6 +58,7 @@ function parseArgs(argv) {
     else if (k === '--bench-ort') a.benchOrt = Number(argv[++i] || 10);
     else if (k === '--bench-build') a.benchBuild = Number(argv[++i] || 3);
     else if (k === '--bench-retrieval') a.benchRetrieval = Number(argv[++i] || 5);
+    else if (k === '--bench-open') a.benchOpen = argv[++i];
     else if (k === '--mock') a.mock = true;
     else if (k === '--flight') a.flight = true;
     else if (k === '--flight-only') a.flightOnly = true;
@@ -1265,6 +1268,7 @@ async function main() {
     if (args.benchOrt) await benchOrt(browser, origin, args.benchOrt);
     else if (args.soak) await soak({ browser, origin, openPage, waitReady, check, note, brighton: BRIGHTON, timeoutMs: TIMEOUT_MS }, args.soak);
     else if (args.benchRetrieval) await benchRetrieval({ browser, origin, openPage, out: OUT }, args.benchRetrieval);
+    else if (args.benchOpen) await benchOpen({ browser, origin, openPage, waitReady, waitFix, nextJobId, dropFiles, photo, out: OUT, timeoutMs: TIMEOUT_MS }, args.benchOpen);
     else if (args.benchBuild) await benchBuild({ browser, origin, openPage, waitReady, brighton: BRIGHTON, repo: REPO, out: OUT, timeoutMs: TIMEOUT_MS }, args.benchBuild);
     else if (args.bench) await bench(browser, origin, args.bench);
     else {
@@ -1284,7 +1288,7 @@ async function main() {
     await browser.close();
     server.close();
   }
-  if (!args.bench && !args.benchOrt && !args.benchBuild && !args.benchRetrieval) {
+  if (!args.bench && !args.benchOrt && !args.benchBuild && !args.benchRetrieval && !args.benchOpen) {
     // --soak reports its checks as the e2e test does.
     const failed = results.filter((r) => !r.ok);
     console.log(`\n${results.length - failed.length}/${results.length} checks passed${failed.length ? `; FAILED: ${failed.map((f) => f.name).join('; ')}` : ''}`);

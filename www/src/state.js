@@ -17,4 +17,10 @@ export const app = {
   respawns: 0,
   readyInfo: null,
   maxStallMs: 0,
+  /** The worker's WebAssembly memory, bytes, as of its last result or opened region. */
+  wasmBytes: null,
+  /** The last region build: {id, tiles, bytes, seconds}. */
+  lastBuild: null,
+  /** The last region opened by the worker: {id, open_ms, wasm_bytes}. */
+  lastRegionOpen: null,
 };

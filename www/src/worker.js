@@ -20,7 +20,8 @@
 //   {type:'result', job, report, wall_ms, wasm_bytes}   wasm_bytes: the instance's memory
 //   {type:'error', job, message, fatal}                 fatal: the WASM instance is unusable
 //   {type:'ready', …, opened: [{id, info}|{id, error}], active}   regions reopened at init
-//   {type:'region-added', id, info} / {type:'region-error', id, message}
+//   {type:'region-added', id, info, open_ms, wasm_bytes} / {type:'region-error', id, message}
+//     open_ms: the bundle's opening (its index read and checked); wasm_bytes as for 'result'
 //   {type:'active', active, tiles, regions} / {type:'active-error', message}   after a change;
 //                                                        tile ids change with the active set
 
@@ -220,13 +221,15 @@ function addRegion({ id, file, activate }) {
     return;
   }
   let info;
+  const t0 = performance.now();
   try {
     info = plain(localizer.addBundleFile(id, file));
   } catch (e) {
     post({ type: 'region-error', id, message: errMessage(e) });
     return;
   }
-  post({ type: 'region-added', id, info });
+  const wasmBytes = wasmMemory ? wasmMemory.buffer.byteLength : null;
+  post({ type: 'region-added', id, info, open_ms: performance.now() - t0, wasm_bytes: wasmBytes });
   if (activate) setActive({ ids: [...new Set([...activeIds(), id])] });
 }
 
