@@ -54,39 +54,65 @@ pub fn build_in_parts(
     let dir = parts_dir(out);
     let n = plan.tiles().div_ceil(part_tiles.max(1)).max(1);
     let kept = prepare(&dir, &fingerprint(plan, images, extractor, part_tiles)?, quiet)?;
-    let parts: Vec<(BuildPlan, PathBuf)> = (0..n)
+    let parts: Vec<Part> = (0..n)
         .map(|k| {
-            let part = BuildPlan { shard: Some((k, n)), ..plan.clone() };
-            (part, dir.join(format!("part-{:05}-of-{n:05}.skyb", k + 1)))
+            let plan = BuildPlan { shard: Some((k, n)), ..plan.clone() };
+            let path = dir.join(format!("part-{:05}-of-{n:05}.skyb", k + 1));
+            // A part a previous run of this plan finished: its tile count.
+            let done = kept
+                .then(|| Bundle::open_path(&path, &BundleLimits::default()).ok().map(|b| b.len()))
+                .flatten();
+            Part { plan, path, done }
         })
         .collect();
-    // Parts a previous run of this plan finished: their tile counts.
-    let done: Vec<Option<usize>> = parts
-        .iter()
-        .map(|(_, path)| {
-            kept.then(|| Bundle::open_path(path, &BundleLimits::default()).ok().map(|b| b.len()))
-                .flatten()
-        })
-        .collect();
-    let resumed = done.iter().flatten().count();
+    let resumed = parts.iter().filter(|p| p.done.is_some()).count();
     if resumed > 0 && !quiet {
         eprintln!("resuming: {resumed} of {n} parts are already built in {}", dir.display());
     }
-    let to_build: usize = parts
+    let (tiles, left_out) = build_missing(extractor, regions, &parts)?;
+    if tiles == 0 {
+        return Err(Error::bad_input(
+            "region build",
+            "no tile to write: every planned tile is mostly without data",
+        ));
+    }
+    let opened = parts
         .iter()
-        .zip(&done)
-        .filter(|(_, d)| d.is_none())
-        .map(|((p, _), _)| p.tile_range().len())
-        .sum();
-    let mut bar = ProgressLine::new(to_build);
+        .map(|p| Bundle::open_path(&p.path, &BundleLimits::default()))
+        .collect::<Result<Vec<_>>>()?;
+    write_streaming(out, |sink| merge_into(&opened, sink).map(drop))?;
+    drop(opened);
+    std::fs::remove_dir_all(&dir).map_err(|e| Error::io(dir.display().to_string(), &e))?;
+    Ok((tiles, left_out))
+}
+
+/// One part of a build in parts.
+struct Part {
+    /// The plan of its tiles (a shard of the whole).
+    plan: BuildPlan,
+    /// Its bundle file in the parts folder.
+    path: PathBuf,
+    /// Its tiles, when an earlier run built it.
+    done: Option<usize>,
+}
+
+/// Builds the `parts` not yet done, with one progress line over them all;
+/// `(tiles written, tiles left out)` of every part.
+fn build_missing(
+    extractor: &skyloc::features::extractor::Extractor,
+    regions: &[RegionInput],
+    parts: &[Part],
+) -> Result<(usize, usize)> {
+    let missing = parts.iter().filter(|p| p.done.is_none());
+    let mut bar = ProgressLine::new(missing.map(|p| p.plan.tile_range().len()).sum());
     let (mut offset, mut tiles, mut left_out) = (0, 0, 0);
-    for ((part, path), done) in parts.iter().zip(done) {
-        let planned = part.tile_range().len();
-        let written = match done {
+    for part in parts {
+        let planned = part.plan.tile_range().len();
+        let written = match part.done {
             Some(len) => len,
             None => {
-                let written = write_streaming(path, |sink| {
-                    let built = build_bundle(extractor, regions, part, sink, &mut |p| {
+                let written = write_streaming(&part.path, |sink| {
+                    let built = build_bundle(extractor, regions, &part.plan, sink, &mut |p| {
                         bar.update(&BuildProgress { done: offset + p.done, ..p.clone() });
                         Ok(())
                     });
@@ -99,19 +125,6 @@ pub fn build_in_parts(
         (tiles, left_out) = (tiles + written, left_out + planned - written);
     }
     bar.finish();
-    if tiles == 0 {
-        return Err(Error::bad_input(
-            "region build",
-            "no tile to write: every planned tile is mostly without data",
-        ));
-    }
-    let opened = parts
-        .iter()
-        .map(|(_, p)| Bundle::open_path(p, &BundleLimits::default()))
-        .collect::<Result<Vec<_>>>()?;
-    write_streaming(out, |sink| merge_into(&opened, sink).map(drop))?;
-    drop(opened);
-    std::fs::remove_dir_all(&dir).map_err(|e| Error::io(dir.display().to_string(), &e))?;
     Ok((tiles, left_out))
 }
 
