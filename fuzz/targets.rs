@@ -297,12 +297,32 @@ pub fn reference_image(data: &[u8]) {
         Some((w, h)) if u64::from(w) * u64::from(h) <= REFERENCE_MAX_PIXELS => {}
         _ => return,
     }
-    if let Ok((rgb, mask)) = decode_reference_image(data, "fuzz reference") {
+    let whole = decode_reference_image(data, "fuzz reference");
+    if let Ok((rgb, mask)) = &whole {
         assert_eq!(Some(rgb.dimensions()), dims, "decoded size is not the header's");
         if let Some(m) = mask {
             let (w, h) = rgb.dimensions();
             let all = m.count(0, 0, w, h);
             assert!(all > 0 && u64::from(all) <= u64::from(w) * u64::from(h), "mask count {all}");
+        }
+    }
+    tiff_windows(data, whole.ok().map(|(rgb, _)| rgb));
+}
+
+/// A TIFF read by window (`region::window`): every band of rows it gives
+/// is the whole decode's `whole` where that succeeded.
+fn tiff_windows(data: &[u8], whole: Option<image::RgbImage>) {
+    use skyloc::region::window::Windows;
+    let Ok(Some(mut w)) = Windows::open(std::io::Cursor::new(data), "fuzz tiff") else { return };
+    let (width, height) = w.dimensions();
+    let step = height.div_ceil(3).max(1);
+    for y0 in (0..height).step_by(step as usize) {
+        let y1 = (y0 + step).min(height);
+        let Ok(rows) = w.rows(y0, y1) else { continue };
+        assert_eq!((rows.width(), rows.height()), (width, y1 - y0), "a band of the wrong size");
+        if let Some(img) = &whole {
+            let want = image::imageops::crop_imm(img, 0, y0, width, y1 - y0).to_image();
+            assert!(rows.to_rgb8() == want, "rows {y0}..{y1} differ from the whole decode");
         }
     }
 }
