@@ -11,8 +11,8 @@
 //! opening and retrieval cost depends on the index (tile count, global
 //! dimension), not on the block contents, which are read only for candidates.
 //! They carry the shipped model's identity so that a localizer (and the page)
-//! opens them; a photo's locate against them ends not localized, after every
-//! view and check, which is the slow path. The bundle is written to a
+//! opens them; a photo's locate against them ends not localized (no tile
+//! shares consistent matches with it). The bundle is written to a
 //! temporary file and removed afterwards. The figures are for timing only:
 //! accuracy is measured on real regions (`docs/results.md`).
 //!

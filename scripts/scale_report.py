@@ -35,8 +35,9 @@ out = ["# A region at scale", "",
        "256-D global descriptors and 64 keypoints a tile, carrying the shipped model's identity "
        "(`benches/scale.rs`). What opening and retrieval cost depends on the index (tile count, "
        "global dimension), not on the blocks' contents, which are read only for the 50 candidates. "
-       "A real photo's locate against them ends *not localized* after every view and check (the slow "
-       "path). Accuracy is measured on real regions only ([results.md](results.md)).", "",
+       "A real photo's locate against them ends *not localized* (no synthetic tile shares consistent "
+       "matches with it): the locate column is the whole pipeline's cost at that index size. Accuracy "
+       "is measured on real regions only ([results.md](results.md)).", "",
        "## Natively", "",
        "`cargo bench --profile dev --bench scale` (medians of 5 in one process):", "",
        "| tiles | file | open (index only) | resident, open | resident, after 50 candidates | "

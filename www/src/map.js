@@ -66,7 +66,13 @@ function cornersBounds(c) {
   return L.latLngBounds([Math.min(...lats), Math.min(...lons)], [Math.max(...lats), Math.max(...lons)]);
 }
 
-/** Draws the bundle: tile outlines (replaced by their images as they arrive) and regions; fits the view. */
+/** Most tiles drawn one by one (outline, then map image); a larger set shows its regions' extents. */
+export const MAX_DRAWN_TILES = 5000;
+
+/**
+ * Draws the bundle: tile outlines (replaced by their images as they arrive; up to MAX_DRAWN_TILES)
+ * and regions; fits the view.
+ */
 export function drawBundle(tiles, regions, images) {
   tileLayer.clearLayers();
   regionLayer.clearLayers();
@@ -75,9 +81,14 @@ export function drawBundle(tiles, regions, images) {
   app.tileImageUrls = new Map();
   app.tileOutlines = new Map();
   let all = null;
+  // Past MAX_DRAWN_TILES the regions' rectangles stand for their tiles: one SVG shape per tile of a
+  // district-sized region (10⁵) would take the page's memory and main thread for minutes.
+  const each = tiles.length <= MAX_DRAWN_TILES;
+  app.tilesDrawn = each;
   for (const t of tiles) {
     const b = cornersBounds(t.corners);
     all = all ? all.extend(b) : L.latLngBounds(b.getSouthWest(), b.getNorthEast());
+    if (!each) continue;
     const outline = L.polygon(t.corners, { color: '#888', weight: 1, fill: false, dashArray: '2 4', interactive: false });
     app.tileOutlines.set(t.id, outline.addTo(tileLayer));
   }

@@ -21,8 +21,10 @@ pub(super) struct ScaleLevel {
     pub(super) gsd_m: f64,
     /// Tile ids, ascending.
     pub(super) tiles: Vec<usize>,
-    /// Their global descriptors, row-major in the order of `tiles`.
-    pub(super) globals: Vec<f32>,
+    /// Their global descriptors, row-major in the order of `tiles`; `None`
+    /// for the one level of a single-side bundle, whose rows are the
+    /// bundle's own ([`Localizer::level_globals`]), not copied.
+    pub(super) globals: Option<Vec<f32>>,
 }
 
 /// The scale levels of tiles with network GSDs `gsd` (metres per network
@@ -71,6 +73,11 @@ impl Localizer {
             }
         }
         best.map(|(i, _)| i)
+    }
+
+    /// The global descriptors of `level`'s tiles, row-major in its order.
+    pub(super) fn level_globals<'a>(&'a self, level: &'a ScaleLevel) -> &'a [f32] {
+        level.globals.as_deref().unwrap_or_else(|| self.bundle.globals())
     }
 
     /// The scale level of tile `id`.

@@ -84,15 +84,17 @@ impl Localizer {
         // Retrieval needs only the bundle's index: the GSDs and global descriptors.
         let gsd: Vec<f64> = bundle.entries().iter().map(|e| e.network_gsd_m).collect();
         let (groups, tile_level) = scale_levels(&gsd);
+        // One level holds every tile in id order: it searches the bundle's own rows.
+        let single = groups.len() == 1;
         let mut levels: Vec<ScaleLevel> = groups
             .into_iter()
-            .map(|(gsd_m, tiles)| ScaleLevel { gsd_m, tiles, globals: Vec::new() })
+            .map(|(gsd_m, tiles)| ScaleLevel { gsd_m, tiles, globals: (!single).then(Vec::new) })
             .collect();
         // Tile ids ascend within a level, so rows land in the order of `tiles`.
         let g = m.global_dim;
         for (global, &l) in bundle.globals().chunks_exact(g).zip(&tile_level) {
-            if let Some(level) = levels.get_mut(l) {
-                level.globals.extend_from_slice(global);
+            if let Some(rows) = levels.get_mut(l).and_then(|level| level.globals.as_mut()) {
+                rows.extend_from_slice(global);
             }
         }
         Ok(Localizer { extractor, bundle, georefs, levels, tile_level })

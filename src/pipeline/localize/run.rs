@@ -238,7 +238,7 @@ impl<'a> ViewsRun<'a> {
             let si = self.set_of(li);
             let globals =
                 set_globals.get(si).ok_or_else(|| Error::internal("global", "no view set"))?;
-            for mut hit in top_k(globals, &level.globals, dim, k)? {
+            for mut hit in top_k(globals, self.loc.level_globals(level), dim, k)? {
                 hit.tile = *level
                     .tiles
                     .get(hit.tile)

@@ -390,9 +390,11 @@ pub struct Bundle {
     regions: Vec<String>,
     tiling: TilingInfo,
     global_coding: GlobalCoding,
-    entries: Vec<TileEntry>,
-    /// `len() × G`, row-major.
-    globals: Vec<f32>,
+    /// Shared by clones (the page's active set, a localizer): a 10⁵-tile
+    /// index is tens of MiB, its globals 98 MiB at 256-D.
+    entries: Arc<Vec<TileEntry>>,
+    /// `len() × G`, row-major; shared by clones.
+    globals: Arc<Vec<f32>>,
     store: Store,
 }
 
@@ -546,8 +548,8 @@ impl Bundle {
             regions: l.header.regions,
             tiling: l.header.tiling,
             global_coding: GlobalCoding::F32,
-            entries: l.entries,
-            globals: l.globals,
+            entries: Arc::new(l.entries),
+            globals: Arc::new(l.globals),
             store: Store::Loaded { features: l.features, images: Arc::new(l.images) },
         })
     }

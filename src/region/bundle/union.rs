@@ -83,15 +83,16 @@ impl Bundle {
             } else {
                 GlobalCoding::F32
             },
-            entries: Vec::new(),
-            globals: Vec::new(),
+            entries: Arc::new(Vec::new()),
+            globals: Arc::new(Vec::new()),
             store: Store::Loaded { features: Vec::new(), images: Arc::new(Vec::new()) },
         };
         let mut starts = Vec::with_capacity(parts.len());
+        let (mut entries, mut globals) = (Vec::new(), Vec::new());
         for p in &parts {
-            starts.push(b.entries.len());
-            b.entries.extend(p.entries.iter().cloned());
-            b.globals.extend_from_slice(&p.globals);
+            starts.push(entries.len());
+            entries.extend(p.entries.iter().cloned());
+            globals.extend_from_slice(&p.globals);
             for r in &p.regions {
                 if !b.regions.contains(r) {
                     b.regions.push(r.clone());
@@ -101,6 +102,7 @@ impl Bundle {
                 b.tiling.region_sides_m.entry(r.clone()).or_insert_with(|| sides.clone());
             }
         }
+        (b.entries, b.globals) = (Arc::new(entries), Arc::new(globals));
         b.store = Store::Union(Arc::new(Parts { starts, parts }));
         Ok(b)
     }

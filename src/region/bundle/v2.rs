@@ -715,8 +715,8 @@ pub(crate) fn open(
         regions: json.regions,
         tiling: json.tiling,
         global_coding: coding,
-        entries,
-        globals,
+        entries: Arc::new(entries),
+        globals: Arc::new(globals),
         store: Store::Blocks(blocks),
     })
 }
