@@ -736,6 +736,23 @@ pub fn check_no_repeated_tile<'a>(
 /// EPSG code, 0 for local), the size and the exact bits of the transform.
 type GeorefKey = (u32, u32, u32, u64, u64, u64, u64);
 
+/// A hash of a global descriptor's exact bits: tiles are grouped by it, and
+/// their descriptors compared exactly within a group, without a copy of
+/// every descriptor (98 MiB for 10⁵ 256-D tiles) as keys.
+fn global_hash(global: &[f32]) -> u64 {
+    use std::hash::Hasher;
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    for v in global {
+        h.write_u32(v.to_bits());
+    }
+    h.finish()
+}
+
+/// Whether two global descriptors hold the same bits.
+fn same_bits(a: &[f32], b: &[f32]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
 fn georef_key(g: &TileGeoref) -> GeorefKey {
     let t = &g.transform;
     (

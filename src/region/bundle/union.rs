@@ -111,25 +111,30 @@ impl Bundle {
 /// [`Error::BadInput`] when two parts hold a tile at the same georeference
 /// with the same global descriptor (bit for bit).
 fn check_no_twins(parts: &[Bundle]) -> Result<()> {
-    type Key = (super::GeorefKey, Vec<u32>);
-    let mut seen: std::collections::HashMap<Key, (usize, usize)> = std::collections::HashMap::new();
+    type Key = (super::GeorefKey, u64);
+    // Every tile seen under its georeference and descriptor hash: (part, id).
+    let mut seen: std::collections::HashMap<Key, Vec<(usize, usize)>> =
+        std::collections::HashMap::new();
     for (pi, p) in parts.iter().enumerate() {
         for (id, e) in p.entries.iter().enumerate() {
-            let g: Vec<u32> = p.global(id).unwrap_or(&[]).iter().map(|v| v.to_bits()).collect();
-            if let Some(&(qi, qid)) = seen.get(&(georef_key(&e.georef), g.clone())) {
-                if qi != pi {
-                    let q: &Bundle = &parts[qi];
-                    return Err(Error::bad_input(
-                        "regions",
-                        format!(
-                            "{:?} and {:?} hold the same imagery at the same place (tiles {} and {}): \
-                             keep one of them active",
-                            q.regions, p.regions, q.entries[qid].georef.name, e.georef.name
-                        ),
-                    ));
-                }
+            let g = p.global(id).unwrap_or(&[]);
+            let key = (georef_key(&e.georef), super::global_hash(g));
+            let earlier = seen.entry(key).or_default();
+            let twin = earlier.iter().find(|&&(qi, qid)| {
+                qi != pi && super::same_bits(parts[qi].global(qid).unwrap_or(&[]), g)
+            });
+            if let Some(&(qi, qid)) = twin {
+                let q: &Bundle = &parts[qi];
+                return Err(Error::bad_input(
+                    "regions",
+                    format!(
+                        "{:?} and {:?} hold the same imagery at the same place (tiles {} and {}): \
+                         keep one of them active",
+                        q.regions, p.regions, q.entries[qid].georef.name, e.georef.name
+                    ),
+                ));
             }
-            seen.insert((georef_key(&e.georef), g), (pi, id));
+            earlier.push((pi, id));
         }
     }
     Ok(())

@@ -7,8 +7,9 @@
 use super::cache::{CacheStats, Lru};
 use super::{
     check_dims, check_gsd, check_record, check_repeated, decode_features, f32s, georef_key,
-    quantize, repeated, Bundle, BundleLimits, ByteSource, GeorefKey, GlobalCoding, ModelIdentity,
-    Store, TileEntry, TileFeatures, TileInput, TilingInfo, FORMAT_NAME, MAGIC,
+    global_hash, quantize, repeated, same_bits, Bundle, BundleLimits, ByteSource, GeorefKey,
+    GlobalCoding, ModelIdentity, Store, TileEntry, TileFeatures, TileInput, TilingInfo,
+    FORMAT_NAME, MAGIC,
 };
 use crate::error::{excerpt, json_reason, Error, Result, ResultExt};
 use crate::geo::georef::{Crs, GeoTransform, TileGeoref};
@@ -985,13 +986,24 @@ fn check_repeated_at_open(
     globals: &[f32],
     global_dim: usize,
 ) -> Result<()> {
-    let mut places: HashMap<(GeorefKey, usize, Vec<u32>), Vec<usize>> = HashMap::new();
+    let global = |id: usize| globals.get(id * global_dim..(id + 1) * global_dim).unwrap_or(&[]);
+    let mut places: HashMap<(GeorefKey, usize, u64), Vec<usize>> = HashMap::new();
     for (id, e) in entries.iter().enumerate().filter(|(_, e)| e.keypoints > 0) {
-        let global = globals.get(id * global_dim..(id + 1) * global_dim).unwrap_or(&[]);
-        let bits = global.iter().map(|v| v.to_bits()).collect();
-        places.entry((georef_key(&e.georef), e.keypoints, bits)).or_default().push(id);
+        let key = (georef_key(&e.georef), e.keypoints, global_hash(global(id)));
+        places.entry(key).or_default().push(id);
     }
-    let mut shared: Vec<Vec<usize>> = places.into_values().filter(|ids| ids.len() > 1).collect();
+    // Within a hash's group, the tiles whose descriptors hold the same bits.
+    let mut shared: Vec<Vec<usize>> = Vec::new();
+    for mut ids in places.into_values().filter(|ids| ids.len() > 1) {
+        while let Some(&first) = ids.first() {
+            let (same, rest): (Vec<usize>, Vec<usize>) =
+                ids.iter().partition(|&&id| same_bits(global(id), global(first)));
+            if same.len() > 1 {
+                shared.push(same);
+            }
+            ids = rest;
+        }
+    }
     shared.sort_unstable();
     for ids in shared {
         let read: Vec<(usize, Arc<TileFeatures>)> = ids
