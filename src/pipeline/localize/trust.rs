@@ -56,7 +56,7 @@ pub const MIN_CONFIRMING_TILES: usize = 2;
 /// hypothesis of where the photo was taken, rather than the chance
 /// consensus every rerank also produces, when it has at least this fraction
 /// of the inliers of the strongest tile that agrees with the fix
-/// ([`widen_for_competitors`]). Measured on the Brighton photos against the
+/// (the covariance then spans it). Measured on the Brighton photos against the
 /// default bundle: where the photo lies well inside the map, the strongest
 /// contradicting tile has 16–42 % of the agreeing tile's inliers (19–24
 /// inliers, the chance level of 50 tiles × the rotations tried); the photos

@@ -37,6 +37,7 @@ pub use estimate::{
     CrsPosition, EstimateStatus, GroundCorrespondence, PositionEstimate, SolvedPose,
 };
 pub use frame::{lift_to_ground, GroundFrame};
+pub use hypothesis::MIN_AFFINE_PAIRS;
 pub use params::{PoseModel, PositionParams};
 pub use pool::{merge_duplicates, pooled_correspondences};
 pub use solve::{
