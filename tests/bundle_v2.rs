@@ -1,7 +1,8 @@
 //! Region bundle format version 2 through the public API, on real data: the
 //! Brighton orthophoto in 100 m tiles (4 tiles) with the committed model.
 //! A photo gets the same report from a version-1 bundle, the same tiles in
-//! version 2, its upgrade, and a version-2 file read lazily with no cache.
+//! version 2, its upgrade, and a version-2 file read lazily with no cache;
+//! the same fix from the default `f16` global descriptors.
 #![cfg(not(target_arch = "wasm32"))]
 
 #[path = "common/data.rs"]
@@ -16,8 +17,8 @@ use skyloc::geo::georef::{parse_sidecar_json, TileGeoref};
 use skyloc::imagery::photo::Limits;
 use skyloc::pipeline::localize::{Localizer, LocateOptions, Silent};
 use skyloc::region::bundle::{
-    upgrade_v1, v1, v2, write_bundle, Bundle, BundleLimits, BundleWriter, Counting, TileInput,
-    TilingInfo,
+    upgrade_v1, v1, v2, write_bundle, Bundle, BundleLimits, BundleWriter, Counting, GlobalCoding,
+    TileInput, TilingInfo,
 };
 use skyloc::region::reference::{decode_reference_image, describe_reference_image};
 
@@ -47,6 +48,12 @@ fn records() -> &'static [TileInput] {
     })
 }
 
+/// A writer of the version-1 values: `f32` global descriptors.
+fn f32_writer<W: std::io::Write + std::io::Seek>(sink: W) -> BundleWriter<W> {
+    let model = extractor().model().clone();
+    BundleWriter::new(sink, &model, &tiling()).unwrap().global_coding(GlobalCoding::F32)
+}
+
 fn report(bundle: Bundle) -> serde_json::Value {
     let photo = data::read("brighton-beach/images/DJI_0033.JPG");
     let loc = Localizer::new(extractor(), bundle).unwrap();
@@ -59,12 +66,15 @@ fn a_photo_gets_the_same_report_from_v1_v2_its_upgrade_and_a_lazily_read_file() 
     let ex = extractor();
     let limits = BundleLimits::default();
     let old = v1::write(ex.model(), &tiling(), records()).unwrap();
-    let new = write_bundle(ex.model(), &tiling(), records()).unwrap();
+    let mut w = f32_writer(std::io::Cursor::new(Vec::new()));
+    for r in records() {
+        w.add_tile(r).unwrap();
+    }
+    let new = w.finish().unwrap().into_inner();
     assert_eq!(upgrade_v1(&old).unwrap(), new, "the upgrade stores the same values");
 
     let path = std::env::temp_dir().join(format!("skyloc-bundle-v2-{}.skyb", std::process::id()));
-    let mut w =
-        BundleWriter::new(std::fs::File::create(&path).unwrap(), ex.model(), &tiling()).unwrap();
+    let mut w = f32_writer(std::fs::File::create(&path).unwrap());
     for r in records() {
         w.add_tile(r).unwrap();
     }
@@ -78,6 +88,16 @@ fn a_photo_gets_the_same_report_from_v1_v2_its_upgrade_and_a_lazily_read_file() 
     assert_eq!(want["status"], "localized", "{want}");
     assert_eq!(report(Bundle::from_bytes(&new, &limits).unwrap()), want);
     assert_eq!(report(from_file), want);
+
+    let half = write_bundle(ex.model(), &tiling(), records()).unwrap();
+    let got = report(Bundle::from_bytes(&half, &limits).unwrap());
+    for field in ["status", "top5_names", "confirming_tiles", "inliers"] {
+        assert_eq!(got[field], want[field], "{field} with f16 global descriptors");
+    }
+    for field in ["lat", "lon"] {
+        let d = (got[field].as_f64().unwrap() - want[field].as_f64().unwrap()).abs();
+        assert!(d < 1e-7, "{field} moved {d}° with f16 global descriptors");
+    }
 }
 
 #[test]

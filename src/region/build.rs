@@ -70,6 +70,11 @@ pub struct RegionInput<'a> {
     pub sides_m: Vec<f64>,
 }
 
+/// Keypoints kept per tile by default: the count whose features lost nothing
+/// against 256 or 1024 on the project's evaluations (`docs/compact.md`); a tile
+/// of 512 keypoints takes 70 KiB of features.
+pub const DEFAULT_TILE_KEYPOINTS: usize = 512;
+
 /// How tiles are cut and described.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BuildOptions {
@@ -96,7 +101,7 @@ impl Default for BuildOptions {
     fn default() -> Self {
         BuildOptions {
             overlap: crate::region::tiling::DEFAULT_TILE_OVERLAP,
-            max_keypoints: 512,
+            max_keypoints: DEFAULT_TILE_KEYPOINTS,
             max_image_pixels: MAX_REFERENCE_IMAGE_PIXELS,
             window_above_pixels: WINDOW_ABOVE_PIXELS,
             threads: 1,

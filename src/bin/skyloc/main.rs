@@ -117,7 +117,7 @@ enum Command {
         #[arg(long, default_value_t = skyloc::region::tiling::DEFAULT_TILE_OVERLAP)]
         overlap: f64,
         /// Keypoints kept per tile (1 to the 16384 a bundle may hold per tile).
-        #[arg(long, default_value_t = 1024,
+        #[arg(long, default_value_t = skyloc::region::build::DEFAULT_TILE_KEYPOINTS as u64,
               value_parser = clap::value_parser!(u64).range(1..=skyloc::region::bundle::DEFAULT_MAX_KEYPOINTS_PER_TILE))]
         max_keypoints: u64,
         /// CRS override for files without (or with wrong) CRS tags: `EPSG:n` or `LOCAL` for every

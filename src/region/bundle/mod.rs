@@ -10,8 +10,8 @@
 //! checksum, and the features are kept in a least-recently-used cache of
 //! bounded bytes ([`BundleLimits::cache_bytes`]). Retrieval needs only the
 //! index; the rerank reads the few tiles retrieval ranks first. So opening a
-//! region of 10⁵ tiles costs its index (~100 MB of `f32` global descriptors
-//! at `G` = 256, half that in `f16`), not the gigabytes of its local features.
+//! region of 10⁵ tiles costs its index (~50 MB of `f16` global descriptors
+//! at `G` = 256), not the gigabytes of its local features.
 //!
 //! [`write_bundle`] and the streaming [`BundleWriter`] write format version
 //! [`FORMAT_VERSION`] (2). Version 1 files ([`v1`]: one blob, read, hashed and
@@ -155,8 +155,9 @@ pub const DEFAULT_MAX_BUNDLE_BYTES: u64 = 1 << 30;
 /// Default [`BundleLimits::max_header_bytes`]: 64 MiB of JSON.
 pub const DEFAULT_MAX_HEADER_BYTES: u64 = 64 << 20;
 
-/// Default [`BundleLimits::max_index_bytes`]: 512 MiB, the index of some two
-/// million tiles with 256-D f32 global descriptors (10⁵ tiles take ~110 MB).
+/// Default [`BundleLimits::max_index_bytes`]: 512 MiB, the index of some four
+/// million tiles with 256-D f16 global descriptors (10⁵ tiles take ~65 MB;
+/// twice the descriptors' share in `f32`).
 pub const DEFAULT_MAX_INDEX_BYTES: u64 = 512 << 20;
 
 /// Default [`BundleLimits::max_tiles`]: ten million tiles, a country at
@@ -297,12 +298,21 @@ impl TileFeatures {
 }
 
 /// How global descriptors are stored in a version-2 index.
+///
+/// Half precision is the default: the descriptors are unit vectors, so f16's
+/// 11-bit significand keeps every retrieval score within about 1e-3, and on
+/// the project's evaluations every fix (status, position, inliers) and every
+/// recall figure came out identical to `f32`'s, while the index, which a page downloads before its first photo,
+/// shrinks from 1 152 to 640 bytes a tile (`docs/compact.md`). The local
+/// features stay `i8` at 512 keypoints: every smaller coding measured there
+/// lost a photo.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub enum GlobalCoding {
-    /// IEEE single precision, 4 bytes a value (the default).
-    #[default]
+    /// IEEE single precision, 4 bytes a value.
     F32,
-    /// IEEE half precision, 2 bytes a value, widened to `f32` on load.
+    /// IEEE half precision, 2 bytes a value, widened to `f32` on load (the
+    /// default).
+    #[default]
     F16,
 }
 
@@ -347,7 +357,8 @@ pub fn write_bundle(
 }
 
 /// Rewrites version-1 bundle bytes as version 2 with the same stored values
-/// (the quantized descriptors are copied, not requantized).
+/// (the quantized descriptors are copied, not requantized; the global
+/// descriptors stay `f32`).
 ///
 /// Errors: those of opening the version-1 bundle (it is checked whole first).
 pub fn upgrade_v1(bytes: &[u8]) -> Result<Vec<u8>> {
@@ -363,7 +374,7 @@ pub fn upgrade_v1_into<W: std::io::Write + std::io::Seek>(bytes: &[u8], sink: W)
     let loaded = v1::load(header, payload, &limits).context("region bundle (version 1)")?;
     let h = &loaded.header;
     let (d, g) = (h.model.descriptor_dim, h.model.global_dim);
-    let mut w = BundleWriter::new(sink, &h.model, &h.tiling)?;
+    let mut w = BundleWriter::new(sink, &h.model, &h.tiling)?.global_coding(GlobalCoding::F32);
     for (id, e) in h.tiles.iter().enumerate() {
         let (global, block, image) = v1::raw_sections(payload, e, d, g)
             .with_context(|| format!("region bundle (version 1): tile {id}"))?;

@@ -353,7 +353,7 @@ impl<W: Write + Seek> BundleWriter<W> {
         })
     }
 
-    /// Stores the global descriptors in `coding` (default [`GlobalCoding::F32`]).
+    /// Stores the global descriptors in `coding` (default [`GlobalCoding::F16`]).
     pub fn global_coding(mut self, coding: GlobalCoding) -> Self {
         self.coding = coding;
         self
@@ -1063,7 +1063,7 @@ mod tests {
     fn v2_round_trip_equals_v1_loaded_values() {
         let recs = grid(7);
         let old = open_bytes(&v1::write(&model(), &tiling(), &recs).unwrap()).unwrap();
-        let new = open_bytes(&write_bundle(&model(), &tiling(), &recs).unwrap()).unwrap();
+        let new = open_bytes(&write_coded(&recs, GlobalCoding::F32)).unwrap();
         assert_eq!((old.version(), new.version()), (1, 2));
         assert_same_values(&old, &new);
         assert_eq!(new.regions(), ["r".to_string(), "s".to_string()]);
@@ -1179,7 +1179,7 @@ mod tests {
         let (old, new) = (open_bytes(&old_bytes).unwrap(), open_bytes(&upgraded).unwrap());
         assert_eq!(new.version(), 2);
         assert_same_values(&old, &new);
-        assert_eq!(upgraded, write_bundle(&model(), &tiling(), &recs).unwrap());
+        assert_eq!(upgraded, write_coded(&recs, GlobalCoding::F32));
         assert!(upgrade_v1(&upgraded).is_err(), "a version-2 file is not upgraded again");
     }
 
@@ -1235,18 +1235,20 @@ mod tests {
         assert!(e.to_string().contains("same imagery"), "{e}");
     }
 
-    #[test]
-    fn f16_globals_round_trip_within_1e_3() {
-        let recs = grid(8);
-        let w = BundleWriter::new(std::io::Cursor::new(Vec::new()), &model(), &tiling())
-            .unwrap()
-            .global_coding(GlobalCoding::F16);
-        let mut w = w;
+    fn write_coded(recs: &[TileInput], coding: GlobalCoding) -> Vec<u8> {
+        let sink = std::io::Cursor::new(Vec::new());
+        let mut w = BundleWriter::new(sink, &model(), &tiling()).unwrap().global_coding(coding);
         recs.iter().for_each(|r| {
             w.add_tile(r).unwrap();
         });
-        let half = w.finish().unwrap().into_inner();
-        let full = write_bundle(&model(), &tiling(), &recs).unwrap();
+        w.finish().unwrap().into_inner()
+    }
+
+    #[test]
+    fn f16_globals_round_trip_within_1e_3() {
+        let recs = grid(8);
+        let half = write_bundle(&model(), &tiling(), &recs).unwrap();
+        let full = write_coded(&recs, GlobalCoding::F32);
         let (hb, fb) = (open_bytes(&half).unwrap(), open_bytes(&full).unwrap());
         assert_eq!(
             (hb.global_coding(), fb.global_coding()),

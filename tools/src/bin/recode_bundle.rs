@@ -92,7 +92,7 @@ impl Coder {
             Coding::Q4 => Coder::Q4,
             Coding::Pca(k) if k == 0 || k > d => return Err(format!("pca{k}: 1 to {d}").into()),
             Coding::Pca(k) => fit_pca(sample, d, k),
-            Coding::Pq(m) if m == 0 || d % m != 0 => {
+            Coding::Pq(m) if m == 0 || !d.is_multiple_of(m) => {
                 return Err(format!("pq{m}: M must divide {d}").into())
             }
             Coding::Pq(m) => fit_pq(sample, d / m),
@@ -266,7 +266,8 @@ struct Args {
 }
 
 fn parse_args() -> Res<Args> {
-    let usage = "usage: recode_bundle IN OUT [--descriptors CODING] [--global f16] [--map-quality Q]";
+    let usage =
+        "usage: recode_bundle IN OUT [--descriptors CODING] [--global f16] [--map-quality Q]";
     let mut it = std::env::args().skip(1);
     let (Some(input), Some(output)) = (it.next(), it.next()) else {
         return Err(usage.into());
@@ -334,11 +335,13 @@ fn main() -> Res<()> {
     let args = parse_args()?;
     let bundle = Bundle::open_path(Path::new(&args.input), &BundleLimits::default())?;
     let d = bundle.model().descriptor_dim;
-    let features: Vec<_> = (0..bundle.len()).map(|i| bundle.features(i)).collect::<Result<_, _>>()?;
+    let features: Vec<_> =
+        (0..bundle.len()).map(|i| bundle.features(i)).collect::<Result<_, _>>()?;
     let coder = Coder::fit(args.coding, &sample_descriptors(&features, d), d)?;
 
     let sink = std::io::BufWriter::new(std::fs::File::create(&args.output)?);
-    let mut w = BundleWriter::new(sink, bundle.model(), bundle.tiling())?.global_coding(args.global);
+    let mut w =
+        BundleWriter::new(sink, bundle.model(), bundle.tiling())?.global_coding(args.global);
     let (mut cos, mut keypoints, mut images) = (0f64, 0usize, 0usize);
     let (mut sse, mut values) = (0f64, 0usize);
     for (id, (entry, f)) in bundle.entries().iter().zip(&features).enumerate() {
@@ -372,7 +375,8 @@ fn main() -> Res<()> {
     let tiles = bundle.len().max(1) as f64;
     let per_kp = args.coding.bytes_per_keypoint(d);
     let features_bytes = keypoints * (POSITION_SCORE_BYTES + per_kp);
-    let index_bytes = bundle.len() * (RECORD_BYTES + bundle.model().global_dim * args.global.value_bytes());
+    let index_bytes =
+        bundle.len() * (RECORD_BYTES + bundle.model().global_dim * args.global.value_bytes());
     let report = serde_json::json!({
         "descriptors": args.coding_name,
         "global": args.global.name(),
