@@ -43,16 +43,27 @@ pub struct Extractor {
 
 impl Extractor {
     /// Loads the ONNX model (see the module docs for its contract) at
-    /// 224 × 224 and checks its outputs by one run on a black image.
+    /// 224 × 224 and checks its outputs' names and shapes.
     ///
     /// Errors: those of [`Network::from_onnx_bytes`]; [`Error::BadInput`] for
     /// a model without the two outputs of the contract.
     pub fn from_onnx_bytes(bytes: &[u8], name: &str) -> Result<Extractor> {
         let side = SWIN_INPUT_SIDE_PX;
         let network = Network::from_onnx_bytes(bytes, (side, side))?;
-        let probe = network.run(&vec![0.0; 3 * side as usize * side as usize])?;
-        let dense = find_output(&probe, DENSE_OUTPUT)?;
-        let global = find_output(&probe, GLOBAL_OUTPUT)?;
+        // The plan's output shapes are concrete for the concrete input: the
+        // dimensions are read from them, not from a probe run (one network
+        // pass less at every start).
+        let info = network.info();
+        let output = |name: &str| {
+            info.output(name).ok_or_else(|| {
+                let names: Vec<&str> = info.outputs.iter().map(|o| o.name.as_str()).collect();
+                Error::bad_input(
+                    "network outputs",
+                    format!("no output {name:?}; the model has {names:?}"),
+                )
+            })
+        };
+        let (dense, global) = (output(DENSE_OUTPUT)?, output(GLOBAL_OUTPUT)?);
         let (descriptor_dim, global_dim) = match (dense.shape.as_slice(), global.shape.as_slice()) {
             ([1, d, _, _], [1, g]) => (*d, *g),
             _ => {

@@ -5,23 +5,12 @@ import { spawnSync } from 'node:child_process';
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
+import { median, nativeBin } from './bench-common.mjs';
 
-const median = (xs) => {
-  const v = [...xs].sort((a, b) => a - b);
-  return v.length ? (v.length % 2 ? v[v.length >> 1] : (v[v.length / 2 - 1] + v[v.length / 2]) / 2) : NaN;
-};
-
-/** The native CLI: $SKYLOC_BIN, else the release build, else the dev build. */
-function nativeBin(repo) {
-  const target = process.env.CARGO_TARGET_DIR || path.join(os.homedir(), '.cache', 'skyloc', 'target');
-  const c = [process.env.SKYLOC_BIN, path.join(target, 'release', 'skyloc'), path.join(target, 'debug', 'skyloc')].filter(Boolean);
-  return c.find((p) => fs.existsSync(p));
-}
 
 /** `h`: {browser, origin, openPage, waitReady, brighton, repo, out, timeoutMs}. */
 export async function benchBuild(h, n) {
   const bin = nativeBin(h.repo);
-  if (!bin) throw new Error('no skyloc binary: build it (cargo build --release --bin skyloc) or set SKYLOC_BIN');
   const tif = path.join(h.brighton, 'reference', 'orthophoto.tif');
   const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'skyloc-bench-build-'));
   fs.symlinkSync(tif, path.join(dir, 'orthophoto.tif'));

@@ -4,11 +4,7 @@
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
-
-const median = (xs) => {
-  const v = [...xs].sort((a, b) => a - b);
-  return v.length % 2 ? v[v.length >> 1] : (v[v.length / 2 - 1] + v[v.length / 2]) / 2;
-};
+import { median } from './bench-common.mjs';
 
 /** `h`: {browser, origin, openPage, out}. */
 export async function benchRetrieval(h, n) {

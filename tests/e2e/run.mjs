@@ -3,7 +3,7 @@
 // driven by playwright-core against Debian's /usr/bin/chromium. No extra dependencies.
 //
 //   node tests/e2e/run.mjs              the e2e test (exit code 0 = pass)
-//   node tests/e2e/run.mjs --bench N    benchmark: N timed runs of one photo, cold starts, sizes
+//   node tests/e2e/run.mjs --bench N    benchmark: cold starts, three photos N times, tract vs ORT, native (bench-page.mjs)
 //   node tests/e2e/run.mjs --bench-ort N bench.html: tract (WASM) vs onnxruntime-web, same ONNX, N runs
 //   node tests/e2e/run.mjs --bench-build N  a region built in the page vs `skyloc bundle`, N runs each
 //   node tests/e2e/run.mjs --bench-retrieval N  the global top-50 in WASM at 10³–10⁵ tiles, N runs
@@ -34,6 +34,8 @@ import { hostileChecks } from './hostile.mjs';
 import { regionChecks } from './regions.mjs';
 import { benchBuild } from './bench-build.mjs';
 import { benchOpen } from './bench-open.mjs';
+import { median } from './bench-common.mjs';
+import { benchPage } from './bench-page.mjs';
 import { benchRetrieval } from './bench-retrieval.mjs';
 import { soak } from './soak.mjs';
 
@@ -105,12 +107,6 @@ function haversineM(a, b) {
   return 2 * R * Math.asin(Math.min(1, Math.sqrt(h)));
 }
 
-const median = (xs) => {
-  const v = xs.filter(Number.isFinite).sort((p, q) => p - q);
-  if (!v.length) return null;
-  const m = v.length >> 1;
-  return v.length % 2 ? v[m] : (v[m - 1] + v[m]) / 2;
-};
 
 // ---------- checks bookkeeping ----------
 const results = [];
@@ -1136,93 +1132,6 @@ async function flightSteps(page, context, rec, origin) {
 }
 
 // ---------- benchmark ----------
-async function bench(browser, origin, n) {
-  const stages = ['decode', 'features', 'global', 'rerank', 'pnp', 'total'];
-  const url = origin + '/' + (args.mock ? '?mock=1' : '');
-  const colds = [];
-  const coldRuns = Math.min(3, Math.max(1, n));
-  for (let i = 0; i < coldRuns; i++) {
-    const { context, page } = await openPage(browser, origin);
-    await page.goto(url);
-    const r = await waitReady(page);
-    if (r.worker !== 'ready') throw new Error(`engine failed: ${r.text}`);
-    colds.push(r.info);
-    await context.close();
-  }
-  const { context, page } = await openPage(browser, origin);
-  await page.goto(url);
-  await waitReady(page);
-  const p = photo(args.photo);
-  const runs = [];
-  for (let i = 0; i <= n; i++) {
-    const id = await nextJobId(page);
-    await page.setInputFiles('#file', p.path);
-    const fx = await waitFix(page, id);
-    if (!fx.report) {
-      if (i > 0) runs.push({ wall_ms: fx.wall_ms, page_ms: fx.page_ms, status: fx.status, error: fx.message });
-      process.stdout.write(`  run ${i === 0 ? 'warm-up' : i}: ${fx.status} (${fx.message}), wall ${fx.wall_ms?.toFixed(0)} ms\n`);
-      continue;
-    }
-    if (i > 0) runs.push({ timings: fx.report.timings_ms, wall_ms: fx.wall_ms, page_ms: fx.page_ms, status: fx.status, err: fx.report.gps_error_m });
-    process.stdout.write(`  run ${i === 0 ? 'warm-up' : i}: ${fx.status}, engine ${fx.report.timings_ms?.total?.toFixed(0)} ms, wall ${fx.wall_ms?.toFixed(0)} ms\n`);
-  }
-  const stall = await page.evaluate(() => window.__skyloc.maxStallMs);
-  await context.close();
-
-  const sizes = {};
-  for (const f of ['pkg/skyloc_bg.wasm', 'pkg/skyloc.js', 'models/skyloc.onnx', 'bundle/default.skyb']) {
-    const fp = path.join(args.dist, f);
-    if (!fs.existsSync(fp)) continue;
-    const b = fs.readFileSync(fp);
-    sizes[f] = { bytes: b.length, gzip9: zlib.gzipSync(b, { level: 9 }).length };
-  }
-  let page_bytes = 0;
-  let page_gzip = 0;
-  for (const f of fs.readdirSync(path.join(args.dist, 'assets')).filter((x) => !/^(bench|ort-wasm)/.test(x)).concat(['index.html'])) {
-    const fp = fs.existsSync(path.join(args.dist, 'assets', f)) ? path.join(args.dist, 'assets', f) : path.join(args.dist, f);
-    const b = fs.readFileSync(fp);
-    page_bytes += b.length;
-    page_gzip += zlib.gzipSync(b, { level: 9 }).length;
-  }
-  sizes['page (index.html + assets, without bench.html and onnxruntime-web)'] = { bytes: page_bytes, gzip9: page_gzip };
-
-  const out = {
-    when: new Date().toISOString(),
-    engine: args.mock ? 'mock' : 'wasm',
-    photo: args.photo,
-    runs: n,
-    machine: { cpus: os.cpus().length, cpu: os.cpus()[0]?.model, loadavg: os.loadavg().map((x) => x.toFixed(2)) },
-    median_ms: Object.fromEntries(stages.map((s) => [s, median(runs.map((r) => r.timings?.[s]))])),
-    median_wall_ms: median(runs.map((r) => r.wall_ms)),
-    median_page_ms: median(runs.map((r) => r.page_ms)),
-    cold_start_ms: { median: median(colds.map((c) => c.cold_start_ms)), runs: colds.map((c) => Math.round(c.cold_start_ms)) },
-    cold_start_worker_timings_ms: Object.fromEntries(Object.keys(colds[0].timings).map((k) => [k, median(colds.map((c) => c.timings[k]))])),
-    max_main_thread_stall_ms: stall,
-    bundle: (() => {
-      try {
-        return JSON.parse(fs.readFileSync(path.join(args.dist, 'build-info.json'), 'utf8')).sizes['bundle/default.skyb'];
-      } catch {
-        return null;
-      }
-    })(),
-    statuses: runs.map((r) => r.status),
-    errors: runs.filter((r) => r.error).map((r) => r.error),
-    gps_error_m: runs.map((r) => r.err),
-    sizes,
-  };
-  console.log(`\nbenchmark (medians of ${n} runs; ${runs.filter((r) => r.timings).length} gave a report):`);
-  console.log(`  per stage (engine): ${stages.map((s) => `${s} ${fmtMs(out.median_ms[s])}`).join(', ')}`);
-  console.log(`  end to end: ${fmtMs(out.median_wall_ms)} in the worker (locate call), ${fmtMs(out.median_page_ms)} in the page (file chosen → result shown)`);
-  console.log(`  cold start to worker-ready: ${fmtMs(out.cold_start_ms.median)} (runs ${out.cold_start_ms.runs.join(', ')} ms); worker: ${Object.entries(out.cold_start_worker_timings_ms).map(([k, v]) => `${k} ${fmtMs(v)}`).join(', ')}`);
-  console.log(`  longest main-thread stall while running: ${fmtMs(stall)}`);
-  for (const [f, s] of Object.entries(sizes)) console.log(`  ${f}: ${(s.bytes / 1048576).toFixed(2)} MiB raw, ${(s.gzip9 / 1048576).toFixed(2)} MiB gzip -9`);
-  fs.mkdirSync(OUT, { recursive: true });
-  const file = path.join(OUT, `bench-${out.engine}-${out.when.replace(/[:.]/g, '-')}.json`);
-  fs.writeFileSync(file, JSON.stringify(out, null, 2) + '\n');
-  fs.writeFileSync(path.join(OUT, `bench-${out.engine}-latest.json`), JSON.stringify(out, null, 2) + '\n');
-  console.log(`  written: ${file}`);
-}
-
 async function benchOrt(browser, origin, n) {
   const { context, page, rec } = await openPage(browser, origin);
   const size = Number(process.env.SKYLOC_BENCH_SIZE || 224);
@@ -1244,6 +1153,7 @@ async function benchOrt(browser, origin, n) {
   fs.mkdirSync(OUT, { recursive: true });
   fs.writeFileSync(path.join(OUT, 'bench-ort-latest.json'), JSON.stringify(r, null, 2) + '\n');
   console.log(`  written: ${path.join(OUT, 'bench-ort-latest.json')}`);
+  return r;
 }
 
 function fmtMs(x) {
@@ -1270,7 +1180,10 @@ async function main() {
     else if (args.benchRetrieval) await benchRetrieval({ browser, origin, openPage, out: OUT }, args.benchRetrieval);
     else if (args.benchOpen) await benchOpen({ browser, origin, openPage, waitReady, waitFix, nextJobId, dropFiles, photo, out: OUT, timeoutMs: TIMEOUT_MS }, args.benchOpen);
     else if (args.benchBuild) await benchBuild({ browser, origin, openPage, waitReady, brighton: BRIGHTON, repo: REPO, out: OUT, timeoutMs: TIMEOUT_MS }, args.benchBuild);
-    else if (args.bench) await bench(browser, origin, args.bench);
+    else if (args.bench) {
+      const h = { browser, origin, openPage, waitReady, waitFix, nextJobId, photo, benchOrt, brighton: BRIGHTON, dist: args.dist, repo: REPO, out: OUT };
+      await benchPage(h, args.bench);
+    }
     else {
       await unitChecks();
       const only = args.flightOnly || args.regionsOnly || args.hostileOnly;

@@ -166,7 +166,13 @@ async function init({ base, mock, cached, mockScale, regions, active }) {
   const t2 = performance.now();
   try {
     if (lazyBundle) {
-      localizer = eng.Localizer.withBundleUrl(new Uint8Array(bytes.model), bundleUrl, lazyBundle);
+      // Two steps, timed apart: the model (parse, optimize) and the bundle's index (Range reads).
+      localizer = eng.Localizer.withModel(new Uint8Array(bytes.model));
+      timings.model = performance.now() - t2;
+      const tb = performance.now();
+      localizer.addBundleUrl('default', bundleUrl, lazyBundle);
+      localizer.setActive(['default']);
+      timings.bundle_open = performance.now() - tb;
       sizes.bundle_total = lazyBundle;
     } else {
       localizer = new eng.Localizer(new Uint8Array(bytes.model), new Uint8Array(bytes.bundle));

@@ -1,0 +1,156 @@
+// `npm run bench` (node tests/e2e/run.mjs --bench N): the page's speed in one run, on the built
+// page (www/dist) and this machine. Prints one table and writes bench-wasm-latest.json:
+//   - cold start: navigation → worker ready, median of 3 fresh browser contexts, with the worker's
+//     own timings and the bytes the page fetched before it was ready (as sent: compressed);
+//   - end to end per photo, median of N after a warm-up: DJI_0033 (yaw tag right), DJI_0024 (its
+//     yaw tag 180° off: both views) and DJI_0018 (ends "not localized"), in the worker (the
+//     locate call) and in the page (file chosen → result shown), with the engine's stages;
+//   - one 224² network pass, tract in this WASM against onnxruntime-web, one thread each;
+//   - the same photos with the native CLI (`skyloc locate`, the engine's total, model loading
+//     excluded as in the page), on one thread and on every core.
+import { spawnSync } from 'node:child_process';
+import fs from 'node:fs';
+import os from 'node:os';
+import path from 'node:path';
+import { median, nativeBin } from './bench-common.mjs';
+
+const PHOTOS = ['DJI_0033.JPG', 'DJI_0024.JPG', 'DJI_0018.JPG'];
+const COLD_RUNS = 3;
+const STAGES = ['decode', 'features', 'global', 'rerank', 'pnp', 'total'];
+
+const ms = (x) => (Number.isFinite(x) ? `${Math.round(x)} ms` : '—');
+const mb = (b) => `${(b / 1e6).toFixed(2)} MB`;
+
+/** Bytes of the GET responses so far, as the server sent them (Content-Length). */
+function bytesFetched(rec) {
+  return rec.responses
+    .filter((r) => r.request().method() === 'GET')
+    .reduce((sum, r) => sum + Number(r.headers()['content-length'] || 0), 0);
+}
+
+async function coldStarts(h) {
+  const runs = [];
+  for (let i = 0; i < COLD_RUNS; i++) {
+    const { context, page, rec } = await h.openPage(h.browser, h.origin);
+    await page.goto(`${h.origin}/`);
+    const r = await h.waitReady(page);
+    if (r.worker !== 'ready') throw new Error(`engine failed: ${r.text}`);
+    runs.push({ ms: r.info.cold_start_ms, bytes: bytesFetched(rec), timings: r.info.timings });
+    await context.close();
+  }
+  const keys = Object.keys(runs[0].timings);
+  return {
+    median_ms: median(runs.map((r) => r.ms)),
+    runs_ms: runs.map((r) => Math.round(r.ms)),
+    bytes_before_ready: median(runs.map((r) => r.bytes)),
+    worker_timings_ms: Object.fromEntries(keys.map((k) => [k, median(runs.map((r) => r.timings[k]))])),
+  };
+}
+
+/** What must agree between the page and the CLI: status, position, inliers, views. */
+function fixOf(report) {
+  if (!report) return null;
+  return { status: report.status, lat: report.lat, lon: report.lon, inliers: report.inliers, views: report.views?.length };
+}
+
+async function photoRuns(h, page, name, n) {
+  const p = h.photo(name);
+  const runs = [];
+  for (let i = 0; i <= n; i++) {
+    const id = await h.nextJobId(page);
+    await page.setInputFiles('#file', p.path);
+    const fx = await h.waitFix(page, id);
+    if (i === 0) continue;
+    runs.push({ status: fx.status, wall_ms: fx.wall_ms, page_ms: fx.page_ms, timings: fx.report?.timings_ms || {}, fix: fixOf(fx.report) });
+  }
+  return {
+    statuses: [...new Set(runs.map((r) => r.status))],
+    fix: runs[0]?.fix,
+    wall_ms: median(runs.map((r) => r.wall_ms)),
+    page_ms: median(runs.map((r) => r.page_ms)),
+    stages_ms: Object.fromEntries(STAGES.map((s) => [s, median(runs.map((r) => r.timings[s]))])),
+  };
+}
+
+/** `skyloc locate` of `name` n times on `threads` threads: median engine total and the fix. */
+function nativeRuns(h, bin, name, n, threads) {
+  const bundle = path.join(h.dist, 'bundle', 'default.skyb');
+  const photo = path.join(h.brighton, 'images', name);
+  const totals = [];
+  let fix = null;
+  for (let i = 0; i < n; i++) {
+    const r = spawnSync(bin, ['locate', photo, '--bundle', bundle, '--threads', String(threads), '--json'], {
+      cwd: h.repo,
+      encoding: 'utf8',
+      maxBuffer: 64 << 20,
+    });
+    if (r.status !== 0) throw new Error(`skyloc locate ${name}: ${r.stderr}`);
+    const report = JSON.parse(r.stdout);
+    totals.push(report.timings_ms?.total);
+    fix = fixOf(report);
+  }
+  return { fix, total_ms: median(totals) };
+}
+
+/** The same status, inliers and views, and a position within a centimetre (1e-7°). */
+function sameFix(a, b) {
+  if (!a || !b) return false;
+  const near = (x, y) => (x == null && y == null) || Math.abs(x - y) < 1e-7;
+  return a.status === b.status && a.inliers === b.inliers && a.views === b.views && near(a.lat, b.lat) && near(a.lon, b.lon);
+}
+
+function print(out) {
+  const c = out.cold_start;
+  console.log(`\npage benchmark, ${out.machine.cpu} × ${out.machine.cpus}, load ${out.machine.loadavg.join(' ')} (${out.when})`);
+  console.log(`  cold start → ready: ${ms(c.median_ms)} (runs ${c.runs_ms.join(', ')} ms); fetched before ready: ${mb(c.bytes_before_ready)}`);
+  console.log(`    worker: ${Object.entries(c.worker_timings_ms).map(([k, v]) => `${k} ${ms(v)}`).join(', ')}`);
+  console.log(`  | photo | status | page (drop → fix) | worker | ${STAGES.slice(0, -1).join(' | ')} | native 1 thread | native ${out.machine.cpus} threads | WASM / native (1 thread) | same fix |`);
+  for (const [name, p] of Object.entries(out.photos)) {
+    const nat = out.native[name];
+    const ratio = p.stages_ms.total && nat.one.total_ms ? (p.stages_ms.total / nat.one.total_ms).toFixed(2) : '—';
+    const same = sameFix(p.fix, nat.one.fix) && sameFix(nat.one.fix, nat.all.fix) ? 'yes' : `no: ${JSON.stringify([p.fix, nat.one.fix, nat.all.fix])}`;
+    console.log(
+      `  | ${name} | ${p.statuses.join('/')} | ${ms(p.page_ms)} | ${ms(p.wall_ms)} | ${STAGES.slice(0, -1).map((s) => ms(p.stages_ms[s])).join(' | ')} | ` +
+        `${ms(nat.one.total_ms)} | ${ms(nat.all.total_ms)} | ${ratio} | ${same} |`,
+    );
+  }
+  const o = out.inference;
+  const e = o.engines || {};
+  console.log(`  one ${o.size}² pass, 1 thread: tract ${ms(e.tract?.median_ms)}, onnxruntime-web ${ms(e.ort?.median_ms)}, tract / ort = ${o.ratio_tract_over_ort ? o.ratio_tract_over_ort.toFixed(2) : '—'}`);
+}
+
+/**
+ * h: {browser, origin, openPage, waitReady, waitFix, nextJobId, photo, benchOrt, brighton, dist,
+ * repo, out}. n: timed runs per photo.
+ */
+export async function benchPage(h, n) {
+  const out = {
+    when: new Date().toISOString(),
+    engine: 'wasm',
+    runs: n,
+    machine: { cpus: os.cpus().length, cpu: os.cpus()[0]?.model, loadavg: os.loadavg().map((x) => x.toFixed(2)) },
+  };
+  out.cold_start = await coldStarts(h);
+  const { context, page } = await h.openPage(h.browser, h.origin);
+  await page.goto(`${h.origin}/`);
+  await h.waitReady(page);
+  out.photos = {};
+  for (const name of PHOTOS) {
+    out.photos[name] = await photoRuns(h, page, name, n);
+    process.stdout.write(`  ${name}: ${out.photos[name].statuses.join('/')}, ${ms(out.photos[name].wall_ms)} in the worker\n`);
+  }
+  out.max_main_thread_stall_ms = await page.evaluate(() => window.__skyloc.maxStallMs);
+  await context.close();
+  out.inference = await h.benchOrt(h.browser, h.origin, Math.max(n, 5));
+  const bin = nativeBin(h.repo);
+  out.native = {};
+  for (const name of PHOTOS) {
+    out.native[name] = { one: nativeRuns(h, bin, name, n, 1), all: nativeRuns(h, bin, name, n, out.machine.cpus) };
+  }
+  print(out);
+  fs.mkdirSync(h.out, { recursive: true });
+  const file = path.join(h.out, 'bench-wasm-latest.json');
+  fs.writeFileSync(file, JSON.stringify(out, null, 2) + '\n');
+  console.log(`  written: ${file}`);
+  return out;
+}
