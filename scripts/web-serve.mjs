@@ -108,8 +108,12 @@ export function precompressed(file, acceptEncoding) {
   return null;
 }
 
-/** Starts serving `root`; resolves once listening. `port: 0` picks a free port. */
-export function startServer({ root, port = 8080, host = '127.0.0.1', log = false } = {}) {
+/**
+ * Starts serving `root`; resolves once listening. `port: 0` picks a free port. `ranges: false`
+ * answers as a static server without Range support (`Accept-Ranges: none`, whole files): the page
+ * then downloads its bundle whole (how the benchmark measures what lazy reading saves).
+ */
+export function startServer({ root, port = 8080, host = '127.0.0.1', log = false, ranges = true } = {}) {
   const absRoot = path.resolve(root);
   const server = http.createServer((req, res) => {
     if (req.method !== 'GET' && req.method !== 'HEAD') {
@@ -134,13 +138,14 @@ export function startServer({ root, port = 8080, host = '127.0.0.1', log = false
       const type = MIME[path.extname(file).toLowerCase()] || 'application/octet-stream';
       const headers = {
         'Content-Type': type,
-        'Accept-Ranges': 'bytes',
+        'Accept-Ranges': ranges ? 'bytes' : 'none',
         'Content-Security-Policy': CSP,
         'X-Content-Type-Options': 'nosniff',
         'Cross-Origin-Resource-Policy': 'same-origin',
         'Cache-Control': 'no-cache',
       };
-      const encoded = req.headers.range === undefined ? precompressed(file, req.headers['accept-encoding']) : null;
+      const rangeHeader = ranges ? req.headers.range : undefined;
+      const encoded = rangeHeader === undefined ? precompressed(file, req.headers['accept-encoding']) : null;
       if (encoded) {
         res.writeHead(200, {
           ...headers,
@@ -154,7 +159,7 @@ export function startServer({ root, port = 8080, host = '127.0.0.1', log = false
         else fs.createReadStream(encoded.path).pipe(res);
         return;
       }
-      const range = req.headers.range === undefined ? null : byteRange(req.headers.range, st.size);
+      const range = rangeHeader === undefined ? null : byteRange(rangeHeader, st.size);
       if (range === 'unsatisfiable') {
         res.writeHead(416, { ...headers, 'Content-Range': `bytes */${st.size}` }).end();
         return;

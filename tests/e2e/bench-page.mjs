@@ -1,7 +1,8 @@
 // `npm run bench` (node tests/e2e/run.mjs --bench N): the page's speed in one run, on the built
 // page (www/dist) and this machine. Prints one table and writes bench-wasm-latest.json:
 //   - cold start: navigation → worker ready, median of 3 fresh browser contexts, with the worker's
-//     own timings and the bytes the page fetched before it was ready (as sent: compressed);
+//     own timings and the bytes the page fetched before it was ready (as sent: compressed), the
+//     default bundle read by Range and, from a server without Range support, downloaded whole;
 //   - end to end per photo, median of N after a warm-up: DJI_0033 (yaw tag right), DJI_0024 (its
 //     yaw tag 180° off: both views) and DJI_0018 (ends "not localized"), in the worker (the
 //     locate call) and in the page (file chosen → result shown), with the engine's stages;
@@ -28,11 +29,11 @@ function bytesFetched(rec) {
     .reduce((sum, r) => sum + Number(r.headers()['content-length'] || 0), 0);
 }
 
-async function coldStarts(h) {
+async function coldStarts(h, origin = h.origin) {
   const runs = [];
   for (let i = 0; i < COLD_RUNS; i++) {
-    const { context, page, rec } = await h.openPage(h.browser, h.origin);
-    await page.goto(`${h.origin}/`);
+    const { context, page, rec } = await h.openPage(h.browser, origin);
+    await page.goto(`${origin}/`);
     const r = await h.waitReady(page);
     if (r.worker !== 'ready') throw new Error(`engine failed: ${r.text}`);
     runs.push({ ms: r.info.cold_start_ms, bytes: bytesFetched(rec), timings: r.info.timings });
@@ -103,6 +104,8 @@ function print(out) {
   const c = out.cold_start;
   console.log(`\npage benchmark, ${out.machine.cpu} × ${out.machine.cpus}, load ${out.machine.loadavg.join(' ')} (${out.when})`);
   console.log(`  cold start → ready: ${ms(c.median_ms)} (runs ${c.runs_ms.join(', ')} ms); fetched before ready: ${mb(c.bytes_before_ready)}`);
+  const w = out.cold_start_whole_bundle;
+  console.log(`  the same page downloading the bundle whole: ${ms(w.median_ms)}, ${mb(w.bytes_before_ready)} before ready`);
   console.log(`    worker: ${Object.entries(c.worker_timings_ms).map(([k, v]) => `${k} ${ms(v)}`).join(', ')}`);
   console.log(`  | photo | status | page (drop → fix) | worker | ${STAGES.slice(0, -1).join(' | ')} | native 1 thread | native ${out.machine.cpus} threads | WASM / native (1 thread) | same fix |`);
   for (const [name, p] of Object.entries(out.photos)) {
@@ -120,8 +123,28 @@ function print(out) {
 }
 
 /**
- * h: {browser, origin, openPage, waitReady, waitFix, nextJobId, photo, benchOrt, brighton, dist,
- * repo, out}. n: timed runs per photo.
+ * Cold starts with the default bundle read by `Range` (the page as served) and downloaded whole
+ * (the same page from a server without Range support), alternating, in one run.
+ */
+export async function benchColdStart(h) {
+  const { server, url } = await h.startServer({ root: h.dist, port: 0, ranges: false });
+  try {
+    const whole = url.replace(/\/$/, '');
+    const out = { lazy: await coldStarts(h), whole: await coldStarts(h, whole) };
+    const line = (k, c) => `  ${k}: ready ${ms(c.median_ms)} (runs ${c.runs_ms.join(', ')} ms), fetched before ready ${mb(c.bytes_before_ready)}`;
+    console.log(`
+cold start, default bundle read by Range against downloaded whole (medians of ${COLD_RUNS}):`);
+    console.log(line('by Range', out.lazy));
+    console.log(line('whole', out.whole));
+    return out;
+  } finally {
+    server.close();
+  }
+}
+
+/**
+ * h: {browser, origin, openPage, waitReady, waitFix, nextJobId, photo, benchOrt, startServer,
+ * brighton, dist, repo, out}. n: timed runs per photo.
  */
 export async function benchPage(h, n) {
   const out = {
@@ -130,7 +153,9 @@ export async function benchPage(h, n) {
     runs: n,
     machine: { cpus: os.cpus().length, cpu: os.cpus()[0]?.model, loadavg: os.loadavg().map((x) => x.toFixed(2)) },
   };
-  out.cold_start = await coldStarts(h);
+  const cold = await benchColdStart(h);
+  out.cold_start = cold.lazy;
+  out.cold_start_whole_bundle = cold.whole;
   const { context, page } = await h.openPage(h.browser, h.origin);
   await page.goto(`${h.origin}/`);
   await h.waitReady(page);

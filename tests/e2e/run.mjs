@@ -4,6 +4,7 @@
 //
 //   node tests/e2e/run.mjs              the e2e test (exit code 0 = pass)
 //   node tests/e2e/run.mjs --bench N    benchmark: cold starts, three photos N times, tract vs ORT, native (bench-page.mjs)
+//   node tests/e2e/run.mjs --bench-cold  cold starts only: the bundle by Range against downloaded whole
 //   node tests/e2e/run.mjs --bench-ort N bench.html: tract (WASM) vs onnxruntime-web, same ONNX, N runs
 //   node tests/e2e/run.mjs --bench-build N  a region built in the page vs `skyloc bundle`, N runs each
 //   node tests/e2e/run.mjs --bench-retrieval N  the global top-50 in WASM at 10³–10⁵ tiles, N runs
@@ -35,7 +36,7 @@ import { regionChecks } from './regions.mjs';
 import { benchBuild } from './bench-build.mjs';
 import { benchOpen } from './bench-open.mjs';
 import { median } from './bench-common.mjs';
-import { benchPage } from './bench-page.mjs';
+import { benchColdStart, benchPage } from './bench-page.mjs';
 import { benchRetrieval } from './bench-retrieval.mjs';
 import { soak } from './soak.mjs';
 
@@ -58,6 +59,7 @@ function parseArgs(argv) {
     const k = argv[i];
     if (k === '--bench') a.bench = Number(argv[++i] || 5);
     else if (k === '--bench-ort') a.benchOrt = Number(argv[++i] || 10);
+    else if (k === '--bench-cold') a.benchCold = true;
     else if (k === '--bench-build') a.benchBuild = Number(argv[++i] || 3);
     else if (k === '--bench-retrieval') a.benchRetrieval = Number(argv[++i] || 5);
     else if (k === '--bench-open') a.benchOpen = argv[++i];
@@ -1180,9 +1182,10 @@ async function main() {
     else if (args.benchRetrieval) await benchRetrieval({ browser, origin, openPage, out: OUT }, args.benchRetrieval);
     else if (args.benchOpen) await benchOpen({ browser, origin, openPage, waitReady, waitFix, nextJobId, dropFiles, photo, out: OUT, timeoutMs: TIMEOUT_MS }, args.benchOpen);
     else if (args.benchBuild) await benchBuild({ browser, origin, openPage, waitReady, brighton: BRIGHTON, repo: REPO, out: OUT, timeoutMs: TIMEOUT_MS }, args.benchBuild);
-    else if (args.bench) {
-      const h = { browser, origin, openPage, waitReady, waitFix, nextJobId, photo, benchOrt, brighton: BRIGHTON, dist: args.dist, repo: REPO, out: OUT };
-      await benchPage(h, args.bench);
+    else if (args.bench || args.benchCold) {
+      const h = { browser, origin, openPage, waitReady, waitFix, nextJobId, photo, benchOrt, startServer, brighton: BRIGHTON, dist: args.dist, repo: REPO, out: OUT };
+      if (args.bench) await benchPage(h, args.bench);
+      else await benchColdStart(h);
     }
     else {
       await unitChecks();
@@ -1201,7 +1204,7 @@ async function main() {
     await browser.close();
     server.close();
   }
-  if (!args.bench && !args.benchOrt && !args.benchBuild && !args.benchRetrieval && !args.benchOpen) {
+  if (!args.bench && !args.benchCold && !args.benchOrt && !args.benchBuild && !args.benchRetrieval && !args.benchOpen) {
     // --soak reports its checks as the e2e test does.
     const failed = results.filter((r) => !r.ok);
     console.log(`\n${results.length - failed.length}/${results.length} checks passed${failed.length ? `; FAILED: ${failed.map((f) => f.name).join('; ')}` : ''}`);
