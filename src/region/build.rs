@@ -70,9 +70,9 @@ pub struct RegionInput<'a> {
     pub sides_m: Vec<f64>,
 }
 
-/// Keypoints kept per tile by default: the count whose features lost nothing
-/// against 256 or 1024 on the project's evaluations (`docs/compact.md`); a tile
-/// of 512 keypoints takes 70 KiB of features.
+/// Keypoints kept per tile by default. On the project's evaluations neither
+/// 256 nor 1024 did as well (each lost a photo, `docs/compact.md`); a tile of
+/// 512 keypoints takes 70 KiB of features.
 pub const DEFAULT_TILE_KEYPOINTS: usize = 512;
 
 /// How tiles are cut and described.

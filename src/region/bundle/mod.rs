@@ -155,9 +155,9 @@ pub const DEFAULT_MAX_BUNDLE_BYTES: u64 = 1 << 30;
 /// Default [`BundleLimits::max_header_bytes`]: 64 MiB of JSON.
 pub const DEFAULT_MAX_HEADER_BYTES: u64 = 64 << 20;
 
-/// Default [`BundleLimits::max_index_bytes`]: 512 MiB, the index of some four
-/// million tiles with 256-D f16 global descriptors (10⁵ tiles take ~65 MB;
-/// twice the descriptors' share in `f32`).
+/// Default [`BundleLimits::max_index_bytes`]: 512 MiB, the index of some
+/// 800 000 tiles with 256-D f16 global descriptors (10⁵ tiles take ~67 MB, and
+/// ~118 MB in `f32`).
 pub const DEFAULT_MAX_INDEX_BYTES: u64 = 512 << 20;
 
 /// Default [`BundleLimits::max_tiles`]: ten million tiles, a country at
@@ -302,10 +302,10 @@ impl TileFeatures {
 /// Half precision is the default: the descriptors are unit vectors, so f16's
 /// 11-bit significand keeps every retrieval score within about 1e-3, and on
 /// the project's evaluations every fix (status, position, inliers) and every
-/// recall figure came out identical to `f32`'s, while the index, which a page downloads before its first photo,
-/// shrinks from 1 152 to 640 bytes a tile (`docs/compact.md`). The local
-/// features stay `i8` at 512 keypoints: every smaller coding measured there
-/// lost a photo.
+/// recall figure came out identical to `f32`'s, while the index, which a page
+/// downloads before its first photo, shrinks from 1 152 to 640 bytes a tile
+/// (`docs/compact.md`). The local features stay `i8` at 512 keypoints: every
+/// smaller coding measured there lost a photo.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub enum GlobalCoding {
     /// IEEE single precision, 4 bytes a value.

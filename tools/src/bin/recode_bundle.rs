@@ -331,6 +331,11 @@ fn recode_jpeg(bytes: &[u8], quality: u8) -> Res<(Vec<u8>, f64, usize)> {
     Ok((out, sse, img.as_raw().len()))
 }
 
+/// Peak signal-to-noise ratio of 8-bit values with mean squared error `mse`.
+fn psnr_db(mse: f64) -> f64 {
+    10.0 * (255f64.powi(2) / mse).log10()
+}
+
 fn main() -> Res<()> {
     let args = parse_args()?;
     let bundle = Bundle::open_path(Path::new(&args.input), &BundleLimits::default())?;
@@ -389,7 +394,7 @@ fn main() -> Res<()> {
         "image_bytes_per_tile": images as f64 / tiles,
         "index_bytes_per_tile": index_bytes as f64 / tiles,
         "mean_cosine": cos / keypoints.max(1) as f64,
-        "map_psnr_db": (values > 0).then(|| 10.0 * (255f64.powi(2) / (sse / values as f64)).log10()),
+        "map_psnr_db": (values > 0).then(|| psnr_db(sse / values as f64)),
     });
     println!("{report}");
     Ok(())
