@@ -22,9 +22,10 @@ use skyloc::geo::georef::Crs;
 use skyloc::geo::georef::{load_region_folder_with, RegionOptions};
 use skyloc::geo::projection::LatLon;
 use skyloc::imagery::photo::Limits;
+use skyloc::parallel::block_on;
 use skyloc::pipeline::localize::{
-    horizontal_distance_m, Localizer, LocateOptions, LocateStatus, RerankPrior, Silent,
-    DEFAULT_ROTATION_STEPS, MIN_CONFIRMING_TILES,
+    horizontal_distance_m, Localizer, LocateOptions, LocateStatus, LoopbackOffload, RerankPrior,
+    Silent, DEFAULT_ROTATION_STEPS, MIN_CONFIRMING_TILES,
 };
 use skyloc::pipeline::metrics::{camera_centre, pose_error};
 use skyloc::pipeline::position::PoseModel;
@@ -441,6 +442,32 @@ fn the_same_photo_gives_the_same_report() {
         .locate(&bytes, &Limits::default(), &LocateOptions::default(), &mut Silent)
         .unwrap();
     assert_eq!(a, b);
+}
+
+/// The page's helpers compute a share of the network passes and tile
+/// reranks from their byte encodings; the report must not change by a bit,
+/// whatever their number. A photo with several views that is localized and
+/// one that tries every view and is not.
+#[test]
+fn helpers_give_the_same_report_as_the_caller_alone() {
+    for name in ["DJI_0024", "DJI_0018"] {
+        let bytes = data::read(&format!("brighton-beach/images/{name}.JPG"));
+        let (limits, opts) = (Limits::default(), LocateOptions::default());
+        let alone = brighton().locate(&bytes, &limits, &opts, &mut Silent).unwrap();
+        for helpers in [1, 2] {
+            let loopback = LoopbackOffload::new(extractor(), helpers);
+            let shared = block_on(brighton().locate_offloaded(
+                &bytes,
+                &limits,
+                &opts,
+                &mut Silent,
+                Some(&loopback),
+            ))
+            .unwrap();
+            assert!(loopback.batches() >= 2, "{name}: {} batches", loopback.batches());
+            assert_eq!(shared, alone, "{name} with {helpers} helpers");
+        }
+    }
 }
 
 #[test]

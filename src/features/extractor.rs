@@ -147,43 +147,59 @@ impl Extractor {
         Ok(f)
     }
 
+    /// One network pass on `input`, a normalized `3 × H × W` tensor of the
+    /// network's input size (as [`Extractor::view_input`] renders): the
+    /// global descriptor and every textured keypoint, in input pixels. The
+    /// unit of work the pipeline spreads over threads and helpers.
+    ///
+    /// # Errors
+    /// [`Error::BadInput`] for an input of another length; the network's.
+    pub fn pass(&self, input: &[f32]) -> Result<ImageFeatures> {
+        let (w, h) = self.input_size();
+        if input.len() != 3 * w as usize * h as usize {
+            return Err(Error::bad_input(
+                "network input",
+                format!("{} values, not 3 × {w} × {h}", input.len()),
+            ));
+        }
+        self.run(input, 0)
+    }
+
+    /// The normalized network input of `view` of `photo`.
+    ///
+    /// # Errors
+    /// [`Error::BadInput`] when the view's input size is not the network's.
+    pub fn view_input(&self, photo: &ShrunkPhoto, view: &View) -> Result<Vec<f32>> {
+        if view.input_size != self.input_size() {
+            return Err(Error::bad_input("view", "its input size is not the network's"));
+        }
+        render_view(photo, view, &self.norm)
+    }
+
     /// Features of one view of a photo; keypoints in the photo's pixels,
     /// only those that see the photo's interior
     /// ([`View::sees_photo_interior`]), at most `max_keypoints` (0 = all).
+    ///
+    /// # Errors
+    /// As [`Extractor::view_input`] and [`Extractor::pass`].
     pub fn describe_view(
         &self,
         photo: &ShrunkPhoto,
         view: &View,
         max_keypoints: usize,
     ) -> Result<ImageFeatures> {
-        if view.input_size != self.input_size() {
-            return Err(Error::bad_input("view", "its input size is not the network's"));
-        }
-        let input = render_view(photo, view, &self.norm)?;
-        let f = self.run(&input, 0).context("query features")?;
-        let k = &f.keypoints;
-        let mut kept = Keypoints { dim: k.dim, ..Keypoints::default() };
-        for (i, &p) in k.positions.iter().enumerate() {
-            if max_keypoints > 0 && kept.len() >= max_keypoints {
-                break;
-            }
-            let (Some(d), Some(&s)) = (k.descriptor(i), k.scores.get(i)) else { continue };
-            if view.sees_photo_interior(p) {
-                kept.positions.push(view.to_photo(p));
-                kept.scores.push(s);
-                kept.descriptors.extend_from_slice(d);
-            }
-        }
-        Ok(ImageFeatures { global: f.global, keypoints: kept })
+        let input = self.view_input(photo, view)?;
+        let f = self.pass(&input).context("query features")?;
+        Ok(view_features(view, f, max_keypoints))
     }
 
     /// Features of a photo seen as `view` but over its whole extent: one
-    /// network pass per crop of [`View::covering`], each photo keypoint taken
-    /// from the crop whose centre is nearest it ([`owning_crop`]), at most
-    /// `max_keypoints` per crop (0 = all), ordered by score (highest first,
-    /// ties in crop order). The global descriptor is the L2-normalized mean of
-    /// the crops'. A photo that fits the input gives exactly
+    /// network pass per crop of [`View::covering`] (see
+    /// [`covering_features`]). A photo that fits the input gives exactly
     /// [`Extractor::describe_view`] of `view`.
+    ///
+    /// # Errors
+    /// As [`Extractor::describe_view`].
     pub fn describe_covering(
         &self,
         photo: &ShrunkPhoto,
@@ -194,50 +210,93 @@ impl Extractor {
         if let [only] = crops.as_slice() {
             return self.describe_view(photo, only, max_keypoints);
         }
-        let mut global: Vec<f32> = Vec::new();
-        let mut per_crop: Vec<Keypoints> = Vec::with_capacity(crops.len());
-        // (score, crop, keypoint index in that crop's features) of each kept keypoint.
-        let mut kept: Vec<(f32, usize, usize)> = Vec::new();
-        for (ci, crop) in crops.iter().enumerate() {
-            let f = self.describe_view(photo, crop, 0)?;
-            if global.is_empty() {
-                global = vec![0.0; f.global.len()];
-            }
-            for (g, x) in global.iter_mut().zip(&f.global) {
-                *g += x;
-            }
-            let k = &f.keypoints;
-            let mut taken = 0;
-            for (i, &p) in k.positions.iter().enumerate() {
-                if max_keypoints > 0 && taken >= max_keypoints {
-                    break;
-                }
-                let (Some(_), Some(&s)) = (k.descriptor(i), k.scores.get(i)) else { continue };
-                if owning_crop(&crops, p) == Some(ci) {
-                    kept.push((s, ci, i));
-                    taken += 1;
-                }
-            }
-            per_crop.push(f.keypoints);
-        }
-        let norm = global.iter().map(|x| x * x).sum::<f32>().sqrt();
-        if norm > 0.0 {
-            global.iter_mut().for_each(|x| *x /= norm);
-        }
-        kept.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
-        let dim = kept.first().and_then(|&(_, ci, _)| per_crop.get(ci)).map_or(0, |k| k.dim);
-        let mut keypoints = Keypoints { dim, ..Keypoints::default() };
-        for (s, ci, i) in kept {
-            let k = per_crop.get(ci).ok_or_else(|| Error::internal("covering", "no such crop"))?;
-            let (Some(&p), Some(d)) = (k.positions.get(i), k.descriptor(i)) else {
-                return Err(Error::internal("covering", "keypoint index out of range"));
-            };
-            keypoints.positions.push(p);
-            keypoints.scores.push(s);
-            keypoints.descriptors.extend_from_slice(d);
-        }
-        Ok(ImageFeatures { global, keypoints })
+        let per_crop = crops
+            .iter()
+            .map(|crop| self.describe_view(photo, crop, 0))
+            .collect::<Result<Vec<_>>>()?;
+        covering_features(&crops, per_crop, max_keypoints)
     }
+}
+
+/// The features of one network pass `f` on `view` (input pixels, as
+/// [`Extractor::pass`] gives) as features of the photo: keypoints in the
+/// photo's pixels, only those that see the photo's interior
+/// ([`View::sees_photo_interior`]), at most `max_keypoints` (0 = all).
+pub fn view_features(view: &View, f: ImageFeatures, max_keypoints: usize) -> ImageFeatures {
+    let k = &f.keypoints;
+    let mut kept = Keypoints { dim: k.dim, ..Keypoints::default() };
+    for (i, &p) in k.positions.iter().enumerate() {
+        if max_keypoints > 0 && kept.len() >= max_keypoints {
+            break;
+        }
+        let (Some(d), Some(&s)) = (k.descriptor(i), k.scores.get(i)) else { continue };
+        if view.sees_photo_interior(p) {
+            kept.positions.push(view.to_photo(p));
+            kept.scores.push(s);
+            kept.descriptors.extend_from_slice(d);
+        }
+    }
+    ImageFeatures { global: f.global, keypoints: kept }
+}
+
+/// One photo's features from those of the crops of [`View::covering`]
+/// (`per_crop[i]`: [`view_features`] of crop `i`, every keypoint): each
+/// photo keypoint taken from the crop whose centre is nearest it
+/// ([`owning_crop`]), at most `max_keypoints` per crop (0 = all), ordered by
+/// score (highest first, ties in crop order). The global descriptor is the
+/// L2-normalized mean of the crops'.
+///
+/// # Errors
+/// [`Error::Internal`] when `per_crop` does not match `crops`.
+pub fn covering_features(
+    crops: &[View],
+    per_crop: Vec<ImageFeatures>,
+    max_keypoints: usize,
+) -> Result<ImageFeatures> {
+    if per_crop.len() != crops.len() {
+        return Err(Error::internal("covering", "one set of features per crop expected"));
+    }
+    let mut global: Vec<f32> = Vec::new();
+    // (score, crop, keypoint index in that crop's features) of each kept keypoint.
+    let mut kept: Vec<(f32, usize, usize)> = Vec::new();
+    for (ci, f) in per_crop.iter().enumerate() {
+        if global.is_empty() {
+            global = vec![0.0; f.global.len()];
+        }
+        for (g, x) in global.iter_mut().zip(&f.global) {
+            *g += x;
+        }
+        let k = &f.keypoints;
+        let mut taken = 0;
+        for (i, &p) in k.positions.iter().enumerate() {
+            if max_keypoints > 0 && taken >= max_keypoints {
+                break;
+            }
+            let (Some(_), Some(&s)) = (k.descriptor(i), k.scores.get(i)) else { continue };
+            if owning_crop(crops, p) == Some(ci) {
+                kept.push((s, ci, i));
+                taken += 1;
+            }
+        }
+    }
+    let norm = global.iter().map(|x| x * x).sum::<f32>().sqrt();
+    if norm > 0.0 {
+        global.iter_mut().for_each(|x| *x /= norm);
+    }
+    kept.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    let dim = kept.first().and_then(|&(_, ci, _)| per_crop.get(ci)).map_or(0, |f| f.keypoints.dim);
+    let mut keypoints = Keypoints { dim, ..Keypoints::default() };
+    for (s, ci, i) in kept {
+        let k =
+            &per_crop.get(ci).ok_or_else(|| Error::internal("covering", "no such crop"))?.keypoints;
+        let (Some(&p), Some(d)) = (k.positions.get(i), k.descriptor(i)) else {
+            return Err(Error::internal("covering", "keypoint index out of range"));
+        };
+        keypoints.positions.push(p);
+        keypoints.scores.push(s);
+        keypoints.descriptors.extend_from_slice(d);
+    }
+    Ok(ImageFeatures { global, keypoints })
 }
 
 /// Half side, input pixels, of the square window around a keypoint whose

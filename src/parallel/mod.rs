@@ -3,8 +3,15 @@
 //!
 //! Every item is computed by the same deterministic code whatever thread
 //! runs it, and the results come back in the items' order, so the output is
-//! the same for any thread count. The WebAssembly build has no threads and
-//! computes one item at a time.
+//! the same for any thread count. The WebAssembly build has no threads: it
+//! computes one item at a time, and can hand items to helpers ([`Offload`]:
+//! the page's other Web Workers).
+
+mod codec;
+mod offload;
+
+pub use codec::{ByteReader, ByteWriter};
+pub use offload::{block_on, is_offloaded, JobKind, Offload, OffloadFuture};
 
 /// `f` of every item of `items`, `threads` at a time (each on its own scoped
 /// thread; at most one thread for one item, or on `wasm32`), in the items'

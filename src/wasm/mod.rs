@@ -3,16 +3,21 @@
 //! The locate worker creates one [`Localizer`] from the model, opens region
 //! bundles into it by id (`addBundleUrl`, `addBundleFile`), chooses which
 //! are active (`setActive`: searched together, [`Bundle::union`]) and calls
-//! `locate(photoBytes, progress)` per photo. A build worker creates one
-//! from the model alone and builds a region from dropped files into an
-//! Origin Private File System file ([`build`]).
+//! `locateWith(photoBytes, progress, heightVeto, pool)` per photo: the same
+//! run as `locate`, its network passes and tile reranks shared with helper
+//! workers that each hold a [`Helper`] (module [`helpers`]). A build worker
+//! creates one from the model alone and builds a region from dropped files
+//! into an Origin Private File System file ([`build`]).
 //!
 //! Errors become JS `Error`s whose message starts with the error kind
 //! (`bad_input:`, `unsupported:`, `limits:`, `internal:`) so the page can
 //! word its message; a failed call leaves the localizer as it was.
 
 mod build;
+mod helpers;
 mod sources;
+
+use std::rc::Rc;
 
 use js_sys::{Function, Reflect};
 use serde::Serialize;
@@ -25,7 +30,10 @@ use crate::geo::georef::Crs;
 use crate::imagery::photo::Limits;
 use crate::pipeline::localize::{LocateOptions, Observer, Progress};
 use crate::region::bundle::{Bundle, BundleLimits, TileEntry};
+use helpers::{HelperPool, JsOffload};
 use sources::{BlobSource, HttpRangeSource};
+
+pub use helpers::Helper;
 
 /// Installs a panic hook that writes the panic's message to the worker's
 /// console before the trap (`unreachable`) ends the call: a bug then names
@@ -109,8 +117,9 @@ pub struct Localizer {
     bundles: Vec<(String, Bundle)>,
     /// The active bundles' ids, in search order.
     active: Vec<String>,
-    /// The pipeline over the active bundles' union; `None` when none is active.
-    inner: Option<crate::pipeline::localize::Localizer>,
+    /// The pipeline over the active bundles' union; `None` when none is
+    /// active. Shared with the runs under way ([`Localizer::locate_with`]).
+    inner: Option<Rc<crate::pipeline::localize::Localizer>>,
 }
 
 #[derive(Serialize)]
@@ -259,14 +268,15 @@ impl Localizer {
                 self.extractor.clone(),
                 Bundle::union(parts)?,
             )?),
-        };
+        }
+        .map(Rc::new);
         self.inner = inner;
         self.active = ids;
         Ok(())
     }
 
     /// The pipeline over the active bundles.
-    fn pipeline(&self) -> Result<&crate::pipeline::localize::Localizer, Error> {
+    fn pipeline(&self) -> Result<&Rc<crate::pipeline::localize::Localizer>, Error> {
         self.inner.as_ref().ok_or_else(|| {
             Error::bad_input("regions", "none is active: open, build or switch on a region")
         })
@@ -441,6 +451,32 @@ impl Localizer {
         let report =
             inner.locate(photo, &Limits::default(), &opts, &mut obs).map_err(|e| js_error(&e))?;
         to_js(&report)
+    }
+
+    /// [`Localizer::locate`] with its network passes and tile reranks
+    /// shared with the helper workers of `pool` (module [`helpers`]): a
+    /// promise of the same report. The run keeps the bundles active when it
+    /// started, whatever changes meanwhile.
+    #[wasm_bindgen(js_name = locateWith)]
+    pub fn locate_with(
+        &self,
+        photo: Vec<u8>,
+        progress: Function,
+        height_veto: Option<bool>,
+        pool: HelperPool,
+    ) -> Result<js_sys::Promise, JsError> {
+        let inner = Rc::clone(self.pipeline().map_err(|e| js_error(&e))?);
+        let mut opts = LocateOptions::default();
+        opts.trust.height_veto = height_veto.unwrap_or(opts.trust.height_veto);
+        Ok(wasm_bindgen_futures::future_to_promise(async move {
+            let mut obs = JsObserver { progress: &progress };
+            let offload = JsOffload(pool);
+            let report = inner
+                .locate_offloaded(&photo, &Limits::default(), &opts, &mut obs, Some(&offload))
+                .await
+                .map_err(|e| JsValue::from(js_error(&e)))?;
+            to_js(&report).map_err(JsValue::from)
+        }))
     }
 }
 

@@ -5,7 +5,9 @@
 //     default bundle read by Range and, from a server without Range support, downloaded whole;
 //   - end to end per photo, median of N after a warm-up: DJI_0033 (yaw tag right), DJI_0024 (its
 //     yaw tag 180° off: both views) and DJI_0018 (ends "not localized"), in the worker (the
-//     locate call) and in the page (file chosen → result shown), with the engine's stages;
+//     locate call) and in the page (file chosen → result shown), with the engine's stages; on a
+//     page whose locate worker is alone (`?helpers=0`) and on the page as served (a helper worker
+//     per further core), runs alternating between the two;
 //   - one 224² network pass, tract in this WASM against onnxruntime-web, one thread each;
 //   - the same photos with the native CLI (`skyloc locate`, the engine's total, model loading
 //     excluded as in the page), on one thread and on every core.
@@ -48,22 +50,44 @@ async function coldStarts(h, origin = h.origin) {
   };
 }
 
+/** The page's helper workers once `want` are ready (or what is ready after 60 s): {ready, ms}. */
+async function waitHelpers(page, want) {
+  const t0 = Date.now();
+  for (;;) {
+    const got = await page.evaluate(() => window.__skyloc.helpers);
+    if ((got && got.ready >= want) || Date.now() - t0 > 60000) return got || { ready: 0, ms: null };
+    await new Promise((r) => setTimeout(r, 100));
+  }
+}
+
 /** What must agree between the page and the CLI: status, position, inliers, views. */
 function fixOf(report) {
   if (!report) return null;
   return { status: report.status, lat: report.lat, lon: report.lon, inliers: report.inliers, views: report.views?.length };
 }
 
-async function photoRuns(h, page, name, n) {
+/** One drop of photo `p` on `page`, timed. */
+async function photoRun(h, page, p) {
+  const id = await h.nextJobId(page);
+  await page.setInputFiles('#file', p.path);
+  const fx = await h.waitFix(page, id);
+  return { status: fx.status, wall_ms: fx.wall_ms, page_ms: fx.page_ms, timings: fx.report?.timings_ms || {}, fix: fixOf(fx.report) };
+}
+
+/** n timed drops of `name` (after one warm-up) on each of `pages`, alternating between them. */
+async function photoRuns(h, pages, name, n) {
   const p = h.photo(name);
-  const runs = [];
+  const runs = pages.map(() => []);
   for (let i = 0; i <= n; i++) {
-    const id = await h.nextJobId(page);
-    await page.setInputFiles('#file', p.path);
-    const fx = await h.waitFix(page, id);
-    if (i === 0) continue;
-    runs.push({ status: fx.status, wall_ms: fx.wall_ms, page_ms: fx.page_ms, timings: fx.report?.timings_ms || {}, fix: fixOf(fx.report) });
+    for (const [k, page] of pages.entries()) {
+      const r = await photoRun(h, page, p);
+      if (i > 0) runs[k].push(r);
+    }
   }
+  return runs.map(summary);
+}
+
+function summary(runs) {
   return {
     statuses: [...new Set(runs.map((r) => r.status))],
     fix: runs[0]?.fix,
@@ -107,13 +131,18 @@ function print(out) {
   const w = out.cold_start_whole_bundle;
   console.log(`  the same page downloading the bundle whole: ${ms(w.median_ms)}, ${mb(w.bytes_before_ready)} before ready`);
   console.log(`    worker: ${Object.entries(c.worker_timings_ms).map(([k, v]) => `${k} ${ms(v)}`).join(', ')}`);
-  console.log(`  | photo | status | page (drop → fix) | worker | ${STAGES.slice(0, -1).join(' | ')} | native 1 thread | native ${out.machine.cpus} threads | WASM / native (1 thread) | same fix |`);
+  console.log(`  helper workers on the page as served: ${out.helpers.ready}, ready ${ms(out.helpers.ms)} after the engine`);
+  const hdr = `${STAGES.slice(0, -1).join(' | ')} | native 1 thread | native ${out.machine.cpus} threads`;
+  console.log(`  | photo | status | page, 1 worker | page, ${1 + out.helpers.ready} workers | ratio | worker | ${hdr} | WASM 1 worker / native 1 thread | same fix |`);
   for (const [name, p] of Object.entries(out.photos)) {
     const nat = out.native[name];
-    const ratio = p.stages_ms.total && nat.one.total_ms ? (p.stages_ms.total / nat.one.total_ms).toFixed(2) : '—';
-    const same = sameFix(p.fix, nat.one.fix) && sameFix(nat.one.fix, nat.all.fix) ? 'yes' : `no: ${JSON.stringify([p.fix, nat.one.fix, nat.all.fix])}`;
+    const one = out.photos_one_worker[name];
+    const ratio = one.stages_ms.total && nat.one.total_ms ? (one.stages_ms.total / nat.one.total_ms).toFixed(2) : '—';
+    const speedup = p.page_ms && one.page_ms ? (one.page_ms / p.page_ms).toFixed(2) : '—';
+    const fixes = [p.fix, one.fix, nat.one.fix, nat.all.fix];
+    const same = fixes.every((f) => sameFix(f, p.fix)) ? 'yes' : `no: ${JSON.stringify(fixes)}`;
     console.log(
-      `  | ${name} | ${p.statuses.join('/')} | ${ms(p.page_ms)} | ${ms(p.wall_ms)} | ${STAGES.slice(0, -1).map((s) => ms(p.stages_ms[s])).join(' | ')} | ` +
+      `  | ${name} | ${p.statuses.join('/')} | ${ms(one.page_ms)} | ${ms(p.page_ms)} | ${speedup} | ${ms(p.wall_ms)} | ${STAGES.slice(0, -1).map((s) => ms(p.stages_ms[s])).join(' | ')} | ` +
         `${ms(nat.one.total_ms)} | ${ms(nat.all.total_ms)} | ${ratio} | ${same} |`,
     );
   }
@@ -156,16 +185,22 @@ export async function benchPage(h, n) {
   const cold = await benchColdStart(h);
   out.cold_start = cold.lazy;
   out.cold_start_whole_bundle = cold.whole;
+  const alone = await h.openPage(h.browser, h.origin);
+  await alone.page.goto(`${h.origin}/?helpers=0`);
+  await h.waitReady(alone.page);
   const { context, page } = await h.openPage(h.browser, h.origin);
   await page.goto(`${h.origin}/`);
   await h.waitReady(page);
+  out.helpers = await waitHelpers(page, out.machine.cpus - 1);
   out.photos = {};
+  out.photos_one_worker = {};
   for (const name of PHOTOS) {
-    out.photos[name] = await photoRuns(h, page, name, n);
-    process.stdout.write(`  ${name}: ${out.photos[name].statuses.join('/')}, ${ms(out.photos[name].wall_ms)} in the worker\n`);
+    [out.photos[name], out.photos_one_worker[name]] = await photoRuns(h, [page, alone.page], name, n);
+    process.stdout.write(`  ${name}: ${out.photos[name].statuses.join('/')}, ${ms(out.photos[name].wall_ms)} in the worker with its helpers, ${ms(out.photos_one_worker[name].wall_ms)} alone\n`);
   }
   out.max_main_thread_stall_ms = await page.evaluate(() => window.__skyloc.maxStallMs);
   await context.close();
+  await alone.context.close();
   out.inference = await h.benchOrt(h.browser, h.origin, Math.max(n, 5));
   const bin = nativeBin(h.repo);
   out.native = {};

@@ -18,7 +18,8 @@
 //            --flight (also run the flight test with the real engine: 12 photos + a folder; the
 //            mock runs it always, with a 200-job memory check), --flight-only (only that test),
 //            --hostile DIR (the hostile table's photo and bundle cases, exported to DIR by
-//            `SKYLOC_HOSTILE_EXPORT=DIR cargo test --test hostile`), --hostile-only
+//            `SKYLOC_HOSTILE_EXPORT=DIR cargo test --test hostile`), --hostile-only,
+//            --helpers-only (only the helper workers' checks, tests/e2e/helpers.mjs)
 // Environment:
 //   SKYLOC_DATA                 real data (default <repo>/../shared/data, else /work/shared/data)
 //   SKYLOC_E2E_REQUIRE_FIX=0    do not require a localized fix within 10 m (still reported)
@@ -31,6 +32,7 @@ import zlib from 'node:zlib';
 import { fileURLToPath } from 'node:url';
 import { chromium } from 'playwright-core';
 import { startServer } from '../../scripts/web-serve.mjs';
+import { helperChecks } from './helpers.mjs';
 import { hostileChecks } from './hostile.mjs';
 import { regionChecks } from './regions.mjs';
 import { benchBuild } from './bench-build.mjs';
@@ -67,6 +69,7 @@ function parseArgs(argv) {
     else if (k === '--flight') a.flight = true;
     else if (k === '--flight-only') a.flightOnly = true;
     else if (k === '--regions-only') a.regionsOnly = true;
+    else if (k === '--helpers-only') a.helpersOnly = true;
     else if (k === '--soak') a.soak = Number(argv[++i] || 200);
     else if (k === '--photo') a.photo = argv[++i];
     else if (k === '--lens-photo') a.lensPhoto = argv[++i];
@@ -247,6 +250,7 @@ async function waitFix(page, id) {
       report: job && job.report ? job.report : null,
       wall_ms: job ? job.wall_ms : null,
       page_ms: job ? job.page_ms : null,
+      helpers: job ? job.helpers : null,
       worker: document.body.dataset.worker,
       respawns: window.__skyloc.respawns,
     };
@@ -1189,13 +1193,14 @@ async function main() {
     }
     else {
       await unitChecks();
-      const only = args.flightOnly || args.regionsOnly || args.hostileOnly;
+      const only = args.flightOnly || args.regionsOnly || args.hostileOnly || args.helpersOnly;
       const helpers = {
         browser, origin, openPage, waitReady, waitFix, nextJobId, dropFiles, photo, check, note, haversineM,
         gt: groundTruth(), brighton: BRIGHTON, maxFixErrorM: MAX_FIX_ERROR_M, timeoutMs: TIMEOUT_MS,
         cliBundle: args.cliBundle, cliFix: args.cliFix, hostileDir: args.hostile,
       };
       if (!only) await e2e(browser, origin);
+      if (!args.mock && (!only || args.helpersOnly)) await helperChecks(helpers);
       if (!args.hostileOnly && (args.mock || args.flight || args.flightOnly)) await flightE2E(browser, origin);
       if (!args.mock && (!only || args.regionsOnly)) await regionChecks(helpers);
       if (!args.mock && args.hostile && (!only || args.hostileOnly)) await hostileChecks(helpers);

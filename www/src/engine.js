@@ -13,6 +13,8 @@ const params = new URLSearchParams(location.search);
 /** `?mock=1`: the page asks the worker for the mock engine (a SKYLOC_WEB_MOCK=1 build only). */
 export const MOCK = params.get('mock') === '1';
 const BASE = new URL('.', location.href).href;
+/** `?helpers=N`: that many helper workers (0: the locate worker alone); default one per further core. */
+const HELPERS = params.has('helpers') ? Number(params.get('helpers')) : undefined;
 
 /** Shows the engine's state (`document.body.dataset.worker`: loading / ready / error) and a line of text. */
 export function setEngine(state, text) {
@@ -41,6 +43,7 @@ function showLoad() {
 export function spawnWorker(reason) {
   if (app.worker) app.worker.terminate();
   app.workerReady = false;
+  app.helpers = null;
   app.spawnT0 = performance.now();
   const w = new Worker(new URL('./worker.js', import.meta.url), { type: 'module', name: 'skyloc' });
   app.worker = w;
@@ -58,7 +61,7 @@ export function spawnWorker(reason) {
   };
   w.onmessageerror = () => onWorkerDied(w, 'a message could not be read');
   const regions = MOCK ? {} : workerRegions();
-  w.postMessage({ type: 'init', base: BASE, mock: MOCK, cached, mockScale: Number(params.get('mockscale') || 1), ...regions });
+  w.postMessage({ type: 'init', base: BASE, mock: MOCK, cached, mockScale: Number(params.get('mockscale') || 1), helpers: HELPERS, ...regions });
 }
 
 function onWorkerDied(w, why) {
@@ -85,6 +88,9 @@ function onWorkerMessage(w, m) {
       break;
     case 'images':
       drawTileImages(m.images);
+      break;
+    case 'helpers':
+      app.helpers = { ready: m.ready, ms: m.ms };
       break;
     case 'ready': {
       app.workerReady = true;
@@ -127,7 +133,7 @@ function onWorkerMessage(w, m) {
         job.tiles = app.tiles;
         job.footprintM = footprintOf(m.report);
         app.wasmBytes = m.wasm_bytes;
-        finishJob(job, { report: m.report, wall_ms: m.wall_ms });
+        finishJob(job, { report: m.report, wall_ms: m.wall_ms, helpers: m.helpers });
       }
       pump();
       break;

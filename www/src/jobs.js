@@ -152,8 +152,9 @@ async function preview(job) {
 }
 
 /** Ends a job with a report, an error or a cancel, and shows it. */
-export function finishJob(job, { report, error, wall_ms, cancelled }) {
+export function finishJob(job, { report, error, wall_ms, cancelled, helpers }) {
   job.end = performance.now();
+  job.helpers = helpers ?? null;
   job.wall_ms = wall_ms ?? (job.t0 ? job.end - job.t0 : null);
   job.page_ms = job.end - job.created;
   if (cancelled) {

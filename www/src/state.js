@@ -21,6 +21,8 @@ export const app = {
   wasmBytes: null,
   /** The last region build: {id, tiles, bytes, seconds}. */
   lastBuild: null,
+  /** Helper workers of the engine: {ready, ms} (ms after the engine was ready), or null. */
+  helpers: null,
   /** The last region opened by the worker: {id, open_ms, wasm_bytes}. */
   lastRegionOpen: null,
 };

@@ -1,10 +1,15 @@
 // The pipeline's Web Worker. It owns the WASM module, the model and the region bundle, and runs
-// `Localizer.locate` synchronously; the page stays responsive because all of that is here.
+// `Localizer.locateWith`, sharing each photo's network passes and tile reranks with helper workers
+// (./helper-pool.js: one per further core, started once this worker is ready; until one is ready,
+// or with none, the photo is computed here alone, to the same fix). Messages are handled one at a
+// time, in order; the page stays responsive because all of that is here.
 //
 // Messages in:
 //   {type:'init', base, mock, cached?: {wasm?: ArrayBuffer|WebAssembly.Module, model, bundle},
-//    regions?: [{id, file: Blob}], active?: [id]}   regions: stored or opened ones to reopen;
-//                                                  active: ids to search ('default' = the built-in)
+//    regions?: [{id, file: Blob}], active?: [id], helpers?: n}   regions: stored or opened ones to
+//                                                  reopen; active: ids to search ('default' = the
+//                                                  built-in); helpers: how many helper workers
+//                                                  (default: the further cores, at most MAX_HELPERS)
 //   {type:'locate', job, bytes: ArrayBuffer, name, heightVeto}
 //   {type:'add-region', id, file: Blob, activate}  open a bundle file (lazily read) as `id`
 //   {type:'remove-region', id}
@@ -17,13 +22,18 @@
 //   {type:'images', images: [{id, mime, bytes}], done, total}   map images, in batches after ready
 //   {type:'init-error', message}
 //   {type:'progress', job, ev}                          a pipeline stage reports
-//   {type:'result', job, report, wall_ms, wasm_bytes}   wasm_bytes: the instance's memory
+//   {type:'result', job, report, wall_ms, wasm_bytes, helpers}   wasm_bytes: the instance's
+//                                                        memory; helpers: {ready (at the start),
+//                                                        batches (they answered for this photo)}
 //   {type:'error', job, message, fatal}                 fatal: the WASM instance is unusable
 //   {type:'ready', …, opened: [{id, info}|{id, error}], active}   regions reopened at init
+//   {type:'helpers', ready, ms}                          a helper became ready, ms after 'ready'
 //   {type:'region-added', id, info, open_ms, wasm_bytes} / {type:'region-error', id, message}
 //     open_ms: the bundle's opening (its index read and checked); wasm_bytes as for 'result'
 //   {type:'active', active, tiles, regions} / {type:'active-error', message}   after a change;
 //                                                        tile ids change with the active set
+
+import { HelperPool } from './helper-pool.js';
 
 /** The assets the worker loads, relative to the page's base URL. */
 const ASSETS = {
@@ -32,8 +42,13 @@ const ASSETS = {
   bundle: 'bundle/default.skyb',
 };
 
+/** Helper workers at most: beyond a few, the per-photo batches are too short to share. */
+const MAX_HELPERS = 7;
+
 let localizer = null;
 let broken = false;
+/** The helper workers (./helper-pool.js), or null (the mock engine, one core, `helpers: 0`). */
+let pool = null;
 /** The WebAssembly instance's memory: its size is reported with each result (it only grows). */
 let wasmMemory = null;
 
@@ -114,7 +129,7 @@ async function rangeableLength(url) {
   }
 }
 
-async function init({ base, mock, cached, mockScale, regions, active }) {
+async function init({ base, mock, cached, mockScale, regions, active, helpers }) {
   self.__skylocMockScale = mockScale || 1;
   const t0 = performance.now();
   const timings = {};
@@ -195,6 +210,15 @@ async function init({ base, mock, cached, mockScale, regions, active }) {
   timings.worker_total = performance.now() - t0;
   post({ type: 'ready', engine: eng.engine, tiles, regions: plain(localizer.regions()), images: [], timings, sizes, opened, active: activeIds() });
   streamImages(tiles);
+  if (!mock) startHelpers(helpers, wasmSource, bytes.model, base);
+}
+
+/** Starts the helper workers once this one is ready, so they do not slow its start. */
+function startHelpers(requested, module, model, base) {
+  const cores = Number(self.navigator && navigator.hardwareConcurrency) || 1;
+  const count = Number.isInteger(requested) ? Math.max(0, Math.min(requested, MAX_HELPERS)) : Math.min(cores - 1, MAX_HELPERS);
+  if (count < 1 || typeof localizer.locateWith !== 'function') return;
+  pool = new HelperPool({ count, module, model, base, onReady: (ready, ms) => post({ type: 'helpers', ready, ms }) });
 }
 
 /** Opens each of `regions` ({id, file}); one that fails is reported, the others still open. */
@@ -300,7 +324,7 @@ function errMessage(e) {
 /** An error the Rust side raised on purpose carries one of these kinds; anything else is a trap. */
 const KINDS = /^(bad_input|unsupported|limits|internal|too_few_matches)\b/;
 
-function locate({ job, bytes, heightVeto }) {
+async function locate({ job, bytes, heightVeto }) {
   if (!localizer || broken) {
     post({ type: 'error', job, message: 'internal: the engine is not ready', fatal: true });
     return;
@@ -320,8 +344,13 @@ function locate({ job, bytes, heightVeto }) {
     }
   };
   try {
-    const report = localizer.locate(new Uint8Array(bytes), progress, heightVeto !== false);
-    post({ type: 'result', job, report: plain(report), wall_ms: performance.now() - t0, wasm_bytes: wasmMemory ? wasmMemory.buffer.byteLength : null });
+    const photo = new Uint8Array(bytes);
+    const veto = heightVeto !== false;
+    const ready = pool ? pool.ready() : 0;
+    const answered = pool ? pool.answered : 0;
+    const report = ready ? await localizer.locateWith(photo, progress, veto, pool) : localizer.locate(photo, progress, veto);
+    const helpers = { ready, batches: pool ? pool.answered - answered : 0 };
+    post({ type: 'result', job, report: plain(report), wall_ms: performance.now() - t0, wasm_bytes: wasmMemory ? wasmMemory.buffer.byteLength : null, helpers });
   } catch (e) {
     const message = errMessage(e);
     const deliberate = e instanceof Error && !(e instanceof WebAssembly.RuntimeError) && KINDS.test(message);
@@ -346,8 +375,14 @@ function plain(v) {
   return v;
 }
 
-self.onmessage = async (e) => {
-  const msg = e.data;
+/** Messages are handled one after another: a locate awaiting its helpers finishes first. */
+let queue = Promise.resolve();
+
+self.onmessage = (e) => {
+  queue = queue.then(() => handle(e.data));
+};
+
+async function handle(msg) {
   if (msg.type === 'init') {
     try {
       await init(msg);
@@ -355,7 +390,7 @@ self.onmessage = async (e) => {
       post({ type: 'init-error', message: errMessage(err) });
     }
   } else if (msg.type === 'locate') {
-    locate(msg);
+    await locate(msg);
   } else if (msg.type === 'add-region') {
     addRegion(msg);
   } else if (msg.type === 'remove-region') {
@@ -363,4 +398,4 @@ self.onmessage = async (e) => {
   } else if (msg.type === 'set-active') {
     setActive(msg);
   }
-};
+}

@@ -8,6 +8,7 @@ use crate::features::extractor::Extractor;
 use crate::features::matching::DescriptorSet;
 use crate::geo::georef::TileGeoref;
 use crate::imagery::photo::{decode_photo, Limits, Photo};
+use crate::parallel::{block_on, Offload};
 use crate::pipeline::rerank::LocalFeatures;
 use crate::region::bundle::{Bundle, TileFeatures};
 
@@ -134,11 +135,28 @@ impl Localizer {
         opts: &LocateOptions,
         observer: &mut dyn Observer,
     ) -> Result<LocateReport> {
+        block_on(self.locate_offloaded(bytes, limits, opts, observer, None))
+    }
+
+    /// [`Localizer::locate`], its network passes and tile reranks shared
+    /// with the helpers of `offload` ([`crate::parallel::Offload`]): the
+    /// same report, sooner.
+    ///
+    /// # Errors
+    /// As [`Localizer::locate`]; a batch the helpers fail is computed here.
+    pub async fn locate_offloaded(
+        &self,
+        bytes: &[u8],
+        limits: &Limits,
+        opts: &LocateOptions,
+        observer: &mut dyn Observer,
+        offload: Option<&dyn Offload>,
+    ) -> Result<LocateReport> {
         let mut clock = Clock::start(observer);
         clock.report(Stage::Decode, 0, 1)?;
         let photo = decode_photo(bytes, limits)?;
         let decode = clock.lap();
-        let mut report = self.locate_photo_with(&photo, opts, &mut clock)?;
+        let mut report = self.locate_photo_with(&photo, opts, &mut clock, offload).await?;
         report.timings_ms.decode = decode;
         report.timings_ms.total = clock.obs.now_ms() - clock.start;
         Ok(report)
@@ -156,7 +174,7 @@ impl Localizer {
         observer: &mut dyn Observer,
     ) -> Result<LocateReport> {
         let mut clock = Clock::start(observer);
-        let mut report = self.locate_photo_with(photo, opts, &mut clock)?;
+        let mut report = block_on(self.locate_photo_with(photo, opts, &mut clock, None))?;
         report.timings_ms.total = clock.obs.now_ms() - clock.start;
         Ok(report)
     }
@@ -166,11 +184,12 @@ impl Localizer {
     /// yaw's view before both; with
     /// [`super::ViewOptions::footprint_level_first`], the scale level that
     /// fits the photo's footprint before every level.
-    fn locate_photo_with(
+    async fn locate_photo_with(
         &self,
         photo: &Photo,
         opts: &LocateOptions,
-        clock: &mut Clock,
+        clock: &mut Clock<'_>,
+        offload: Option<&dyn Offload>,
     ) -> Result<LocateReport> {
         let all = rotations(photo, opts.view.rotations);
         let (camera, intrinsics, lens, notes) = camera_of(photo, &opts.view)?;
@@ -181,7 +200,7 @@ impl Localizer {
         let mut report = None;
         for (levels, n) in self.tries(photo, opts, all.len(), photo_gsd_m) {
             let run = ViewsRun::new(self, photo, opts, &geometry, &all[..n], &levels);
-            let mut r = run.locate(clock, &mut views)?;
+            let mut r = run.locate(clock, &mut views, offload).await?;
             let t = &mut r.timings_ms;
             spent.features += t.features;
             spent.global += t.global;

@@ -7,6 +7,8 @@
 //! * [`Localizer`] (`localizer.rs`): the network and a bundle; the order in
 //!   which view sets are tried for one photo.
 //! * `run.rs`: one pass over one view set, a method per stage.
+//! * `offload.rs`: the network passes and tile reranks a helper computes
+//!   ([`OffloadHelper`]), and their byte encodings.
 //! * [`LocateOptions`] (`options.rs`): view, prior and trust settings.
 //! * [`LocateReport`] (`report.rs`): what a run found, as the CLI's and the
 //!   worker's JSON.
@@ -21,6 +23,7 @@
 mod levels;
 mod localizer;
 mod observer;
+mod offload;
 mod options;
 mod photo;
 mod places;
@@ -34,6 +37,7 @@ mod tests;
 pub use levels::SCALE_LEVEL_TOLERANCE;
 pub use localizer::Localizer;
 pub use observer::{Observer, Progress, Silent, Stage};
+pub use offload::{LoopbackOffload, OffloadHelper};
 pub use options::{
     LocateOptions, PriorOptions, RerankPrior, RotationSearch, TrustOptions, ViewOptions,
     DEFAULT_QUERY_KEYPOINTS, DEFAULT_ROTATION_STEPS, DEFAULT_SEED,

@@ -5,22 +5,25 @@
 use std::collections::HashMap;
 
 use crate::error::{Error, Result, ResultExt};
-use crate::features::extractor::ImageFeatures;
+use crate::features::extractor::{covering_features, view_features, ImageFeatures};
 use crate::features::keypoints::TEST_STRIDE;
 use crate::features::views::{ShrunkPhoto, View};
 use crate::geo::projection::LatLon;
 use crate::geometry::pnp::nadir::NadirPrior;
 use crate::imagery::lens::Lens;
 use crate::imagery::photo::Photo;
+use crate::parallel::{is_offloaded, JobKind, Offload};
 use crate::pipeline::position::{
     estimate_position, EstimateStatus, PoseModel, PositionEstimate, PositionParams,
 };
-use crate::pipeline::rerank::{
-    score_candidate_with_prior, LocalFeatures, RankedCandidate, RerankScore, TransformPrior,
-};
+use crate::pipeline::rerank::{LocalFeatures, RankedCandidate, TransformPrior};
 use crate::pipeline::retrieval::{top_k, Retrieved};
 
 use super::observer::{Clock, Stage};
+use super::offload::{
+    best_view, network_context, network_job, read_network_result, read_score_result, score_context,
+    score_job, BestView, QueryView,
+};
 use super::options::{LocateOptions, RerankPrior, RotationSearch};
 use super::photo::{is_nadir, relative_altitude_m, yaw_deg, PhotoGeometry};
 use super::places::{horizontal_distance_m, DUPLICATE_RADIUS_CELLS};
@@ -39,7 +42,7 @@ use super::Localizer;
 pub(super) type ViewSet = Vec<(View, ImageFeatures)>;
 
 /// A view set's views as the rerank reads them: `(rotation in degrees, features)`.
-type QuerySet<'v> = Vec<(f64, LocalFeatures<'v>)>;
+type QuerySet<'v> = Vec<QueryView<'v>>;
 
 /// The view that ranked a tile: `(view set, view, global rank)`.
 type RankingView = (usize, usize, usize);
@@ -135,16 +138,19 @@ impl<'a> ViewsRun<'a> {
     }
 
     /// Runs every stage; `views` caches, per view set, the views already
-    /// computed for a prefix of the rotations (kept between runs).
+    /// computed for a prefix of the rotations (kept between runs). The
+    /// network passes and the tiles' reranks are shared with `offload`'s
+    /// helpers when it has any ready.
     ///
     /// # Errors
     /// A cancel from the observer, internal failures.
-    pub(super) fn locate(
+    pub(super) async fn locate(
         &self,
-        clock: &mut Clock,
+        clock: &mut Clock<'_>,
         views: &mut Vec<ViewSet>,
+        offload: Option<&dyn Offload>,
     ) -> Result<LocateReport> {
-        let sets = self.describe(clock, views)?;
+        let sets = self.describe(clock, views, offload).await?;
         let views = &views[..];
         let t_features = clock.lap();
 
@@ -153,7 +159,7 @@ impl<'a> ViewsRun<'a> {
         let t_global = clock.lap();
 
         let queries = self.queries(views)?;
-        let reranked = self.rerank(clock, &queries, &hits)?;
+        let reranked = self.rerank(clock, &queries, &hits, offload).await?;
         let t_rerank = clock.lap();
 
         clock.report(Stage::Pnp, 0, 1)?;
@@ -175,7 +181,12 @@ impl<'a> ViewsRun<'a> {
 
     /// Stage 1: the network's features of every view the active levels
     /// need (computing only those `views` lacks). Returns the view sets used.
-    fn describe(&self, clock: &mut Clock, views: &mut Vec<ViewSet>) -> Result<Vec<usize>> {
+    async fn describe(
+        &self,
+        clock: &mut Clock<'_>,
+        views: &mut Vec<ViewSet>,
+        offload: Option<&dyn Offload>,
+    ) -> Result<Vec<usize>> {
         let mut sets: Vec<usize> = self.active.iter().map(|&l| self.set_of(l)).collect();
         sets.dedup();
         views.resize_with(self.set_scales.len(), Vec::new);
@@ -186,7 +197,7 @@ impl<'a> ViewsRun<'a> {
             }
             set.truncate(self.rotations.len());
             if set.len() < self.rotations.len() {
-                self.describe_set(clock, si, scale, set, total)?;
+                self.describe_set(clock, (si, scale), set, total, offload).await?;
             }
         }
         Ok(sets)
@@ -194,31 +205,104 @@ impl<'a> ViewsRun<'a> {
 
     /// The views of set `si` (network pixels per photo pixel `scale`) that
     /// `set` lacks, appended to it; progress counts `total` views.
-    fn describe_set(
+    async fn describe_set(
         &self,
-        clock: &mut Clock,
-        si: usize,
-        scale: f64,
+        clock: &mut Clock<'_>,
+        (si, scale): (usize, f64),
         set: &mut ViewSet,
         total: usize,
+        offload: Option<&dyn Offload>,
     ) -> Result<()> {
         let input = self.loc.extractor.input_size();
         let (w, h) = self.photo.image.dimensions();
         let shrunk = ShrunkPhoto::new(&self.photo.image, scale);
-        let keypoints = self.opts.view.query_keypoints;
         for (i, &rot) in self.rotations.iter().enumerate().skip(set.len()) {
             clock.report(Stage::Features, si * self.rotations.len() + i, total)?;
             let view = View::new((w, h), input, scale, rot)?.with_lens(self.geometry.lens)?;
-            // Without a scale prior the photo's short side fills the input and
-            // its central square is seen, as in the paper (spec §6.2).
-            let f = if self.opts.view.cover_photo && self.geometry.photo_gsd_m.is_some() {
-                self.loc.extractor.describe_covering(&shrunk, &view, keypoints)?
-            } else {
-                self.loc.extractor.describe_view(&shrunk, &view, keypoints)?
-            };
+            let f = self.describe_view(&shrunk, &view, offload).await?;
             set.push((view, f));
         }
         Ok(())
+    }
+
+    /// The features of `view` of the photo: one network pass per crop of its
+    /// covering with a scale prior, else of the view alone (without a scale
+    /// prior the photo's short side fills the input and its central square
+    /// is seen, as in the paper, spec §6.2).
+    async fn describe_view(
+        &self,
+        shrunk: &ShrunkPhoto,
+        view: &View,
+        offload: Option<&dyn Offload>,
+    ) -> Result<ImageFeatures> {
+        let keypoints = self.opts.view.query_keypoints;
+        let crops = if self.opts.view.cover_photo && self.geometry.photo_gsd_m.is_some() {
+            view.covering()
+        } else {
+            vec![*view]
+        };
+        let inputs = crops
+            .iter()
+            .map(|c| self.loc.extractor.view_input(shrunk, c))
+            .collect::<Result<Vec<_>>>()?;
+        let passes = self.network_passes(&inputs, offload).await?;
+        match crops.as_slice() {
+            [only] => passes
+                .into_iter()
+                .next()
+                .map(|p| view_features(only, p, keypoints))
+                .ok_or_else(|| Error::internal("features", "no network pass")),
+            _ => {
+                let per_crop =
+                    crops.iter().zip(passes).map(|(c, p)| view_features(c, p, 0)).collect();
+                covering_features(&crops, per_crop, keypoints)
+            }
+        }
+    }
+
+    /// The network pass of each of `inputs`, in order: `threads` at a time,
+    /// and shared with `offload`'s helpers.
+    async fn network_passes(
+        &self,
+        inputs: &[Vec<f32>],
+        offload: Option<&dyn Offload>,
+    ) -> Result<Vec<ImageFeatures>> {
+        let extractor = &self.loc.extractor;
+        let one = |input: &Vec<f32>| extractor.pass(input).context("query features");
+        let helpers = offload.map_or(0, |o| o.helpers());
+        let remote: Vec<bool> = (0..inputs.len()).map(|i| is_offloaded(i, helpers)).collect();
+        let pending = match offload {
+            Some(o) if remote.contains(&true) => {
+                let jobs = inputs.iter().zip(&remote).filter(|(_, r)| **r);
+                let jobs = jobs.map(|(x, _)| network_job(x)).collect();
+                Some(o.submit(JobKind::NetworkPass, network_context(extractor), jobs))
+            }
+            _ => None,
+        };
+        let mine: Vec<&Vec<f32>> =
+            inputs.iter().zip(&remote).filter(|(_, r)| !**r).map(|(x, _)| x).collect();
+        let mut local =
+            crate::parallel::map_in_order(&mine, self.opts.threads, &|x| one(x)).into_iter();
+        let mut theirs = match pending {
+            Some(p) => {
+                match p.await.and_then(|r| r.iter().map(|b| read_network_result(b)).collect()) {
+                    Ok(v) => Some(Vec::into_iter(v)),
+                    Err(_) => None,
+                }
+            }
+            None => None,
+        };
+        let mut out = Vec::with_capacity(inputs.len());
+        for (input, r) in inputs.iter().zip(&remote) {
+            let f = match (r, theirs.as_mut()) {
+                (false, _) => local.next(),
+                (true, Some(t)) => t.next().map(Ok),
+                // The helpers failed the batch: computed here.
+                (true, None) => Some(one(input)),
+            };
+            out.push(f.ok_or_else(|| Error::internal("features", "a network pass is missing"))??);
+        }
+        Ok(out)
     }
 
     /// Stage 2: the global top-K over the active levels, each level's tiles
@@ -287,80 +371,142 @@ impl<'a> ViewsRun<'a> {
     /// One tile against one view, `unsupported` below the tile inlier bar.
     fn score(
         &self,
-        q: &LocalFeatures,
+        q: &QueryView,
         tile: &LocalFeatures,
         (tile_id, rank): (usize, usize),
-        prior: Option<&TransformPrior>,
+        prior: Option<TransformPrior>,
     ) -> Result<RankedCandidate> {
-        let rerank = &self.opts.rerank;
-        let c = score_candidate_with_prior(q, tile, tile_id, rank, rerank, prior)
-            .with_context(|| format!("tile {}", self.loc.tile_name(tile_id)))?;
-        Ok(if c.inliers.len() < self.opts.trust.min_candidate_inliers {
-            unsupported(c, rerank.score)
-        } else {
-            c
-        })
+        let (rerank, min) = (&self.opts.rerank, self.opts.trust.min_candidate_inliers);
+        best_view(std::slice::from_ref(q), tile, (tile_id, rank), &[(0, prior)], rerank, min)
+            .with_context(|| format!("tile {}", self.loc.tile_name(tile_id)))?
+            .map(|(c, ..)| c)
+            .ok_or_else(|| Error::internal("rerank", "no candidate"))
     }
 
     /// Stage 3: every retrieved tile scored against its level's views (or
-    /// only the view that retrieved it), best first.
-    fn rerank(
+    /// only the view that retrieved it), best first; `threads` at a time,
+    /// and shared with `offload`'s helpers.
+    async fn rerank(
         &self,
-        clock: &mut Clock,
-        queries: &[QuerySet],
+        clock: &mut Clock<'_>,
+        queries: &[QuerySet<'_>],
         hits: &[Retrieved],
+        offload: Option<&dyn Offload>,
     ) -> Result<Reranked> {
-        let mut ranked: Vec<(RankedCandidate, f64)> = Vec::with_capacity(hits.len());
-        let mut ranking_view: HashMap<usize, RankingView> = HashMap::new();
-        let indexed: Vec<(usize, &Retrieved)> = hits.iter().enumerate().collect();
-        // Tiles are scored independently; `threads` at a time, in rank order.
-        let one = |&(rank, hit): &(usize, &Retrieved)| -> Result<Option<(RankedCandidate, f64, RankingView)>> {
-            let si = self.set_of(self.loc.level_of(hit.tile)?);
-            let set = queries.get(si).ok_or_else(|| Error::internal("rerank", "no view set"))?;
-            Ok(self.rerank_tile(set, si, hit, rank)?.map(|(b, rot, r)| (b, rot, (si, r, rank))))
+        let helpers = offload.map_or(0, |o| o.helpers());
+        let remote: Vec<bool> = (0..hits.len()).map(|i| is_offloaded(i, helpers)).collect();
+        let pending = match offload {
+            Some(o) if remote.contains(&true) => {
+                Some(self.submit_scores(o, queries, hits, &remote)?)
+            }
+            _ => None,
         };
-        for group in indexed.chunks(self.opts.threads.max(1)) {
-            clock.report(Stage::Rerank, group[0].0, hits.len())?;
-            for ((_, hit), scored) in
+        let mut scored: Vec<Option<Option<BestView>>> = vec![None; hits.len()];
+        let mine: Vec<usize> = (0..hits.len()).filter(|&i| !remote[i]).collect();
+        let one = |&rank: &usize| self.rerank_tile(queries, &hits[rank], rank);
+        for group in mine.chunks(self.opts.threads.max(1)) {
+            clock.report(Stage::Rerank, group[0], hits.len())?;
+            for (&rank, b) in
                 group.iter().zip(crate::parallel::map_in_order(group, self.opts.threads, &one))
             {
-                if let Some((b, rotation_deg, view)) = scored? {
-                    ranking_view.insert(hit.tile, view);
-                    ranked.push((b, rotation_deg));
-                }
+                scored[rank] = Some(b?);
+            }
+        }
+        if let Some(p) = pending {
+            let theirs = p.await.and_then(|r| r.iter().map(|b| read_score_result(b)).collect());
+            let theirs: Vec<Option<BestView>> = match theirs {
+                Ok(v) => v,
+                // The helpers failed the batch: computed here.
+                Err(_) => (0..hits.len())
+                    .filter(|&i| remote[i])
+                    .map(|rank| self.rerank_tile(queries, &hits[rank], rank))
+                    .collect::<Result<_>>()?,
+            };
+            let slots = scored.iter_mut().zip(&remote).filter(|(_, r)| **r);
+            for ((slot, _), b) in slots.zip(theirs) {
+                *slot = Some(b);
             }
         }
         clock.report(Stage::Rerank, hits.len(), hits.len())?;
+        self.gather(hits, scored)
+    }
+
+    /// The scored tiles (`scored[rank]`, of `hits[rank]`) as the rerank's
+    /// answer: those with a candidate, best first.
+    fn gather(
+        &self,
+        hits: &[Retrieved],
+        scored: Vec<Option<Option<BestView>>>,
+    ) -> Result<Reranked> {
+        let mut ranked: Vec<(RankedCandidate, f64)> = Vec::with_capacity(hits.len());
+        let mut ranking_view: HashMap<usize, RankingView> = HashMap::new();
+        for (rank, (hit, b)) in hits.iter().zip(scored).enumerate() {
+            let b = b.ok_or_else(|| Error::internal("rerank", "a tile was not scored"))?;
+            if let Some((c, rotation_deg, r)) = b {
+                let si = self.set_of(self.loc.level_of(hit.tile)?);
+                ranking_view.insert(hit.tile, (si, r, rank));
+                ranked.push((c, rotation_deg));
+            }
+        }
         ranked.sort_by(|a, b| self.opts.rerank.score.best_first(a.0.score, b.0.score));
         Ok(Reranked { ranked, ranking_view })
     }
 
-    /// The best of the views of `set` (view set `si`) against the tile of
-    /// `hit` (global rank `rank`): `(candidate, view rotation, view)`.
-    fn rerank_tile(
+    /// Sends the tiles of `hits` marked in `remote` to `offload`'s helpers.
+    fn submit_scores<'o>(
         &self,
-        set: &QuerySet,
+        offload: &'o dyn Offload,
+        queries: &[QuerySet<'_>],
+        hits: &[Retrieved],
+        remote: &[bool],
+    ) -> Result<crate::parallel::OffloadFuture<'o>> {
+        let (rerank, min) = (&self.opts.rerank, self.opts.trust.min_candidate_inliers);
+        let context = score_context(rerank, min, queries)?;
+        let mut jobs = Vec::new();
+        for (rank, hit) in hits.iter().enumerate().filter(|(i, _)| remote[*i]) {
+            let si = self.set_of(self.loc.level_of(hit.tile)?);
+            let held = self.loc.tile_features(hit.tile)?;
+            let tile = self.loc.rerank_view(&held, hit.tile)?;
+            let tries = self.tries_for(si, hit, tile.image_size);
+            jobs.push(score_job(si, (hit.tile, rank), &tile, &tries));
+        }
+        Ok(offload.submit(JobKind::TileScore, context, jobs))
+    }
+
+    /// The views of set `si` that rerank the tile of `hit` (of `tile_size`
+    /// pixels), each with its transform prior.
+    fn tries_for(
+        &self,
         si: usize,
         hit: &Retrieved,
-        rank: usize,
-    ) -> Result<Option<(RankedCandidate, f64, usize)>> {
-        let held = self.loc.tile_features(hit.tile)?;
-        let tile_features = self.loc.rerank_view(&held, hit.tile)?;
+        tile_size: (u32, u32),
+    ) -> Vec<(usize, Option<TransformPrior>)> {
         let view_scale = self.set_scales.get(si).copied().unwrap_or(0.0);
-        let mut best: Option<(RankedCandidate, f64, usize)> = None;
-        for (r, (rotation_deg, q)) in set.iter().enumerate() {
-            if !self.opts.view.rerank_all_views && self.flat(si, r) != hit.view {
-                continue;
-            }
-            let prior = self
-                .prior_for(view_scale, *rotation_deg, tile_features.image_size)
-                .filter(|_| self.opts.prior.rerank_prior == RerankPrior::Selection);
-            let c = self.score(q, &tile_features, (hit.tile, rank), prior.as_ref())?;
-            if best.as_ref().is_none_or(|(b, ..)| better(&c, b, self.opts.rerank.score)) {
-                best = Some((c, *rotation_deg, r));
-            }
-        }
-        Ok(best)
+        let selection = self.opts.prior.rerank_prior == RerankPrior::Selection;
+        self.rotations
+            .iter()
+            .enumerate()
+            .filter(|(r, _)| self.opts.view.rerank_all_views || self.flat(si, *r) == hit.view)
+            .map(|(r, rot)| (r, self.prior_for(view_scale, *rot, tile_size).filter(|_| selection)))
+            .collect()
+    }
+
+    /// The best of its level's views against the tile of `hit` (global rank
+    /// `rank`): `(candidate, view rotation, view)`.
+    fn rerank_tile(
+        &self,
+        queries: &[QuerySet<'_>],
+        hit: &Retrieved,
+        rank: usize,
+    ) -> Result<Option<BestView>> {
+        let si = self.set_of(self.loc.level_of(hit.tile)?);
+        let set = queries.get(si).ok_or_else(|| Error::internal("rerank", "no view set"))?;
+        let held = self.loc.tile_features(hit.tile)?;
+        let tile = self.loc.rerank_view(&held, hit.tile)?;
+        let tries = self.tries_for(si, hit, tile.image_size);
+        let (rerank, min) = (&self.opts.rerank, self.opts.trust.min_candidate_inliers);
+        best_view(set, &tile, (hit.tile, rank), &tries, rerank, min)
+            .with_context(|| format!("tile {}", self.loc.tile_name(hit.tile)))
     }
 
     /// A tile's best consensus among the transforms the priors admit, from
@@ -373,14 +519,14 @@ impl<'a> ViewsRun<'a> {
         tile_id: usize,
     ) -> Result<Option<RankedCandidate>> {
         let Some(&(si, r, rank)) = ranking_view.get(&tile_id) else { return Ok(None) };
-        let Some((rotation_deg, q)) = queries.get(si).and_then(|set| set.get(r)) else {
+        let Some(q) = queries.get(si).and_then(|set| set.get(r)) else {
             return Ok(None);
         };
         let held = self.loc.tile_features(tile_id)?;
         let tile_features = self.loc.rerank_view(&held, tile_id)?;
         let view_scale = self.set_scales.get(si).copied().unwrap_or(0.0);
-        match self.prior_for(view_scale, *rotation_deg, tile_features.image_size) {
-            Some(p) => self.score(q, &tile_features, (tile_id, rank), Some(&p)).map(Some),
+        match self.prior_for(view_scale, q.0, tile_features.image_size) {
+            Some(p) => self.score(q, &tile_features, (tile_id, rank), Some(p)).map(Some),
             None => Ok(None),
         }
     }
@@ -664,24 +810,5 @@ fn gps_error_m(lat: Option<f64>, lon: Option<f64>, gps: Option<PhotoGps>) -> Opt
             LatLon { lat_deg: g.lat, lon_deg: g.lon },
         ),
         _ => None,
-    }
-}
-
-/// `c` with its RANSAC result discarded (too little support).
-fn unsupported(mut c: RankedCandidate, score: RerankScore) -> RankedCandidate {
-    c.inliers.clear();
-    c.transform = None;
-    c.score = score.no_support();
-    c
-}
-
-/// Whether candidate `a` is better than `b` under `score` (F_dist: lower,
-/// ties to more inliers; F_num: more inliers).
-fn better(a: &RankedCandidate, b: &RankedCandidate, score: RerankScore) -> bool {
-    match score {
-        RerankScore::FDist => {
-            a.score < b.score || (a.score == b.score && a.inliers.len() > b.inliers.len())
-        }
-        RerankScore::FNum => a.score > b.score,
     }
 }
