@@ -446,11 +446,12 @@ fn the_same_photo_gives_the_same_report() {
 
 /// The page's helpers compute a share of the network passes and tile
 /// reranks from their byte encodings; the report must not change by a bit,
-/// whatever their number. A photo with several views that is localized and
-/// one that tries every view and is not.
+/// whatever their number. A photo with several views that is localized, one
+/// that tries every view and is not, and an edge photo whose pose needs the
+/// neighbour tiles' consensus under the priors.
 #[test]
 fn helpers_give_the_same_report_as_the_caller_alone() {
-    for name in ["DJI_0024", "DJI_0018"] {
+    for name in ["DJI_0024", "DJI_0018", "DJI_0019"] {
         let bytes = data::read(&format!("brighton-beach/images/{name}.JPG"));
         let (limits, opts) = (Limits::default(), LocateOptions::default());
         let alone = brighton().locate(&bytes, &limits, &opts, &mut Silent).unwrap();

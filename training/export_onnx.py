@@ -157,6 +157,7 @@ def main():
     ap.add_argument("--golden-channels", type=int, default=16)
     ap.add_argument("--no-golden", action="store_true")
     ap.add_argument("--fp16-weights", action="store_true", help="store weights as float16 (+Cast); halves the file")
+    ap.add_argument("--no-simplify", action="store_true", help="keep the exporter's shape arithmetic (simplify_onnx.py)")
     ap.add_argument("--no-fold", action="store_true", help="disable constant folding (keeps the compact mask labels; smaller file)")
     ap.add_argument("--data", default=None)
     a = ap.parse_args()
@@ -199,6 +200,9 @@ def main():
                       output_names=names, do_constant_folding=not a.no_fold)
     if a.fp16_weights:
         onnx_weights_to_fp16(a.out)
+    if not a.no_simplify:
+        from simplify_onnx import simplify
+        meta["simplified"] = simplify(a.out, a.out)["nodes"]
     size = os.path.getsize(a.out)
     import onnxruntime as ort
     so = ort.SessionOptions(); so.intra_op_num_threads = 1; so.inter_op_num_threads = 1

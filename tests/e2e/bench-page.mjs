@@ -8,6 +8,8 @@
 //     locate call) and in the page (file chosen → result shown), with the engine's stages; on a
 //     page whose locate worker is alone (`?helpers=0`) and on the page as served (a helper worker
 //     per further core), runs alternating between the two;
+//   - every Brighton photo once on the page as served: the median localized photo against the
+//     slowest one that ends not localized;
 //   - one 224² network pass, tract in this WASM against onnxruntime-web, one thread each;
 //   - the same photos with the native CLI (`skyloc locate`, the engine's total, model loading
 //     excluded as in the page), on one thread and on every core.
@@ -38,7 +40,7 @@ async function coldStarts(h, origin = h.origin) {
     await page.goto(`${origin}/`);
     const r = await h.waitReady(page);
     if (r.worker !== 'ready') throw new Error(`engine failed: ${r.text}`);
-    runs.push({ ms: r.info.cold_start_ms, bytes: bytesFetched(rec), timings: r.info.timings });
+    runs.push({ ms: r.info.cold_start_ms, bytes: bytesFetched(rec), timings: { ...r.info.timings, page_before_spawn: r.info.cold_start_ms - r.info.spawn_to_ready_ms } });
     await context.close();
   }
   const keys = Object.keys(runs[0].timings);
@@ -117,6 +119,24 @@ function nativeRuns(h, bin, name, n, threads) {
   return { fix, total_ms: median(totals) };
 }
 
+/** Every Brighton photo once on `page`: the median localized photo and the slowest not localized. */
+async function everyPhoto(h, page) {
+  const names = fs.readdirSync(path.join(h.brighton, 'images')).filter((f) => /\.jpe?g$/i.test(f)).sort();
+  const runs = [];
+  for (const name of names) runs.push({ name, ...(await photoRun(h, page, h.photo(name))) });
+  const localized = runs.filter((r) => r.status === 'localized').map((r) => r.page_ms);
+  const refused = runs.filter((r) => r.status !== 'localized').sort((a, b) => b.page_ms - a.page_ms);
+  const slowest = refused[0] ? { name: refused[0].name, page_ms: refused[0].page_ms } : null;
+  const medianLocalized = localized.length ? median(localized) : null;
+  return {
+    photos: runs.map((r) => ({ name: r.name, status: r.status, page_ms: Math.round(r.page_ms) })),
+    localized: localized.length,
+    median_localized_ms: medianLocalized,
+    slowest_not_localized: slowest,
+    ratio: slowest && medianLocalized ? slowest.page_ms / medianLocalized : null,
+  };
+}
+
 /** The same status, inliers and views, and a position within a centimetre (1e-7°). */
 function sameFix(a, b) {
   if (!a || !b) return false;
@@ -146,6 +166,9 @@ function print(out) {
         `${ms(nat.one.total_ms)} | ${ms(nat.all.total_ms)} | ${ratio} | ${same} |`,
     );
   }
+  const b = out.brighton;
+  const slow = b.slowest_not_localized;
+  console.log(`  every Brighton photo once: ${b.localized} of ${b.photos.length} localized, median ${ms(b.median_localized_ms)}; slowest not localized: ${slow ? `${slow.name} ${ms(slow.page_ms)}, ${b.ratio.toFixed(2)} × the median` : 'none'}`);
   const o = out.inference;
   const e = o.engines || {};
   console.log(`  one ${o.size}² pass, 1 thread: tract ${ms(e.tract?.median_ms)}, onnxruntime-web ${ms(e.ort?.median_ms)}, tract / ort = ${o.ratio_tract_over_ort ? o.ratio_tract_over_ort.toFixed(2) : '—'}`);
@@ -198,6 +221,7 @@ export async function benchPage(h, n) {
     [out.photos[name], out.photos_one_worker[name]] = await photoRuns(h, [page, alone.page], name, n);
     process.stdout.write(`  ${name}: ${out.photos[name].statuses.join('/')}, ${ms(out.photos[name].wall_ms)} in the worker with its helpers, ${ms(out.photos_one_worker[name].wall_ms)} alone\n`);
   }
+  out.brighton = await everyPhoto(h, page);
   out.max_main_thread_stall_ms = await page.evaluate(() => window.__skyloc.maxStallMs);
   await context.close();
   await alone.context.close();

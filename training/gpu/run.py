@@ -19,7 +19,9 @@ OUT gets at most 8 files of at most 16 MiB each (what comes back from that machi
   val.json       the held-out validation before and after (akagi, srif, other)
   local.pt       the fine-tuned local descriptor (fp32 weights, train_local.py's format)
   global.pt      its NetVLAD head (train_global.py's format)
-  candidate.onnx the model to judge (fp16-stored weights), as export_onnx.py writes it
+  candidate.onnx the model to judge (fp16-stored weights), as export_onnx.py writes it, its
+                 shape arithmetic not folded (onnxscript may be missing there): fold it here
+                 with training/simplify_onnx.py before it ships
 
 The candidate is judged here afterwards by the rule in training/STATUS.md ("GPU run"), written
 before any run: training/eval_pipeline.sh on candidate.onnx, and the held-out pair metrics.
@@ -234,7 +236,7 @@ def main():
         global_from = "the shipped head (training it failed)"
     run([py, os.path.join(TRAINING, "export_onnx.py"), "--ckpt", os.path.join(a.out, "local.pt"),
          "--global-ckpt", os.path.join(a.out, "global.pt"), "--out", os.path.join(a.out, "candidate.onnx"),
-         "--no-golden", "--fp16-weights"], "export")
+         "--no-golden", "--fp16-weights", "--no-simplify"], "export")  # onnxscript may be missing there
     json.dump({**vars(a), **info, "device": str(dev), "gpu": torch.cuda.get_device_name() if dev.type == "cuda" else None,
                "recipe": RECIPE, "difficulty": DIFFICULTY, "global_head": global_from, "total_seconds": time.time() - t0},
               open(os.path.join(a.out, "args.json"), "w"), indent=1)

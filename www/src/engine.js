@@ -39,8 +39,12 @@ function showLoad() {
     .join(', ')}`;
 }
 
-/** Starts a worker (terminating the current one), handing it the bytes and module already downloaded. */
-export function spawnWorker(reason) {
+/**
+ * Starts a worker (terminating the current one), handing it the bytes and module already
+ * downloaded. With nothing downloaded yet it starts fetching them at once, and gets the stored
+ * regions to reopen when `regionsReady` settles.
+ */
+export function spawnWorker(reason, regionsReady = Promise.resolve()) {
   if (app.worker) app.worker.terminate();
   app.workerReady = false;
   app.helpers = null;
@@ -60,8 +64,12 @@ export function spawnWorker(reason) {
     onWorkerDied(w, e.message || 'the worker stopped');
   };
   w.onmessageerror = () => onWorkerDied(w, 'a message could not be read');
-  const regions = MOCK ? {} : workerRegions();
-  w.postMessage({ type: 'init', base: BASE, mock: MOCK, cached, mockScale: Number(params.get('mockscale') || 1), helpers: HELPERS, ...regions });
+  if (!MOCK && !cached.wasm && !cached.model) w.postMessage({ type: 'prefetch', base: BASE });
+  regionsReady.finally(() => {
+    if (app.worker !== w) return;
+    const regions = MOCK ? {} : workerRegions();
+    w.postMessage({ type: 'init', base: BASE, mock: MOCK, cached, mockScale: Number(params.get('mockscale') || 1), helpers: HELPERS, ...regions });
+  });
 }
 
 function onWorkerDied(w, why) {

@@ -16,6 +16,12 @@ import { initFlight } from './flight.js';
 /** Test and integration hook: the page's state, read-only by convention. */
 window.__skyloc = app;
 
+const mockMissing = MOCK && !__SKYLOC_MOCK__;
+// The worker starts downloading first, before the map is set up; it reopens the stored regions
+// once they are listed (below).
+let regionsListed = () => {};
+if (!mockMissing) spawnWorker(null, new Promise((resolve) => (regionsListed = resolve)));
+
 initIntake(addFiles);
 initMap();
 initFlight();
@@ -29,9 +35,8 @@ setInterval(() => {
   lastTick = now;
 }, 50);
 
-if (MOCK && !__SKYLOC_MOCK__) setEngine('error', 'This build has no mock engine (?mock=1 needs a SKYLOC_WEB_MOCK=1 build).');
+if (mockMissing) setEngine('error', 'This build has no mock engine (?mock=1 needs a SKYLOC_WEB_MOCK=1 build).');
 else {
   initRegionButtons();
-  // The stored regions are listed first: the worker reopens them as it starts.
-  initRegions().finally(() => spawnWorker());
+  initRegions().finally(regionsListed);
 }

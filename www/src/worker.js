@@ -5,6 +5,8 @@
 // time, in order; the page stays responsive because all of that is here.
 //
 // Messages in:
+//   {type:'prefetch', base}   start fetching the module and the model (and asking whether the
+//                             bundle can be read by Range) before 'init', while the page sets up
 //   {type:'init', base, mock, cached?: {wasm?: ArrayBuffer|WebAssembly.Module, model, bundle},
 //    regions?: [{id, file: Blob}], active?: [id], helpers?: n}   regions: stored or opened ones to
 //                                                  reopen; active: ids to search ('default' = the
@@ -129,6 +131,20 @@ async function rangeableLength(url) {
   }
 }
 
+/** Fetches started by 'prefetch': {base, t0, lazy: Promise, fetches: {wasm, model: Promise<{bytes, ms}>}}. */
+let early = null;
+
+function prefetch({ base }) {
+  const start = (asset) => {
+    const t = performance.now();
+    const p = fetchWithProgress(asset, new URL(ASSETS[asset], base).href).then((b) => ({ bytes: b, ms: performance.now() - t }));
+    p.catch(() => {}); // awaited (and reported) by init
+    return p;
+  };
+  const lazy = rangeableLength(new URL(ASSETS.bundle, base).href);
+  early = { base, t0: performance.now(), lazy, fetches: { wasm: start('wasm'), model: start('model') } };
+}
+
 async function init({ base, mock, cached, mockScale, regions, active, helpers }) {
   self.__skylocMockScale = mockScale || 1;
   const t0 = performance.now();
@@ -136,7 +152,10 @@ async function init({ base, mock, cached, mockScale, regions, active, helpers })
   const sizes = {};
   const fetched = {};
   const bundleUrl = new URL(ASSETS.bundle, base).href;
-  const lazyBundle = mock || (cached && cached.bundle) ? null : await rangeableLength(bundleUrl);
+  const pre = early && early.base === base && !mock ? early : null;
+  early = null;
+  if (pre) timings.prefetch_lead = t0 - pre.t0;
+  const lazyBundle = mock || (cached && cached.bundle) ? null : await (pre ? pre.lazy : rangeableLength(bundleUrl));
   const need = mock ? ['model', 'bundle'] : lazyBundle ? ['wasm', 'model'] : ['wasm', 'model', 'bundle'];
   const bytes = {};
   await Promise.all(
@@ -144,6 +163,11 @@ async function init({ base, mock, cached, mockScale, regions, active, helpers })
       const c = cached && cached[asset];
       if (c) {
         bytes[asset] = c;
+      } else if (pre && pre.fetches[asset]) {
+        const r = await pre.fetches[asset];
+        bytes[asset] = r.bytes;
+        timings[`fetch_${asset}`] = r.ms;
+        fetched[asset] = r.bytes;
       } else {
         const t = performance.now();
         try {
@@ -383,7 +407,9 @@ self.onmessage = (e) => {
 };
 
 async function handle(msg) {
-  if (msg.type === 'init') {
+  if (msg.type === 'prefetch') {
+    prefetch(msg);
+  } else if (msg.type === 'init') {
     try {
       await init(msg);
     } catch (err) {

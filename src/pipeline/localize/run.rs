@@ -47,6 +47,26 @@ type QuerySet<'v> = Vec<QueryView<'v>>;
 /// The view that ranked a tile: `(view set, view, global rank)`.
 type RankingView = (usize, usize, usize);
 
+/// One tile to score against views of view set `si`.
+#[derive(Clone, Copy, Debug)]
+struct ScoreItem {
+    si: usize,
+    tile: usize,
+    /// Its global rank (the RANSAC seed's).
+    rank: usize,
+    views: ItemViews,
+}
+
+/// Which views of its set score a [`ScoreItem`].
+#[derive(Clone, Copy, Debug)]
+enum ItemViews {
+    /// The rerank: every view, or only the view that retrieved the tile
+    /// (flat index, [`ViewsRun::flat`]), each with the selection prior.
+    Retrieved(usize),
+    /// A confirmation: view `r` only, under the priors' transform prior.
+    Prior(usize),
+}
+
 /// What the photo's recorded height and yaw allow, for the pose and
 /// ([`LocateOptions::prior`]) the tiles' RANSAC.
 #[derive(Clone, Copy, Debug)]
@@ -163,7 +183,7 @@ impl<'a> ViewsRun<'a> {
         let t_rerank = clock.lap();
 
         clock.report(Stage::Pnp, 0, 1)?;
-        let solved = self.solve_places(&queries, &reranked)?;
+        let solved = self.solve_places(&queries, &reranked, offload).await?;
         let t_pnp = clock.lap();
 
         let timings = StageTimings {
@@ -368,24 +388,8 @@ impl<'a> ViewsRun<'a> {
         (p.scale.is_some() || p.rotation_deg.is_some()).then_some(p)
     }
 
-    /// One tile against one view, `unsupported` below the tile inlier bar.
-    fn score(
-        &self,
-        q: &QueryView,
-        tile: &LocalFeatures,
-        (tile_id, rank): (usize, usize),
-        prior: Option<TransformPrior>,
-    ) -> Result<RankedCandidate> {
-        let (rerank, min) = (&self.opts.rerank, self.opts.trust.min_candidate_inliers);
-        best_view(std::slice::from_ref(q), tile, (tile_id, rank), &[(0, prior)], rerank, min)
-            .with_context(|| format!("tile {}", self.loc.tile_name(tile_id)))?
-            .map(|(c, ..)| c)
-            .ok_or_else(|| Error::internal("rerank", "no candidate"))
-    }
-
     /// Stage 3: every retrieved tile scored against its level's views (or
-    /// only the view that retrieved it), best first; `threads` at a time,
-    /// and shared with `offload`'s helpers.
+    /// only the view that retrieved it), best first.
     async fn rerank(
         &self,
         clock: &mut Clock<'_>,
@@ -393,58 +397,20 @@ impl<'a> ViewsRun<'a> {
         hits: &[Retrieved],
         offload: Option<&dyn Offload>,
     ) -> Result<Reranked> {
-        let helpers = offload.map_or(0, |o| o.helpers());
-        let remote: Vec<bool> = (0..hits.len()).map(|i| is_offloaded(i, helpers)).collect();
-        let pending = match offload {
-            Some(o) if remote.contains(&true) => {
-                Some(self.submit_scores(o, queries, hits, &remote)?)
-            }
-            _ => None,
-        };
-        let mut scored: Vec<Option<Option<BestView>>> = vec![None; hits.len()];
-        let mine: Vec<usize> = (0..hits.len()).filter(|&i| !remote[i]).collect();
-        let one = |&rank: &usize| self.rerank_tile(queries, &hits[rank], rank);
-        for group in mine.chunks(self.opts.threads.max(1)) {
-            clock.report(Stage::Rerank, group[0], hits.len())?;
-            for (&rank, b) in
-                group.iter().zip(crate::parallel::map_in_order(group, self.opts.threads, &one))
-            {
-                scored[rank] = Some(b?);
-            }
-        }
-        if let Some(p) = pending {
-            let theirs = p.await.and_then(|r| r.iter().map(|b| read_score_result(b)).collect());
-            let theirs: Vec<Option<BestView>> = match theirs {
-                Ok(v) => v,
-                // The helpers failed the batch: computed here.
-                Err(_) => (0..hits.len())
-                    .filter(|&i| remote[i])
-                    .map(|rank| self.rerank_tile(queries, &hits[rank], rank))
-                    .collect::<Result<_>>()?,
-            };
-            let slots = scored.iter_mut().zip(&remote).filter(|(_, r)| **r);
-            for ((slot, _), b) in slots.zip(theirs) {
-                *slot = Some(b);
-            }
-        }
-        clock.report(Stage::Rerank, hits.len(), hits.len())?;
-        self.gather(hits, scored)
-    }
-
-    /// The scored tiles (`scored[rank]`, of `hits[rank]`) as the rerank's
-    /// answer: those with a candidate, best first.
-    fn gather(
-        &self,
-        hits: &[Retrieved],
-        scored: Vec<Option<Option<BestView>>>,
-    ) -> Result<Reranked> {
+        let items = hits
+            .iter()
+            .enumerate()
+            .map(|(rank, hit)| {
+                let si = self.set_of(self.loc.level_of(hit.tile)?);
+                Ok(ScoreItem { si, tile: hit.tile, rank, views: ItemViews::Retrieved(hit.view) })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let scored = self.score_items(Some(clock), queries, &items, offload).await?;
         let mut ranked: Vec<(RankedCandidate, f64)> = Vec::with_capacity(hits.len());
         let mut ranking_view: HashMap<usize, RankingView> = HashMap::new();
-        for (rank, (hit, b)) in hits.iter().zip(scored).enumerate() {
-            let b = b.ok_or_else(|| Error::internal("rerank", "a tile was not scored"))?;
+        for (item, b) in items.iter().zip(scored) {
             if let Some((c, rotation_deg, r)) = b {
-                let si = self.set_of(self.loc.level_of(hit.tile)?);
-                ranking_view.insert(hit.tile, (si, r, rank));
+                ranking_view.insert(item.tile, (item.si, r, item.rank));
                 ranked.push((c, rotation_deg));
             }
         }
@@ -452,83 +418,142 @@ impl<'a> ViewsRun<'a> {
         Ok(Reranked { ranked, ranking_view })
     }
 
-    /// Sends the tiles of `hits` marked in `remote` to `offload`'s helpers.
+    /// Each of `items` scored ([`ViewsRun::score_item`]), in order:
+    /// `threads` at a time, and shared with `offload`'s helpers. With a
+    /// `clock`, progress is reported as [`Stage::Rerank`].
+    async fn score_items(
+        &self,
+        mut clock: Option<&mut Clock<'_>>,
+        queries: &[QuerySet<'_>],
+        items: &[ScoreItem],
+        offload: Option<&dyn Offload>,
+    ) -> Result<Vec<Option<BestView>>> {
+        let helpers = offload.map_or(0, |o| o.helpers());
+        let remote: Vec<bool> = (0..items.len()).map(|i| is_offloaded(i, helpers)).collect();
+        let pending = match offload {
+            Some(o) if remote.contains(&true) => {
+                let theirs: Vec<&ScoreItem> =
+                    items.iter().zip(&remote).filter(|(_, r)| **r).map(|(it, _)| it).collect();
+                Some(self.submit_scores(o, queries, &theirs)?)
+            }
+            _ => None,
+        };
+        let mut scored: Vec<Option<Option<BestView>>> = vec![None; items.len()];
+        let mine: Vec<usize> = (0..items.len()).filter(|&i| !remote[i]).collect();
+        let one = |&i: &usize| self.score_item(queries, &items[i]);
+        for group in mine.chunks(self.opts.threads.max(1)) {
+            if let Some(c) = clock.as_deref_mut() {
+                c.report(Stage::Rerank, group[0], items.len())?;
+            }
+            for (&i, b) in
+                group.iter().zip(crate::parallel::map_in_order(group, self.opts.threads, &one))
+            {
+                scored[i] = Some(b?);
+            }
+        }
+        if let Some(p) = pending {
+            let theirs = p.await.and_then(|r| r.iter().map(|b| read_score_result(b)).collect());
+            let theirs: Vec<Option<BestView>> = match theirs {
+                Ok(v) => v,
+                // The helpers failed the batch: computed here.
+                Err(_) => (0..items.len())
+                    .filter(|&i| remote[i])
+                    .map(|i| self.score_item(queries, &items[i]))
+                    .collect::<Result<_>>()?,
+            };
+            let slots = scored.iter_mut().zip(&remote).filter(|(_, r)| **r);
+            for ((slot, _), b) in slots.zip(theirs) {
+                *slot = Some(b);
+            }
+        }
+        if let Some(c) = clock {
+            c.report(Stage::Rerank, items.len(), items.len())?;
+        }
+        scored
+            .into_iter()
+            .map(|b| b.ok_or_else(|| Error::internal("rerank", "a tile was not scored")))
+            .collect()
+    }
+
+    /// Sends `items` to `offload`'s helpers.
     fn submit_scores<'o>(
         &self,
         offload: &'o dyn Offload,
         queries: &[QuerySet<'_>],
-        hits: &[Retrieved],
-        remote: &[bool],
+        items: &[&ScoreItem],
     ) -> Result<crate::parallel::OffloadFuture<'o>> {
         let (rerank, min) = (&self.opts.rerank, self.opts.trust.min_candidate_inliers);
         let context = score_context(rerank, min, queries)?;
-        let mut jobs = Vec::new();
-        for (rank, hit) in hits.iter().enumerate().filter(|(i, _)| remote[*i]) {
-            let si = self.set_of(self.loc.level_of(hit.tile)?);
-            let held = self.loc.tile_features(hit.tile)?;
-            let tile = self.loc.rerank_view(&held, hit.tile)?;
-            let tries = self.tries_for(si, hit, tile.image_size);
-            jobs.push(score_job(si, (hit.tile, rank), &tile, &tries));
+        let mut jobs = Vec::with_capacity(items.len());
+        for item in items {
+            let held = self.loc.tile_features(item.tile)?;
+            let tile = self.loc.rerank_view(&held, item.tile)?;
+            let tries = self.tries_of(item, tile.image_size);
+            jobs.push(score_job(item.si, (item.tile, item.rank), &tile, &tries));
         }
         Ok(offload.submit(JobKind::TileScore, context, jobs))
     }
 
-    /// The views of set `si` that rerank the tile of `hit` (of `tile_size`
-    /// pixels), each with its transform prior.
-    fn tries_for(
+    /// The views of `item`'s set that score its tile (of `tile_size` pixels),
+    /// each with its transform prior.
+    fn tries_of(
         &self,
-        si: usize,
-        hit: &Retrieved,
+        item: &ScoreItem,
         tile_size: (u32, u32),
     ) -> Vec<(usize, Option<TransformPrior>)> {
-        let view_scale = self.set_scales.get(si).copied().unwrap_or(0.0);
-        let selection = self.opts.prior.rerank_prior == RerankPrior::Selection;
-        self.rotations
-            .iter()
-            .enumerate()
-            .filter(|(r, _)| self.opts.view.rerank_all_views || self.flat(si, *r) == hit.view)
-            .map(|(r, rot)| (r, self.prior_for(view_scale, *rot, tile_size).filter(|_| selection)))
-            .collect()
+        let view_scale = self.set_scales.get(item.si).copied().unwrap_or(0.0);
+        match item.views {
+            ItemViews::Retrieved(hit_view) => {
+                let selection = self.opts.prior.rerank_prior == RerankPrior::Selection;
+                let all = self.opts.view.rerank_all_views;
+                self.rotations
+                    .iter()
+                    .enumerate()
+                    .filter(|(r, _)| all || self.flat(item.si, *r) == hit_view)
+                    .map(|(r, rot)| {
+                        (r, self.prior_for(view_scale, *rot, tile_size).filter(|_| selection))
+                    })
+                    .collect()
+            }
+            ItemViews::Prior(r) => self
+                .rotations
+                .get(r)
+                .and_then(|rot| self.prior_for(view_scale, *rot, tile_size))
+                .map(|p| vec![(r, Some(p))])
+                .unwrap_or_default(),
+        }
     }
 
-    /// The best of its level's views against the tile of `hit` (global rank
-    /// `rank`): `(candidate, view rotation, view)`.
-    fn rerank_tile(
+    /// The best of `item`'s views against its tile: `(candidate, view
+    /// rotation, view)`; `None` when no view may score it.
+    fn score_item(&self, queries: &[QuerySet<'_>], item: &ScoreItem) -> Result<Option<BestView>> {
+        let set = queries.get(item.si).ok_or_else(|| Error::internal("rerank", "no view set"))?;
+        let held = self.loc.tile_features(item.tile)?;
+        let tile = self.loc.rerank_view(&held, item.tile)?;
+        let tries = self.tries_of(item, tile.image_size);
+        let (rerank, min) = (&self.opts.rerank, self.opts.trust.min_candidate_inliers);
+        best_view(set, &tile, (item.tile, item.rank), &tries, rerank, min)
+            .with_context(|| format!("tile {}", self.loc.tile_name(item.tile)))
+    }
+
+    /// The consensus of each of `tiles` among the transforms the priors
+    /// admit, from the view that ranked it (none without priors); computed
+    /// only for an estimate that the free consensus leaves short of
+    /// confirmations.
+    async fn constrained(
         &self,
         queries: &[QuerySet<'_>],
-        hit: &Retrieved,
-        rank: usize,
-    ) -> Result<Option<BestView>> {
-        let si = self.set_of(self.loc.level_of(hit.tile)?);
-        let set = queries.get(si).ok_or_else(|| Error::internal("rerank", "no view set"))?;
-        let held = self.loc.tile_features(hit.tile)?;
-        let tile = self.loc.rerank_view(&held, hit.tile)?;
-        let tries = self.tries_for(si, hit, tile.image_size);
-        let (rerank, min) = (&self.opts.rerank, self.opts.trust.min_candidate_inliers);
-        best_view(set, &tile, (hit.tile, rank), &tries, rerank, min)
-            .with_context(|| format!("tile {}", self.loc.tile_name(hit.tile)))
-    }
-
-    /// A tile's best consensus among the transforms the priors admit, from
-    /// the view that ranked it (`None` without priors); computed only for an
-    /// estimate that the free consensus leaves short of confirmations.
-    fn constrained(
-        &self,
-        queries: &[QuerySet],
         ranking_view: &HashMap<usize, RankingView>,
-        tile_id: usize,
-    ) -> Result<Option<RankedCandidate>> {
-        let Some(&(si, r, rank)) = ranking_view.get(&tile_id) else { return Ok(None) };
-        let Some(q) = queries.get(si).and_then(|set| set.get(r)) else {
-            return Ok(None);
-        };
-        let held = self.loc.tile_features(tile_id)?;
-        let tile_features = self.loc.rerank_view(&held, tile_id)?;
-        let view_scale = self.set_scales.get(si).copied().unwrap_or(0.0);
-        match self.prior_for(view_scale, q.0, tile_features.image_size) {
-            Some(p) => self.score(q, &tile_features, (tile_id, rank), Some(p)).map(Some),
-            None => Ok(None),
-        }
+        tiles: &[usize],
+        offload: Option<&dyn Offload>,
+    ) -> Result<Vec<(usize, RankedCandidate)>> {
+        let items: Vec<ScoreItem> = tiles
+            .iter()
+            .filter_map(|t| ranking_view.get(t).map(|&(si, r, rank)| (t, si, r, rank)))
+            .map(|(&tile, si, r, rank)| ScoreItem { si, tile, rank, views: ItemViews::Prior(r) })
+            .collect();
+        let scored = self.score_items(None, queries, &items, offload).await?;
+        Ok(items.iter().zip(scored).filter_map(|(it, b)| b.map(|(c, ..)| (it.tile, c))).collect())
     }
 
     /// The pose settings every place shares: the photo's priors, its pose
@@ -571,7 +596,12 @@ impl<'a> ViewsRun<'a> {
     /// a multi-region bundle can put a tile of another region first on a
     /// handful of chance inliers. The place whose pose is trusted with the
     /// most inliers wins; with none trusted, the top-1 place's answer.
-    fn solve_places(&self, queries: &[QuerySet], reranked: &Reranked) -> Result<Solved> {
+    async fn solve_places(
+        &self,
+        queries: &[QuerySet<'_>],
+        reranked: &Reranked,
+        offload: Option<&dyn Offload>,
+    ) -> Result<Solved> {
         let base = self.base_params();
         let top: Vec<RankedCandidate> = reranked
             .ranked
@@ -583,7 +613,9 @@ impl<'a> ViewsRun<'a> {
         let mut places = Vec::new();
         let mut confirmers: HashMap<usize, RankedCandidate> = HashMap::new();
         for anchor in self.loc.place_anchors(&top)? {
-            let p = self.solve_place(anchor, &top, queries, reranked, &mut confirmers, &base)?;
+            let p = self
+                .solve_place(anchor, &top, (queries, reranked), &mut confirmers, &base, offload)
+                .await?;
             places.push(self.place_report(anchor, &p.estimate));
             let (f, b) = (&p.estimate, best.as_ref().map(|b| &b.estimate));
             let wins = b.is_none_or(|b| {
@@ -613,14 +645,14 @@ impl<'a> ViewsRun<'a> {
     /// The pose of the place of tile `anchor` among `top`, after the trust
     /// checks and with its covariance widened by the competing tiles;
     /// `confirmers` caches the tiles' consensus under the priors.
-    fn solve_place(
+    async fn solve_place(
         &self,
         anchor: usize,
         top: &[RankedCandidate],
-        queries: &[QuerySet],
-        reranked: &Reranked,
+        (queries, reranked): (&[QuerySet<'_>], &Reranked),
         confirmers: &mut HashMap<usize, RankedCandidate>,
         base: &PositionParams,
+        offload: Option<&dyn Offload>,
     ) -> Result<PlaceFix> {
         let (loc, opts, camera) = (self.loc, self.opts, &self.geometry.camera);
         let ranked = &reranked.ranked;
@@ -634,13 +666,14 @@ impl<'a> ViewsRun<'a> {
         let short = f.status == EstimateStatus::Localized
             && support.confirming < opts.trust.min_confirming_tiles;
         if short && opts.prior.pose_prior && opts.prior.rerank_prior == RerankPrior::Confirmation {
+            let mut need = Vec::new();
             for (c, _) in ranked {
                 if loc.same_place(anchor, c.tile)? && !confirmers.contains_key(&c.tile) {
-                    if let Some(k) = self.constrained(queries, &reranked.ranking_view, c.tile)? {
-                        confirmers.insert(c.tile, k);
-                    }
+                    need.push(c.tile);
                 }
             }
+            let views = &reranked.ranking_view;
+            confirmers.extend(self.constrained(queries, views, &need, offload).await?);
             support.confirming =
                 loc.support_for(&f, ranked, confirmers, camera, min_agreeing)?.confirming;
         }
