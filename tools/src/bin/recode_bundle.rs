@@ -26,14 +26,13 @@
 //! the descriptors' mean cosine to the originals.
 
 use nalgebra::{DMatrix, SymmetricEigen};
+use skyloc::region::bundle::v2::RECORD_BYTES;
 use skyloc::region::bundle::{
     Bundle, BundleLimits, BundleWriter, GlobalCoding, TileFeatures, TileInput,
 };
 use skyloc::rng::SplitMix64;
 use std::path::Path;
 
-/// Index bytes a tile takes besides its global descriptor (its record).
-const RECORD_BYTES: usize = 128;
 /// Bytes a keypoint's position and score take (two f32 and one f32).
 const POSITION_SCORE_BYTES: usize = 12;
 /// Centroids a product-quantization sub-vector is coded to (one byte).
