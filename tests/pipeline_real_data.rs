@@ -471,6 +471,26 @@ fn helpers_give_the_same_report_as_the_caller_alone() {
     }
 }
 
+/// A photo that its recorded yaw's view does not localize is tried again with
+/// both views (DJI_0024: its yaw tag is 180° off, localized; DJI_0018: not
+/// localized either way). The second view set reuses the (view, tile) pairs
+/// the first one scored; its report must equal that of the two views tried
+/// at once, every pair scored afresh.
+#[test]
+fn a_later_view_set_reuses_the_earlier_scores_without_changing_the_report() {
+    let limits = Limits::default();
+    let staged = LocateOptions::default();
+    let mut at_once = LocateOptions::default();
+    at_once.view.yaw_first = false;
+    for name in ["DJI_0024", "DJI_0018"] {
+        let bytes = data::read(&format!("brighton-beach/images/{name}.JPG"));
+        let a = brighton().locate(&bytes, &limits, &staged, &mut Silent).unwrap();
+        let b = brighton().locate(&bytes, &limits, &at_once, &mut Silent).unwrap();
+        assert_eq!(a.views.len(), 2, "{name}: {} views", a.views.len());
+        assert_eq!(a, b, "{name}");
+    }
+}
+
 #[test]
 fn bad_photos_are_errors_and_the_localizer_stays_usable() {
     let loc = brighton();

@@ -17,7 +17,7 @@ use super::observer::{Clock, Observer, Stage};
 use super::options::{LocateOptions, RotationSearch};
 use super::photo::{camera_of, rotations, scale_prior_m, yaw_deg, PhotoGeometry};
 use super::report::{LocateReport, LocateStatus, StageTimings};
-use super::run::ViewsRun;
+use super::run::{ScoreCache, ViewsRun};
 
 /// The network and a bundle, ready to localize photos.
 ///
@@ -196,10 +196,11 @@ impl Localizer {
         let photo_gsd_m = if opts.prior.scale_prior { scale_prior_m(photo, &camera) } else { None };
         let geometry = PhotoGeometry { camera, intrinsics, lens, photo_gsd_m };
         let mut views = Vec::new();
+        let scores = ScoreCache::default();
         let mut spent = StageTimings::default();
         let mut report = None;
         for (levels, n) in self.tries(photo, opts, all.len(), photo_gsd_m) {
-            let run = ViewsRun::new(self, photo, opts, &geometry, &all[..n], &levels);
+            let run = ViewsRun::new(self, photo, opts, &geometry, (&all[..n], &levels), &scores);
             let mut r = run.locate(clock, &mut views, offload).await?;
             let t = &mut r.timings_ms;
             spent.features += t.features;

@@ -6,8 +6,8 @@
 //!   ([`Extractor::pass`]); result its [`ImageFeatures`].
 //! * [`JobKind::TileScore`]: context the rerank settings and every view's
 //!   local features; job one tile's features and the views (with their
-//!   transform priors) that may match it; result the best view's
-//!   [`RankedCandidate`] ([`best_view`]), or none.
+//!   transform priors) that may match it; result each view's
+//!   [`RankedCandidate`] ([`score_views`]).
 
 use crate::error::{Error, Result};
 use crate::features::extractor::{Extractor, ImageFeatures};
@@ -46,33 +46,45 @@ pub(super) fn unsupported(mut c: RankedCandidate, score: RerankScore) -> RankedC
     c
 }
 
-/// The rerank of one tile: each of `tries` (`(view index in set, prior)`)
-/// scored against `tile` ([`score_candidate_with_prior`]), a candidate with
-/// fewer than `min_inliers` inliers counted as unsupported, the best kept
-/// (earliest view on ties).
+/// The rerank of one tile against some views of a view set: each of
+/// `tries` (`(view index in set, prior)`) scored against `tile`
+/// ([`score_candidate_with_prior`]), in order, a candidate with fewer than
+/// `min_inliers` inliers counted as unsupported. [`best_of`] picks the one
+/// that ranks the tile.
 ///
 /// # Errors
 /// Those of [`score_candidate_with_prior`]; [`Error::Internal`] for a view
 /// index outside `set`.
-pub(super) fn best_view(
+pub(super) fn score_views(
     set: &[QueryView],
     tile: &LocalFeatures,
     (tile_id, rank): (usize, usize),
     tries: &[(usize, Option<TransformPrior>)],
     params: &RerankParams,
     min_inliers: usize,
-) -> Result<Option<BestView>> {
-    let mut best: Option<BestView> = None;
+) -> Result<Vec<RankedCandidate>> {
+    let mut out = Vec::with_capacity(tries.len());
     for (r, prior) in tries {
-        let (rotation_deg, q) =
-            set.get(*r).ok_or_else(|| Error::internal("rerank", "no such view"))?;
+        let (_, q) = set.get(*r).ok_or_else(|| Error::internal("rerank", "no such view"))?;
         let c = score_candidate_with_prior(q, tile, tile_id, rank, params, prior.as_ref())?;
-        let c = if c.inliers.len() < min_inliers { unsupported(c, params.score) } else { c };
-        if best.as_ref().is_none_or(|(b, ..)| better(&c, b, params.score)) {
-            best = Some((c, *rotation_deg, *r));
+        out.push(if c.inliers.len() < min_inliers { unsupported(c, params.score) } else { c });
+    }
+    Ok(out)
+}
+
+/// The best of one tile's candidates `(candidate, view rotation in degrees,
+/// view index)` under `score`, the earliest on ties; `None` for none.
+pub(super) fn best_of(
+    candidates: impl IntoIterator<Item = BestView>,
+    score: RerankScore,
+) -> Option<BestView> {
+    let mut best: Option<BestView> = None;
+    for b in candidates {
+        if best.as_ref().is_none_or(|(c, ..)| better(&b.0, c, score)) {
+            best = Some(b);
         }
     }
-    Ok(best)
+    best
 }
 
 /// Local features that own their data (a decoded view or tile).
@@ -227,31 +239,25 @@ fn run_score(ctx: &ScoreContext, job: &[u8]) -> Result<Vec<u8>> {
     let owned =
         ctx.sets.get(si).ok_or_else(|| Error::bad_input("offloaded rerank", "no such view set"))?;
     let set = owned.iter().map(|(rot, f)| Ok((*rot, f.view()?))).collect::<Result<Vec<_>>>()?;
-    let best =
-        best_view(&set, &tile.view()?, (tile_id, rank), &tries, &ctx.params, ctx.min_inliers)?;
+    let scored =
+        score_views(&set, &tile.view()?, (tile_id, rank), &tries, &ctx.params, ctx.min_inliers)?;
     let mut w = ByteWriter::new();
-    match best {
-        None => w.u8(0),
-        Some((c, rotation_deg, view)) => {
-            w.u8(1);
-            write_candidate(&mut w, &c);
-            w.f64(rotation_deg);
-            w.usize(view);
-        }
+    w.len(scored.len());
+    for c in &scored {
+        write_candidate(&mut w, c);
     }
     Ok(w.into_bytes())
 }
 
-/// Decodes the result of a [`JobKind::TileScore`] job.
+/// Decodes the result of a [`JobKind::TileScore`] job: one candidate per
+/// view of the job, in its order.
 ///
 /// # Errors
 /// [`Error::BadInput`] for bytes that are not such a result.
-pub(super) fn read_score_result(bytes: &[u8]) -> Result<Option<BestView>> {
+pub(super) fn read_score_result(bytes: &[u8]) -> Result<Vec<RankedCandidate>> {
     let mut r = ByteReader::new(bytes);
-    let out = match r.u8()? {
-        0 => None,
-        _ => Some((read_candidate(&mut r)?, r.f64()?, r.usize()?)),
-    };
+    let n = r.len(37)?;
+    let out = (0..n).map(|_| read_candidate(&mut r)).collect::<Result<Vec<_>>>()?;
     r.finish()?;
     Ok(out)
 }

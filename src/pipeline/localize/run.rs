@@ -21,8 +21,8 @@ use crate::pipeline::retrieval::{top_k, Retrieved};
 
 use super::observer::{Clock, Stage};
 use super::offload::{
-    best_view, network_context, network_job, read_network_result, read_score_result, score_context,
-    score_job, BestView, QueryView,
+    best_of, network_context, network_job, read_network_result, read_score_result, score_context,
+    score_job, score_views, BestView, QueryView,
 };
 use super::options::{LocateOptions, RerankPrior, RotationSearch};
 use super::photo::{is_nadir, relative_altitude_m, yaw_deg, PhotoGeometry};
@@ -56,6 +56,27 @@ struct ScoreItem {
     rank: usize,
     views: ItemViews,
 }
+
+/// The views of one [`ScoreItem`] not yet scored: `(view index in its set,
+/// under the transform prior)`.
+#[derive(Clone, Debug)]
+struct ScoreUnit {
+    item: ScoreItem,
+    views: Vec<(usize, bool)>,
+}
+
+/// A scored (view, tile) pair: `(view set, tile id, the tile's global rank,
+/// view index in the set, under the transform prior)`.
+pub(super) type ScoreKey = (usize, usize, usize, usize, bool);
+
+/// The candidates of every (view, tile) pair a photo's view sets have
+/// scored. A candidate depends only on the view, the tile, its global rank
+/// (the seed of its RANSAC, [`crate::pipeline::rerank::candidate_seed`]) and
+/// the prior, and a later view set of the photo holds the earlier one's
+/// views with the same features, so a tile retrieved again at the same rank
+/// is not matched again. Shared by the runs of one photo; a
+/// [`std::sync::Mutex`] because the rerank scores on scoped threads.
+pub(super) type ScoreCache = std::sync::Mutex<HashMap<ScoreKey, RankedCandidate>>;
 
 /// Which views of its set score a [`ScoreItem`].
 #[derive(Clone, Copy, Debug)]
@@ -120,17 +141,19 @@ pub(super) struct ViewsRun<'a> {
     /// the input whatever the level, so every level shares one set.
     set_scales: Vec<f64>,
     priors: Priors,
+    scores: &'a ScoreCache,
 }
 
 impl<'a> ViewsRun<'a> {
-    /// The run of `rotations` (degrees) at the scale levels `active`.
+    /// The run of `rotations` (degrees) at the scale levels `active`,
+    /// reading and adding to the photo's `scores`.
     pub(super) fn new(
         loc: &'a Localizer,
         photo: &'a Photo,
         opts: &'a LocateOptions,
         geometry: &'a PhotoGeometry,
-        rotations: &'a [f64],
-        active: &'a [usize],
+        (rotations, active): (&'a [f64], &'a [usize]),
+        scores: &'a ScoreCache,
     ) -> Self {
         let input = loc.extractor.input_size();
         let (w, h) = photo.image.dimensions();
@@ -139,7 +162,7 @@ impl<'a> ViewsRun<'a> {
             None => vec![f64::from(input.0.min(input.1)) / f64::from(w.min(h))],
         };
         let priors = Priors::of(photo, opts, geometry.photo_gsd_m.is_some());
-        ViewsRun { loc, photo, opts, geometry, rotations, active, set_scales, priors }
+        ViewsRun { loc, photo, opts, geometry, rotations, active, set_scales, priors, scores }
     }
 
     /// The view set of scale level `level`.
@@ -418,32 +441,85 @@ impl<'a> ViewsRun<'a> {
         Ok(Reranked { ranked, ranking_view })
     }
 
-    /// Each of `items` scored ([`ViewsRun::score_item`]), in order:
-    /// `threads` at a time, and shared with `offload`'s helpers. With a
-    /// `clock`, progress is reported as [`Stage::Rerank`].
+    /// Each of `items` scored: its best view ([`best_of`]) among the
+    /// candidates of its views, each (view, tile) pair scored once per photo
+    /// ([`ScoreCache`]). The pairs not yet scored are computed `threads` at a
+    /// time and shared with `offload`'s helpers. With a `clock`, progress is
+    /// reported as [`Stage::Rerank`].
     async fn score_items(
         &self,
-        mut clock: Option<&mut Clock<'_>>,
+        clock: Option<&mut Clock<'_>>,
         queries: &[QuerySet<'_>],
         items: &[ScoreItem],
         offload: Option<&dyn Offload>,
     ) -> Result<Vec<Option<BestView>>> {
+        let views: Vec<Vec<(usize, bool)>> = items.iter().map(|it| self.views_of(it)).collect();
+        let units = {
+            let cache = self.cache()?;
+            let missing = |(it, v): (&ScoreItem, &Vec<(usize, bool)>)| {
+                let views: Vec<(usize, bool)> = v
+                    .iter()
+                    .copied()
+                    .filter(|&(r, p)| !cache.contains_key(&(it.si, it.tile, it.rank, r, p)))
+                    .collect();
+                (!views.is_empty()).then_some(ScoreUnit { item: *it, views })
+            };
+            items.iter().zip(&views).filter_map(missing).collect::<Vec<_>>()
+        };
+        let scored = self.score_units(clock, queries, &units, offload).await?;
+        let mut cache = self.cache()?;
+        for (u, candidates) in units.iter().zip(scored) {
+            for (&(r, p), c) in u.views.iter().zip(candidates) {
+                cache.insert((u.item.si, u.item.tile, u.item.rank, r, p), c);
+            }
+        }
+        let score = self.opts.rerank.score;
+        let best = |(it, v): (&ScoreItem, &Vec<(usize, bool)>)| -> Result<Option<BestView>> {
+            let set = queries.get(it.si).ok_or_else(|| Error::internal("rerank", "no view set"))?;
+            let mut found = Vec::with_capacity(v.len());
+            for &(r, p) in v {
+                let c = cache
+                    .get(&(it.si, it.tile, it.rank, r, p))
+                    .ok_or_else(|| Error::internal("rerank", "a tile was not scored"))?;
+                let rotation_deg =
+                    set.get(r).ok_or_else(|| Error::internal("rerank", "no such view"))?.0;
+                found.push((c.clone(), rotation_deg, r));
+            }
+            Ok(best_of(found, score))
+        };
+        items.iter().zip(&views).map(best).collect()
+    }
+
+    /// The photo's scored (view, tile) pairs, locked.
+    fn cache(&self) -> Result<std::sync::MutexGuard<'a, HashMap<ScoreKey, RankedCandidate>>> {
+        self.scores.lock().map_err(|_| Error::internal("rerank", "the score cache is poisoned"))
+    }
+
+    /// Each of `units` scored: one candidate per view, in its order;
+    /// `threads` at a time here, and shared with `offload`'s helpers.
+    async fn score_units(
+        &self,
+        mut clock: Option<&mut Clock<'_>>,
+        queries: &[QuerySet<'_>],
+        units: &[ScoreUnit],
+        offload: Option<&dyn Offload>,
+    ) -> Result<Vec<Vec<RankedCandidate>>> {
         let helpers = offload.map_or(0, |o| o.helpers());
-        let remote: Vec<bool> = (0..items.len()).map(|i| is_offloaded(i, helpers)).collect();
+        let remote: Vec<bool> = (0..units.len()).map(|i| is_offloaded(i, helpers)).collect();
         let pending = match offload {
             Some(o) if remote.contains(&true) => {
-                let theirs: Vec<&ScoreItem> =
-                    items.iter().zip(&remote).filter(|(_, r)| **r).map(|(it, _)| it).collect();
+                let theirs: Vec<&ScoreUnit> =
+                    units.iter().zip(&remote).filter(|(_, r)| **r).map(|(u, _)| u).collect();
                 Some(self.submit_scores(o, queries, &theirs)?)
             }
             _ => None,
         };
-        let mut scored: Vec<Option<Option<BestView>>> = vec![None; items.len()];
-        let mine: Vec<usize> = (0..items.len()).filter(|&i| !remote[i]).collect();
-        let one = |&i: &usize| self.score_item(queries, &items[i]);
+        let mut scored: Vec<Option<Vec<RankedCandidate>>> = vec![None; units.len()];
+        let mine: Vec<usize> = (0..units.len()).filter(|&i| !remote[i]).collect();
+        let one = |&i: &usize| self.score_unit(queries, &units[i]);
         for group in mine.chunks(self.opts.threads.max(1)) {
             if let Some(c) = clock.as_deref_mut() {
-                c.report(Stage::Rerank, group[0], items.len())?;
+                c.report(Stage::Rerank, group[0], units.len())?;
             }
             for (&i, b) in
                 group.iter().zip(crate::parallel::map_in_order(group, self.opts.threads, &one))
@@ -453,12 +529,12 @@ impl<'a> ViewsRun<'a> {
         }
         if let Some(p) = pending {
             let theirs = p.await.and_then(|r| r.iter().map(|b| read_score_result(b)).collect());
-            let theirs: Vec<Option<BestView>> = match theirs {
+            let theirs: Vec<Vec<RankedCandidate>> = match theirs {
                 Ok(v) => v,
                 // The helpers failed the batch: computed here.
-                Err(_) => (0..items.len())
+                Err(_) => (0..units.len())
                     .filter(|&i| remote[i])
-                    .map(|i| self.score_item(queries, &items[i]))
+                    .map(|i| self.score_unit(queries, &units[i]))
                     .collect::<Result<_>>()?,
             };
             let slots = scored.iter_mut().zip(&remote).filter(|(_, r)| **r);
@@ -467,7 +543,7 @@ impl<'a> ViewsRun<'a> {
             }
         }
         if let Some(c) = clock {
-            c.report(Stage::Rerank, items.len(), items.len())?;
+            c.report(Stage::Rerank, units.len(), units.len())?;
         }
         scored
             .into_iter()
@@ -475,65 +551,77 @@ impl<'a> ViewsRun<'a> {
             .collect()
     }
 
-    /// Sends `items` to `offload`'s helpers.
+    /// Sends `units` to `offload`'s helpers.
     fn submit_scores<'o>(
         &self,
         offload: &'o dyn Offload,
         queries: &[QuerySet<'_>],
-        items: &[&ScoreItem],
+        units: &[&ScoreUnit],
     ) -> Result<crate::parallel::OffloadFuture<'o>> {
         let (rerank, min) = (&self.opts.rerank, self.opts.trust.min_candidate_inliers);
         let context = score_context(rerank, min, queries)?;
-        let mut jobs = Vec::with_capacity(items.len());
-        for item in items {
-            let held = self.loc.tile_features(item.tile)?;
-            let tile = self.loc.rerank_view(&held, item.tile)?;
-            let tries = self.tries_of(item, tile.image_size);
-            jobs.push(score_job(item.si, (item.tile, item.rank), &tile, &tries));
+        let mut jobs = Vec::with_capacity(units.len());
+        for u in units {
+            let held = self.loc.tile_features(u.item.tile)?;
+            let tile = self.loc.rerank_view(&held, u.item.tile)?;
+            let tries = self.tries_of(u, tile.image_size);
+            jobs.push(score_job(u.item.si, (u.item.tile, u.item.rank), &tile, &tries));
         }
         Ok(offload.submit(JobKind::TileScore, context, jobs))
     }
 
-    /// The views of `item`'s set that score its tile (of `tile_size` pixels),
-    /// each with its transform prior.
-    fn tries_of(
-        &self,
-        item: &ScoreItem,
-        tile_size: (u32, u32),
-    ) -> Vec<(usize, Option<TransformPrior>)> {
-        let view_scale = self.set_scales.get(item.si).copied().unwrap_or(0.0);
+    /// Whether the photo's priors give the tiles' RANSAC a transform prior.
+    fn has_prior(&self) -> bool {
+        self.priors.scale_ratios.is_some() || self.priors.turn_tolerance.is_some()
+    }
+
+    /// The views of `item`'s set that score its tile: `(view index, under
+    /// the transform prior)`.
+    fn views_of(&self, item: &ScoreItem) -> Vec<(usize, bool)> {
+        let prior = self.has_prior();
         match item.views {
             ItemViews::Retrieved(hit_view) => {
-                let selection = self.opts.prior.rerank_prior == RerankPrior::Selection;
+                let selection = prior && self.opts.prior.rerank_prior == RerankPrior::Selection;
                 let all = self.opts.view.rerank_all_views;
-                self.rotations
-                    .iter()
-                    .enumerate()
-                    .filter(|(r, _)| all || self.flat(item.si, *r) == hit_view)
-                    .map(|(r, rot)| {
-                        (r, self.prior_for(view_scale, *rot, tile_size).filter(|_| selection))
-                    })
+                (0..self.rotations.len())
+                    .filter(|&r| all || self.flat(item.si, r) == hit_view)
+                    .map(|r| (r, selection))
                     .collect()
             }
-            ItemViews::Prior(r) => self
-                .rotations
-                .get(r)
-                .and_then(|rot| self.prior_for(view_scale, *rot, tile_size))
-                .map(|p| vec![(r, Some(p))])
-                .unwrap_or_default(),
+            ItemViews::Prior(r) if prior && r < self.rotations.len() => vec![(r, true)],
+            ItemViews::Prior(_) => Vec::new(),
         }
     }
 
-    /// The best of `item`'s views against its tile: `(candidate, view
-    /// rotation, view)`; `None` when no view may score it.
-    fn score_item(&self, queries: &[QuerySet<'_>], item: &ScoreItem) -> Result<Option<BestView>> {
-        let set = queries.get(item.si).ok_or_else(|| Error::internal("rerank", "no view set"))?;
-        let held = self.loc.tile_features(item.tile)?;
-        let tile = self.loc.rerank_view(&held, item.tile)?;
-        let tries = self.tries_of(item, tile.image_size);
+    /// `unit`'s views with their transform priors, for its tile of
+    /// `tile_size` pixels.
+    fn tries_of(
+        &self,
+        unit: &ScoreUnit,
+        tile_size: (u32, u32),
+    ) -> Vec<(usize, Option<TransformPrior>)> {
+        let view_scale = self.set_scales.get(unit.item.si).copied().unwrap_or(0.0);
+        let prior = |r: usize| {
+            let rot = self.rotations.get(r)?;
+            self.prior_for(view_scale, *rot, tile_size)
+        };
+        unit.views.iter().map(|&(r, p)| (r, if p { prior(r) } else { None })).collect()
+    }
+
+    /// `unit`'s tile scored against each of its views, in order.
+    fn score_unit(
+        &self,
+        queries: &[QuerySet<'_>],
+        unit: &ScoreUnit,
+    ) -> Result<Vec<RankedCandidate>> {
+        let ScoreItem { si, tile: id, rank, .. } = unit.item;
+        let set = queries.get(si).ok_or_else(|| Error::internal("rerank", "no view set"))?;
+        let held = self.loc.tile_features(id)?;
+        let tile = self.loc.rerank_view(&held, id)?;
+        let tries = self.tries_of(unit, tile.image_size);
         let (rerank, min) = (&self.opts.rerank, self.opts.trust.min_candidate_inliers);
-        best_view(set, &tile, (item.tile, item.rank), &tries, rerank, min)
-            .with_context(|| format!("tile {}", self.loc.tile_name(item.tile)))
+        score_views(set, &tile, (id, rank), &tries, rerank, min)
+            .with_context(|| format!("tile {}", self.loc.tile_name(id)))
     }
 
     /// The consensus of each of `tiles` among the transforms the priors
