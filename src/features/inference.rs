@@ -470,6 +470,73 @@ fn to_output(name: &str, value: &TValue) -> Result<Output> {
     })
 }
 
+/// The time one kind of operator took in [`Network::profile`].
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct OpTime {
+    /// tract's name of the operator (after its optimization: `OptMatMul`,
+    /// `Softmax`, an element-wise op's own name, …).
+    pub op: String,
+    /// Nodes of the plan with this operator.
+    pub nodes: usize,
+    /// Milliseconds per pass, summed over those nodes, averaged over the runs.
+    pub ms: f64,
+}
+
+impl Network {
+    /// Runs the plan `runs` times (at least once) on `input`, timing each
+    /// node by `now_ms` (any clock in milliseconds: the host's in a
+    /// browser), and returns the time per kind of operator, the slowest
+    /// first (ties by name). The clock reads add a little to every node;
+    /// [`Network::run`] is the figure for a pass.
+    ///
+    /// # Errors
+    /// Those of [`Network::run`].
+    pub fn profile(
+        &self,
+        input: &[f32],
+        runs: usize,
+        now_ms: &dyn Fn() -> f64,
+    ) -> Result<Vec<OpTime>> {
+        let shape = self.info.input_shape;
+        if input.len() != shape.iter().product::<usize>() {
+            return Err(Error::bad_input("network input", format!("not {shape:?} values")));
+        }
+        let runs = runs.max(1);
+        let mut per_op: std::collections::BTreeMap<
+            String,
+            (std::collections::BTreeSet<usize>, f64),
+        > = Default::default();
+        guarded("profiling network", || {
+            let fail = |e: TractError| Error::internal("profiling network", format!("{e:#}"));
+            let mut state = TypedSimpleState::new(&self.plan).map_err(fail)?;
+            for _ in 0..runs {
+                let tensor = Tensor::from_shape(&shape, input).map_err(fail)?;
+                state
+                    .run_plan_with_eval(
+                        tvec!(tensor.into_tvalue()),
+                        |ctx, op_state, node, inputs| {
+                            let t = now_ms();
+                            let out =
+                                tract_onnx::tract_core::plan::eval(ctx, op_state, node, inputs);
+                            let entry = per_op.entry(node.op().name().to_string()).or_default();
+                            entry.0.insert(node.id);
+                            entry.1 += now_ms() - t;
+                            out
+                        },
+                    )
+                    .map_err(fail)?;
+            }
+            Ok(())
+        })?;
+        let mut out: Vec<OpTime> = per_op
+            .into_iter()
+            .map(|(op, (nodes, ms))| OpTime { op, nodes: nodes.len(), ms: ms / runs as f64 })
+            .collect();
+        out.sort_by(|a, b| b.ms.total_cmp(&a.ms).then_with(|| a.op.cmp(&b.op)));
+        Ok(out)
+    }
+}
+
 /// Runs `f`, turning a panic inside tract into [`Error::Internal`].
 fn guarded<T>(what: &str, f: impl FnOnce() -> Result<T>) -> Result<T> {
     catch_unwind(AssertUnwindSafe(f)).unwrap_or_else(|payload| {
@@ -691,6 +758,27 @@ mod tests {
             let mean = expected[o * h * w..(o + 1) * h * w].iter().sum::<f64>() / (h * w) as f64;
             assert!((f64::from(global.data[o]) - mean).abs() < 1e-5, "global[{o}]");
         }
+    }
+
+    #[test]
+    fn profile_times_every_evaluated_node_once_per_run() {
+        let (w, h) = (7usize, 5usize);
+        let net = Network::from_onnx_bytes(TINY, (w as u32, h as u32)).unwrap();
+        // A clock that ticks 1 ms per read: each timed node takes exactly 1 ms.
+        let ticks = std::cell::Cell::new(0.0);
+        let clock = || {
+            ticks.set(ticks.get() + 1.0);
+            ticks.get()
+        };
+        let ops = net.profile(&test_input(h, w), 3, &clock).unwrap();
+        assert!(!ops.is_empty());
+        for op in &ops {
+            assert_eq!(op.ms, op.nodes as f64, "{op:?}");
+        }
+        let timed: usize = ops.iter().map(|o| o.nodes).sum();
+        assert_eq!(ticks.get(), (2 * 3 * timed) as f64, "two reads per node and run");
+        assert!(ops.windows(2).all(|p| p[0].ms >= p[1].ms), "slowest first");
+        assert_eq!(net.profile(&[0.0; 3], 1, &clock).unwrap_err().kind(), ErrorKind::BadInput);
     }
 
     #[test]

@@ -25,7 +25,7 @@ use wasm_bindgen::prelude::*;
 
 use crate::error::{Error, ErrorKind};
 use crate::features::extractor::Extractor;
-use crate::features::inference::Network;
+use crate::features::inference::{Network, OpTime};
 use crate::geo::georef::Crs;
 use crate::imagery::photo::Limits;
 use crate::pipeline::localize::{LocateOptions, Observer, Progress};
@@ -545,4 +545,33 @@ pub fn bench_model(
     }
     let outputs = last.into_iter().map(|o| (o.name, o.data)).collect();
     to_js(&BenchOutputs { load_ms, run_ms, outputs })
+}
+
+#[derive(Serialize)]
+struct BenchProfile {
+    load_ms: f64,
+    runs: u32,
+    ops: Vec<OpTime>,
+}
+
+/// tract's time per kind of operator on an ONNX model for the page's
+/// inference benchmark ([`Network::profile`]): load once, one untimed pass,
+/// then `runs` timed passes on `input` (NCHW `f32`, `shape` = `[1, 3, H, W]`).
+/// Returns `{load_ms, runs, ops: [{op, nodes, ms}]}`, the slowest first.
+#[wasm_bindgen]
+pub fn bench_profile(
+    model: &[u8],
+    input: &[f32],
+    shape: &[u32],
+    runs: u32,
+) -> Result<JsValue, JsError> {
+    let [1, 3, h, w] = shape else {
+        return Err(js_error(&Error::bad_input("bench_profile", "shape must be [1, 3, H, W]")));
+    };
+    let t0 = now_ms();
+    let net = Network::from_onnx_bytes(model, (*w, *h)).map_err(|e| js_error(&e))?;
+    let load_ms = now_ms() - t0;
+    net.run(input).map_err(|e| js_error(&e))?;
+    let ops = net.profile(input, runs.max(1) as usize, &now_ms).map_err(|e| js_error(&e))?;
+    to_js(&BenchProfile { load_ms, runs: runs.max(1), ops })
 }

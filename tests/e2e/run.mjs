@@ -1155,6 +1155,12 @@ async function benchOrt(browser, origin, n) {
   }
   if (r.ratio_tract_over_ort) console.log(`  tract / onnxruntime-web = ${r.ratio_tract_over_ort.toFixed(2)}`);
   if (r.max_abs_diff) console.log(`  max |tract − ort| per output: ${JSON.stringify(r.max_abs_diff)}`);
+  const prof = r.engines?.tract?.profile;
+  if (prof) {
+    const total = prof.ops.reduce((a, o) => a + o.ms, 0);
+    console.log(`  tract per operator (${prof.runs} profiled passes, ${fmtMs(total)} a pass with the clock reads):`);
+    for (const o of prof.ops.slice(0, 12)) console.log(`    ${o.op.padEnd(28)} ${String(o.nodes).padStart(4)} nodes ${fmtMs(o.ms).padStart(9)} ${(100 * o.ms / total).toFixed(1).padStart(5)} %`);
+  }
   if (r.error) console.log(`  error: ${r.error}`);
   fs.mkdirSync(OUT, { recursive: true });
   fs.writeFileSync(path.join(OUT, 'bench-ort-latest.json'), JSON.stringify(r, null, 2) + '\n');

@@ -45,7 +45,10 @@ async function benchTract(model, input, shape, runs) {
   const mod = await import(/* @vite-ignore */ new URL('pkg/skyloc.js', self.__base).href);
   await mod.default({ module_or_path: new URL('pkg/skyloc_bg.wasm', self.__base).href });
   if (typeof mod.bench_model !== 'function') return { missing: 'the WASM package does not export bench_model' };
-  return mod.bench_model(model, input, new Uint32Array(shape), runs);
+  const r = mod.bench_model(model, input, new Uint32Array(shape), runs);
+  // Per operator, in a second instance of the plan: the clock reads slow each node a little.
+  if (typeof mod.bench_profile === 'function') r.profile = mod.bench_profile(model, input, new Uint32Array(shape), runs);
+  return r;
 }
 
 function maxAbsDiff(a, b) {
@@ -78,6 +81,7 @@ self.onmessage = async (e) => {
         const run_ms = Array.from(r.run_ms);
         result.engines[name] = { load_ms: r.load_ms, median_ms: median(run_ms), min_ms: Math.min(...run_ms), run_ms };
         result.engines[name].outputs = r.outputs;
+        if (r.profile) result.engines[name].profile = r.profile;
         log(`${name}: load ${r.load_ms.toFixed(0)} ms, median ${median(run_ms).toFixed(1)} ms, min ${Math.min(...run_ms).toFixed(1)} ms`);
       } catch (err) {
         result.engines[name] = { error: String(err && err.message ? err.message : err) };

@@ -2,13 +2,15 @@
 //! model stored as NNEF (a tar of tract's typed graph), for deciding which
 //! format the region bundle and the browser should ship.
 //!
-//! `cargo run -p skyloc-tools --bin bench_inference -- MODEL.onnx [--size S] [--runs N] [--nnef OUT.nnef.tar]`
+//! `cargo run -p skyloc-tools --bin bench_inference -- MODEL.onnx [--size S] [--runs N] [--nnef OUT.nnef.tar] [--profile]`
 //!
 //! Prints one JSON object: per-stage load times in seconds (ONNX decode,
 //! translation, typing + decluttering, optimization, planning), the
 //! end-to-end `Network::from_onnx_bytes` time, the median run time over
 //! `N` runs, and with `--nnef` the NNEF write size and its load +
-//! optimize time. Times are wall clock on this machine; stages run once.
+//! optimize time; with `--profile`, the time per kind of operator over `N`
+//! more passes (`Network::profile`). Times are wall clock on this machine;
+//! stages run once.
 
 use std::time::Instant;
 
@@ -23,9 +25,9 @@ fn secs(t: Instant) -> f64 {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let path = args
-        .first()
-        .ok_or("usage: bench_inference MODEL.onnx [--size S] [--runs N] [--nnef OUT]")?;
+    let path = args.first().ok_or(
+        "usage: bench_inference MODEL.onnx [--size S] [--runs N] [--nnef OUT] [--profile]",
+    )?;
     let opt =
         |name: &str| args.iter().position(|a| a == name).and_then(|i| args.get(i + 1)).cloned();
     let size: usize = opt("--size").map_or(Ok(224), |s| s.parse())?;
@@ -101,6 +103,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .fold(0.0f32, f32::max);
         report["nnef"] = json!({"path": out, "bytes": file.len(), "read_s": t_read,
                                 "optimize_and_plan_s": t_opt, "max_abs_diff_vs_onnx": max_diff});
+    }
+    if args.iter().any(|a| a == "--profile") {
+        let start = Instant::now();
+        let clock = || start.elapsed().as_secs_f64() * 1e3;
+        report["profile_ms_per_pass"] = json!(net.profile(&input, runs, &clock)?);
     }
     println!("{}", serde_json::to_string_pretty(&report)?);
     Ok(())
