@@ -6,7 +6,9 @@
 //!
 //! * [`Localizer`] (`localizer.rs`): the network and a bundle; the order in
 //!   which view sets are tried for one photo.
-//! * `run.rs`: one pass over one view set, a method per stage.
+//! * `run/`: one pass over one view set, a method per stage: the views and
+//!   the retrieval (`mod.rs`), the rerank with the photo's score cache
+//!   (`rerank.rs`), the pose per place (`pose.rs`), the report (`report.rs`).
 //! * `offload.rs`: the network passes and tile reranks a helper computes
 //!   ([`OffloadHelper`]), and their byte encodings.
 //! * [`LocateOptions`] (`options.rs`): view, prior and trust settings.
