@@ -75,7 +75,7 @@ impl<'a> ViewsRun<'a> {
     }
 
     /// Stage 4: one pooled PnP per place among the top-N (tiles within
-    /// [`super::POOL_RADIUS_M`] of the place's best-ranked supported tile):
+    /// [`crate::pipeline::localize::POOL_RADIUS_M`] of the place's best-ranked supported tile):
     /// a multi-region bundle can put a tile of another region first on a
     /// handful of chance inliers. The place whose pose is trusted with the
     /// most inliers wins; with none trusted, the top-1 place's answer.

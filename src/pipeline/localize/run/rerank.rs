@@ -102,7 +102,7 @@ impl<'a> ViewsRun<'a> {
 
     /// Each of `items` scored: its best view ([`best_of`]) among the
     /// candidates of its views, each (view, tile) pair scored once per photo
-    /// ([`ScoreCache`]). The pairs not yet scored are computed `threads` at a
+    /// ([`super::ScoreCache`]). The pairs not yet scored are computed `threads` at a
     /// time and shared with `offload`'s helpers. With a `clock`, progress is
     /// reported as [`Stage::Rerank`].
     async fn score_items(
