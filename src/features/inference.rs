@@ -433,14 +433,7 @@ impl Network {
     /// Errors: [`Error::BadInput`] for an input of the wrong length;
     /// [`Error::Internal`] if tract fails or panics while running.
     pub fn run(&self, input: &[f32]) -> Result<Vec<Output>> {
-        let shape = self.info.input_shape;
-        let expected: usize = shape.iter().product();
-        if input.len() != expected {
-            return Err(Error::bad_input(
-                "network input",
-                format!("{} values, the model takes {expected} ({shape:?})", input.len()),
-            ));
-        }
+        let shape = self.checked_input_shape(input)?;
         guarded("running network", || {
             let tensor = Tensor::from_shape(&shape, input)
                 .map_err(|e| Error::internal("network input tensor", format!("{e:#}")))?;
@@ -455,6 +448,19 @@ impl Network {
                 .map(|(info, value)| to_output(&info.name, value))
                 .collect()
         })
+    }
+
+    /// The input shape, after checking that `input` has its `3·H·W` values.
+    fn checked_input_shape(&self, input: &[f32]) -> Result<[usize; 4]> {
+        let shape = self.info.input_shape;
+        let expected: usize = shape.iter().product();
+        if input.len() != expected {
+            return Err(Error::bad_input(
+                "network input",
+                format!("{} values, the model takes {expected} ({shape:?})", input.len()),
+            ));
+        }
+        Ok(shape)
     }
 }
 
@@ -497,15 +503,10 @@ impl Network {
         runs: usize,
         now_ms: &dyn Fn() -> f64,
     ) -> Result<Vec<OpTime>> {
-        let shape = self.info.input_shape;
-        if input.len() != shape.iter().product::<usize>() {
-            return Err(Error::bad_input("network input", format!("not {shape:?} values")));
-        }
+        let shape = self.checked_input_shape(input)?;
         let runs = runs.max(1);
-        let mut per_op: std::collections::BTreeMap<
-            String,
-            (std::collections::BTreeSet<usize>, f64),
-        > = Default::default();
+        // Per operator: nodes evaluated (each node once a pass) and milliseconds.
+        let mut per_op: std::collections::BTreeMap<String, (usize, f64)> = Default::default();
         guarded("profiling network", || {
             let fail = |e: TractError| Error::internal("profiling network", format!("{e:#}"));
             let mut state = TypedSimpleState::new(&self.plan).map_err(fail)?;
@@ -519,7 +520,7 @@ impl Network {
                             let out =
                                 tract_onnx::tract_core::plan::eval(ctx, op_state, node, inputs);
                             let entry = per_op.entry(node.op().name().to_string()).or_default();
-                            entry.0.insert(node.id);
+                            entry.0 += 1;
                             entry.1 += now_ms() - t;
                             out
                         },
@@ -530,7 +531,7 @@ impl Network {
         })?;
         let mut out: Vec<OpTime> = per_op
             .into_iter()
-            .map(|(op, (nodes, ms))| OpTime { op, nodes: nodes.len(), ms: ms / runs as f64 })
+            .map(|(op, (evals, ms))| OpTime { op, nodes: evals / runs, ms: ms / runs as f64 })
             .collect();
         out.sort_by(|a, b| b.ms.total_cmp(&a.ms).then_with(|| a.op.cmp(&b.op)));
         Ok(out)

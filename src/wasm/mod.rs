@@ -518,17 +518,30 @@ struct BenchOutputs {
     load_ms: f64,
     run_ms: Vec<f64>,
     outputs: std::collections::BTreeMap<String, Vec<f32>>,
+    /// With `profile_runs` > 0: tract's time per kind of operator.
+    profile: Option<BenchProfile>,
+}
+
+#[derive(Serialize)]
+struct BenchProfile {
+    runs: u32,
+    ops: Vec<OpTime>,
 }
 
 /// Times tract on an ONNX model for the page's tract-vs-onnxruntime-web
 /// benchmark: load + optimize once, then `runs` runs on `input` (NCHW `f32`,
-/// `shape` = `[1, 3, H, W]`). Returns `{load_ms, run_ms: [...], outputs: {name: values}}`.
+/// `shape` = `[1, 3, H, W]`), then, when `profile_runs` > 0, that many more
+/// with every node timed ([`Network::profile`]; the clock reads slow each
+/// node a little, so these runs are not the pass's time). Returns
+/// `{load_ms, run_ms: [...], outputs: {name: values}, profile: {runs, ops:
+/// [{op, nodes, ms}]} | null}`.
 #[wasm_bindgen]
 pub fn bench_model(
     model: &[u8],
     input: &[f32],
     shape: &[u32],
     runs: u32,
+    profile_runs: u32,
 ) -> Result<JsValue, JsError> {
     let [1, 3, h, w] = shape else {
         return Err(js_error(&Error::bad_input("bench_model", "shape must be [1, 3, H, W]")));
@@ -544,34 +557,12 @@ pub fn bench_model(
         run_ms.push(now_ms() - t);
     }
     let outputs = last.into_iter().map(|o| (o.name, o.data)).collect();
-    to_js(&BenchOutputs { load_ms, run_ms, outputs })
-}
-
-#[derive(Serialize)]
-struct BenchProfile {
-    load_ms: f64,
-    runs: u32,
-    ops: Vec<OpTime>,
-}
-
-/// tract's time per kind of operator on an ONNX model for the page's
-/// inference benchmark ([`Network::profile`]): load once, one untimed pass,
-/// then `runs` timed passes on `input` (NCHW `f32`, `shape` = `[1, 3, H, W]`).
-/// Returns `{load_ms, runs, ops: [{op, nodes, ms}]}`, the slowest first.
-#[wasm_bindgen]
-pub fn bench_profile(
-    model: &[u8],
-    input: &[f32],
-    shape: &[u32],
-    runs: u32,
-) -> Result<JsValue, JsError> {
-    let [1, 3, h, w] = shape else {
-        return Err(js_error(&Error::bad_input("bench_profile", "shape must be [1, 3, H, W]")));
+    let profile = match profile_runs {
+        0 => None,
+        n => {
+            let ops = net.profile(input, n as usize, &now_ms).map_err(|e| js_error(&e))?;
+            Some(BenchProfile { runs: n, ops })
+        }
     };
-    let t0 = now_ms();
-    let net = Network::from_onnx_bytes(model, (*w, *h)).map_err(|e| js_error(&e))?;
-    let load_ms = now_ms() - t0;
-    net.run(input).map_err(|e| js_error(&e))?;
-    let ops = net.profile(input, runs.max(1) as usize, &now_ms).map_err(|e| js_error(&e))?;
-    to_js(&BenchProfile { load_ms, runs: runs.max(1), ops })
+    to_js(&BenchOutputs { load_ms, run_ms, outputs, profile })
 }

@@ -1,7 +1,7 @@
 // Same ONNX model, same input, two engines, one worker each run: onnxruntime-web (wasm, 1 thread,
 // its .wasm is emitted by Vite into assets/ and loaded from this origin) and tract in skyloc's WASM package, if the package
-// exports `bench_model(modelBytes: Uint8Array, input: Float32Array, shape: Uint32Array, runs: number)`
-// → {load_ms, run_ms: number[], outputs?: {name: Float32Array}}.
+// exports `bench_model(modelBytes: Uint8Array, input: Float32Array, shape: Uint32Array, runs: number, profileRuns: number)`
+// → {load_ms, run_ms: number[], outputs?: {name: Float32Array}, profile: {runs, ops: [{op, nodes, ms}]} | null}.
 import * as ort from 'onnxruntime-web/wasm';
 
 const log = (text) => self.postMessage({ type: 'log', text });
@@ -45,10 +45,8 @@ async function benchTract(model, input, shape, runs) {
   const mod = await import(/* @vite-ignore */ new URL('pkg/skyloc.js', self.__base).href);
   await mod.default({ module_or_path: new URL('pkg/skyloc_bg.wasm', self.__base).href });
   if (typeof mod.bench_model !== 'function') return { missing: 'the WASM package does not export bench_model' };
-  const r = mod.bench_model(model, input, new Uint32Array(shape), runs);
-  // Per operator, in a second instance of the plan: the clock reads slow each node a little.
-  if (typeof mod.bench_profile === 'function') r.profile = mod.bench_profile(model, input, new Uint32Array(shape), runs);
-  return r;
+  // `runs` timed passes, then as many again timed per operator.
+  return mod.bench_model(model, input, new Uint32Array(shape), runs, runs);
 }
 
 function maxAbsDiff(a, b) {

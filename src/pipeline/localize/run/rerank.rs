@@ -25,6 +25,13 @@ struct ScoreItem {
     views: ItemViews,
 }
 
+impl ScoreItem {
+    /// The cache key of its view `r` of its set, under the transform prior or not.
+    fn key(&self, r: usize, prior: bool) -> ScoreKey {
+        (self.si, self.tile, self.rank, r, prior)
+    }
+}
+
 /// The views of one [`ScoreItem`] not yet scored: `(view index in its set,
 /// under the transform prior)`.
 #[derive(Clone, Debug)]
@@ -119,7 +126,7 @@ impl<'a> ViewsRun<'a> {
                 let views: Vec<(usize, bool)> = v
                     .iter()
                     .copied()
-                    .filter(|&(r, p)| !cache.contains_key(&(it.si, it.tile, it.rank, r, p)))
+                    .filter(|&(r, p)| !cache.contains_key(&it.key(r, p)))
                     .collect();
                 (!views.is_empty()).then_some(ScoreUnit { item: *it, views })
             };
@@ -129,7 +136,7 @@ impl<'a> ViewsRun<'a> {
         let mut cache = self.cache()?;
         for (u, candidates) in units.iter().zip(scored) {
             for (&(r, p), c) in u.views.iter().zip(candidates) {
-                cache.insert((u.item.si, u.item.tile, u.item.rank, r, p), c);
+                cache.insert(u.item.key(r, p), c);
             }
         }
         let score = self.opts.rerank.score;
@@ -138,7 +145,7 @@ impl<'a> ViewsRun<'a> {
             let mut found = Vec::with_capacity(v.len());
             for &(r, p) in v {
                 let c = cache
-                    .get(&(it.si, it.tile, it.rank, r, p))
+                    .get(&it.key(r, p))
                     .ok_or_else(|| Error::internal("rerank", "a tile was not scored"))?;
                 let rotation_deg =
                     set.get(r).ok_or_else(|| Error::internal("rerank", "no such view"))?.0;
